@@ -1,0 +1,48 @@
+# edge: every target creates or reuses .venv by itself.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.edge-installed
+WORK   ?= work
+JOBS   ?= 2
+
+.PHONY: setup test test-all replay bench evaluate evaluate-full lint clean
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+setup: $(STAMP)
+
+## The default test suite (under 10 minutes on 2 cores).
+test: $(STAMP)
+	$(BIN)/python -m pytest -n $(JOBS) -m "not slow" tests
+
+## Everything, including the slow tests.
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -n $(JOBS) tests
+
+## The main job: synthetic world -> vocabulary -> graph -> index -> replay of a held-out pass.
+replay: $(STAMP)
+	$(BIN)/python tools/replay_demo.py --work $(WORK)/replay
+
+## Speed and memory figures of every stage on this machine.
+bench: $(STAMP)
+	$(BIN)/python tools/bench.py --work $(WORK)/bench
+
+## The paper's comparison on the mini synthetic world (report + figures in $(WORK)/evaluate).
+evaluate: $(STAMP)
+	$(BIN)/edge evaluate --synthetic mini --out $(WORK)/evaluate --jobs $(JOBS)
+
+## The same at the paper's scale (about 90,000 frames; hours).
+evaluate-full: $(STAMP)
+	$(BIN)/edge evaluate --synthetic paper --out $(WORK)/evaluate-full --jobs $(JOBS)
+
+lint: $(STAMP)
+	$(BIN)/ruff check edge tests tools
+
+clean:
+	rm -rf $(VENV) $(WORK) .pytest_cache .ruff_cache build *.egg-info
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,67 @@
+"""The ``edge`` command line: a thin layer over the library.
+
+Each subcommand lives in its own module ``edge/cli/cmd_<name>.py`` that
+defines ``register(subparsers)``; it adds its parser and sets
+``func=<callable(args) -> int>`` as a default.  Command modules must be
+cheap to import: heavy libraries (NumPy, OpenCV, onnxruntime) are imported
+inside the functions that use them.
+
+Errors of the :class:`edge.errors.EdgeError` family end as
+``edge: error: <message>`` with exit status 1; ``--debug`` (or
+``EDGE_DEBUG=1``) re-raises them with a traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import pkgutil
+import sys
+
+from edge import __version__
+from edge.errors import EdgeError
+
+
+def command_modules() -> list[str]:
+    """Names of the subcommand modules, ``cmd_*`` in this package, sorted."""
+    here = os.path.dirname(__file__)
+    return sorted(m.name for m in pkgutil.iter_modules([here]) if m.name.startswith("cmd_"))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="edge",
+        description="edge: record ground-truthed corridor passes, encode them with dense "
+        "patch descriptors, and localize on-device against a SQLite index.",
+    )
+    parser.add_argument("--version", action="version", version=f"edge {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show full tracebacks instead of one-line errors"
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in command_modules():
+        module = importlib.import_module(f"edge.cli.{name}")
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``edge`` with ``argv`` (default: ``sys.argv[1:]``); return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0 if args.command is None else 1
+    debug = args.debug or os.environ.get("EDGE_DEBUG") == "1"
+    try:
+        return int(args.func(args) or 0)
+    except EdgeError as exc:
+        if debug:
+            raise
+        print(f"edge: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("edge: interrupted", file=sys.stderr)
+        return 130
