@@ -36,7 +36,8 @@ def chi2_kernel(q: np.ndarray, db: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    ``(N,)`` values of ``sum_i 2 a_i b_i / (a_i + b_i)`` in [0, sqrt(2)]-ish; larger is closer.
+    ``(N,)`` values of ``sum_i 2 a_i b_i / (a_i + b_i)``, at most ``(|a|_1 + |b|_1) / 2``;
+        larger is closer.
     """
     a = l2_normalise(q)
     b = l2_normalise(np.atleast_2d(db))
