@@ -1,0 +1,232 @@
+"""Queries against an in-memory copy of the index: best route, position, top-k, confidence.
+
+:class:`Matcher` is built once from an :class:`~edge.index.store.EncodingSet`
+and answers one query encoding at a time.  Scores are exactly those of
+:mod:`edge.scoring` (larger is closer):
+
+- chi2 (HA histograms): rows are L2-normalised at load and turned into an
+  *inverted file* (for each word, the rows containing it and their values,
+  CSC layout).  The exact kernel ``sum_i 2 a_i b_i / (a_i + b_i)`` needs only
+  the words shared by query and row, so a query costs
+  ``O(sum over the query's words w of |postings(w)|)`` = ``O(N * s)``, where
+  ``s`` is the mean number of words a database row shares with the query
+  (``s <= min(nnz_q, nnz_row)``), plus ``O(N)`` for the top-k.  Memory:
+  8 bytes per stored non-zero.
+- Hellinger (VLAD): rows are signed-square-rooted and L2-normalised at load;
+  a query is one ``(N, E) @ (E,)`` product, ``O(N * E)``.
+- Euclidean (LW_COLOR): ``|x|^2 - 2 x.q + |q|^2`` with row norms kept,
+  ``O(N * E)``.
+
+The confidence of a single-frame answer is the share of the score
+likelihood (:func:`likelihoods`) that falls on the best route within
+``radius_m`` of the best position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from edge import scoring
+from edge.errors import ConfigError, ModelError
+from edge.index.store import EncodingSet
+
+#: Postings touched per vectorised chunk of a chi2 query (bounds temporary memory).
+_CHUNK = 1 << 22
+
+
+def likelihoods(scores: np.ndarray, sharpness: float = 8.0) -> np.ndarray:
+    """Turn similarity scores ``(N,)`` into likelihoods ``(N,)`` in ``(0, 1]``, best = 1.
+
+    Scale-free: ``z = (s - median) / (max - median)`` puts the median row at 0
+    and the best at 1, then ``L = exp(sharpness * (z - 1))``.  The scores' own
+    scale (chi2 near 1, Hellinger in -1..1, negative distances) does not
+    matter; ``sharpness`` sets how much better the best must be to dominate
+    (``exp(-sharpness)`` is the likelihood of a median row).
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    top = s.max()
+    med = np.median(s)
+    spread = top - med
+    if not np.isfinite(spread) or spread <= 0:
+        return np.ones_like(s)
+    return np.exp(sharpness * ((s - med) / spread - 1.0))
+
+
+@dataclass(frozen=True)
+class Match:
+    """One database frame and its score."""
+
+    row: int
+    frame_id: int
+    pass_id: str
+    frame_idx: int
+    route: str
+    position_m: float
+    score: float
+
+
+@dataclass
+class QueryResult:
+    """The answer to one query.
+
+    ``route``/``position_m`` are those of the best match (the paper's
+    single-frame estimate); ``matches`` are the top-k, best first;
+    ``confidence`` in 0..1; ``scores`` the ``(N,)`` scores of every row.
+    """
+
+    route: str
+    position_m: float
+    score: float
+    confidence: float
+    matches: list[Match]
+    scores: np.ndarray = field(repr=False)
+
+
+class Matcher:
+    """Scores a query encoding against every row of an :class:`EncodingSet`.
+
+    Parameters
+    ----------
+    db : the loaded encodings (one model).
+    scoring_name : ``chi2``, ``hellinger`` or ``euclidean``; default the model's.
+    """
+
+    def __init__(self, db: EncodingSet, scoring_name: str | None = None) -> None:
+        name = scoring_name or db.model["scoring"]
+        if name not in scoring.SCORINGS:
+            raise ConfigError(
+                f"unknown scoring {name!r}; choose one of {', '.join(scoring.SCORINGS)}"
+            )
+        self.db = db
+        self.scoring = name
+        self.n = len(db)
+        self.dim = db.dim
+        self.route_names = sorted(set(db.routes))
+        if name == "chi2":
+            self._build_inverted_file()
+        else:
+            x = db.to_dense().astype(np.float32)
+            if name == "hellinger":
+                self._x = scoring.hellinger_normalise(x).astype(np.float32)
+            else:
+                self._x = x
+                self._sq = np.einsum("ij,ij->i", x, x, dtype=np.float64)
+
+    # -- construction ----------------------------------------------------
+    def _build_inverted_file(self) -> None:
+        db = self.db
+        if db.kind == "sparse":
+            indptr, words, values = db.indptr, db.words, db.values
+        else:
+            nz = db.dense != 0
+            indptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))])
+            words = np.nonzero(nz)[1].astype(np.uint32)
+            values = db.dense[nz]
+        if values.size and values.min() < 0:
+            raise ModelError("chi2 scoring needs non-negative histograms; use hellinger for VLAD")
+        n, nnz = self.n, int(values.size)
+        row_dtype = np.uint32 if n < 2**32 else np.int64
+        counts = np.bincount(words, minlength=self.dim)
+        self._post_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self._post_rows = np.empty(nnz, dtype=row_dtype)
+        self._post_vals = np.empty(nnz, dtype=np.float32)
+        fill = self._post_ptr[:-1].copy()
+        # Blocked counting sort by word: rows stay in order within each posting list,
+        # and temporary memory is bounded by the block, not by the index.
+        block = 4096
+        for r0 in range(0, n, block):
+            r1 = min(n, r0 + block)
+            lo, hi = int(indptr[r0]), int(indptr[r1])
+            if hi == lo:
+                continue
+            w = words[lo:hi].astype(np.int64)
+            v = values[lo:hi].astype(np.float64)
+            rows = np.repeat(np.arange(r0, r1, dtype=np.int64), np.diff(indptr[r0:r1 + 1]))
+            norms = np.sqrt(np.bincount(rows - r0, weights=v * v, minlength=r1 - r0))
+            v = v / np.where(norms > 0, norms, 1.0)[rows - r0]
+            order = np.argsort(w, kind="stable")
+            ws = w[order]
+            group_start = np.flatnonzero(np.r_[True, ws[1:] != ws[:-1]])
+            group_len = np.diff(np.r_[group_start, ws.size])
+            rank = np.arange(ws.size) - np.repeat(group_start, group_len)
+            dest = fill[ws] + rank
+            self._post_rows[dest] = rows[order]
+            self._post_vals[dest] = v[order]
+            fill[ws[group_start]] += group_len
+        self.nnz = nnz
+
+    # -- queries -----------------------------------------------------------
+    def scores(self, q: np.ndarray) -> np.ndarray:
+        """``(N,) float64`` scores of the ``(E,)`` query ``q`` against every row."""
+        q = np.asarray(q, dtype=np.float64).ravel()
+        if q.size != self.dim:
+            raise ModelError(
+                f"query encoding has {q.size} values but the index's model "
+                f"{self.db.model['sha256'][:12]} makes {self.dim}; use the same model"
+            )
+        if self.scoring == "chi2":
+            return self._chi2(q)
+        if self.scoring == "hellinger":
+            return (self._x @ scoring.hellinger_normalise(q).astype(np.float32)).astype(np.float64)
+        d2 = self._sq - 2.0 * (self._x @ q.astype(np.float32)) + q @ q
+        return -np.sqrt(np.maximum(d2, 0.0))
+
+    def _chi2(self, q: np.ndarray) -> np.ndarray:
+        if q.min() < 0:
+            raise ModelError("chi2 scoring needs a non-negative query histogram")
+        a = scoring.l2_normalise(q)
+        qw = np.flatnonzero(a > 0)
+        starts = self._post_ptr[qw]
+        lens = self._post_ptr[qw + 1] - starts
+        out = np.zeros(self.n, dtype=np.float64)
+        cum = np.cumsum(lens)
+        total = int(cum[-1]) if cum.size else 0
+        # Chunks of the query's words touching at most ~_CHUNK postings each.
+        cuts = np.searchsorted(cum, np.arange(_CHUNK, total, _CHUNK), side="left") + 1
+        edges = np.unique(np.concatenate([[0], cuts, [qw.size]]).astype(np.int64))
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            s, ln = starts[lo:hi], lens[lo:hi]
+            count = int(ln.sum())
+            if not count:
+                continue
+            idx = np.repeat(s - (np.cumsum(ln) - ln), ln) + np.arange(count)
+            b = self._post_vals[idx].astype(np.float64)
+            av = np.repeat(a[qw[lo:hi]], ln)
+            out += np.bincount(self._post_rows[idx], weights=2.0 * av * b / (av + b),
+                               minlength=self.n)
+        return out
+
+    def query(self, q: np.ndarray, k: int = 5, route: str | None = None,
+              radius_m: float = 2.0, sharpness: float = 8.0) -> QueryResult:
+        """The best route and position for the query encoding ``q`` ``(E,)``.
+
+        ``route`` restricts the search to one route (``None``: all routes, i.e.
+        "which route am I on").  ``k`` best matches are returned, best first.
+        """
+        s = self.scores(q)
+        mask = None
+        if route is not None:
+            if route not in self.route_names:
+                raise ConfigError(
+                    f"route {route!r} is not in the index (routes: {', '.join(self.route_names)})"
+                )
+            mask = self.db.routes == route
+            s = np.where(mask, s, -np.inf)
+        k = max(1, min(int(k), self.n))
+        top = np.argpartition(-s, k - 1)[:k]
+        top = top[np.argsort(-s[top], kind="stable")]
+        matches = [self._match(int(i), float(s[i])) for i in top]
+        best = matches[0]
+        valid = slice(None) if mask is None else mask
+        lik = np.zeros(self.n)
+        lik[valid] = likelihoods(s[valid], sharpness)
+        near = (self.db.routes == best.route) & (np.abs(self.db.positions - best.position_m) <= radius_m)
+        conf = float(lik[near].sum() / lik.sum()) if lik.sum() > 0 else 0.0
+        return QueryResult(best.route, best.position_m, best.score, conf, matches, s)
+
+    def _match(self, i: int, s: float) -> Match:
+        db = self.db
+        return Match(i, int(db.frame_ids[i]), str(db.pass_ids[i]), int(db.frame_idx[i]),
+                     str(db.routes[i]), float(db.positions[i]), s)
