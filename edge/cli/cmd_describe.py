@@ -1,0 +1,100 @@
+"""``edge describe``: dense descriptors of images, counted and optionally saved."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+HELP = """\
+Compute a method's dense descriptors for each IMAGE (resized to the pipeline's
+208 x 117 thumbnail) and print how many descriptors of which dimension each
+gives.  --save DIR writes each image's descriptors as DIR/<image stem>.npy,
+an (N, D) float32 array.
+
+Space-time methods (st_gabor, st_gauss, hog3d, lw_color) need a window of
+frames: the IMAGE list, in the order given, is then treated as one video
+sequence, and each image is described as the centre of its window, the first
+and last images being repeated where the window runs past the sequence's ends.
+"""
+
+
+def parse_params(items: list[str] | None) -> dict:
+    """``["step=3", "smooth=1.2", "name=x"]`` -> ``{"step": 3, "smooth": 1.2, "name": "x"}``.
+
+    Values are read as JSON where they parse (numbers, true/false/null, lists),
+    otherwise kept as strings.
+    """
+    from edge.errors import ConfigError
+
+    params = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"descriptor parameter {item!r} is not KEY=VALUE (e.g. --param step=3)")
+        try:
+            params[key.strip()] = json.loads(value)
+        except ValueError:
+            params[key.strip()] = value
+    return params
+
+
+def add_method_args(parser: argparse.ArgumentParser) -> None:
+    """--method and --param, shared by the commands that compute descriptors."""
+    parser.add_argument("--method", required=True,
+                        help="descriptor method: sf_gabor, dsift, st_gabor, st_gauss, hog3d, lw_color")
+    parser.add_argument("--param", action="append", metavar="KEY=VALUE",
+                        help="descriptor parameter (repeatable), e.g. --param step=3")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("describe", help="compute dense descriptors of images",
+                              description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_method_args(p)
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="image files (JPEG, PNG, ...)")
+    p.add_argument("--save", type=Path, metavar="DIR", help="write <stem>.npy descriptors into DIR")
+    p.add_argument("--engine", choices=("reference", "graph"), default="reference",
+                   help="NumPy reference describe (default) or the method's ONNX graph")
+    p.set_defaults(func=run)
+
+
+def _read(path: Path):
+    import cv2
+
+    from edge.errors import InputDataError
+    from edge.frames import to_thumbnail
+
+    if not path.is_file():
+        raise InputDataError(f"image {path} not found")
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise InputDataError(f"image {path} cannot be decoded; give a JPEG or PNG file")
+    return to_thumbnail(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from edge.errors import ConfigError
+    from edge.graphs.build import canonical_method
+    from edge.graphs.stream import window_indices
+    from edge.vocab.train import describer
+
+    method = canonical_method(args.method)
+    stems = [Path(p).stem for p in args.images]
+    if args.save and len(set(stems)) != len(stems):
+        raise ConfigError("--save writes <stem>.npy per image, but image names repeat: "
+                          f"{sorted({s for s in stems if stems.count(s) > 1})}; rename them")
+    describe, window = describer(method, parse_params(args.param), args.engine)
+    thumbs = np.stack([_read(Path(p)) for p in args.images])
+    if args.save:
+        args.save.mkdir(parents=True, exist_ok=True)
+    for i, (path, stem) in enumerate(zip(args.images, stems)):
+        d = np.asarray(describe(thumbs[window_indices(i, len(thumbs), window)]), np.float32)
+        line = f"{path}: {d.shape[0]} descriptors x {d.shape[1]}"
+        if args.save:
+            out = args.save / f"{stem}.npy"
+            np.save(out, d)
+            line += f" -> {out}"
+        print(line)
+    return 0

@@ -1,0 +1,84 @@
+"""``edge graph``: build a method's frames-to-encoding ONNX model, inspect one."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+BUILD_HELP = """\
+Build one ONNX model that maps a window of frames to the method's encoding:
+the descriptor graph followed by hard assignment (--encoding ha, chi2
+scoring) or VLAD (--encoding vlad, Hellinger scoring) against the vocabulary
+of --vocab; lw_color, whose single descriptor is its encoding, takes
+--encoding none (Euclidean scoring) and no vocabulary.
+
+The model describes itself (method, parameters, window, scoring, the
+vocabulary's provenance, in its metadata) and gets a manifest OUT.json with
+the sha256 of the .onnx bytes, which the device checks before loading.
+
+Example: edge graph build --method sf_gabor --encoding ha --vocab C1_sf_gabor.npz --out sf_gabor_ha.onnx
+"""
+
+
+def register(subparsers) -> None:
+    from edge.cli.cmd_describe import add_method_args
+
+    p = subparsers.add_parser("graph", help="build and inspect ONNX encoder models",
+                              description="Build and inspect the ONNX models the device runs.")
+    sub = p.add_subparsers(dest="graph_command", metavar="COMMAND", required=True)
+
+    b = sub.add_parser("build", help="build a frames-to-encoding model", description=BUILD_HELP,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_method_args(b)
+    b.add_argument("--encoding", required=True, choices=("ha", "vlad", "none"),
+                   help="ha (hard assignment), vlad, or none (lw_color)")
+    b.add_argument("--vocab", type=Path, metavar="FILE", help="vocabulary .npz (edge vocab train/import)")
+    b.add_argument("--count-zero", action="store_true",
+                   help="count zero-norm descriptors of flat patches, as the reference does")
+    b.add_argument("--out", type=Path, required=True, metavar="MODEL", help="output .onnx path")
+    b.set_defaults(func=run_build)
+
+    i = sub.add_parser("info", help="verify a model and print what it is",
+                       description="Verify MODEL against its manifest (sha256, no external data, "
+                       "standard operators only), load it, and print its description.")
+    i.add_argument("model", type=Path, metavar="MODEL", help=".onnx model (with MODEL.json beside it)")
+    i.add_argument("--json", action="store_true", help="print the metadata as JSON")
+    i.set_defaults(func=run_info)
+
+
+def run_build(args) -> int:
+    from edge.cli.cmd_describe import parse_params
+    from edge.graphs.build import build_model, save_model
+    from edge.vocab import Vocabulary
+
+    vocab = Vocabulary.load(args.vocab) if args.vocab else None
+    params = parse_params(args.param) if args.param else None
+    model = build_model(args.method, args.encoding, vocab, params=params, count_zero=args.count_zero)
+    manifest = save_model(model, args.out)
+    meta = manifest["metadata"]
+    print(f"{args.out}: {meta['edge.method']} + {meta['edge.encoding']} -> ({meta['edge.dim']},) "
+          f"{meta['edge.scoring']}, window {meta['edge.window']}, {manifest['size']} bytes, "
+          f"sha256 {manifest['sha256'][:16]}...")
+    return 0
+
+
+def run_info(args) -> int:
+    from edge.graphs.runtime import load_encoder
+
+    enc = load_encoder(args.model, warmup=False)
+    if args.json:
+        print(json.dumps(enc.meta, indent=2, sort_keys=True))
+        return 0
+    m = enc.meta
+    print(f"model      {args.model}")
+    print(f"method     {m['method']}  params {json.dumps(m['params'], sort_keys=True)}")
+    print(f"encoding   {m['encoding']} ({m['words']} words) -> ({m['dim']},), scoring {m['scoring']}")
+    print(f"window     {m['window']} frame(s), descriptor dim {m['descriptor_dim']}")
+    v = m["vocabulary"]
+    if v:
+        trained = "unknown" if v.get("trained_on") is None else ", ".join(v["trained_on"])
+        print(f"vocabulary route {v.get('route')}, trained on {trained}, seed {v.get('seed')}, "
+              f"source {v.get('source')}")
+    print("verified   sha256 matches manifest; no external data; standard operators only")
+    return 0

@@ -1,0 +1,124 @@
+"""``edge vocab``: train, import and inspect vocabularies."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+TRAIN_HELP = """\
+Train one route's vocabulary with k-means on descriptors sampled from the
+given passes (per pass: --frames-per-pass random frames, and from each
+--descriptors-per-frame random descriptors, both with replacement, as the
+reference does).  PASS is a pass directory or a folder of passes; --exclude
+leaves passes out by id (leave-one-journey-out: exclude the query pass).
+The vocabulary records the ids of the passes that trained it, so a query
+pass can never be matched with a vocabulary that saw it.
+"""
+
+
+def register(subparsers) -> None:
+    from edge.cli.cmd_describe import add_method_args
+
+    p = subparsers.add_parser("vocab", help="train, import and inspect vocabularies",
+                              description="Visual-word vocabularies for HA and VLAD encodings.")
+    sub = p.add_subparsers(dest="vocab_command", metavar="COMMAND", required=True)
+
+    t = sub.add_parser("train", help="k-means vocabulary from passes", description=TRAIN_HELP,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_method_args(t)
+    t.add_argument("--k", type=int, required=True, help="number of words (paper: 4000 for HA, 256 for VLAD)")
+    t.add_argument("passes", nargs="+", type=Path, metavar="PASS", help="pass directories or folders of passes")
+    t.add_argument("--exclude", action="append", default=[], metavar="PASS_ID",
+                   help="leave out this pass id (repeatable)")
+    t.add_argument("--seed", type=int, default=0, help="seed of sampling and k-means (default 0)")
+    t.add_argument("--frames-per-pass", type=int, default=800, help="frames drawn per pass (default 800)")
+    t.add_argument("--descriptors-per-frame", type=int, default=200,
+                   help="descriptors drawn per frame (default 200)")
+    t.add_argument("--iterations", type=int, default=20, help="k-means iterations (default 20)")
+    t.add_argument("--algorithm", choices=("kmeans", "minibatch"), default="kmeans",
+                   help="scikit-learn KMeans (default) or MiniBatchKMeans (faster for large K)")
+    t.add_argument("--engine", choices=("reference", "graph"), default="reference",
+                   help="compute descriptors with the NumPy reference (default) or the ONNX graph")
+    t.add_argument("--out", type=Path, required=True, metavar="FILE", help="output .npz")
+    t.set_defaults(func=run_train)
+
+    i = sub.add_parser("import", help="import the reference's MATLAB vocabulary",
+                       description="Import words from a MATLAB .mat file (variable VWords, D x K).")
+    i.add_argument("mat", type=Path, metavar="FILE.mat")
+    i.add_argument("--method", required=True, help="descriptor method the words belong to")
+    i.add_argument("--variable", default="VWords", help="variable holding the D x K words (default VWords)")
+    i.add_argument("--trained-on", metavar="ID,ID,...",
+                   help="ids of the passes that trained it (without: unknown, refused for evaluation)")
+    i.add_argument("--route", help="route the vocabulary belongs to")
+    i.add_argument("--out", type=Path, required=True, metavar="FILE", help="output .npz")
+    i.set_defaults(func=run_import)
+
+    n = sub.add_parser("info", help="print a vocabulary's provenance",
+                       description="Print the words' shape and the provenance of a vocabulary.")
+    n.add_argument("vocab", type=Path, metavar="FILE")
+    n.set_defaults(func=run_info)
+
+
+def _pass_paths(items: list[Path]) -> list[Path]:
+    from edge.errors import PassError
+    from edge.passes import find_passes
+
+    out = []
+    for item in items:
+        found = find_passes(item) if item.is_dir() else []
+        if not found:
+            raise PassError(f"{item} is neither a pass nor a folder holding passes")
+        out.extend(found)
+    return out
+
+
+def run_train(args) -> int:
+    from edge.cli.cmd_describe import parse_params
+    from edge.errors import ConfigError
+    from edge.passes import open_pass
+    from edge.vocab import train_vocabulary
+
+    readers = [open_pass(p) for p in _pass_paths(args.passes)]
+    excluded = set(args.exclude)
+    unknown = excluded - {str(r.meta.get("pass_id")) for r in readers}
+    if unknown:
+        raise ConfigError(f"--exclude {', '.join(sorted(unknown))}: no such pass among the given ones")
+    readers = [r for r in readers if str(r.meta.get("pass_id")) not in excluded]
+    vocab = train_vocabulary(readers, args.method, args.k, seed=args.seed,
+                             frames_per_pass=args.frames_per_pass,
+                             descriptors_per_frame=args.descriptors_per_frame,
+                             params=parse_params(args.param), max_iter=args.iterations,
+                             algorithm=args.algorithm, engine=args.engine)
+    vocab.save(args.out)
+    print(f"{args.out}: {vocab.k} words x {vocab.dim} ({vocab.method}), route {vocab.route}, "
+          f"trained on {', '.join(vocab.trained_on)} ({vocab.sampling['n_samples']} descriptors)")
+    return 0
+
+
+def run_import(args) -> int:
+    from edge.vocab import import_mat
+
+    trained = None
+    if args.trained_on:
+        trained = [s.strip() for s in args.trained_on.split(",") if s.strip()]
+    vocab = import_mat(args.mat, args.method, variable=args.variable, trained_on=trained, route=args.route)
+    vocab.save(args.out)
+    print(f"{args.out}: {vocab.k} words x {vocab.dim} ({vocab.method}) from {args.mat}")
+    return 0
+
+
+def run_info(args) -> int:
+    from edge.vocab import Vocabulary
+
+    v = Vocabulary.load(args.vocab)
+    trained = "unknown" if v.trained_on is None else ", ".join(v.trained_on)
+    print(f"vocabulary {args.vocab}")
+    print(f"words      {v.k} x {v.dim} float32 ({v.method}), sha256 {v.words_sha256()[:16]}...")
+    print(f"route      {v.route}")
+    print(f"trained on {trained}")
+    print(f"source     {v.source}, seed {v.seed}, params {v.params}")
+    if v.sampling:
+        print("sampling   " + ", ".join(f"{k}={val}" for k, val in sorted(v.sampling.items())))
+    if v.extra:
+        print("k-means    " + ", ".join(f"{k}={val}" for k, val in sorted(v.extra.items())))
+    return 0

@@ -1,0 +1,177 @@
+"""Vocabulary training: k-means on descriptors sampled from a route's training passes.
+
+Sampling follows the reference (METHODS.md, "Vocabularies and encodings"): per
+pass, ``frames_per_pass`` random frames (with replacement), and from each
+drawn frame ``descriptors_per_frame`` random descriptors (with replacement).
+A frame drawn twice is described once and sampled twice.  Frames of a
+space-time method are described with their window, edge frames replicated
+(:func:`edge.graphs.stream.window_indices`).  Zero-norm descriptors (flat
+patches) are left out, as the encoders leave them out.  k-means is
+scikit-learn's (``KMeans``, k-means++ initialisation, one run, 20 iterations,
+fixed seed; or ``MiniBatchKMeans`` for large K).
+
+Each pass's draws use their own generator seeded by ``(seed, crc32(pass_id))``,
+so a pass's samples do not depend on which other passes are trained with it.
+Build-time only: needs scikit-learn.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+from edge.errors import ConfigError, PassError
+from edge.graphs.stream import window_indices
+from edge.progress import progress
+from edge.vocab.model import Vocabulary
+
+ALGORITHMS = ("kmeans", "minibatch")
+ENGINES = ("reference", "graph")
+
+
+def _open(p):
+    if hasattr(p, "thumbnails") and hasattr(p, "meta"):
+        return p
+    from edge.passes import open_pass
+
+    return open_pass(p)
+
+
+def describer(method: str, params: dict, engine: str = "reference"):
+    """A function ``frames (WINDOW, 117, 208, 3) uint8 -> (N, D) float32`` and its ``WINDOW``.
+
+    ``engine="reference"`` uses ``edge.descriptors.<method>.describe``;
+    ``"graph"`` runs ``edge.graphs.desc_<method>`` with onnxruntime.
+    """
+    from edge.descriptors import get_method
+
+    if engine not in ENGINES:
+        raise ConfigError(f"unknown descriptor engine {engine!r}; choose one of {', '.join(ENGINES)}")
+    if engine == "reference":
+        module = get_method(method)
+        return (lambda frames: module.describe(frames, **params)), int(module.WINDOW)
+    from edge.graphs.build import descriptor_graph
+    from edge.graphs.runtime import make_session
+
+    model = descriptor_graph(method, **params)
+    session = make_session(model.SerializeToString(), threads=1)
+    window = int(model.graph.input[0].type.tensor_type.shape.dim[0].dim_value)
+    return (lambda frames: session.run(["descriptors"], {"frames": frames})[0]), window
+
+
+def sample_pass(reader, describe, window: int, frames_per_pass: int, descriptors_per_frame: int,
+                seed: int, show_progress: bool = True, chunk: int = 64) -> np.ndarray:
+    """Descriptors sampled from one pass: ``(frames_per_pass * descriptors_per_frame, D) float32``
+    before zero-norm rows are dropped."""
+    n = len(reader)
+    pass_id = str(reader.meta.get("pass_id"))
+    if n == 0:
+        raise PassError(f"pass {pass_id} has no frames; it cannot train a vocabulary")
+    rng = np.random.default_rng([int(seed), zlib.crc32(pass_id.encode())])
+    drawn = rng.integers(0, n, size=frames_per_pass)
+    frames, counts = np.unique(drawn, return_counts=True)
+    out = []
+    starts = range(0, len(frames), chunk)
+    if show_progress:
+        starts = progress(starts, total=len(starts), desc=f"describing {pass_id}", unit="chunk")
+    for start in starts:
+        centres = frames[start : start + chunk]
+        lo = max(int(centres[0]) - window // 2, 0)
+        hi = min(int(centres[-1]) - window // 2 + window - 1, n - 1)
+        thumbs = reader.thumbnails(np.arange(lo, hi + 1))
+        for c, times in zip(centres, counts[start : start + chunk]):
+            d = np.asarray(describe(thumbs[window_indices(int(c), n, window) - lo]), np.float32)
+            out.append(d[rng.integers(0, len(d), size=int(times) * descriptors_per_frame)])
+    return np.concatenate(out)
+
+
+def kmeans(samples: np.ndarray, k: int, seed: int, max_iter: int = 20, algorithm: str = "kmeans"):
+    """k-means centres ``(k, D) float32`` of ``samples (M, D)`` and facts about the run."""
+    from sklearn.cluster import KMeans, MiniBatchKMeans
+
+    if algorithm == "kmeans":
+        km = KMeans(n_clusters=k, init="k-means++", n_init=1, max_iter=max_iter, random_state=seed)
+    elif algorithm == "minibatch":
+        km = MiniBatchKMeans(n_clusters=k, init="k-means++", n_init=1, max_iter=max_iter,
+                             batch_size=max(4096, 4 * k), random_state=seed)
+    else:
+        raise ConfigError(f"unknown k-means algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
+    km.fit(samples)
+    facts = {"algorithm": type(km).__name__, "max_iter": max_iter, "n_iter": int(km.n_iter_),
+             "inertia": float(km.inertia_)}
+    return km.cluster_centers_.astype(np.float32), facts
+
+
+def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass: int = 800,
+                     descriptors_per_frame: int = 200, params: dict | None = None,
+                     max_iter: int = 20, algorithm: str = "kmeans", engine: str = "reference",
+                     show_progress: bool = True) -> Vocabulary:
+    """Train one route's vocabulary.
+
+    Parameters
+    ----------
+    passes : pass directories or readers (``edge.passes.open_pass``), all of one route.
+    method : descriptor method name.
+    k : number of words.
+    seed : seed of the sampling and of k-means.
+    frames_per_pass, descriptors_per_frame : the sampling (reference: 800 x 200).
+    params : descriptor parameters (``describe(**params)``).
+    max_iter : k-means iterations (reference: 20).
+    algorithm : ``"kmeans"`` or ``"minibatch"``.
+    engine : compute descriptors with the ``"reference"`` describe or the ``"graph"``.
+
+    Returns
+    -------
+    :class:`Vocabulary` with words ``(k, D)`` and the pass ids it was trained on.
+    """
+    from edge.graphs.build import canonical_method
+
+    method = canonical_method(method)
+    params = dict(params or {})
+    for name, value in (("k", k), ("frames_per_pass", frames_per_pass),
+                        ("descriptors_per_frame", descriptors_per_frame), ("max_iter", max_iter)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+    if algorithm not in ALGORITHMS:
+        raise ConfigError(f"unknown k-means algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
+    readers = [_open(p) for p in passes]
+    if not readers:
+        raise ConfigError("no passes given to train a vocabulary from")
+    ids = [str(r.meta.get("pass_id")) for r in readers]
+    routes = sorted({str(r.meta.get("route")) for r in readers})
+    if len(routes) != 1:
+        raise ConfigError(f"a vocabulary belongs to one route, but the passes are of routes {routes}; "
+                          "train one vocabulary per route")
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"pass ids repeat among the training passes: {ids}")
+    for r, pid in zip(readers, ids):
+        if not r.meta.get("complete", False):
+            raise PassError(f"pass {pid} is incomplete; finish or recover it ('edge pass recover') first")
+    describe, window = describer(method, params, engine)
+    samples = np.concatenate([
+        sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame, seed, show_progress)
+        for r in readers
+    ])
+    drawn = len(samples)
+    samples = samples[np.einsum("ij,ij->i", samples, samples) > 0]
+    if len(samples) < k:
+        raise ConfigError(
+            f"only {len(samples)} non-zero descriptors were sampled for {k} words; sample more "
+            "(frames_per_pass, descriptors_per_frame) or use fewer words"
+        )
+    words, facts = kmeans(samples, int(k), int(seed), int(max_iter), algorithm)
+    return Vocabulary(
+        words=words,
+        method=method,
+        trained_on=ids,
+        route=routes[0],
+        params=params,
+        seed=int(seed),
+        source="kmeans" if algorithm == "kmeans" else "minibatch-kmeans",
+        sampling={"frames_per_pass": int(frames_per_pass),
+                  "descriptors_per_frame": int(descriptors_per_frame),
+                  "with_replacement": True, "n_drawn": int(drawn), "n_samples": int(len(samples)),
+                  "engine": engine, "window": window},
+        extra=facts,
+    )
