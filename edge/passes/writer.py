@@ -54,7 +54,8 @@ class PassWriter:
         ``ntp_start``, ``position_unit``, ...); ``pass_id`` defaults to the
         directory's stem, ``position_unit`` to ``"m"``.
     jpeg_quality : JPEG quality (1..100) for frames given as RGB arrays.
-    thumb_codec : ``"raw"`` (73,008 bytes a thumbnail, fastest) or ``"png"``.
+    thumb_codec : ``"png"`` (default; lossless, 2.5-9x smaller than raw) or
+        ``"raw"`` (73,008 bytes a thumbnail; no encoding cost).
     commit_frames, commit_interval : commit after this many frames or seconds.
     durable : fsync on every commit (power-cut safe).  ``False`` keeps the
         same crash-consistency against a killed process but not a power cut;
@@ -72,7 +73,7 @@ class PassWriter:
         meta: dict | None = None,
         *,
         jpeg_quality: int = 90,
-        thumb_codec: str = "raw",
+        thumb_codec: str = "png",
         commit_frames: int = 15,
         commit_interval: float = 0.5,
         durable: bool = True,

@@ -1,0 +1,93 @@
+"""Pieces shared by the importers: reading image files, and writing one pass safely."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import InputDataError, PassError
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm", ".tif", ".tiff")
+
+
+def natural_key(path: Path) -> list:
+    """Sort key ordering ``img2.png`` before ``img10.png``."""
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", path.name)]
+
+
+def list_images(folder: Path) -> list[Path]:
+    """Image files directly in ``folder``, in natural order."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputDataError(f"{folder}: image folder not found")
+    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
+    if not files:
+        raise InputDataError(
+            f"{folder}: no image files ({', '.join(IMAGE_SUFFIXES)}) in it; check the folder"
+        )
+    return sorted(files, key=natural_key)
+
+
+def load_frame(path: Path) -> bytes | np.ndarray:
+    """A frame file as the writer takes it: JPEG bytes unchanged, other formats as RGB."""
+    import cv2
+
+    from edge.passes.codec import jpeg_size
+
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputDataError(f"{path}: cannot read it ({exc.strerror})") from None
+    if jpeg_size(data) is not None:
+        return data
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise InputDataError(f"{path}: not a readable image file")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def write_pass(path: Path, meta: dict, frames: Iterable[tuple[object, float, float]],
+               positions: np.ndarray | None, *,
+               wheel: tuple[np.ndarray, np.ndarray] | None = None, total: int | None = None,
+               jpeg_quality: int = 95, desc: str = "import") -> Path:
+    """Write one pass from ``frames`` = ``(payload, t_mono, t_wall)``; return its path.
+
+    ``positions`` (``(N,)``, in ``meta["position_unit"]``) become its ground
+    truth.  ``wheel`` = ``(t (M,), ticks (M,))`` is logged as the pass's wheel
+    log; without ``positions``, ground truth is derived from it
+    (``meta["metres_per_tick"]``).  Importing is re-runnable, so the pass is written without fsyncs;
+    if anything fails midway the partial pass directory is removed.
+    """
+    from edge.passes import PassWriter
+    from edge.progress import progress
+
+    path = Path(path)
+    if path.exists():
+        raise PassError(f"{path} already exists; delete it or choose another --out")
+    try:
+        with PassWriter(path, meta, jpeg_quality=jpeg_quality, commit_frames=200,
+                        commit_interval=5.0, durable=False) as writer:
+            for payload, t_mono, t_wall in progress(frames, total=total, desc=desc, unit="frame"):
+                writer.add_frame(payload, t_mono, t_wall)
+            if positions is not None:
+                writer.set_positions(positions)
+            if wheel is not None:
+                for t, ticks in zip(*wheel, strict=True):
+                    writer.add_wheel(float(t), int(ticks))
+    except BaseException:
+        shutil.rmtree(path, ignore_errors=True)
+        raise
+    return path
+
+
+def check_fps(fps: float) -> float:
+    """A nominal frame rate for synthesized timestamps (> 0)."""
+    from edge.errors import ConfigError
+
+    if not (isinstance(fps, int | float) and np.isfinite(fps) and fps > 0):
+        raise ConfigError(f"fps={fps!r}: expected a positive frame rate")
+    return float(fps)

@@ -1,0 +1,79 @@
+"""Import an image-sequence traversal (one folder of images per traversal).
+
+Place-recognition datasets (Nordland, ...) give each traversal of a route as
+a folder of images, with ground truth as *frame correspondences* between
+traversals.  Two forms are read:
+
+- identity (default): image ``k`` (in natural file-name order) of every
+  traversal shows the same place, so frame ``k``'s position is ``k`` with
+  ``position_unit = "frame"``;
+- a CSV ``Filename,position`` with one row per image, ``position`` in
+  ``unit`` (``"frame"``: an index into the reference traversal; ``"m"``: metres).
+
+There are no per-frame timestamps: ``t_mono`` = index / ``fps``; meta
+``timestamps`` says so.  JPEG files are stored unchanged; other formats
+(PNG, ...) are encoded as JPEG at ``jpeg_quality``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import ConfigError, InputDataError
+from edge.importers.common import check_fps, list_images, load_frame, write_pass
+from edge.importers.csvfile import number, read_table
+
+
+def read_correspondences(csv: Path, images: list[Path]) -> np.ndarray:
+    """``(N,)`` positions of ``images`` from a ``Filename,position`` CSV (one row per image)."""
+    _, rows = read_table(csv, ("Filename", "position"))
+    by_name: dict[str, tuple[int, float]] = {}
+    names = {p.name for p in images}
+    for line_no, row in rows:
+        name = row["Filename"]
+        if name in by_name:
+            raise InputDataError(f"{csv}:{line_no}: {name} is listed again "
+                                 f"(first on line {by_name[name][0]})")
+        if name not in names:
+            raise InputDataError(f"{csv}:{line_no}: {name} is not an image of {images[0].parent}")
+        by_name[name] = (line_no, number(csv, line_no, "position", row["position"]))
+    missing = [p.name for p in images if p.name not in by_name]
+    if missing:
+        raise InputDataError(f"{csv}: no row for {len(missing)} image(s) of {images[0].parent}, "
+                             f"first: {missing[0]}")
+    return np.array([by_name[p.name][1] for p in images], dtype=np.float64)
+
+
+def import_sequence(folder, out, *, correspondences=None, unit: str = "frame",
+                    fps: float = 30.0, site: str | None = None, route: str | None = None,
+                    pass_id: str | None = None, jpeg_quality: int = 95) -> Path:
+    """Import the images in ``folder`` as the pass ``out/<pass_id>.pass``; return its path.
+
+    ``pass_id`` defaults to the folder's name and ``route`` to its parent's
+    (``nordland/summer`` -> route ``nordland``, pass ``summer``).
+    """
+    folder, out, fps = Path(folder), Path(out), check_fps(fps)
+    if unit not in ("frame", "m"):
+        raise ConfigError(f"unit={unit!r}: expected 'frame' or 'm'")
+    images = list_images(folder)
+    if correspondences is None:
+        if unit != "frame":
+            raise ConfigError("identity correspondence counts frames: use unit 'frame' "
+                              "or give a correspondence CSV")
+        positions = np.arange(len(images), dtype=np.float64)
+        gt = "identity: frame k of every traversal shows the same place"
+    else:
+        positions = read_correspondences(Path(correspondences), images)
+        gt = f"correspondences from {correspondences}"
+    pass_id = pass_id or folder.resolve().name
+    meta = {
+        "site": site, "route": route or folder.resolve().parent.name, "pass_id": pass_id,
+        "fps": fps, "position_unit": unit, "source": "sequence", "source_frames": str(folder),
+        "correspondence": gt,
+        "timestamps": f"synthesized: frame index / {fps:g} fps (the sequence has no times)",
+    }
+    frames = ((load_frame(p), i / fps, i / fps) for i, p in enumerate(images))
+    return write_pass(out / f"{pass_id}.pass", meta, frames, positions, total=len(images),
+                      jpeg_quality=jpeg_quality, desc=pass_id)
