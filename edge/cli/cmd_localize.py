@@ -1,0 +1,81 @@
+"""``edge localize``: live localization from a camera against the site's index."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+HELP = """\
+Localize every frame of --camera against the index: one JSON line per frame
+on standard output ({"frame", "t_mono", "route", "position_m",
+"uncertainty_m", "converged", "confidence", "match_route",
+"match_position_m", "score", "latency_s"}), and on a local UNIX socket for
+other programs on the wearable (--socket; mode 0660, peers of other users
+are refused by their SO_PEERCRED credentials).  --speak announces
+"corridor 3, 21 metres" through espeak-ng when the estimate is trustworthy,
+at most every --announce-interval seconds.
+
+--camera accepts /dev/videoN (V4L2), a video file, a folder of images, a
+recorded .pass, or synthetic:ROUTE[:PNN][:seed=N] (a walk of the synthetic
+world).  Under systemd the socket defaults to $RUNTIME_DIRECTORY/localize.sock.
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("localize", help="live localization from a camera",
+                              description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--camera", required=True, metavar="SPEC",
+                   help="/dev/video0, a video file, an image folder, a .pass, or synthetic:ROUTE")
+    p.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
+    p.add_argument("--model", required=True, type=Path, metavar="MODEL", help="the index's encoder graph")
+    p.add_argument("--route", help="search only this route (default: which route am I on?)")
+    p.add_argument("--no-filter", action="store_true", help="single-frame estimates (the paper's protocol)")
+    p.add_argument("--socket", type=Path, metavar="PATH",
+                   help="publish JSON lines on this UNIX socket (default under systemd: "
+                        "$RUNTIME_DIRECTORY/localize.sock)")
+    p.add_argument("--socket-group", metavar="GROUP", help="group that may read the socket")
+    p.add_argument("--speak", action="store_true", help="spoken announcements through espeak-ng")
+    p.add_argument("--announce-interval", type=float, default=8.0, metavar="SECONDS",
+                   help="least time between announcements (default 8)")
+    p.add_argument("--voice", default="en", help="espeak-ng voice (default en)")
+    p.add_argument("--fps", type=float, default=15.0, help="frame rate of image folders and synthetic walks")
+    p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--quiet", action="store_true", help="no JSON lines on standard output")
+    p.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from edge.index.store import open_index
+    from edge.localize.broadcast import EstimateServer
+    from edge.localize.live import StopFlag, run_live
+    from edge.localize.pipeline import Localizer
+    from edge.localize.sources import open_source
+    from edge.localize.speech import Announcer
+
+    source = open_source(args.camera, fps=args.fps)
+    localizer = Localizer.from_index(args.index, args.model, route=args.route,
+                                     use_filter=not args.no_filter, threads=args.threads)
+    socket_path = args.socket
+    if socket_path is None and os.environ.get("RUNTIME_DIRECTORY"):
+        socket_path = Path(os.environ["RUNTIME_DIRECTORY"].split(":")[0]) / "localize.sock"
+    announcer = None
+    if args.speak:
+        with open_index(args.index) as ix:
+            names = {r["route"]: r["spoken_name"] for r in ix.routes()}
+        announcer = Announcer(names, min_interval_s=args.announce_interval, voice=args.voice)
+    server = EstimateServer(socket_path, group=args.socket_group) if socket_path else None
+    stop = StopFlag().install()
+    try:
+        n = run_live(source, localizer, out=None if args.quiet else sys.stdout, server=server,
+                     announcer=announcer, max_frames=args.max_frames, should_stop=lambda: stop.stop)
+    finally:
+        stop.restore()
+        if server is not None:
+            server.close()
+        if announcer is not None:
+            announcer.close()
+    print(f"edge localize: {n} frames localized", file=sys.stderr)
+    return 0

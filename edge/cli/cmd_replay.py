@@ -1,0 +1,50 @@
+"""``edge replay``: replay a recorded pass through the live pipeline and report its error."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+HELP = """\
+Replay PASS frame by frame through exactly the pipeline 'edge localize' runs
+(stream encoder -> index query -> temporal filter), as fast as possible or
+with --realtime at the recording's pace, and compare each estimate with the
+pass's ground truth: mean, median and 90th-percentile error (metres, frames
+on the right route), share of frames within 1 m, route accuracy and frames
+per second.  --no-filter reproduces the paper's single-frame protocol (the
+estimate is the best match's position).  The model's vocabulary must not
+have been trained on PASS (leave-one-journey-out); if the index holds PASS
+itself, its frames are left out of the search.
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("replay", help="replay a recorded pass and measure localization error",
+                              description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("pass_path", metavar="PASS", type=Path, help="the recorded pass (.pass directory)")
+    p.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
+    p.add_argument("--model", required=True, type=Path, metavar="MODEL", help="the index's encoder graph")
+    p.add_argument("--realtime", action="store_true", help="replay at the recording's frame rate")
+    p.add_argument("--no-filter", action="store_true", help="single-frame estimates (the paper's protocol)")
+    p.add_argument("--route", help="search only this route (default: all routes in the index)")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="write estimated vs true position to PNG")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from edge.replay import format_table, plot_replays, replay
+
+    result = replay(args.pass_path, args.index, args.model, use_filter=not args.no_filter,
+                    realtime=args.realtime, route=args.route, threads=args.threads)
+    if args.json:
+        print(json.dumps(result.summary))
+    else:
+        print(f"replay of {result.pass_id} (route {result.route}), {result.summary['frames']} frames"
+              + (" (its own frames left out of the index)" if result.excluded_self else ""))
+        print(format_table([result]))
+    if args.plot:
+        print(f"plot: {plot_replays([result], args.plot)}")
+    return 0

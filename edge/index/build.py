@@ -1,0 +1,121 @@
+"""Encode recorded passes through an ONNX graph into the site index.
+
+:func:`index_passes` is what ``edge index add`` runs: it loads the model
+(verified against its sha256 manifest), records it in the index, and for
+each pass adds its frames (times, ground-truth positions, device profile)
+and one encoding per frame (:func:`edge.graphs.stream.encode_pass`, the same
+window handling as the live :class:`~edge.graphs.stream.StreamEncoder`).
+Resumable: a pass already indexed with this model is skipped; a pass whose
+encoding was interrupted is encoded again.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from edge.errors import PassError
+from edge.index.store import Index, open_index
+
+
+@dataclass(frozen=True)
+class PassResult:
+    """What :func:`index_passes` did with one pass."""
+
+    pass_id: str
+    route: str
+    frames: int
+    status: str  # "indexed" or "skipped"
+    seconds: float
+
+
+def model_sha256(model_path: str | Path) -> str:
+    """The sha256 of a model, from its manifest (``<model>.onnx.json``)."""
+    from edge.graphs.artifact import read_manifest
+
+    return str(read_manifest(model_path)["sha256"])
+
+
+def register_model(ix: Index, encoder, model_path: str | Path) -> str:
+    """Record the loaded ``encoder``'s graph and vocabulary provenance in ``ix``; return its sha256."""
+    from edge.graphs.artifact import read_manifest
+
+    manifest = read_manifest(model_path)
+    sha = str(manifest["sha256"])
+    vocab = encoder.meta.get("vocabulary") or {}
+    ix.add_model(
+        sha, method=encoder.method, encoding=encoder.encoding, scoring=encoder.scoring,
+        dim=encoder.dim, window=encoder.window,
+        vocab_k=int(encoder.meta.get("words") or 0) or None,
+        vocab_route=vocab.get("route"), vocab_trained_on=vocab.get("trained_on"),
+        vocab_sha256=vocab.get("words_sha256"),
+        meta={"file": str(model_path), **manifest},
+    )
+    return sha
+
+
+def read_pass_for_index(path: str | Path):
+    """Open a pass and check it can be indexed; returns ``(reader, positions)``."""
+    from edge.passes import open_pass
+
+    reader = open_pass(path)
+    if not reader.complete:
+        reader.close()
+        raise PassError(
+            f"pass {path} is incomplete (its recording did not finish); run "
+            f"'edge pass recover {path}' first"
+        )
+    unit = reader.meta.get("position_unit", "m")
+    if unit != "m":
+        reader.close()
+        raise PassError(
+            f"pass {path} has ground truth in {unit!r}, not metres; the index needs "
+            f"positions in metres (re-import it with a metric ground truth)"
+        )
+    return reader, reader.positions()
+
+
+def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_path: str | Path,
+                 threads: int = 1, show_progress: bool = True, encoder=None) -> list[PassResult]:
+    """Encode ``pass_paths`` with the model at ``model_path`` into the index file.
+
+    Parameters
+    ----------
+    index_path : the site's ``.sqlite`` file (created if missing).
+    pass_paths : pass directories (``*.pass``).
+    model_path : an ``.onnx`` encoder graph with its manifest.
+    threads : onnxruntime intra-op threads.
+    encoder : an already loaded encoder of ``model_path`` (saves loading it twice).
+
+    Returns one :class:`PassResult` per pass, in order.
+    """
+    from edge.graphs.runtime import load_encoder
+    from edge.graphs.stream import encode_pass
+    from edge.progress import progress
+
+    encoder = encoder or load_encoder(model_path, threads=threads)
+    results = []
+    with open_index(index_path, create=True) as ix:
+        sha = register_model(ix, encoder, model_path)
+        items = progress(pass_paths, total=len(pass_paths), desc="indexing", unit="pass") \
+            if show_progress and len(pass_paths) > 1 else pass_paths
+        for path in items:
+            reader, positions = read_pass_for_index(path)
+            with reader:
+                meta = dict(reader.meta)
+                pass_id = str(meta.get("pass_id") or Path(path).stem)
+                meta["pass_id"] = pass_id
+                if not meta.get("route"):
+                    raise PassError(f"pass {path} has no route in its metadata; cannot index it")
+                if ix.is_indexed(pass_id, sha):
+                    results.append(PassResult(pass_id, meta["route"], len(reader), "skipped", 0.0))
+                    continue
+                ix.add_pass(meta, reader.times(), reader.wall_times(), positions,
+                            path=str(Path(path).resolve()))
+                t0 = time.monotonic()
+                enc = encode_pass(encoder, reader, show_progress=show_progress)
+                seconds = time.monotonic() - t0
+                ix.add_encodings(pass_id, sha, enc, seconds=seconds)
+                results.append(PassResult(pass_id, meta["route"], len(reader), "indexed", seconds))
+    return results

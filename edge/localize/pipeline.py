@@ -1,0 +1,170 @@
+"""The live localization pipeline: thumbnail -> encoding -> query -> filter -> estimate.
+
+One :class:`Localizer` serves ``edge localize`` (a camera) and ``edge replay``
+(a recorded pass) alike, so a replay measures exactly what the device does:
+
+1. :class:`edge.graphs.stream.StreamEncoder` turns each pushed thumbnail into
+   an encoding (a method with a temporal window answers a few frames late);
+2. :class:`edge.index.query.Matcher` scores it against the index;
+3. :class:`edge.localize.filter.GridFilter` (unless switched off, which
+   reproduces the paper's single-frame protocol: the estimate is the best
+   match's position) folds it into the belief along the routes.
+
+Each frame gives one :class:`Estimate`; ``latency_s`` is the wall time from
+``push`` of that frame to its estimate (``perf_counter`` seconds).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import IndexStoreError
+from edge.index.query import Matcher
+from edge.localize.filter import FilterConfig, GridFilter
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """Where the wearer is after one frame.
+
+    Attributes
+    ----------
+    frame : frame number in the stream, from 0.
+    t_mono : the frame's capture time, CLOCK_MONOTONIC seconds.
+    route, position_m : the estimate (filtered, or the best match without a filter).
+    uncertainty_m : RMS spread of the filter's belief, metres (``None`` without a filter).
+    converged : whether the filter's belief is concentrated (``None`` without a filter).
+    confidence : 0..1, the single-frame query's confidence.
+    match_route, match_position_m, score : the best database match of this frame alone.
+    latency_s : seconds from the frame's arrival to this estimate.
+    """
+
+    frame: int
+    t_mono: float
+    route: str
+    position_m: float
+    uncertainty_m: float | None
+    converged: bool | None
+    confidence: float
+    match_route: str
+    match_position_m: float
+    score: float
+    latency_s: float
+
+    def to_json(self) -> str:
+        """One JSON line (no trailing newline); floats rounded for reading."""
+        d = asdict(self)
+        for key in ("position_m", "match_position_m", "uncertainty_m"):
+            if d[key] is not None:
+                d[key] = round(d[key], 3)
+        d["confidence"] = round(d["confidence"], 4)
+        d["score"] = round(d["score"], 6)
+        d["latency_s"] = round(d["latency_s"], 4)
+        d["t_mono"] = round(d["t_mono"], 6)
+        return json.dumps(d, separators=(",", ":"))
+
+
+class Localizer:
+    """Localize a stream of thumbnails against an index.
+
+    Parameters
+    ----------
+    encoder : an :class:`edge.graphs.runtime.Encoder` (the index's model).
+    matcher : a :class:`Matcher` over that model's encodings.
+    use_filter : fold frames into a :class:`GridFilter` (``False``: the paper's protocol).
+    filter_config : :class:`FilterConfig` of the filter.
+    route : restrict queries to one route (``None``: which route am I on?).
+    k : matches kept per query.
+    """
+
+    def __init__(self, encoder, matcher: Matcher, use_filter: bool = True,
+                 filter_config: FilterConfig | None = None, route: str | None = None,
+                 k: int = 5) -> None:
+        from edge.graphs.stream import StreamEncoder
+
+        self.encoder = encoder
+        self.matcher = matcher
+        self.route = route
+        self.k = k
+        self.stream = StreamEncoder(encoder)
+        self.filter = GridFilter(matcher.db.routes, matcher.db.positions, filter_config) \
+            if use_filter else None
+        self._times: dict[int, tuple[float, float, float | None]] = {}
+        self._pushed = 0
+        self._last_t: float | None = None
+
+    @classmethod
+    def from_index(cls, index_path: str | Path, model, route: str | None = None,
+                   use_filter: bool = True, filter_config: FilterConfig | None = None,
+                   exclude_passes: tuple | list = (), threads: int = 1, k: int = 5) -> Localizer:
+        """Load the encoder ``model`` (a path, or a loaded encoder with ``.path``) and the index."""
+        from edge.graphs.runtime import load_encoder
+        from edge.index.build import model_sha256
+        from edge.index.store import open_index
+
+        encoder = load_encoder(model, threads=threads) if isinstance(model, str | Path) else model
+        sha = model_sha256(encoder.path)
+        with open_index(index_path) as ix:
+            if ix.model(sha, missing_ok=True) is None:
+                known = ", ".join(f"{m['sha256'][:12]} ({m['method']}/{m['encoding']})"
+                                  for m in ix.models()) or "none"
+                raise IndexStoreError(
+                    f"index {index_path} holds no encodings made by model {encoder.path} "
+                    f"(sha256 {sha[:12]}; the index has: {known}); index passes with this "
+                    f"model ('edge index add PASS... --index {index_path} --model "
+                    f"{encoder.path}') or use the model the index was built with"
+                )
+            db = ix.load_encodings(sha, routes=[route] if route else None,
+                                   exclude_passes=list(exclude_passes))
+        return cls(encoder, Matcher(db), use_filter=use_filter, filter_config=filter_config,
+                   route=route, k=k)
+
+    def reset(self) -> None:
+        """Start a new stream: forget buffered frames and the filter's belief."""
+        self.stream.reset()
+        if self.filter is not None:
+            self.filter.reset()
+        self._times.clear()
+        self._pushed = 0
+        self._last_t = None
+
+    def push(self, thumbnail: np.ndarray, t_mono: float,
+             step_hz: float | None = None) -> list[Estimate]:
+        """Add the next ``(117, 208, 3) uint8`` frame captured at ``t_mono`` seconds.
+
+        ``step_hz`` is the walking cadence (steps per second) from an IMU, if any.
+        Returns the estimates that became available (usually one).
+        """
+        self._times[self._pushed] = (float(t_mono), time.perf_counter(), step_hz)
+        self._pushed += 1
+        return [self._localize(i, e) for i, e in self.stream.push(thumbnail)]
+
+    def flush(self) -> list[Estimate]:
+        """End of stream: estimates of the frames still buffered by a temporal window."""
+        out = [self._localize(i, e) for i, e in self.stream.flush()]
+        self._pushed = 0
+        return out
+
+    def _localize(self, index: int, encoding: np.ndarray) -> Estimate:
+        t_mono, arrived, step_hz = self._times.pop(index)
+        res = self.matcher.query(encoding, k=self.k, route=self.route)
+        if self.filter is None:
+            route, pos, unc, conv = res.route, res.position_m, None, None
+        else:
+            dt = None if self._last_t is None else max(0.0, t_mono - self._last_t)
+            scores = res.scores
+            if self.route is not None:
+                scores = np.where(np.isfinite(scores), scores, np.min(scores[np.isfinite(scores)]))
+            fe = self.filter.update(scores, dt=dt, step_hz=step_hz)
+            route, pos, unc, conv = fe.route, fe.position_m, fe.uncertainty_m, fe.converged
+        self._last_t = t_mono
+        latency = time.perf_counter() - arrived
+        return Estimate(index, t_mono, route, float(pos),
+                        None if unc is None or not math.isfinite(unc) else float(unc), conv,
+                        res.confidence, res.route, res.position_m, res.score, latency)

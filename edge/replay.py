@@ -1,0 +1,192 @@
+"""Replay a recorded pass through the live pipeline and measure its error.
+
+``edge replay PASS --index FILE --model MODEL`` pushes the pass's thumbnails
+one by one into the same :class:`~edge.localize.pipeline.Localizer` that
+``edge localize`` runs on a camera (StreamEncoder -> query -> filter), as
+fast as possible or at the recording's own pace (``realtime``), and compares
+every estimate with the pass's ground truth.
+
+Errors are ``|estimate - truth|`` in metres, over the frames whose route
+was recognised correctly; ``within_1m`` counts a frame on a wrong route as
+not within.  A model whose vocabulary was trained on the replayed pass is
+refused (:func:`edge.vocab.model.ensure_not_trained_on`); if the index holds
+the replayed pass itself, its frames are left out of the search.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import EvaluationError
+
+
+@dataclass
+class ReplayResult:
+    """Per-frame estimates of one replayed pass, and their summary.
+
+    Arrays are ``(N,)``, one entry per frame, positions in metres.
+    """
+
+    pass_id: str
+    route: str
+    filtered: bool
+    t: np.ndarray
+    truth: np.ndarray
+    estimate: np.ndarray
+    est_route: np.ndarray
+    uncertainty: np.ndarray
+    converged: np.ndarray
+    match_position: np.ndarray
+    latency: np.ndarray
+    seconds: float
+    excluded_self: bool = False
+    summary: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.summary = summarise(self)
+
+
+def summarise(r: ReplayResult) -> dict:
+    """mean/median/p90 error (m), share within 1 m, route accuracy, fps, latency (ms)."""
+    ok = r.est_route == r.route
+    err = np.abs(r.estimate - r.truth)
+    good = err[ok]
+    n = len(r.truth)
+    return {
+        "pass": r.pass_id, "route": r.route, "filter": r.filtered, "frames": n,
+        "mean_m": float(good.mean()) if good.size else float("nan"),
+        "median_m": float(np.median(good)) if good.size else float("nan"),
+        "p90_m": float(np.percentile(good, 90)) if good.size else float("nan"),
+        "within_1m": float(np.sum(ok & (err <= 1.0)) / n),
+        "route_accuracy": float(ok.mean()),
+        "converged": float(np.mean(r.converged)) if r.filtered else float("nan"),
+        "fps": n / r.seconds if r.seconds > 0 else float("inf"),
+        "latency_ms_median": float(np.median(r.latency) * 1e3),
+        "latency_ms_p90": float(np.percentile(r.latency, 90) * 1e3),
+    }
+
+
+def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
+                  excluded_self: bool = False, clock=None) -> ReplayResult:
+    """Replay an open pass ``reader`` through ``localizer`` (reset first)."""
+    from edge.hardware.clock import SystemClock
+
+    clock = clock or SystemClock()
+    truth = reader.positions()
+    times = reader.times()
+    n = len(reader)
+    localizer.reset()
+    estimates = []
+    start_wall = clock.monotonic()
+    for lo in range(0, n, chunk):
+        thumbs = reader.thumbnails(np.arange(lo, min(lo + chunk, n)))
+        for j, thumb in enumerate(thumbs):
+            i = lo + j
+            if realtime:
+                clock.sleep(start_wall + (times[i] - times[0]) - clock.monotonic())
+            estimates += localizer.push(thumb, float(times[i]))
+    estimates += localizer.flush()
+    seconds = clock.monotonic() - start_wall
+    if len(estimates) != n:
+        raise EvaluationError(f"replay of {reader.path} gave {len(estimates)} estimates for {n} frames")
+    estimates.sort(key=lambda e: e.frame)
+    return ReplayResult(
+        pass_id=str(reader.meta.get("pass_id")), route=str(reader.meta.get("route")),
+        filtered=localizer.filter is not None, t=times - times[0], truth=truth,
+        estimate=np.array([e.position_m for e in estimates]),
+        est_route=np.array([e.route for e in estimates], dtype=object),
+        uncertainty=np.array([np.nan if e.uncertainty_m is None else e.uncertainty_m
+                              for e in estimates]),
+        converged=np.array([bool(e.converged) for e in estimates]),
+        match_position=np.array([e.match_position_m for e in estimates]),
+        latency=np.array([e.latency_s for e in estimates]),
+        seconds=seconds, excluded_self=excluded_self,
+    )
+
+
+def replay(pass_path: str | Path, index_path: str | Path, model, use_filter: bool = True,
+           realtime: bool = False, route: str | None = None, filter_config=None,
+           threads: int = 1) -> ReplayResult:
+    """Replay the pass at ``pass_path`` against the index with encoder ``model`` (path or Encoder)."""
+    from edge.graphs.runtime import load_encoder
+    from edge.index.build import read_pass_for_index
+    from edge.index.store import open_index
+    from edge.localize.pipeline import Localizer
+    from edge.vocab.model import ensure_not_trained_on
+
+    encoder = load_encoder(model, threads=threads) if isinstance(model, str | Path) else model
+    reader, _ = read_pass_for_index(pass_path)
+    with reader:
+        pass_id = str(reader.meta.get("pass_id") or Path(pass_path).stem)
+        ensure_not_trained_on(encoder, pass_id)
+        with open_index(index_path) as ix:
+            in_index = ix.pass_row(pass_id) is not None
+        loc = Localizer.from_index(index_path, encoder, route=route, use_filter=use_filter,
+                                   filter_config=filter_config,
+                                   exclude_passes=[pass_id] if in_index else [])
+        return replay_reader(reader, loc, realtime=realtime, excluded_self=in_index)
+
+
+def format_table(results: list[ReplayResult]) -> str:
+    """The summary of several replays as an aligned text table."""
+    cols = [("filter", "{}", 6), ("frames", "{:d}", 6), ("mean_m", "{:.2f}", 7),
+            ("median_m", "{:.2f}", 8), ("p90_m", "{:.2f}", 6), ("within_1m", "{:.1%}", 9),
+            ("route_accuracy", "{:.1%}", 14), ("fps", "{:.1f}", 6),
+            ("latency_ms_median", "{:.1f}", 17)]
+    head = "  ".join(f"{c:>{w}}" for c, _, w in cols)
+    lines = [head, "-" * len(head)]
+    for r in results:
+        s = dict(r.summary, filter="on" if r.filtered else "off")
+        lines.append("  ".join(f"{f.format(s[c]):>{w}}" for c, f, w in cols))
+    return "\n".join(lines)
+
+
+def plot_replays(results: list[ReplayResult], out: str | Path, title: str | None = None) -> Path:
+    """PNG of estimated against true position over time (and the error), one panel pair."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(10, 7), sharex=True,
+                                  gridspec_kw={"height_ratios": [3, 1.4]})
+    first = results[0]
+    ax.plot(first.t, first.truth, color="black", lw=2, label="ground truth (wheel)")
+    colours = {False: "tab:orange", True: "tab:blue"}
+    for r in results:
+        c = colours[r.filtered]
+        wrong = r.est_route != r.route
+        if r.filtered:
+            ax.plot(r.t, r.estimate, color=c, lw=1.5, label="filtered estimate")
+            unc = np.nan_to_num(r.uncertainty, nan=0.0)
+            ax.fill_between(r.t, r.estimate - unc, r.estimate + unc, color=c, alpha=0.2,
+                            lw=0, label="filter uncertainty (RMS)")
+        else:
+            ax.scatter(r.t, r.estimate, s=6, color=c, alpha=0.6, label="single frame (paper)")
+        if wrong.any():
+            ax.scatter(r.t[wrong], r.estimate[wrong], s=14, marker="x", color="red",
+                       label=f"wrong route ({'filtered' if r.filtered else 'single'})")
+        err = np.where(wrong, np.nan, np.abs(r.estimate - r.truth))
+        s = r.summary
+        ax2.plot(r.t, err, color=c, lw=1,
+                 label=f"{'filtered' if r.filtered else 'single frame'}: median "
+                       f"{s['median_m']:.2f} m, p90 {s['p90_m']:.2f} m")
+    ax.set_ylabel("position along route (m)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.set_title(title or f"replay of {first.pass_id} (route {first.route})")
+    ax2.set_xlabel("time since the first frame (s)")
+    ax2.set_ylabel("error (m)")
+    ax2.set_yscale("symlog", linthresh=1.0)
+    ax2.grid(alpha=0.3)
+    ax2.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

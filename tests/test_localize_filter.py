@@ -1,0 +1,97 @@
+"""The temporal grid filter: motion model, convergence, route switching."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from edge.errors import ConfigError
+from edge.localize.filter import FilterConfig, GridFilter
+
+
+def database(routes=("C1", "C2"), n_passes=3, length=40.0, spacing=0.2):
+    r, p = [], []
+    for route in routes:
+        for _ in range(n_passes):
+            pos = np.arange(0.0, length + 1e-9, spacing)
+            r += [route] * pos.size
+            p.append(pos)
+    return np.array(r, dtype=object), np.concatenate(p)
+
+
+def noisy_scores(rng, routes, positions, true_route, true_pos, outlier):
+    """Scores peaked at the true place, or (an outlier frame) at a random wrong place."""
+    if outlier:
+        true_route = routes[rng.integers(routes.size)]
+        true_pos = rng.uniform(0, positions.max())
+    d = np.abs(positions - true_pos)
+    s = np.exp(-0.5 * (d / 1.0) ** 2) * (routes == true_route)
+    return s + rng.normal(0, 0.05, size=s.size)
+
+
+def test_motion_kernel_mean_matches_walking_speed():
+    routes, pos = database()
+    f = GridFilter(routes, pos, FilterConfig(cell_m=0.25))
+    for dt in (0.04, 0.5, 2.0):
+        k, back = f.motion_kernel(dt)
+        offsets = (np.arange(k.size) - back) * 0.25
+        assert k.sum() == pytest.approx(1.0)
+        assert (k * offsets).sum() == pytest.approx(1.0 * dt, abs=0.02 + 0.02 * dt)
+    k, back = f.motion_kernel(1.0, step_hz=2.0)   # 2 steps/s * 0.7 m
+    offsets = (np.arange(k.size) - back) * 0.25
+    assert (k * offsets).sum() == pytest.approx(1.4, abs=0.03)
+
+
+def test_filter_converges_and_beats_single_frame():
+    rng = np.random.default_rng(3)
+    routes, pos = database()
+    f = GridFilter(routes, pos)
+    fps, speed = 10.0, 1.2
+    single, filtered, converged, route_ok = [], [], [], []
+    for i in range(300):
+        true = min(1.0 + speed * i / fps, 39.0)
+        s = noisy_scores(rng, routes, pos, "C2", true, outlier=rng.random() < 0.3)
+        best = int(np.argmax(s))
+        single.append(abs(pos[best] - true) if routes[best] == "C2" else 40.0)
+        est = f.update(s, dt=1 / fps)
+        filtered.append(abs(est.position_m - true))
+        converged.append(est.converged)
+        route_ok.append(est.route == "C2")
+    single, filtered = np.array(single), np.array(filtered)
+    assert np.mean(filtered[50:]) < 0.5 * np.mean(single[50:])
+    assert np.median(filtered[50:]) < 1.0
+    assert all(converged[50:]) and all(route_ok[50:])
+    assert f.estimate().uncertainty_m < 2.0
+
+
+def test_filter_is_unsure_before_evidence():
+    routes, pos = database()
+    f = GridFilter(routes, pos)
+    est = f.estimate()
+    assert not est.converged and est.uncertainty_m > 5.0
+    assert est.route_probability == pytest.approx(0.5, abs=0.02)
+
+
+def test_filter_follows_a_switch_of_route():
+    rng = np.random.default_rng(4)
+    routes, pos = database()
+    f = GridFilter(routes, pos)
+    for i in range(100):
+        f.update(noisy_scores(rng, routes, pos, "C1", 5 + 0.1 * i, False), dt=0.1)
+    assert f.estimate().route == "C1"
+    switched_at = None
+    for i in range(200):
+        est = f.update(noisy_scores(rng, routes, pos, "C2", 30 + 0.1 * i, False), dt=0.1)
+        if est.route == "C2" and abs(est.position_m - (30 + 0.1 * i)) < 1.5:
+            switched_at = i
+            break
+    assert switched_at is not None and switched_at < 50
+
+
+def test_config_rejects_unknown_and_bad_values():
+    with pytest.raises(ConfigError, match="cel_m"):
+        FilterConfig.from_dict({"cel_m": 0.5})
+    with pytest.raises(ConfigError, match="v_max"):
+        FilterConfig(v_max=-1.0)
+    with pytest.raises(ConfigError, match="cell_m"):
+        FilterConfig(cell_m=0.0)
