@@ -1,0 +1,113 @@
+"""SF_GABOR: dense single-frame odd-Gabor descriptors pooled by 17 lobes (136-d).
+
+The greyscale frame (ITU-R 601 luma, rounded, 0..255) is convolved with the
+odd Gabor at 4 orientations, ``theta = 0, 45, 90, 135`` degrees (sigma 2,
+wavelength 4, 9 x 9, mean removed, divided by its L1 norm; symmetric
+borders).  Channel ``k = 0..7`` is the half-wave rectified response of
+direction ``k * 45`` degrees: ``max(G_k, 0)`` for ``k < 4`` and
+``max(-G_{k-4}, 0)`` for ``k >= 4`` (the odd Gabor of ``theta + 180`` is
+minus that of ``theta``), so these are the paper's "8-directional" filters.
+Each channel is convolved with each of the 17 pooling lobes
+(:mod:`edge.descriptors.lobes`) and sampled on the dense grid (stride 3,
+border 6: 65 x 35 = 2275 points on 208 x 117); descriptor entry
+``lobe * 8 + channel``; each descriptor is L2-normalised.
+
+Sign convention: responses are convolutions (see
+:mod:`edge.descriptors.filters`), ``G_k ~ -dI/du_k``; channel ``k`` is
+therefore large where the intensity *decreases* along direction ``k * 45``
+degrees (``y`` pointing down the image): a left-to-right brightening edge
+lights channel 4 (180 degrees), not channel 0.
+
+Output shape: ``N = rows * cols`` with ``rows = len(grid_axis(H, border, stride))``,
+``cols = len(grid_axis(W, border, stride))``; ``(N, 136)``.
+
+Departures from the paper
+-------------------------
+- Four odd Gabors with both half-wave rectifications instead of eight
+  filters (equivalent, see above; METHODS.md).
+- Lobes with the reference's 4th powers (``lobe_form="paper"`` gives Eq. 2).
+- The paper does not say how borders are handled; here both the Gabor
+  filtering and the pooling use symmetric padding (at the default border of
+  6 px the pooling never reaches past the frame; the Gabor does).
+- Flat patches (``||d|| < eps``, in grey levels) give all-zero descriptors
+  instead of a division by zero.
+- The descriptor order is row-major over the grid (the reference's MATLAB
+  order would be column-major); it does not matter to bag-of-words encodings.
+
+References
+----------
+Rivera-Rubio, Alexiou, Bharath, "Appearance-based indoor localization: a
+comparison of patch descriptor performance", Pattern Recognition Letters
+(2015), Sec. 3.2.1, Eq. (1)-(2), Fig. 3.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edge.descriptors.filters import convolve2d, odd_gabor
+from edge.descriptors.lobes import (
+    N_LOBES,
+    check_frames,
+    dense_grid,
+    grid_axis,
+    normalise_rows,
+    pool,
+    pooling_lobes,
+)
+
+WINDOW = 1
+N_ORIENTATIONS = 4
+N_CHANNELS = 2 * N_ORIENTATIONS
+DIM = N_LOBES * N_CHANNELS  # 136
+SIGMA = 2.0
+WAVELENGTH = 4.0
+BORDER = 6
+STRIDE = 3
+EPS = 1e-3
+
+
+def gabor_bank() -> np.ndarray:
+    """``(4, 9, 9) float64`` odd Gabors at 0, 45, 90, 135 degrees (L1-normalised)."""
+    return np.stack([odd_gabor(SIGMA, WAVELENGTH, o * np.pi / N_ORIENTATIONS)
+                     for o in range(N_ORIENTATIONS)])
+
+
+def channels(grey: np.ndarray) -> np.ndarray:
+    """``(H, W)`` grey (0..255) -> ``(8, H, W)`` rectified odd-Gabor responses."""
+    g = np.stack([convolve2d(grey, k) for k in gabor_bank()])
+    return np.concatenate([np.maximum(g, 0.0), np.maximum(-g, 0.0)])
+
+
+def grid_points(height: int = 117, width: int = 208, *, border: int = BORDER,
+                stride: int = STRIDE, eps: float = EPS, lobe_form: str = "reference") -> np.ndarray:
+    """``(N, 2) int64`` (row, col) of the descriptor centres, row-major.
+
+    Takes every parameter :func:`describe` takes, so one parameter set serves both.
+    """
+    return dense_grid(height, width, border, stride)
+
+
+def describe(frames: np.ndarray, *, border: int = BORDER, stride: int = STRIDE, eps: float = EPS,
+             lobe_form: str = "reference") -> np.ndarray:
+    """SF_GABOR descriptors of one frame.
+
+    Parameters
+    ----------
+    frames : ``(1, H, W, 3) uint8`` RGB (the pipeline's ``H, W = 117, 208``).
+    border, stride : the dense grid (6, 3).
+    eps : descriptors with an L2 norm below ``eps`` grey levels are returned as zeros.
+    lobe_form : ``"reference"`` or ``"paper"`` (:func:`edge.descriptors.lobes.pooling_lobes`).
+
+    Returns
+    -------
+    ``(N, 136) float32``, rows of unit L2 norm (or zero), ``N`` as in the module docstring.
+    """
+    from edge.frames import to_grey
+
+    frames = check_frames(frames, WINDOW, "sf_gabor")
+    rows = grid_axis(frames.shape[1], border, stride)
+    cols = grid_axis(frames.shape[2], border, stride)
+    grey = to_grey(frames[0]).astype(np.float64)
+    pooled = pool(channels(grey), pooling_lobes(form=lobe_form), rows, cols)
+    return normalise_rows(pooled, eps)

@@ -1,0 +1,148 @@
+"""Graph pieces shared by the SF_GABOR, ST_GABOR and ST_GAUSS graphs.
+
+Each piece appends ONNX nodes to a :class:`~edge.graphs.builder.GraphBuilder`
+and mirrors one function of the NumPy reference:
+
+- :func:`grey`: ``edge.frames.to_grey`` with the same float32 operation order
+  (so rounding ties break the same way);
+- :func:`take`: a span of rows or columns, folded symmetrically where it
+  leaves the frame (``Slice`` when it stays inside, ``Gather`` otherwise);
+  :func:`axis_plan` says which spans a filter-then-pool stage needs, so the
+  graphs compute channels only where the pooled grid points can see them;
+- :func:`fir`: ``edge.descriptors.filters.fir_valid`` (same pairing of taps);
+- :func:`pool`: the 17-lobe pooling sampled on the grid, as one strided
+  ``Conv`` (stride = grid stride) with the lobes as output channels and the
+  channels moved to the batch axis, then the lobe-major layout;
+- :func:`normalise`: ``edge.descriptors.lobes.normalise_rows``;
+- :func:`finish`: output, metadata, checked model.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from edge.descriptors.filters import tap_pairs
+from edge.descriptors.lobes import grid_axis, symmetric_indices
+from edge.frames import LUMA_WEIGHTS
+
+
+def _i64(values) -> np.ndarray:
+    return np.asarray(values, dtype=np.int64)
+
+
+def grey(g, frames: str) -> str:
+    """``(T, H, W, 3) uint8`` -> ``(T, H, W) float32`` rounded ITU-R 601 luma."""
+    from onnx import TensorProto
+
+    x = g.op("Cast", [frames], to=TensorProto.FLOAT)
+    r, gr, b = g.op("Split", [x, g.const(_i64([1, 1, 1]), "split3")], outputs=3, axis=3)
+    w = [g.const(np.float32(v), "luma") for v in LUMA_WEIGHTS]
+    s = g.op("Add", [g.op("Mul", [r, w[0]]), g.op("Mul", [gr, w[1]])])
+    s = g.op("Add", [s, g.op("Mul", [b, w[2]])])
+    return g.op("Squeeze", [g.op("Round", [s]), g.const(_i64([3]), "axis3")])
+
+
+def slice_axis(g, x: str, axis: int, start: int, stop: int) -> str:
+    """``x[..., start:stop, ...]`` along ``axis``."""
+    return g.op("Slice", [x, g.const(_i64([start]), "st"), g.const(_i64([stop]), "en"),
+                          g.const(_i64([axis]), "ax")])
+
+
+def take(g, x: str, axis: int, indices: np.ndarray) -> str:
+    """``x`` at ``indices`` (a contiguous run becomes a ``Slice``, else a ``Gather``)."""
+    indices = _i64(indices)
+    if np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
+        return slice_axis(g, x, axis, int(indices[0]), int(indices[-1]) + 1)
+    return g.op("Gather", [x, g.const(indices, "fold")], axis=axis)
+
+
+def axis_plan(size: int, border: int, stride: int, pool_radius: int, filter_radius: int):
+    """Which samples along one axis a filter-then-pool descriptor needs.
+
+    The grid points ``q`` (:func:`~edge.descriptors.lobes.grid_axis`) pool
+    channel samples ``q - pool_radius .. q + pool_radius``, folded
+    symmetrically into the frame; channels are computed on ``c0..c1`` (the
+    folded span's range) from input samples ``c0 - filter_radius ..
+    c1 + filter_radius``, folded again.
+
+    Returns
+    -------
+    ``(input_indices, channel_indices)``: indices into the frame axis for the
+        filter's input, and into the computed channel span (``None`` when the
+        span is used as it is).
+    """
+    q = grid_axis(size, border, stride)
+    span = symmetric_indices(size, int(q[0]) - pool_radius, int(q[-1]) + pool_radius + 1)
+    c0, c1 = int(span.min()), int(span.max())
+    inputs = symmetric_indices(size, c0 - filter_radius, c1 + filter_radius + 1)
+    rel = span - c0
+    chan = None if np.array_equal(rel, np.arange(c1 - c0 + 1)) else rel
+    return inputs, chan
+
+
+def fir(g, x: str, taps: np.ndarray, axis: int, length: int) -> str:
+    """Valid 1-D convolution along ``axis`` (output ``length`` samples), as ``fir_valid``."""
+    r = len(taps) // 2
+    total = None
+    for tau, sign, weight in tap_pairs(taps):
+        term = slice_axis(g, x, axis, r - tau, r - tau + length)
+        if sign != 0:
+            other = slice_axis(g, x, axis, r + tau, r + tau + length)
+            term = g.op("Add" if sign > 0 else "Sub", [term, other])
+        term = g.op("Mul", [term, g.const(np.float32(weight), "tap")])
+        total = term if total is None else g.op("Add", [total, term])
+    return total
+
+
+def pool(g, channels: str, n_channels: int, lobes: np.ndarray, stride: int,
+         chan_rows: np.ndarray | None, chan_cols: np.ndarray | None) -> str:
+    """``(C, h, w)`` channels -> ``(N, L * C)`` lobe-pooled grid samples, lobe-major.
+
+    ``chan_rows`` / ``chan_cols`` fold the computed span where the pooling
+    reaches past the frame (:func:`axis_plan`).  The pooling is a true
+    convolution, so the lobes are flipped for ONNX ``Conv`` (a correlation).
+    """
+    x = channels
+    if chan_rows is not None:
+        x = take(g, x, 1, chan_rows)
+    if chan_cols is not None:
+        x = take(g, x, 2, chan_cols)
+    x = g.op("Unsqueeze", [x, g.const(_i64([1]), "axis1")])  # (C, 1, h, w)
+    k = lobes.shape[-1]
+    w = g.const(np.ascontiguousarray(lobes[:, None, ::-1, ::-1], dtype=np.float32), "lobes")
+    y = g.op("Conv", [x, w], kernel_shape=[k, k], strides=[stride, stride])  # (C, L, Hg, Wg)
+    y = g.op("Transpose", [y], perm=[2, 3, 1, 0])  # (Hg, Wg, L, C)
+    return g.op("Reshape", [y, g.const(_i64([-1, lobes.shape[0] * n_channels]), "shape")])
+
+
+def normalise(g, d: str, eps: float) -> str:
+    """Rows divided by their L2 norm; rows with norm < ``eps`` become zeros."""
+    from onnx import TensorProto
+
+    norm = g.op("Sqrt", [g.op("ReduceSumSquare", [d], axes=[1], keepdims=1)])
+    e = g.const(np.float32(eps), "eps")
+    unit = g.op("Div", [d, g.op("Max", [norm, e])])
+    keep = g.op("Cast", [g.op("GreaterOrEqual", [norm, e])], to=TensorProto.FLOAT)
+    return g.op("Mul", [unit, keep])
+
+
+def finish(g, d: str, *, method: str, dim: int, window: int, grid: tuple[int, int],
+           params: dict, doc: str):
+    """Expose ``d`` as ``descriptors`` ``(rows * cols, dim)`` and return the checked model.
+
+    Metadata: ``method``, ``dim``, ``window``, ``params`` (JSON) and ``grid``
+    (JSON ``[rows, cols]``), as the other descriptor graphs.
+    """
+    from onnx import TensorProto
+
+    g.output(d, "descriptors", TensorProto.FLOAT, [grid[0] * grid[1], dim])
+    meta = {
+        "method": method,
+        "dim": str(dim),
+        "window": str(window),
+        "params": json.dumps(params, sort_keys=True),
+        "grid": json.dumps(list(grid)),
+    }
+    return g.model(metadata=meta, doc=doc)
