@@ -1,0 +1,71 @@
+"""``edge evaluate``: rerun the paper's comparison of descriptors and encodings.
+
+A thin wrapper over :mod:`edge.evaluate`: pick the data (a synthetic world,
+an existing folder of passes, the RSM dataset, or two image sequences with
+frame correspondence), run the cached stages and write ``report.md`` and
+figures under ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "evaluate",
+        help="reproduce the paper's descriptor comparison (Table 4, Figs. 7-9) and more",
+        description="Leave-one-journey-out evaluation of every descriptor and encoding of "
+        "the paper (Rivera-Rubio et al. 2015, Table 4) plus RANDOM, the temporal filter, "
+        "route identification and cross-device queries. Writes OUT/report.md, "
+        "OUT/results.json and OUT/figures/*.png; intermediate results are cached "
+        "under OUT/cache, so a rerun with one more method costs only that method.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--synthetic", choices=("mini", "paper"),
+                     help="generate (or reuse) the synthetic world of this scale in OUT/world")
+    src.add_argument("--world", type=Path, metavar="DIR", help="an existing folder of passes")
+    src.add_argument("--rsm", type=Path, metavar="DIR", help="the RSM dataset's root folder")
+    src.add_argument("--sequences", type=Path, nargs=2, metavar=("DIR_A", "DIR_B"),
+                     help="two image sequences with frame correspondence (A = database, "
+                     "B = queries; frame i of B shows the place of frame i of A)")
+    p.add_argument("--out", type=Path, required=True, help="output folder (report, figures, cache)")
+    p.add_argument("--methods", default="",
+                   help="comma-separated methods to compare (default: all): sf_gabor, st_gauss, "
+                   "st_gabor, dsift (or sift), hog3d, lw_color, random; name:encoding picks one "
+                   "row, e.g. sf_gabor:ha")
+    p.add_argument("--routes", default="", help="comma-separated routes to use (default: all)")
+    p.add_argument("--preset", choices=("mini", "paper"), default=None,
+                   help="vocabulary sizes and training samples (default: mini for the mini "
+                   "world and for --sequences, paper otherwise)")
+    p.add_argument("--k-ha", type=int, default=None, help="override the HA vocabulary size")
+    p.add_argument("--k-vlad", type=int, default=None, help="override the VLAD vocabulary size")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of sampling, k-means and bootstrap")
+    p.add_argument("--no-route-id", action="store_true",
+                   help="skip route identification (saves one encoding per other route)")
+    p.add_argument("--tolerance", type=int, default=2,
+                   help="--sequences: frames either side of the truth counted correct (2)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from edge.errors import ConfigError
+    from edge.evaluate.run import run_passes, run_sequences
+
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs {args.jobs}: give at least 1 worker process")
+    if args.sequences:
+        report = run_sequences(args.sequences[0], args.sequences[1], args.out,
+                               methods=args.methods, preset=args.preset or "mini",
+                               k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs,
+                               seed=args.seed, tolerance=args.tolerance)
+    else:
+        preset = args.preset or ("mini" if args.synthetic == "mini" else "paper")
+        report = run_passes(args.out, synthetic=args.synthetic, world=args.world, rsm=args.rsm,
+                            methods=args.methods, routes=args.routes, preset=preset,
+                            k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs, seed=args.seed,
+                            route_id=not args.no_route_id)
+    print(report)
+    return 0

@@ -1,0 +1,118 @@
+"""What ``edge evaluate`` compares, and at what scale: the rows and the presets.
+
+Rows are the paper's Table 4 (Rivera-Rubio et al. 2015): each patch descriptor
+with hard assignment scored by chi2 ("chi2" rows) and with VLAD scored by
+Hellinger ("Hellinger" rows), LW_COLOR's raw 144-d descriptor with the
+Euclidean distance, and RANDOM (uniformly random scores), the paper's sanity
+check of Fig. 8.
+
+Presets fix the vocabulary sizes and the sampling of training descriptors.
+``paper`` is the paper's (HA-4000, VLAD-256; 800 frames x 200 descriptors per
+training pass, METHODS.md).  ``mini`` is for the mini synthetic world on a
+two-core machine: 10 leave-one-journey-out vocabularies per route and method
+make the k-means and the assignment matmuls the cost, so it uses HA-400 and
+VLAD-32 trained on 40 frames x 100 descriptors per pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from edge.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Row:
+    """One compared configuration.
+
+    ``method``: descriptor module name (``edge.descriptors``) or ``"random"``;
+    ``encoding``: ``"ha"``, ``"vlad"``, ``"none"`` or ``"random"``;
+    ``scoring``: ``"chi2"``, ``"hellinger"``, ``"euclidean"`` or ``"random"``.
+    """
+
+    method: str
+    encoding: str
+    scoring: str
+
+    @property
+    def key(self) -> str:
+        """File-system name, e.g. ``sf_gabor-ha``."""
+        return f"{self.method}-{self.encoding}"
+
+    @property
+    def label(self) -> str:
+        """Table label, e.g. ``SF_GABOR chi2``."""
+        name = {"dsift": "SIFT"}.get(self.method, self.method.upper())
+        metric = {"chi2": "chi2", "hellinger": "Hellinger", "euclidean": "Euclidean", "random": ""}
+        return f"{name} {metric[self.scoring]}".strip()
+
+
+PATCH_METHODS = ("sf_gabor", "st_gauss", "st_gabor", "dsift", "hog3d")
+
+#: The paper's Table 4 rows in its order, then RANDOM.
+ROWS: tuple[Row, ...] = tuple(
+    Row(m, enc, sc) for m in PATCH_METHODS for enc, sc in (("ha", "chi2"), ("vlad", "hellinger"))
+) + (Row("lw_color", "none", "euclidean"), Row("random", "random", "random"))
+
+#: Paper Table 4 (RSM, single device): label -> (mean cm, std cm, AUC min, AUC max).
+PAPER_TABLE4: dict[str, tuple[float, float, float, float]] = {
+    "SF_GABOR chi2": (130.6, 38.8, 96.40, 96.75),
+    "SF_GABOR Hellinger": (135.1, 46.5, 96.29, 96.71),
+    "ST_GAUSS chi2": (135.4, 44.1, 93.61, 94.30),
+    "ST_GAUSS Hellinger": (144.1, 52.4, 92.69, 93.47),
+    "ST_GABOR chi2": (235.9, 86.3, 93.97, 94.66),
+    "ST_GABOR Hellinger": (179.5, 62.3, 93.98, 94.60),
+    "SIFT chi2": (137.5, 46.3, 94.57, 95.14),
+    "SIFT Hellinger": (132.7, 41.4, 94.34, 94.95),
+    "HOG3D chi2": (419.6, 133.3, 90.89, 91.83),
+    "HOG3D Hellinger": (366.5, 120.3, 91.49, 92.37),
+    "LW_COLOR Euclidean": (363.9, 113.2, 91.42, 92.25),
+}
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Vocabulary sizes and training samples (per training pass)."""
+
+    k_ha: int
+    k_vlad: int
+    frames_per_pass: int
+    descriptors_per_frame: int
+    kmeans_iterations: int = 20
+
+
+PRESETS = {
+    "paper": Preset(k_ha=4000, k_vlad=256, frames_per_pass=800, descriptors_per_frame=200),
+    "mini": Preset(k_ha=400, k_vlad=32, frames_per_pass=40, descriptors_per_frame=100),
+}
+
+
+def select_rows(methods: str | None) -> list[Row]:
+    """Rows whose method is in the comma-separated ``methods`` (all rows when empty).
+
+    Names are descriptor method names (``sift`` is accepted for ``dsift``) or
+    ``random``; a name may carry an encoding, ``sf_gabor:ha``.
+    """
+    if not methods:
+        return list(ROWS)
+    known = {r.method for r in ROWS}
+    chosen: list[Row] = []
+    for raw in methods.split(","):
+        name = raw.strip().lower().replace("-", "_")
+        if not name:
+            continue
+        name, _, enc = name.partition(":")
+        name = {"sift": "dsift", "dense_sift": "dsift"}.get(name, name)
+        if name not in known:
+            raise ConfigError(
+                f"unknown method {raw.strip()!r} in --methods; choose from "
+                f"{', '.join(sorted(known))} (optionally name:encoding, e.g. sf_gabor:ha)"
+            )
+        rows = [r for r in ROWS if r.method == name and (not enc or r.encoding == enc)]
+        if not rows:
+            encs = ", ".join(r.encoding for r in ROWS if r.method == name)
+            raise ConfigError(f"method {name!r} has no encoding {enc!r}; choose one of {encs}")
+        chosen.extend(r for r in rows if r not in chosen)
+    if not chosen:
+        raise ConfigError("--methods is empty; name at least one method, e.g. sf_gabor")
+    return chosen

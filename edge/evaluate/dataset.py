@@ -1,0 +1,138 @@
+"""Stage 0: the passes to evaluate on (synthetic world, an existing world, or RSM).
+
+:func:`prepare_world` makes or finds a folder of passes; :func:`list_passes`
+reads what the protocol needs from each pass (route, id, device profile,
+frame count, corridor length) into :class:`PassInfo` records.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from edge.errors import EvaluationError
+
+#: Synthetic-world scales accepted by ``--synthetic``.
+SYNTHETIC_SCALES = ("mini", "paper")
+
+
+@dataclass(frozen=True)
+class PassInfo:
+    """What the evaluation needs to know about one pass.
+
+    ``length_m`` is the largest ground-truth position of the pass, metres.
+    """
+
+    route: str
+    pass_id: str
+    device: str
+    path: str
+    n_frames: int
+    length_m: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def prepare_world(
+    out: Path,
+    synthetic: str | None = None,
+    world: Path | None = None,
+    rsm: Path | None = None,
+    seed: int = 0,
+) -> Path:
+    """The folder of passes to evaluate: exactly one of the three sources.
+
+    ``synthetic``: generate the ``mini`` or ``paper`` synthetic world into
+    ``out/world`` (reused when it is already complete there); ``world``: an
+    existing folder of passes; ``rsm``: an RSM-layout dataset, imported once
+    into ``out/rsm-passes`` with :mod:`edge.importers`.
+    """
+    given = [x is not None for x in (synthetic, world, rsm)]
+    if sum(given) != 1:
+        raise EvaluationError(
+            "give exactly one data source: --synthetic mini|paper, --world DIR or --rsm DIR"
+        )
+    if world is not None:
+        world = Path(world)
+        if not world.is_dir():
+            raise EvaluationError(f"world folder {world} does not exist; give a folder of passes")
+        return world
+    if rsm is not None:
+        return _import_rsm(Path(rsm), Path(out) / "rsm-passes")
+    if synthetic not in SYNTHETIC_SCALES:
+        raise EvaluationError(
+            f"unknown synthetic scale {synthetic!r}; choose one of {', '.join(SYNTHETIC_SCALES)}"
+        )
+    target = Path(out) / "world"
+    done = target / ".edge-evaluate-complete"
+    if done.is_file() and done.read_text().strip() == f"{synthetic} seed={seed}":
+        return target
+    try:
+        from edge import synth
+    except ImportError as exc:  # pragma: no cover - depends on the installed package
+        raise EvaluationError(
+            f"the synthetic world generator is not available ({exc}); use --world DIR"
+        ) from exc
+    synth.generate(target, seed=seed, scale=synthetic)
+    done.write_text(f"{synthetic} seed={seed}\n")
+    return target
+
+
+def _import_rsm(src: Path, target: Path) -> Path:
+    if not src.is_dir():
+        raise EvaluationError(f"RSM folder {src} does not exist; give the dataset's root folder")
+    done = target / ".edge-evaluate-complete"
+    if done.is_file():
+        return target
+    try:
+        from edge.importers import rsm as rsm_importer
+    except ImportError as exc:
+        raise EvaluationError(
+            f"the RSM importer is not available in this build ({exc}); import the dataset "
+            "with `edge import` and pass the folder of passes with --world"
+        ) from exc
+    rsm_importer.import_rsm(src, target)
+    done.parent.mkdir(parents=True, exist_ok=True)
+    done.write_text(f"{src}\n")
+    return target
+
+
+def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
+    """Complete passes under ``world`` (optionally only ``routes``), sorted by route then id."""
+    from edge.passes import find_passes, open_pass
+
+    found = []
+    for path in find_passes(Path(world)):
+        p = open_pass(path)
+        if not p.complete:
+            continue
+        meta = p.meta
+        route = str(meta.get("route") or "")
+        if not route:
+            raise EvaluationError(f"pass {path} has no route in its meta; set it with edge pass")
+        if routes and route not in routes:
+            continue
+        pos = p.positions()
+        if len(pos) == 0:
+            continue
+        found.append(
+            PassInfo(
+                route=route,
+                pass_id=str(meta.get("pass_id") or Path(path).stem),
+                device=str(meta.get("device_profile") or "unknown"),
+                path=str(path),
+                n_frames=len(pos),
+                length_m=float(max(pos)),
+            )
+        )
+    if routes:
+        missing = sorted(set(routes) - {p.route for p in found})
+        if missing:
+            raise EvaluationError(
+                f"route(s) {', '.join(missing)} have no complete pass under {world}; "
+                f"routes present: {', '.join(sorted({p.route for p in found})) or 'none'}"
+            )
+    if not found:
+        raise EvaluationError(f"no complete passes under {world}; record, import or generate some")
+    return sorted(found, key=lambda p: (p.route, p.pass_id))

@@ -1,0 +1,143 @@
+"""Stage 4: match one query pass against its route's database, for one row.
+
+For a row (method, encoding, scoring) and a leave-one-journey-out split
+``(route, query, others)`` the query's encodings under the vocabulary
+trained without it are scored against every frame of every other pass of the
+route (encoded with the same vocabulary).  Three databases are read off that
+one kernel (the paper's single- and cross-device cases, Fig. 9):
+
+- ``all``: every other pass of the route (METHODS.md's protocol);
+- ``same``: only the other passes recorded with the query's device profile;
+- ``cross``: only the passes of the other device profile(s).
+
+For each, the best match gives the estimate, the error in cm and, when the
+temporal filter of :mod:`edge.localize` is available, the filtered estimate
+too.  Route identification: the query is also encoded with one vocabulary
+of every other route and scored against all of that route's passes; the
+route whose best score stands furthest above its own score distribution
+(:func:`edge.evaluate.kernels.best_zscore`) is the answer.
+
+Results are saved as one ``.npz`` per (row, query pass) and the path returned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from edge.evaluate import cache
+from edge.evaluate.kernels import best_zscore, kernel
+from edge.evaluate.protocol import best_match_errors
+
+SETTINGS = ("all", "same", "cross")
+
+
+@dataclass(frozen=True)
+class MatchJob:
+    """Everything one matching needs, as file paths and labels (picklable).
+
+    ``query`` / ``database``: ``(pass_id, device, encodings .npy, positions .npy)``;
+    ``query_times``: ``.npy`` of the query frames' ``t_mono`` (for the filter);
+    ``others``: per other route ``(route, encodings of the query under that
+    route's vocabulary, ((database encodings .npy, positions .npy), ...))``
+    for route identification (encodings ``""`` for RANDOM); ``keep_kernel`` saves the
+    ``all`` kernel too (for the figure of the chi2 kernel).
+    """
+
+    row_key: str
+    scoring: str
+    route: str
+    query: tuple[str, str, str, str]
+    query_times: str
+    database: tuple[tuple[str, str, str, str], ...]
+    vocab_path: str | None
+    others: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...]
+    out: str
+    seed: int = 0
+    keep_kernel: bool = False
+    use_filter: bool = True
+
+    @property
+    def path(self) -> Path:
+        k = cache.key(stage="match", job={**self.__dict__, "out": None}, filter=_filter_name())
+        return Path(self.out) / "matches" / self.row_key / f"{self.query[0]}-{k}.npz"
+
+
+def _filter_name() -> str | None:
+    try:
+        from edge.evaluate.tracking import filter_name
+    except ImportError:
+        return None
+    return filter_name()
+
+
+def run_match(job: MatchJob) -> Path:
+    """Run one matching job (cached); returns the ``.npz`` path.
+
+    The file holds ``q_pos`` (metres), ``db_pos``, ``db_pass`` (index into
+    ``db_ids``), and per setting ``best_<s>``, ``err_<s>`` (cm; NaN where that
+    database is empty) and, with the filter, ``ferr_<s>`` / ``fest_<s>``;
+    ``route_scores`` ``(Q, routes)`` with ``routes`` the route names.
+    """
+    path = job.path
+    if path.is_file():
+        return path
+    from edge.evaluate.vocabularies import check_not_trained_on
+
+    if job.vocab_path is not None:
+        check_not_trained_on(job.vocab_path, job.query[0])
+    q_id, q_dev, q_enc_path, q_pos_path = job.query
+    q_pos = np.load(q_pos_path)
+    q_enc = np.load(q_enc_path) if job.scoring != "random" else np.zeros((len(q_pos), 1))
+    db_enc, db_pos, db_pass, db_dev = [], [], [], []
+    for j, (_pid, dev, enc_path, pos_path) in enumerate(job.database):
+        pos = np.load(pos_path)
+        db_pos.append(pos)
+        db_pass.append(np.full(len(pos), j))
+        db_dev.append(np.full(len(pos), dev))
+        db_enc.append(np.load(enc_path) if job.scoring != "random" else np.zeros((len(pos), 1)))
+    db_pos_a = np.concatenate(db_pos)
+    db_dev_a = np.concatenate(db_dev)
+    seed = int(cache.key(q=q_id, row=job.row_key, s=job.seed)[:8], 16)
+    K = kernel(job.scoring, q_enc, np.concatenate(db_enc), seed=seed)
+    result: dict[str, np.ndarray] = {
+        "q_pos": q_pos, "db_pos": db_pos_a, "db_pass": np.concatenate(db_pass),
+        "db_ids": np.array([d[0] for d in job.database]),
+    }
+    from edge.evaluate.tracking import filtered_estimates
+
+    q_times = np.load(job.query_times)
+    for s in SETTINGS:
+        cols = {"all": np.ones(len(db_pos_a), bool), "same": db_dev_a == q_dev,
+                "cross": db_dev_a != q_dev}[s]
+        if not cols.any():
+            result[f"best_{s}"] = np.full(len(q_pos), -1)
+            result[f"err_{s}"] = np.full(len(q_pos), np.nan)
+            continue
+        idx = np.flatnonzero(cols)
+        best, err = best_match_errors(K[:, idx], q_pos, db_pos_a[idx])
+        result[f"best_{s}"] = idx[best]
+        result[f"err_{s}"] = err
+        if job.use_filter:
+            est = filtered_estimates(K[:, idx], db_pos_a[idx], q_times)
+            if est is not None:
+                result[f"fest_{s}"] = est
+                result[f"ferr_{s}"] = np.abs(q_pos - est) * 100.0
+    routes = [job.route]
+    zs = [best_zscore(K)]
+    for other_route, enc_path, db_paths in job.others:
+        if job.scoring == "random":
+            qe = q_enc
+            dbe = np.zeros((sum(len(np.load(pos)) for _, pos in db_paths), 1))
+        else:
+            qe = np.load(enc_path)
+            dbe = np.concatenate([np.load(enc) for enc, _ in db_paths])
+        routes.append(other_route)
+        zs.append(best_zscore(kernel(job.scoring, qe, dbe, seed=seed + len(routes))))
+    result["routes"] = np.array(routes)
+    result["route_scores"] = np.stack(zs, axis=1)
+    if job.keep_kernel:
+        result["kernel"] = K.astype(np.float16)
+    return cache.save_npz(path, **result)

@@ -1,0 +1,203 @@
+"""The whole comparison on a folder of passes: stages 1-5 chained, cached, parallel.
+
+:func:`evaluate` takes the passes (:func:`edge.evaluate.dataset.list_passes`),
+the rows (:mod:`edge.evaluate.config`) and a preset, runs
+
+1. descriptor samples per (pass, method)          -> ``OUT/cache/samples``
+2. vocabularies per (route, held-out pass, method, encoding) -> ``OUT/cache/vocabularies``
+3. encodings per (pass, method, vocabulary)       -> ``OUT/cache/encodings``
+4. matching per (row, query pass)                 -> ``OUT/cache/matches``
+5. pooled summaries                               -> ``OUT/results.json``
+
+and returns the path of ``results.json``.  Every stage skips what is on
+disk already, so adding a method to ``--methods`` costs only that method.
+Rows whose descriptor is not available in this build are kept in the
+results with ``status`` naming why (never with numbers).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from edge.evaluate import cache
+from edge.evaluate.config import Preset, Row
+from edge.evaluate.dataset import PassInfo
+from edge.evaluate.features import VocabRef, encode_pass, sample_descriptors
+from edge.evaluate.matching import MatchJob, run_match
+from edge.evaluate.parallel import run_jobs
+from edge.evaluate.protocol import leave_one_journey_out
+from edge.evaluate.summary import summarise_rows
+from edge.evaluate.vocabularies import train, vocab_ref
+
+
+def method_status(method: str) -> str | None:
+    """``None`` when the descriptor ``method`` can run here, else why not."""
+    if method == "random":
+        return None
+    from edge.descriptors import get_method
+
+    try:
+        mod = get_method(method)
+    except ImportError as exc:
+        return f"descriptor {method} is not available in this build ({exc.name or exc})"
+    if not hasattr(mod, "describe"):
+        return f"edge.descriptors.{method} has no describe()"
+    return None
+
+
+def _sample_job(args):
+    out, info, method, preset, seed = args
+    return sample_descriptors(out, info, method, preset.frames_per_pass,
+                              preset.descriptors_per_frame, seed)
+
+
+def _vocab_job(args):
+    ref, method, route, trained_on, samples, k, iterations, seed = args
+    return train(ref, method, route, trained_on, samples, k, iterations, seed)
+
+
+def _encode_job(args):
+    out, info, method, refs = args
+    return encode_pass(out, info, method, refs)
+
+
+def _positions(out: Path, info: PassInfo) -> tuple[str, str]:
+    """Ground truth (metres) and ``t_mono`` of a pass's frames as ``.npy`` paths."""
+    from edge.passes import open_pass
+
+    k = cache.key(stage="positions", pass_path=info.path, n=info.n_frames)
+    path = Path(out) / "positions" / f"{info.pass_id}-{k}.npy"
+    times = path.with_name(f"{info.pass_id}-{k}.times.npy")
+    if not (path.is_file() and times.is_file()):
+        p = open_pass(info.path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.save(times, np.asarray(p.times(), dtype=np.float64))
+        np.save(path, np.asarray(p.positions(), dtype=np.float64))
+    return str(path), str(times)
+
+
+def evaluate(
+    out: Path,
+    passes: list[PassInfo],
+    rows: list[Row],
+    preset: Preset,
+    jobs: int = 1,
+    seed: int = 0,
+    route_id: bool = True,
+    kernel_query: str | None = None,
+    log=print,
+) -> Path:
+    """Run the comparison; returns ``OUT/results.json`` (see module docstring)."""
+    out = Path(out)
+    cdir = out / "cache"
+    timings: dict[str, float] = {}
+    by_route: dict[str, list[PassInfo]] = defaultdict(list)
+    for p in passes:
+        by_route[p.route].append(p)
+    splits = leave_one_journey_out({r: [p.pass_id for p in ps] for r, ps in by_route.items()})
+    info_of = {p.pass_id: p for p in passes}
+    status = {r.method: method_status(r.method) for r in rows}
+    for m, why in status.items():
+        if why:
+            log(f"edge evaluate: skipping {m}: {why}")
+    live = [r for r in rows if not status[r.method]]
+    coded = sorted({r.method for r in live if r.encoding in ("ha", "vlad")})
+    raw = sorted({r.method for r in live if r.encoding == "none"})
+    encs_of = {m: sorted({r.encoding for r in live if r.method == m}) for m in coded}
+    kernel_query = kernel_query or splits[0][1]
+
+    t0 = time.perf_counter()
+    sample_items = [(cdir, p, m, preset, seed) for m in coded for p in passes]
+    sample_paths = dict(zip([(a[2], a[1].pass_id) for a in sample_items],
+                            run_jobs(_sample_job, sample_items, jobs, "descriptor samples", "pass"),
+                            strict=True))
+    timings["samples"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    refs: dict[tuple[str, str, str, str], VocabRef] = {}  # (method, route, held_out, enc)
+    vocab_items = []
+    for m in coded:
+        for route, held, train_ids in splits:
+            smp = [sample_paths[(m, t)] for t in train_ids]
+            for enc in encs_of[m]:
+                k = preset.k_ha if enc == "ha" else preset.k_vlad
+                ref = vocab_ref(cdir, route, held, m, enc, k, smp, preset.kmeans_iterations, seed)
+                refs[(m, route, held, enc)] = ref
+                vocab_items.append((ref, m, route, train_ids, smp, k, preset.kmeans_iterations, seed))
+    run_jobs(_vocab_job, vocab_items, jobs, "vocabularies", "vocabulary")
+    timings["vocabularies"] = time.perf_counter() - t0
+
+    # Route identification uses, for every other route, the vocabulary held out of its first pass.
+    rid_held = {r: sorted(p.pass_id for p in ps)[0] for r, ps in by_route.items()}
+    t0 = time.perf_counter()
+    enc_items = []
+    for m in coded:
+        for p in passes:
+            mine = [refs[(m, p.route, h.pass_id, e)] for h in by_route[p.route]
+                    for e in encs_of[m]]
+            theirs = [refs[(m, r, rid_held[r], e)] for r in by_route if r != p.route
+                      for e in encs_of[m]] if route_id else []
+            enc_items.append((cdir, p, m, mine + theirs))
+    enc_items += [(cdir, p, m, None) for m in raw for p in passes]
+    enc_paths = run_jobs(_encode_job, enc_items, jobs, "encodings", "pass")
+    enc_of: dict[tuple[str, str, str], str] = {}  # (method, pass_id, vocab name or "raw")
+    for item, paths in zip(enc_items, enc_paths, strict=True):
+        _, p, m, vrefs = item
+        for ref, path in zip(vrefs or [None], paths, strict=True):
+            enc_of[(m, p.pass_id, ref.name if ref else "raw")] = str(path)
+    timings["encodings"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    frames_of = {p.pass_id: _positions(cdir, p) for p in passes}
+    pos_of = {k: v[0] for k, v in frames_of.items()}
+    match_items = []
+    for row in live:
+        for route, q, train_ids in splits:
+            def encp(pid, r, h, row=row):
+                if row.method == "random":
+                    return ""
+                if row.encoding == "none":
+                    return enc_of[(row.method, pid, "raw")]
+                return enc_of[(row.method, pid, refs[(row.method, r, h, row.encoding)].name)]
+
+            qi = info_of[q]
+            db = tuple((t, info_of[t].device, encp(t, route, q), pos_of[t]) for t in train_ids)
+            others = ()
+            if route_id:
+                others = tuple(
+                    (r, encp(q, r, rid_held[r]),
+                     tuple((encp(p.pass_id, r, rid_held[r]), pos_of[p.pass_id]) for p in by_route[r]))
+                    for r in sorted(by_route) if r != route)
+            vpath = refs[(row.method, route, q, row.encoding)].path if row.encoding in ("ha", "vlad") else None
+            match_items.append((row, route, q, MatchJob(
+                row_key=row.key, scoring=row.scoring, route=route,
+                query=(q, qi.device, encp(q, route, q), pos_of[q]),
+                query_times=frames_of[q][1], database=db,
+                vocab_path=vpath, others=others, out=str(cdir), seed=seed,
+                keep_kernel=(q == kernel_query))))
+    match_paths = run_jobs(run_match, [m[3] for m in match_items], jobs, "matching", "pass")
+    timings["matching"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    matches = defaultdict(list)
+    for (row, route, q, _), path in zip(match_items, match_paths, strict=True):
+        matches[row.key].append({"route": route, "query": q, "device": info_of[q].device,
+                                 "path": str(path)})
+    results = summarise_rows(rows, status, matches, seed=seed)
+    timings["summaries"] = time.perf_counter() - t0
+    meta = {
+        "passes": [p.to_dict() for p in passes],
+        "routes": sorted(by_route),
+        "preset": preset.__dict__,
+        "seed": seed,
+        "jobs": jobs,
+        "route_id": route_id,
+        "kernel_query": kernel_query,
+        "timings_s": timings,
+    }
+    return cache.save_json(out / "results.json", {"meta": meta, "rows": results})
+
