@@ -59,8 +59,8 @@ def positions_from_wheel(
     if np.any(steps < 0):
         bad = int(np.argmax(steps < 0)) + 1
         raise InputDataError(
-            f"wheel sample {bad}: time {wt[bad]!r} is before the previous sample's "
-            f"{wt[bad - 1]!r}; wheel times must not decrease"
+            f"wheel sample {bad}: time {float(wt[bad])!r} is before the previous sample's "
+            f"{float(wt[bad - 1])!r}; wheel times must not decrease"
         )
     if not (np.isfinite(metres_per_tick) and metres_per_tick > 0):
         raise InputDataError(

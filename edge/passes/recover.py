@@ -113,7 +113,8 @@ def validate_pass(path, progress_desc: str | None = None) -> list[str]:
         t, tw = reader.times(), reader.wall_times()
         if t.size > 1 and np.any(np.diff(t) <= 0):
             i = int(np.argmax(np.diff(t) <= 0)) + 1
-            problems.append(f"frame {i}: t_mono {t[i]!r} is not after frame {i - 1}'s {t[i - 1]!r}")
+            problems.append(f"frame {i}: t_mono {float(t[i])!r} is not after frame {i - 1}'s "
+                            f"{float(t[i - 1])!r}")
         if not np.isfinite(tw).all():
             problems.append("some frames have a non-finite t_wall")
         wt, _ = reader.wheel()
