@@ -20,7 +20,7 @@ from edge.descriptors.lobes import grid_shape  # noqa: E402
 from edge.descriptors.temporal import pad_window  # noqa: E402
 
 TOL = 1e-4
-METHODS = ("sf_gabor",)
+METHODS = ("sf_gabor", "st_gabor", "st_gauss")
 _MODELS: dict = {}
 
 
@@ -125,6 +125,8 @@ def test_graph_equals_reference_on_real_frames(name, shared_data):
     [
         ("sf_gabor", {"border": 2, "stride": 4}),  # pooling folds past the frame
         ("sf_gabor", {"lobe_form": "paper", "eps": 0.5}),
+        ("st_gabor", {"border": 3, "undefined_azimuth": "bin0"}),
+        ("st_gauss", {"border": 1, "stride": 5}),
     ],
 )
 def test_graph_equals_reference_with_other_parameters(name, params):

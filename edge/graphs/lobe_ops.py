@@ -146,3 +146,66 @@ def finish(g, d: str, *, method: str, dim: int, window: int, grid: tuple[int, in
         "grid": json.dumps(list(grid)),
     }
     return g.model(metadata=meta, doc=doc)
+
+
+# ---------------------------------------------------------------- orientation channels
+def unsqueeze(g, x: str, axis: int) -> str:
+    return g.op("Unsqueeze", [x, g.const(_i64([axis]), "axis")])
+
+
+def int_power(g, x: str, p: int) -> str:
+    """``x ** p`` for an integer ``p >= 1`` by repeated squaring (``Mul`` only)."""
+    result, base = None, x
+    while p:
+        if p & 1:
+            result = base if result is None else g.op("Mul", [result, base])
+        p >>= 1
+        if p:
+            base = g.op("Mul", [base, base])
+    return result
+
+
+def azimuth_channels(g, gx: str, gy: str, rho: str, weight: str, n: int = 8, power: int = 9,
+                     undefined: str = "zero") -> str:
+    """``(T, h, w)`` inputs -> ``(T, n, h, w)``, as ``filters.azimuth_channels``, without trigonometry.
+
+    ``cos(az - phi) = (gx cos(phi) + gy sin(phi)) / rho``; the odd power keeps
+    the sign, and direction ``phi + 180`` is the negated projection, so only
+    ``n / 2`` projections are computed: ``Relu(u^p)`` then ``Relu(-u^p)``.
+    """
+    half = n // 2
+    phi = 2 * np.pi * np.arange(half) / n
+    cos_phi = g.const(np.cos(phi).reshape(1, half, 1, 1).astype(np.float32), "cos")
+    sin_phi = g.const(np.sin(phi).reshape(1, half, 1, 1).astype(np.float32), "sin")
+    gx, gy, rho, weight = (unsqueeze(g, t, 1) for t in (gx, gy, rho, weight))
+    proj = g.op("Add", [g.op("Mul", [gx, cos_phi]), g.op("Mul", [gy, sin_phi])])
+    tiny = g.const(np.float32(1e-30), "tiny")
+    u = g.op("Div", [proj, g.op("Max", [rho, tiny])])
+    if undefined == "bin0":  # atan2(0, 0) = 0: cos(0 - phi)
+        u = g.op("Where", [g.op("Greater", [rho, g.const(np.float32(0), "zero")]), u, cos_phi])
+    v = int_power(g, u, power)
+    both = g.op("Concat", [g.op("Relu", [v]), g.op("Relu", [g.op("Neg", [v])])], axis=1)
+    return g.op("Mul", [both, weight])
+
+
+def elevation_channels(g, gt: str, rho: str, m: str, n: int = 5, power: int = 9) -> str:
+    """``(T, h, w)`` inputs -> ``(T, n, h, w)``, as ``filters.elevation_channels``.
+
+    ``cos(el - psi) = (gt cos(psi) + rho sin(psi)) / m`` since ``sin(el) = rho / m >= 0``.
+    """
+    psi = np.pi * np.arange(n) / (n - 1)
+    cos_psi = g.const(np.cos(psi).reshape(1, n, 1, 1).astype(np.float32), "cos")
+    sin_psi = g.const(np.sin(psi).reshape(1, n, 1, 1).astype(np.float32), "sin")
+    gt, rho, m = (unsqueeze(g, t, 1) for t in (gt, rho, m))
+    proj = g.op("Add", [g.op("Mul", [gt, cos_psi]), g.op("Mul", [rho, sin_psi])])
+    q = g.op("Div", [proj, g.op("Max", [m, g.const(np.float32(1e-30), "tiny")])])
+    return g.op("Mul", [int_power(g, g.op("Relu", [q]), power), m])
+
+
+def magnitude(g, *parts: str) -> str:
+    """``sqrt(sum(part^2))`` elementwise."""
+    total = None
+    for p in parts:
+        sq = g.op("Mul", [p, p])
+        total = sq if total is None else g.op("Add", [total, sq])
+    return g.op("Sqrt", [total])

@@ -1,0 +1,80 @@
+"""ST_GABOR as an ONNX graph (opset 17, standard operators only).
+
+Computes :func:`edge.descriptors.st_gabor.describe` for the centre frame of
+a 19-frame window:
+
+1. greyscale of the 19 frames, cut to the span the grid needs (at the
+   default border 9 no padding: rows 2..112, columns 2..202);
+2. ``gt`` on frames 4..14 as the 9-tap odd filter summed in antisymmetric
+   pairs of ``Slice`` (``h(tau) (I[t - tau] - I[t + tau])``), and ``gx``,
+   ``gy`` on the same frames as the 5-tap central difference the same way, so
+   equal grey levels give exactly zero (the flat-region case of
+   ``undefined_azimuth``);
+3. the 13 channels without trigonometry (:func:`lobe_ops.azimuth_channels`,
+   :func:`lobe_ops.elevation_channels`);
+4. the 11-tap temporal Gaussian over the 11 frames, the stride-3 lobe
+   pooling ``Conv`` and the L2 normalisation.
+
+Input ``frames`` ``(19, height, width, 3) uint8``; output ``descriptors``
+``(rows * cols, 221) float32`` (2079 x 221 on 117 x 208).  The per-frame
+channels of step 3 are recomputed for each window (11 frames per call); a
+stream that keeps them between frames would do 1/11 of that work.
+"""
+
+from __future__ import annotations
+
+from edge.descriptors import st_gabor as ref
+from edge.descriptors.lobes import LOBE_SIZE, grid_shape, pooling_lobes
+from edge.errors import ConfigError
+from edge.frames import THUMB_H, THUMB_W
+from edge.graphs import lobe_ops as ops
+from edge.graphs.builder import GraphBuilder
+
+
+def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORDER,
+          stride: int = ref.STRIDE, eps: float = ref.EPS, lobe_form: str = "reference",
+          undefined_azimuth: str = "zero"):
+    """The ST_GABOR graph; parameters as :func:`edge.descriptors.st_gabor.describe`.
+
+    Returns
+    -------
+    ``onnx.ModelProto``: input ``frames`` ``(19, height, width, 3) uint8``, output
+        ``descriptors`` ``(N, 221) float32``; metadata ``method`` = ``st_gabor``,
+        ``dim``, ``window``, ``params`` (JSON), ``grid`` (``[rows, cols]``).
+    """
+    from onnx import TensorProto
+
+    if undefined_azimuth not in ("zero", "bin0"):
+        raise ConfigError(f"undefined_azimuth={undefined_azimuth!r}; choose 'zero' or 'bin0'")
+    grid = grid_shape(height, width, border, stride)
+    lobes = pooling_lobes(form=lobe_form)
+    spatial, temporal, smooth = ref.spatial_taps(), ref.temporal_taps(), ref.smoothing_taps()
+    fr = len(spatial) // 2
+    in_rows, chan_rows = ops.axis_plan(height, border, stride, LOBE_SIZE // 2, fr)
+    in_cols, chan_cols = ops.axis_plan(width, border, stride, LOBE_SIZE // 2, fr)
+    h, w = len(in_rows) - 2 * fr, len(in_cols) - 2 * fr
+    n_smooth = len(smooth)
+    s, a, c = n_smooth // 2, len(temporal) // 2, ref.WINDOW // 2
+
+    g = GraphBuilder("st_gabor")
+    frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
+    x = ops.grey(g, frames)  # (19, H, W)
+    x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)  # (19, h + 4, w + 4)
+    inner = ops.slice_axis(g, ops.slice_axis(g, x, 1, fr, fr + h), 2, fr, fr + w)
+    gt = ops.fir(g, ops.slice_axis(g, inner, 0, c - s - a, c + s + a + 1), temporal, 0, n_smooth)
+    mid = ops.slice_axis(g, x, 0, c - s, c + s + 1)  # (11, h + 4, w + 4)
+    gx = ops.fir(g, ops.slice_axis(g, mid, 1, fr, fr + h), spatial, 2, w)
+    gy = ops.fir(g, ops.slice_axis(g, mid, 2, fr, fr + w), spatial, 1, h)
+    rho = ops.magnitude(g, gx, gy)
+    m = ops.magnitude(g, gx, gy, gt)
+    az = ops.azimuth_channels(g, gx, gy, rho, m, ref.N_AZIMUTH, ref.POWER, undefined_azimuth)
+    el = ops.elevation_channels(g, gt, rho, m, ref.N_ELEVATION, ref.POWER)
+    chans = g.op("Concat", [az, el], axis=1)  # (11, 13, h, w)
+    chans = ops.fir(g, chans, smooth, 0, 1)
+    chans = g.op("Squeeze", [chans, g.const(ops._i64([0]), "axis0")])  # (13, h, w)
+    d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
+    d = ops.normalise(g, d, eps)
+    params = {"height": height, "width": width, "border": border, "stride": stride, "eps": eps,
+              "lobe_form": lobe_form, "undefined_azimuth": undefined_azimuth}
+    return ops.finish(g, d, method="st_gabor", dim=ref.DIM, window=ref.WINDOW, grid=grid,
+                      params=params, doc="ST_GABOR (edge.descriptors.st_gabor)")

@@ -1,0 +1,71 @@
+"""ST_GAUSS as an ONNX graph (opset 17, standard operators only).
+
+Computes :func:`edge.descriptors.st_gauss.describe` for the centre frame of
+a 21-frame window:
+
+1. greyscale of the 21 frames, cut to the span the grid needs (no padding
+   at the default border 9);
+2. the 11-tap temporal Gaussian, summed in symmetric pairs of ``Slice``,
+   giving frames 5..15;
+3. one ``Conv`` with the two flipped 5 x 5 odd Gabors over those 11 frames
+   (frames on the batch axis): ``gx``, ``gy``;
+4. the 8 azimuth channels without trigonometry
+   (:func:`lobe_ops.azimuth_channels`, weight ``|(gx, gy)|``);
+5. the 11-tap temporal Gaussian again, the stride-3 lobe pooling ``Conv``
+   and the L2 normalisation.
+
+Input ``frames`` ``(21, height, width, 3) uint8``; output ``descriptors``
+``(rows * cols, 136) float32`` (2079 x 136 on 117 x 208).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edge.descriptors import st_gauss as ref
+from edge.descriptors.lobes import LOBE_SIZE, grid_shape, pooling_lobes
+from edge.frames import THUMB_H, THUMB_W
+from edge.graphs import lobe_ops as ops
+from edge.graphs.builder import GraphBuilder
+
+
+def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORDER,
+          stride: int = ref.STRIDE, eps: float = ref.EPS, lobe_form: str = "reference"):
+    """The ST_GAUSS graph; parameters as :func:`edge.descriptors.st_gauss.describe`.
+
+    Returns
+    -------
+    ``onnx.ModelProto``: input ``frames`` ``(21, height, width, 3) uint8``, output
+        ``descriptors`` ``(N, 136) float32``; metadata ``method`` = ``st_gauss``,
+        ``dim``, ``window``, ``params`` (JSON), ``grid`` (``[rows, cols]``).
+    """
+    from onnx import TensorProto
+
+    grid = grid_shape(height, width, border, stride)
+    lobes = pooling_lobes(form=lobe_form)
+    kernels = ref.derivative_kernels()
+    smooth = ref.smoothing_taps()
+    fr = kernels.shape[-1] // 2
+    in_rows, chan_rows = ops.axis_plan(height, border, stride, LOBE_SIZE // 2, fr)
+    in_cols, chan_cols = ops.axis_plan(width, border, stride, LOBE_SIZE // 2, fr)
+    n_smooth = len(smooth)
+
+    g = GraphBuilder("st_gauss")
+    frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
+    x = ops.grey(g, frames)  # (21, H, W)
+    x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)
+    x = ops.fir(g, x, smooth, 0, n_smooth)  # (11, h + 4, w + 4)
+    wk = g.const(np.ascontiguousarray(kernels[:, None, ::-1, ::-1], dtype=np.float32), "deriv")
+    grad = g.op("Conv", [ops.unsqueeze(g, x, 1), wk], kernel_shape=list(kernels.shape[-2:]))
+    gx, gy = g.op("Split", [grad, g.const(ops._i64([1, 1]), "split2")], outputs=2, axis=1)
+    gx, gy = (g.op("Squeeze", [t, g.const(ops._i64([1]), "axis1")]) for t in (gx, gy))
+    rho = ops.magnitude(g, gx, gy)
+    chans = ops.azimuth_channels(g, gx, gy, rho, rho, ref.N_CHANNELS, ref.POWER)  # (11, 8, h, w)
+    chans = ops.fir(g, chans, smooth, 0, 1)
+    chans = g.op("Squeeze", [chans, g.const(ops._i64([0]), "axis0")])  # (8, h, w)
+    d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
+    d = ops.normalise(g, d, eps)
+    params = {"height": height, "width": width, "border": border, "stride": stride, "eps": eps,
+              "lobe_form": lobe_form}
+    return ops.finish(g, d, method="st_gauss", dim=ref.DIM, window=ref.WINDOW, grid=grid,
+                      params=params, doc="ST_GAUSS (edge.descriptors.st_gauss)")
