@@ -1,0 +1,153 @@
+"""Camera backends: file (video and image folder), V4L2 logic, mock and faults."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from edge.errors import HardwareError, InputDataError
+from edge.hardware.camera_file import FileCamera
+from edge.hardware.camera_mock import FaultyCamera, MockCamera
+from edge.hardware.camera_v4l2 import DropCounter, V4L2Camera
+from edge.hardware.clock import ManualClock
+
+
+def _jpeg(seq, w=64, h=48):
+    img = MockCamera(width=w, height=h).image(seq)
+    ok, buf = cv2.imencode(".jpg", img[..., ::-1])
+    return buf.tobytes()
+
+
+def test_folder_with_timestamps_keeps_jpeg_bytes_and_times(tmp_path):
+    times = [0.0, 0.031, 0.070, 0.101]
+    for i in range(4):
+        (tmp_path / f"{i + 1:05d}.jpg").write_bytes(_jpeg(i))
+    (tmp_path / "timestamps.csv").write_text(
+        "filename,t_ms\n" + "".join(f"{i + 1:05d}.jpg,{1000 + t * 1000}\n" for i, t in enumerate(times)))
+    clock = ManualClock(start=50.0)
+    with FileCamera(tmp_path, clock=clock, pace=True) as cam:
+        frames = [cam.read() for _ in range(5)]
+    assert frames[-1] is None
+    assert [f.t_mono for f in frames[:4]] == pytest.approx([50.0 + t for t in times])
+    assert frames[2].jpeg == (tmp_path / "00003.jpg").read_bytes()
+    assert clock.monotonic() == pytest.approx(50.101)  # paced: the clock followed the frames
+    assert frames[1].t_wall - frames[1].t_mono == pytest.approx(clock.wall_offset)
+
+
+def test_folder_timestamps_must_cover_every_image(tmp_path):
+    for i in range(2):
+        (tmp_path / f"{i:05d}.jpg").write_bytes(_jpeg(i))
+    (tmp_path / "timestamps.csv").write_text("filename,t\n00000.jpg,0.0\n")
+    with pytest.raises(InputDataError, match="00001.jpg"):
+        FileCamera(tmp_path).open()
+
+
+def test_video_file_frames_and_times(tmp_path):
+    path = tmp_path / "walk.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (64, 48))
+    for i in range(10):
+        writer.write(MockCamera(width=64, height=48).image(i)[..., ::-1].copy())
+    writer.release()
+    clock = ManualClock(start=10.0)
+    cam = FileCamera(path, clock=clock, pace=False)
+    info = cam.open()
+    assert (info.width, info.height, info.fps) == (64, 48, 25.0)
+    frames = []
+    while (f := cam.read()) is not None:
+        frames.append(f)
+    cam.close()
+    assert len(frames) == 10
+    assert np.diff([f.t_mono for f in frames]) == pytest.approx(np.full(9, 0.04), abs=1e-6)
+    assert abs(int(frames[3].image[5, 5, 1]) - int(MockCamera(width=64, height=48).image(3)[5, 5, 1])) < 8
+
+
+def test_missing_source_names_it(tmp_path):
+    with pytest.raises(HardwareError, match="nothing-here"):
+        FileCamera(tmp_path / "nothing-here").open()
+
+
+class FakeCapture:
+    """Stands in for cv2.VideoCapture on a V4L2 device: MJPG buffers with kernel timestamps."""
+
+    def __init__(self, frames, opened=True):
+        self.frames, self.opened, self.props, self.pos = list(frames), opened, {}, 0.0
+
+    def isOpened(self):
+        return self.opened
+
+    def set(self, prop, value):
+        self.props[prop] = value
+        return True
+
+    def get(self, prop):
+        if prop == cv2.CAP_PROP_POS_MSEC:
+            return self.pos
+        return {cv2.CAP_PROP_FRAME_WIDTH: 64, cv2.CAP_PROP_FRAME_HEIGHT: 48, cv2.CAP_PROP_FPS: 30.0}.get(prop, 0)
+
+    def read(self):
+        if not self.frames:
+            return False, None
+        t, data = self.frames.pop(0)
+        self.pos = t * 1000.0
+        return True, np.frombuffer(data, np.uint8).reshape(1, -1)
+
+    def release(self):
+        self.opened = False
+
+
+def test_v4l2_keeps_jpeg_uses_kernel_times_counts_drops():
+    clock = ManualClock(start=100.0)
+    period = 1 / 30
+    times = [100.0 + k * period for k in (0, 1, 2, 5, 6, 10)]  # 2 + 3 frames lost
+    cap = FakeCapture([(t, _jpeg(i)) for i, t in enumerate(times)])
+    cam = V4L2Camera("/dev/video0", 64, 48, 30, clock=clock, capture_factory=lambda dev, api: cap)
+    info = cam.open()
+    assert cap.props[cv2.CAP_PROP_BUFFERSIZE] == 2 and cap.props[cv2.CAP_PROP_CONVERT_RGB] == 0
+    assert info.backend == "v4l2"
+    frames = [cam.read() for _ in times]
+    assert [f.t_mono for f in frames] == pytest.approx(times)
+    assert all(f.jpeg is not None and f.image is None for f in frames)
+    assert cam.dropped == 5 and [f.seq for f in frames] == [0, 1, 2, 5, 6, 10]
+    assert cam.timestamps == "kernel"
+    with pytest.raises(HardwareError, match="/dev/video0.*no frame"):
+        cam.read()
+    cam.close()
+
+
+def test_v4l2_falls_back_to_host_times_when_kernel_times_are_off():
+    clock = ManualClock(start=100.0)
+    cap = FakeCapture([(0.0, _jpeg(0)), (0.033, _jpeg(1))])
+    cam = V4L2Camera(0, clock=clock, capture_factory=lambda dev, api: cap)
+    cam.open()
+    assert cam.read().t_mono == 100.0 and cam.timestamps == "host"
+
+
+def test_v4l2_open_failure_is_clear():
+    cam = V4L2Camera("/dev/video7", capture_factory=lambda dev, api: FakeCapture([], opened=False))
+    with pytest.raises(HardwareError, match="/dev/video7.*group video"):
+        cam.open()
+
+
+def test_drop_counter():
+    d = DropCounter(10.0)
+    for t in (0.0, 0.1, 0.2, 0.45, 0.5, 0.9):
+        d.observe(t)
+    assert d.dropped == 1 + 3
+
+
+def test_mock_camera_advances_manual_clock_and_faults():
+    clock = ManualClock(start=0.0)
+    cam = FaultyCamera(MockCamera(frames=20, fps=10, clock=clock), stall_after=5, stall_s=3.0,
+                       vanish_after=12, drop_every=4)
+    cam.open()
+    frames = []
+    with pytest.raises(HardwareError, match="no frame"):
+        while True:
+            frames.append(cam.read())
+    t = [f.t_mono for f in frames]
+    assert all(b > a for a, b in zip(t, t[1:]))
+    assert max(np.diff(t)) >= 3.0
+    assert cam.dropped == 3
+    seqs = [int.from_bytes(f.image[0, :8, 0].tobytes(), "little") for f in frames]
+    assert seqs == [f.seq for f in frames]
