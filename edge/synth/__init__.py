@@ -1,0 +1,47 @@
+"""The synthetic corridor world: a building of corridors, and passes walked through it.
+
+Deterministic from a seed.  A building of corridors (by default six, with
+the RSM corridors' lengths) with a repeated door model, notice boards,
+posters, signs, fire extinguishers, windows, pillars, ceiling lights and
+textured floors and walls; passes walked with a hand-held or a head-worn
+camera profile under changing conditions (day, night, lights off, people,
+moved objects), rendered by a vectorised ray caster and recorded through
+the same loop as real recordings (:func:`edge.capture.loop.record`) with a
+synthetic camera and a simulated surveyor's wheel.
+
+>>> from edge.synth import generate                          # doctest: +SKIP
+>>> paths = generate("work/site", corridors=6, passes=10, seed=0, scale="mini")
+
+Modules: :mod:`~edge.synth.world` (layout and per-pass conditions),
+:mod:`~edge.synth.textures`, :mod:`~edge.synth.lighting`,
+:mod:`~edge.synth.scene` (lit atlases and sprites), :mod:`~edge.synth.render`
+(the ray caster), :mod:`~edge.synth.motion` (walking), :mod:`~edge.synth.profiles`
+(devices, camera response), :mod:`~edge.synth.camera`, :mod:`~edge.synth.wheel`,
+:mod:`~edge.synth.generate`, :mod:`~edge.synth.preview`.
+"""
+
+from __future__ import annotations
+
+
+def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: str = "mini", **kw):
+    """Write a synthetic site; see :func:`edge.synth.generate.generate`."""
+    from edge.synth.generate import generate as _generate
+
+    return _generate(out, corridors, passes, seed, scale, **kw)
+
+
+def true_positions(pass_path):
+    """Simulated true positions of a synthetic pass; see :func:`edge.synth.generate.true_positions`."""
+    from edge.synth.generate import true_positions as _tp
+
+    return _tp(pass_path)
+
+
+def preview(out, **kw):
+    """Contact sheet of a generated site; see :func:`edge.synth.preview.preview`."""
+    from edge.synth.preview import preview as _preview
+
+    return _preview(out, **kw)
+
+
+__all__ = ["generate", "preview", "true_positions"]

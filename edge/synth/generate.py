@@ -1,0 +1,261 @@
+"""Generate a synthetic site: corridors, and passes recorded through the real recording loop.
+
+Layout written by :func:`generate`::
+
+    out/site.json                        parameters, corridors, pass list
+    out/passes/C<c>/C<c>_P<pp>.pass      one pass each (edge.passes format)
+    out/passes/C<c>/C<c>_P<pp>.pass/true_positions.npy
+                                         (N,) float64: the simulated true position (m)
+                                         of every frame; meta ``true_positions_file``
+
+Each pass is recorded by :func:`edge.capture.loop.record` from a
+:class:`~edge.synth.camera.SyntheticCamera` and a
+:class:`~edge.synth.wheel.SimulatedWheel` sharing a
+:class:`~edge.hardware.clock.ManualClock`; its ground truth is therefore
+derived from the wheel log by the pass writer, exactly as for a real
+recording.  Everything is deterministic from ``seed``: the same arguments
+give identical frames whatever ``jobs`` is.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from edge import __version__
+from edge.errors import ConfigError
+
+#: Named scales: image size and the stride of kept camera frames.
+SCALES = {"mini": {"size": (208, 117), "stride": 10}, "paper": {"size": (208, 117), "stride": 1}}
+TRUE_POSITIONS = "true_positions.npy"
+_EPOCH = datetime(2026, 3, 2, tzinfo=timezone.utc).timestamp()
+
+
+@dataclass(frozen=True)
+class PassJob:
+    """Everything a worker needs to record one pass."""
+
+    path: str
+    corridor: int
+    length: float
+    pass_index: int
+    profile: str
+    seed: int
+    width: int
+    height: int
+    stride: int
+    site: str
+
+
+def pass_id(corridor: int, pass_index: int) -> str:
+    """``C<c>_P<pp>`` for 0-based ``corridor`` and ``pass_index``."""
+    return f"C{corridor + 1}_P{pass_index + 1:02d}"
+
+
+def profile_for(pass_index: int, passes: int) -> str:
+    """The first half of a corridor's passes (rounded up) are ``handheld``, the rest ``headworn``."""
+    return "handheld" if pass_index < (passes + 1) // 2 else "headworn"
+
+
+def _check_int(name: str, value, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not lo <= value <= hi:
+        raise ConfigError(f"{name}={value!r}: expected an integer from {lo} to {hi}")
+    return int(value)
+
+
+def resolve(corridors, passes, seed, scale, size, stride, lengths) -> dict:
+    """Validate the arguments of :func:`generate`; return the site's parameters."""
+    from edge.synth.world import RSM_LENGTHS
+
+    corridors = _check_int("corridors", corridors, 1, 99)
+    passes = _check_int("passes", passes, 1, 99)
+    seed = _check_int("seed", seed, 0, 2**31 - 1)
+    if scale not in SCALES:
+        raise ConfigError(f"scale={scale!r}: expected one of {', '.join(SCALES)}")
+    w, h = SCALES[scale]["size"] if size is None else size
+    if isinstance(w, bool) or not isinstance(w, int) or not isinstance(h, int) or not (16 <= w <= 4096 and 9 <= h <= 4096):
+        raise ConfigError(f"size={size!r}: expected (width, height) integers from 16x9 to 4096x4096")
+    stride = SCALES[scale]["stride"] if stride is None else _check_int("stride", stride, 1, 1000)
+    if lengths is None:
+        rng = np.random.default_rng([seed, 3])
+        lengths = [RSM_LENGTHS[i] if i < len(RSM_LENGTHS) else round(float(rng.uniform(30, 60)), 1)
+                   for i in range(corridors)]
+    lengths = [float(x) for x in lengths]
+    if len(lengths) != corridors:
+        raise ConfigError(f"lengths: {len(lengths)} given for {corridors} corridors; give one per corridor")
+    for i, x in enumerate(lengths):
+        if not (np.isfinite(x) and 3.0 <= x <= 500.0):
+            raise ConfigError(f"length of corridor C{i + 1} = {x!r} m: expected 3 to 500 metres")
+    return {"corridors": corridors, "passes": passes, "seed": seed, "scale": scale,
+            "width": int(w), "height": int(h), "stride": int(stride), "lengths": lengths}
+
+
+def record_pass(job: PassJob) -> tuple[str, int]:
+    """Record one synthetic pass (run in a worker process); returns ``(path, frames)``."""
+    import cv2
+
+    from edge.capture.loop import record
+    from edge.hardware.clock import ManualClock
+    from edge.passes import PassWriter
+    from edge.synth.camera import SyntheticCamera
+    from edge.synth.motion import frame_times, walk
+    from edge.synth.profiles import PROFILES
+    from edge.synth.scene import build_scene
+    from edge.synth.wheel import MAX_SCALE_ERROR, SimulatedWheel
+    from edge.synth.world import build_corridor, pass_conditions
+
+    cv2.setNumThreads(1)
+    profile = PROFILES[job.profile]
+    rng = np.random.default_rng(np.random.SeedSequence([job.seed, 15485863, job.corridor, job.pass_index]))
+    spec = build_corridor(job.corridor, job.length, job.seed)
+    traj = walk(spec.length, profile, rng)
+    cond = pass_conditions(spec, job.pass_index, job.seed, traj.duration, traj.position)
+    scene = build_scene(spec, cond)
+    fps = float(rng.uniform(*profile.fps))
+    captures = frame_times(traj.duration, fps, rng)
+    day = cond.lighting.startswith("day")
+    hour = rng.uniform(9.5, 16.5) if day else rng.uniform(19.5, 23.0)
+    t0 = float(1000.0 + rng.uniform(0, 5e5))
+    wall0 = _EPOCH + 86400 * (7 * job.corridor + job.pass_index) + 3600 * hour
+    clock = ManualClock(start=t0, wall_offset=wall0 - t0)
+    scale_error = float(rng.uniform(-MAX_SCALE_ERROR, MAX_SCALE_ERROR))
+    wheel = SimulatedWheel(traj.t, traj.z, clock, t0, scale_error)
+    camera = SyntheticCamera(scene, traj, profile, clock, job.width, job.height, fps, captures,
+                             job.stride, rng, t0=t0)
+    path = Path(job.path)
+    if path.exists():
+        shutil.rmtree(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with camera:
+        info = camera.open()
+        meta = {
+            "site": job.site, "route": spec.route, "pass_id": path.stem,
+            "device_profile": profile.name, "width": info.width, "height": info.height,
+            "fps": info.fps, "intrinsics": info.intrinsics, "metres_per_tick": wheel.metres_per_tick,
+            "camera_backend": "synthetic", "sensor_fps": fps, "frame_stride": job.stride,
+            "synthetic": {
+                "seed": job.seed, "lighting": cond.lighting, "wheel_scale_error": scale_error,
+                "lights_off": int(len(cond.lights_on) - sum(cond.lights_on)),
+                "open_doors": len(cond.open_doors), "people": len(cond.people),
+                "props": len(cond.props), "route_length_m": spec.length,
+                "camera_height_m": float(np.mean(traj.y)), "lateral_offset_m": float(np.mean(traj.x)),
+                "hfov_deg": profile.hfov_deg,
+            },
+        }
+        with PassWriter(path, meta, durable=False, commit_frames=50, commit_interval=5.0) as writer:
+            with wheel:
+                record(camera, wheel, writer, clock)
+            np.save(path / TRUE_POSITIONS, np.asarray(camera.true_positions, np.float64))
+            writer.update_meta(true_positions_file=TRUE_POSITIONS)
+    return str(path), len(camera.true_positions)
+
+
+def true_positions(pass_path) -> np.ndarray:
+    """The simulated true position (m along the route) of every frame of a synthetic pass, ``(N,)``."""
+    from edge.errors import PassError
+
+    f = Path(pass_path) / TRUE_POSITIONS
+    if not f.is_file():
+        raise PassError(f"{pass_path}: no {TRUE_POSITIONS}; it is not a pass made by edge synth")
+    return np.load(f)
+
+
+def _is_complete(path: Path) -> bool:
+    from edge.passes import open_pass
+
+    if not (path / TRUE_POSITIONS).is_file():
+        return False
+    try:
+        with open_pass(path) as p:
+            return bool(p.complete)
+    except Exception:
+        return False
+
+
+def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: str = "mini", *,
+             jobs: int | None = None, size: tuple[int, int] | None = None, stride: int | None = None,
+             lengths=None, overwrite: bool = False, show_progress: bool = True) -> list[Path]:
+    """Write a synthetic site to ``out``; return the pass directories, sorted.
+
+    Parameters
+    ----------
+    out : output directory (created).
+    corridors, passes : number of corridors (routes ``C1``..) and passes per corridor.
+    seed : everything follows from it.
+    scale : ``"mini"`` (208x117, every 10th camera frame) or ``"paper"`` (208x117, every frame).
+    jobs : worker processes (default: all cores); one pass per worker at a time.
+    size : ``(width, height)`` overriding the scale's image size (e.g. ``(1280, 720)``).
+    stride : keep every ``stride``-th camera frame, overriding the scale's.
+    lengths : corridor lengths in metres (default: the RSM corridors', then random 30-60 m).
+    overwrite : replace a site in ``out`` made with other parameters (otherwise an error).
+    show_progress : show a progress line per finished pass.
+
+    Passes already complete in ``out`` (same parameters) are kept, not redone.
+    """
+    from edge.progress import progress
+
+    params = resolve(corridors, passes, seed, scale, size, stride, lengths)
+    jobs = (os.cpu_count() or 1) if jobs is None else _check_int("jobs", jobs, 1, 256)
+    out = Path(out)
+    site_file = out / "site.json"
+    reuse = False
+    if site_file.exists():
+        try:
+            old = json.loads(site_file.read_text()).get("params")
+        except (OSError, ValueError):
+            old = None
+        if old != params:
+            if not overwrite:
+                raise ConfigError(
+                    f"{out} holds a synthetic site made with other parameters ({old}); "
+                    "choose another output directory or overwrite it"
+                )
+            if (out / "passes").is_dir():
+                shutil.rmtree(out / "passes")
+        reuse = old == params
+    out.mkdir(parents=True, exist_ok=True)
+    site = f"synthetic-s{params['seed']}"
+    todo, paths, routes = [], [], []
+    for c in range(params["corridors"]):
+        ids = []
+        for p in range(params["passes"]):
+            path = out / "passes" / f"C{c + 1}" / f"{pass_id(c, p)}.pass"
+            paths.append(path)
+            ids.append(pass_id(c, p))
+            if not (reuse and _is_complete(path)):
+                todo.append(PassJob(str(path), c, params["lengths"][c], p, profile_for(p, params["passes"]),
+                                    params["seed"], params["width"], params["height"], params["stride"], site))
+        routes.append({"route": f"C{c + 1}", "length_m": params["lengths"][c], "passes": ids})
+    # Longest first keeps both workers busy to the end.
+    todo.sort(key=lambda j: (-j.length, j.corridor, j.pass_index))
+    started = time.perf_counter()
+    results = _run(todo, min(jobs, max(len(todo), 1)))
+    if show_progress:
+        results = progress(results, total=len(todo), desc="edge synth", unit="pass")
+    frames = sum(n for _, n in results)
+    site_file.write_text(json.dumps({
+        "site": site, "generator": "edge.synth", "software_version": f"edge {__version__}",
+        "params": params, "routes": routes,
+        "passes": [str(p.relative_to(out)) for p in paths],
+        "last_run": {"passes_made": len(todo), "frames": frames,
+                     "seconds": round(time.perf_counter() - started, 2)},
+    }, indent=2) + "\n")
+    return sorted(paths)
+
+
+def _run(todo: list[PassJob], jobs: int):
+    if jobs <= 1 or len(todo) <= 1:
+        for job in todo:
+            yield record_pass(job)
+        return
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(jobs) as pool:
+        yield from pool.imap_unordered(record_pass, todo)

@@ -1,0 +1,300 @@
+"""The layout of the synthetic building: corridors, what hangs on their walls, and what changes.
+
+Coordinates of one corridor (metres): ``x`` across (left wall at ``-width/2``,
+right wall at ``+width/2``), ``y`` up (floor at 0, ceiling at ``height``), ``z``
+along the route.  The route's start mark is ``z = 0`` and its end mark
+``z = length``; the end walls stand ``margin`` metres beyond both marks.  A
+position along the route is therefore simply ``z``.
+
+:func:`build_corridor` lays out one corridor from a seed: a repeated door
+model every few metres on both walls (deliberately ambiguous), notice boards,
+posters, signs, room plates, fire extinguishers, window bands, pillars and
+ceiling lights (distinctive or periodic), and movable props (bins, chairs,
+boxes).  :func:`pass_conditions` draws what differs between two passes along
+the same corridor: daylight or night, lights off, doors left open, props moved
+or removed, posters replaced, a cleaning trolley, people crossing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Lengths (metres) of the six RSM corridors, C1..C6 (paper, Table 1).
+RSM_LENGTHS = (57.9, 31.0, 52.7, 49.3, 54.3, 55.9)
+
+#: Lighting conditions a pass can be recorded under.
+LIGHTINGS = ("day", "night", "day_lights_off", "night_lights_off")
+
+#: Props that stand on the floor against a wall (billboards facing along the corridor).
+PROP_KINDS = ("bin", "chair", "boxes", "plant", "cabinet")
+
+
+@dataclass(frozen=True)
+class Item:
+    """A flat thing painted on a wall (``side`` -1 left, +1 right) or on an end wall (0).
+
+    ``z0 < z1`` along the route (for end walls: ``x0 < x1`` across), ``y0 < y1``
+    up, metres.  ``seed`` fixes its painted content; ``kind`` is one of
+    ``door``, ``poster``, ``board``, ``sign``, ``plate``, ``extinguisher``,
+    ``window``, ``pillar``, ``exit``.
+    """
+
+    kind: str
+    side: int
+    z0: float
+    z1: float
+    y0: float
+    y1: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class Prop:
+    """A movable object standing on the floor: ``kind``, its centre ``x``, ``z``, size in metres."""
+
+    kind: str
+    x: float
+    z: float
+    width: float
+    height: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class CorridorSpec:
+    """Everything static about one corridor (see the module docstring for coordinates)."""
+
+    route: str
+    index: int
+    seed: int
+    length: float
+    width: float
+    height: float
+    margin: float
+    wall_rgb: tuple[float, float, float]
+    accent_rgb: tuple[float, float, float]
+    floor_rgb: tuple[float, float, float]
+    floor_style: int
+    door_rgb: tuple[float, float, float]
+    door_width: float
+    light_z: tuple[float, ...]
+    light_rgb: tuple[float, float, float]
+    pillar_depth: float
+    items: tuple[Item, ...]
+    props: tuple[Prop, ...]
+    end_style: int
+
+    @property
+    def z_min(self) -> float:
+        """The start end wall's ``z`` (behind the start mark)."""
+        return -self.margin
+
+    @property
+    def z_max(self) -> float:
+        """The far end wall's ``z``."""
+        return self.length + self.margin
+
+    def pillars(self, side: int) -> list[tuple[float, float]]:
+        """``(z0, z1)`` of the pillars on ``side``, sorted."""
+        return sorted((i.z0, i.z1) for i in self.items if i.kind == "pillar" and i.side == side)
+
+
+@dataclass(frozen=True)
+class Person:
+    """Someone walking through the scene: at time ``t`` (s, pass-relative) at ``x0 + vx (t - t0)``, ``z0 + vz (t - t0)``."""
+
+    t0: float
+    t1: float
+    x0: float
+    z0: float
+    vx: float
+    vz: float
+    height: float
+    seed: int
+
+    def position(self, t: float) -> tuple[float, float]:
+        """``(x, z)`` in metres at pass time ``t``."""
+        dt = t - self.t0
+        return self.x0 + self.vx * dt, self.z0 + self.vz * dt
+
+
+@dataclass(frozen=True)
+class PassConditions:
+    """What is different about one pass through a corridor."""
+
+    lighting: str
+    lights_on: tuple[bool, ...]
+    light_gain: float
+    open_doors: frozenset[int]
+    replaced: frozenset[int]
+    props: tuple[Prop, ...]
+    people: tuple[Person, ...] = field(default=())
+
+
+def _rgb(rng: np.random.Generator, lo: float, hi: float, tint: float = 0.08) -> tuple:
+    base = rng.uniform(lo, hi)
+    return tuple(float(np.clip(base + rng.uniform(-tint, tint), 0.02, 0.98)) for _ in range(3))
+
+
+def _free(occupied: list[tuple[float, float]], z0: float, z1: float, gap: float = 0.15) -> bool:
+    return all(z1 + gap <= a or z0 - gap >= b for a, b in occupied)
+
+
+def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
+    """Lay out corridor ``C<index+1>`` of ``length`` metres, deterministically from ``seed``.
+
+    Raises nothing: ``length`` is validated by the caller (:func:`edge.synth.generate`).
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 7919, index]))
+    width = float(rng.uniform(2.0, 2.6))
+    height = float(rng.uniform(2.6, 3.0))
+    margin = float(rng.uniform(1.0, 2.5))
+    wall = _rgb(rng, 0.55, 0.8, 0.1)
+    accent = _rgb(rng, 0.15, 0.5, 0.25)
+    floor_rgb = _rgb(rng, 0.2, 0.5, 0.12)
+    door_rgb = _rgb(rng, 0.25, 0.6, 0.2)
+    door_width = float(rng.uniform(0.85, 1.05))
+    spacing = float(rng.uniform(2.4, 3.6))
+    offset = float(rng.uniform(0.0, spacing))
+    lights = tuple(float(z) for z in np.arange(-margin + offset % spacing + 0.4, length + margin - 0.4, spacing))
+    light_rgb = (1.0, float(rng.uniform(0.92, 1.0)), float(rng.uniform(0.82, 0.98)))
+    items: list[Item] = []
+    occ: dict[int, list[tuple[float, float]]] = {-1: [], 1: []}
+
+    def add(kind, side, z0, z1, y0, y1, pad=0.0):
+        items.append(Item(kind, side, z0, z1, y0, y1, int(rng.integers(1 << 31))))
+        if side:
+            occ[side].append((z0 - pad, z1 + pad))
+
+    # Pillars: a regular colonnade along part of the corridor, on both walls.
+    pillar_depth = 0.0
+    if rng.random() < 0.6:
+        pillar_depth = float(rng.uniform(0.12, 0.28))
+        pw = float(rng.uniform(0.35, 0.6))
+        pitch = float(rng.uniform(5.0, 8.0))
+        start = float(rng.uniform(0.0, length * 0.4))
+        stop = float(rng.uniform(length * 0.6, length))
+        for z in np.arange(start, stop, pitch):
+            for side in (-1, 1):
+                add("pillar", side, float(z), float(z + pw), 0.0, height, pad=0.05)
+    # Window bands on one wall.
+    wside = int(rng.choice([-1, 1]))
+    for _ in range(int(rng.integers(1, 3))):
+        span = float(rng.uniform(4.0, 10.0))
+        z0 = float(rng.uniform(0.0, max(length - span, 0.1)))
+        pane = float(rng.uniform(1.0, 1.6))
+        for z in np.arange(z0, z0 + span - pane, pane + 0.25):
+            if _free(occ[wside], z, z + pane, 0.1):
+                add("window", wside, float(z), float(z + pane), 0.95, min(2.35, height - 0.3))
+    # Doors: one model, repeated every few metres on both walls.
+    door_pitch = float(rng.uniform(3.5, 6.5))
+    for side in (-1, 1):
+        z = float(rng.uniform(0.3, door_pitch))
+        while z + door_width < length + margin * 0.5:
+            if _free(occ[side], z - 0.08, z + door_width + 0.08):
+                add("door", side, z, z + door_width, 0.0, 2.05, pad=0.1)
+                if rng.random() < 0.75:  # room number plate beside the door
+                    pz = z + door_width + 0.15
+                    if _free(occ[side], pz, pz + 0.2, 0.02):
+                        add("plate", side, pz, pz + 0.2, 1.45, 1.6)
+                if rng.random() < 0.15:
+                    add("exit", side, z + door_width / 2 - 0.2, z + door_width / 2 + 0.2, 2.12, 2.3)
+            z += door_pitch + float(rng.normal(0.0, 0.25))
+    # Fire extinguishers every ~12-20 m, alternating walls.
+    z = float(rng.uniform(2.0, 10.0))
+    side = int(rng.choice([-1, 1]))
+    while z < length - 0.5:
+        if _free(occ[side], z, z + 0.3):
+            add("extinguisher", side, z, z + 0.3, 0.25, 0.85, pad=0.05)
+            add("sign", side, z, z + 0.3, 1.05, 1.35)
+        z += float(rng.uniform(12.0, 20.0))
+        side = -side
+    # Notice boards and posters in the remaining free spans.
+    for side in (-1, 1):
+        z = 0.0
+        while z < length:
+            kind = "board" if rng.random() < 0.35 else "poster"
+            w = float(rng.uniform(0.9, 1.6)) if kind == "board" else float(rng.uniform(0.45, 0.8))
+            h = float(rng.uniform(0.7, 1.0)) if kind == "board" else w * float(rng.uniform(1.2, 1.5))
+            y0 = float(rng.uniform(1.0, 1.25))
+            if rng.random() < 0.55 and _free(occ[side], z, z + w):
+                add(kind, side, z, z + w, y0, y0 + h, pad=0.05)
+                z += w
+            z += float(rng.uniform(0.3, 1.5))
+    # Movable props against the walls.
+    props = []
+    hw = width / 2
+    for _ in range(int(rng.integers(3, 7))):
+        kind = str(rng.choice(PROP_KINDS))
+        wdt, hgt = {"bin": (0.4, 0.65), "chair": (0.5, 0.9), "boxes": (0.6, 0.7),
+                    "plant": (0.5, 1.2), "cabinet": (0.8, 1.3)}[kind]
+        s = int(rng.choice([-1, 1]))
+        x = s * (hw - pillar_depth - wdt / 2 - 0.05)
+        props.append(Prop(kind, float(x), float(rng.uniform(1.0, length - 1.0)), wdt, hgt,
+                          int(rng.integers(1 << 31))))
+    return CorridorSpec(
+        route=f"C{index + 1}", index=index, seed=seed, length=float(length), width=width,
+        height=height, margin=margin, wall_rgb=wall, accent_rgb=accent, floor_rgb=floor_rgb,
+        floor_style=int(rng.integers(3)), door_rgb=door_rgb, door_width=door_width,
+        light_z=lights, light_rgb=light_rgb, pillar_depth=pillar_depth, items=tuple(items),
+        props=tuple(props), end_style=int(rng.integers(3)),
+    )
+
+
+def pass_conditions(spec: CorridorSpec, pass_index: int, seed: int, duration: float,
+                    z_of_t) -> PassConditions:
+    """Draw the conditions of pass ``pass_index`` (0-based) through ``spec``.
+
+    ``duration`` is the pass's length in seconds and ``z_of_t`` maps pass time
+    (s) to the walker's position (m), so people cross where the camera sees them.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 104729, spec.index, pass_index]))
+    lighting = str(rng.choice(LIGHTINGS, p=[0.45, 0.3, 0.15, 0.1]))
+    n = len(spec.light_z)
+    on = np.ones(n, bool)
+    if lighting.endswith("lights_off"):
+        if rng.random() < 0.5:  # a section of the corridor is dark
+            a = int(rng.integers(0, max(n - 3, 1)))
+            on[a:a + int(rng.integers(3, max(4, n // 2)))] = False
+        else:  # every other light
+            on[int(rng.integers(2))::2] = False
+    on &= rng.random(n) > 0.04  # the odd broken tube
+    doors = [i for i, it in enumerate(spec.items) if it.kind == "door"]
+    open_doors = frozenset(i for i in doors if rng.random() < 0.12)
+    posters = [i for i, it in enumerate(spec.items) if it.kind in ("poster", "board")]
+    replaced = frozenset(i for i in posters if rng.random() < 0.06)
+    props = []
+    for p in spec.props:
+        r = rng.random()
+        if r < 0.15:
+            continue  # taken away
+        if r < 0.4:
+            p = Prop(p.kind, p.x, float(np.clip(p.z + rng.normal(0, 1.2), 0.3, spec.length)),
+                     p.width, p.height, p.seed)
+        props.append(p)
+    if rng.random() < 0.25:  # a cleaning obstruction in the middle of the corridor
+        kind = str(rng.choice(["trolley", "wetfloor"]))
+        props.append(Prop(kind, float(rng.uniform(-0.5, 0.5)) * spec.width / 2,
+                          float(rng.uniform(3.0, max(spec.length - 3.0, 3.5))),
+                          0.7 if kind == "trolley" else 0.35, 1.0 if kind == "trolley" else 0.6,
+                          int(rng.integers(1 << 31))))
+    people = []
+    hw = spec.width / 2
+    for _ in range(int(rng.poisson(1.2))):
+        t_see = float(rng.uniform(0.1, 0.9)) * duration
+        z_cam = float(z_of_t(t_see))
+        speed = float(rng.uniform(0.9, 1.5))
+        if rng.random() < 0.5:  # crosses the corridor a few metres ahead
+            zc = z_cam + float(rng.uniform(2.5, 8.0))
+            s = int(rng.choice([-1, 1]))
+            people.append(Person(t_see, t_see + 2 * hw / speed, -s * hw, zc, s * speed, 0.0,
+                                 float(rng.uniform(1.55, 1.9)), int(rng.integers(1 << 31))))
+        else:  # walks towards the camera along one side
+            z0 = z_cam + float(rng.uniform(8.0, 15.0))
+            x = float(rng.choice([-1, 1])) * (hw - 0.45)
+            people.append(Person(t_see, t_see + 20.0, x, z0, 0.0, -speed,
+                                 float(rng.uniform(1.55, 1.9)), int(rng.integers(1 << 31))))
+    return PassConditions(lighting, tuple(bool(b) for b in on), float(rng.uniform(0.85, 1.15)),
+                          open_doors, replaced, tuple(props), tuple(people))
