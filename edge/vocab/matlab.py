@@ -46,7 +46,7 @@ def import_mat(path, method: str, variable: str = "VWords", trained_on=None, rou
         raise InputDataError(f"MATLAB file {path} not found")
     try:
         data = scipy.io.loadmat(path)
-    except (ValueError, OSError, NotImplementedError) as exc:
+    except (ValueError, OSError, NotImplementedError, scipy.io.matlab.MatReadError) as exc:
         raise InputDataError(f"{path} cannot be read as a MATLAB .mat file ({exc}); "
                              "save it with MATLAB's -v7 format or earlier") from None
     if variable not in data:
