@@ -50,11 +50,14 @@ def load_frame(path: Path) -> bytes | np.ndarray:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def write_pass(path: Path, meta: dict, frames: Iterable[tuple[object, float, float]],
+def write_pass(path: Path, meta: dict, frames: Iterable[tuple[object, float, float, str]],
                positions: np.ndarray | None, *,
                wheel: tuple[np.ndarray, np.ndarray] | None = None, total: int | None = None,
                jpeg_quality: int = 95, desc: str = "import") -> Path:
-    """Write one pass from ``frames`` = ``(payload, t_mono, t_wall)``; return its path.
+    """Write one pass from ``frames`` = ``(payload, t_mono, t_wall, source)``; return its path.
+
+    ``source`` names where the frame came from (a file, ``video.avi frame 12``)
+    and prefixes any error about that frame.
 
     ``positions`` (``(N,)``, in ``meta["position_unit"]``) become its ground
     truth.  ``wheel`` = ``(t (M,), ticks (M,))`` is logged as the pass's wheel
@@ -71,8 +74,12 @@ def write_pass(path: Path, meta: dict, frames: Iterable[tuple[object, float, flo
     try:
         with PassWriter(path, meta, jpeg_quality=jpeg_quality, commit_frames=200,
                         commit_interval=5.0, durable=False) as writer:
-            for payload, t_mono, t_wall in progress(frames, total=total, desc=desc, unit="frame"):
-                writer.add_frame(payload, t_mono, t_wall)
+            for payload, t_mono, t_wall, source in progress(frames, total=total, desc=desc,
+                                                            unit="frame"):
+                try:
+                    writer.add_frame(payload, t_mono, t_wall)
+                except InputDataError as exc:
+                    raise InputDataError(f"{source}: {exc}") from None
             if positions is not None:
                 writer.set_positions(positions)
             if wheel is not None:

@@ -92,7 +92,8 @@ def import_rsm_pass(root, corridor: int, pass_no: int, out, *, csv: Path | None 
         "source": "rsm", "source_frames": str(folder), "source_ground_truth": str(csv),
     }
     positions = np.array([cm for _, _, cm in rows], dtype=np.float64) / 100.0
-    frames = ((load_frame(folder / name), i / fps, i / fps) for i, (_, name, _) in enumerate(rows))
+    frames = ((load_frame(folder / name), i / fps, i / fps, folder / name)
+              for i, (_, name, _) in enumerate(rows))
     return write_pass(out / f"C{corridor}" / f"{pass_id}.pass", meta, frames, positions,
                       total=len(rows), desc=pass_id)
 

@@ -74,6 +74,6 @@ def import_sequence(folder, out, *, correspondences=None, unit: str = "frame",
         "correspondence": gt,
         "timestamps": f"synthesized: frame index / {fps:g} fps (the sequence has no times)",
     }
-    frames = ((load_frame(p), i / fps, i / fps) for i, p in enumerate(images))
+    frames = ((load_frame(p), i / fps, i / fps, p) for i, p in enumerate(images))
     return write_pass(out / f"{pass_id}.pass", meta, frames, positions, total=len(images),
                       jpeg_quality=jpeg_quality, desc=pass_id)

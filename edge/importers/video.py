@@ -110,7 +110,7 @@ def import_video(video, csv, out, *, wheel=None, metres_per_tick: float | None =
                                      "give one row per frame")
             t = float(t_csv[k]) if t_csv is not None else t_video
             count += 1
-            yield rgb, t, t
+            yield rgb, t, t, f"{video} frame {k}"
         if count != n_rows:
             raise InputDataError(f"{csv}: {n_rows} rows, but {video} has {count} frames; "
                                  "give one row per frame")

@@ -7,7 +7,10 @@
   1/8, picked so the decoded image is still at least 208 x 117) and then
   area-resizing with :func:`edge.frames.to_thumbnail`.  For a 1280 x 720
   frame that decodes at 320 x 180, several times cheaper than a full decode.
-- Thumbnails are stored ``raw`` (RGB rows, 73,008 bytes) or as ``png``.
+- Thumbnails are stored ``raw`` (RGB rows, 73,008 bytes) or as ``png``
+  (zlib level 1 with the RLE strategy: on camera-like thumbnails about as
+  small as full deflate, and the fastest of the zlib strategies; see
+  ``tools/bench/bench_passes.py``).
 """
 
 from __future__ import annotations
@@ -96,7 +99,8 @@ def encode_thumbnail(thumb: np.ndarray, codec: str) -> bytes:
     import cv2
 
     ok, buf = cv2.imencode(".png", cv2.cvtColor(thumb, cv2.COLOR_RGB2BGR),
-                           [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                           [cv2.IMWRITE_PNG_COMPRESSION, 1,
+                            cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
     if not ok:  # pragma: no cover
         raise ValueError("OpenCV could not encode the thumbnail as PNG")
     return buf.tobytes()
