@@ -20,7 +20,11 @@ pytest.importorskip("onnx")
 
 METHODS = ["dsift", "hog3d", "lw_color"]
 #: Largest |graph - reference| accepted per method (float32, different summation orders).
-TOLERANCE = {"dsift": 1e-3, "hog3d": 1e-3, "lw_color": 1e-4}
+#: Dense SIFT's is looser: the smoothed 0..255 image carries ~1e-5 absolute rounding, which
+#: faint patches (a few gradients of ~1e-3 grey levels, three or fewer live bins, where the
+#: clamp and the MATLAB cap act) amplify to ~3e-3 on their largest bins.  The per-descriptor
+#: correlation and the share of descriptors within 1e-4 below hold every method tightly.
+TOLERANCE = {"dsift": 5e-3, "hog3d": 1e-4, "lw_color": 1e-5}
 
 
 def _available(name):
@@ -77,8 +81,14 @@ def _compare(name, ref, sess, frames):
     norms = np.linalg.norm(got, axis=1)
     live = norms > 0
     np.testing.assert_allclose(norms[live], 1.0, atol=1e-5)
-    diff = float(np.abs(want - got).max())
+    err = np.abs(want - got).max(axis=1)
+    diff = float(err.max())
     assert diff < TOLERANCE[name], f"{name}: graph differs from reference by {diff:.2e}"
+    assert np.mean(err > 1e-4) < 0.01, f"{name}: {np.mean(err > 1e-4):.2%} rows differ by > 1e-4"
+    a, b = want - want.mean(1, keepdims=True), got - got.mean(1, keepdims=True)
+    denom = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+    corr = np.sum(a * b, axis=1)[denom > 0] / denom[denom > 0]
+    assert corr.size == 0 or corr.min() > 0.9999, f"{name}: row correlation {corr.min():.6f}"
     return diff
 
 
@@ -105,7 +115,7 @@ def test_parity_synthetic(method, seed):
 
 def test_parity_real(method, shared_data):
     name, ref, _, sess = method
-    for start in (100, 600):
+    for start in (100, 270, 600):
         _compare(name, ref, sess, _real_window(shared_data, ref.WINDOW, start))
 
 
