@@ -160,3 +160,19 @@ def test_vlfeat_parity_real(shared_data):
         assert diff < 1e-3
         diff, _ = _check_against_vlfeat(rgb, matlab_cap=True)
         assert diff < 1e-3
+
+
+def test_fast_atan2_matches_atan2():
+    rng = np.random.default_rng(5)
+    y, x = rng.normal(size=(2, 1000)).astype(np.float32)
+    approx = dsift.fast_atan2(y, x)
+    assert np.abs(approx - np.arctan2(y, x)).max() < 0.01  # VLFeat's cubic fit
+    with np.errstate(all="raise"):
+        dsift.fast_atan2(np.float32([1.0, 0.0]), np.float32([1.0, 0.0]))
+
+
+def test_vlfeat_binding_reports_missing_library(monkeypatch):
+    monkeypatch.setattr(vlfeat_ref, "_LIB", [None])
+    assert not vlfeat_ref.available()
+    with pytest.raises(ConfigError, match="libvlfeat1"):
+        vlfeat_ref.dsift(np.zeros((20, 20), np.float32))

@@ -162,3 +162,38 @@ def test_print_timings(shared_data):
         gauss = _ms(lambda: vlfeat_ref.dsift(grey), 10)
         flat = _ms(lambda: vlfeat_ref.dsift(grey, flat_window=True), 10)
         print(f"VLFeat dsift (incl. vl_imsmooth): Gaussian window {gauss:.1f} ms, flat {flat:.1f} ms")
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [
+        ("dsift", {"step": 4, "bin_size": 4, "smooth": None, "clip": None, "matlab_cap": False,
+                   "min_mass": 0.0}),
+        ("dsift", {"step": 2, "bin_size": 2, "smooth": 0.8, "window_size": 1.5}),
+        ("hog3d", {"step": 4, "subblock_size": 1}),
+        ("lw_color", {"absolute": True, "normalise_kernels": True}),
+    ],
+)
+def test_parity_other_parameters(name, params):
+    _available(name)
+    ref = importlib.import_module(f"edge.descriptors.{name}")
+    model = importlib.import_module(f"edge.graphs.desc_{name}").build(**params)
+    meta = {p.key: p.value for p in model.metadata_props}
+    assert all(json.loads(meta["params"])[k] == v for k, v in params.items())
+    sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    frames = _synthetic_window(ref.WINDOW, 3)
+    want = ref.describe(frames, **params)
+    got = sess.run(["descriptors"], {"frames": frames})[0]
+    assert got.shape == want.shape == (len(ref.grid_points(**params)), ref.DIM)
+    assert np.abs(want - got).max() < TOLERANCE[name]
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_graph_rejects_bad_parameters(name):
+    from edge.errors import ConfigError
+
+    _available(name)
+    graph = importlib.import_module(f"edge.graphs.desc_{name}")
+    bad = {"dsift": {"step": 0}, "hog3d": {"subblock_size": -1}, "lw_color": {"absolute": 1}}[name]
+    with pytest.raises(ConfigError):
+        graph.build(**bad)

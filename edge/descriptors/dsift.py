@@ -104,7 +104,8 @@ def fast_atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, np.float32)
     ay = np.abs(y) + np.float32(_EPS_F)
     pos = x >= 0
-    r = np.where(pos, (x - ay) / (x + ay), (x + ay) / (ay - x)).astype(np.float32)
+    with np.errstate(divide="ignore", invalid="ignore"):  # the branch not taken may divide by 0
+        r = np.where(pos, (x - ay) / (x + ay), (x + ay) / (ay - x)).astype(np.float32)
     base = np.where(pos, np.float32(math.pi / 4), np.float32(3 * math.pi / 4))
     angle = base + (np.float32(_FAST_ATAN2_C3) * r * r - np.float32(_FAST_ATAN2_C1)) * r
     return np.where(y < 0, -angle, angle).astype(np.float32)
