@@ -12,8 +12,8 @@ a 19-frame window:
    ``undefined_azimuth``);
 3. the 13 channels without trigonometry (:func:`lobe_ops.azimuth_channels`,
    :func:`lobe_ops.elevation_channels`);
-4. the 11-tap temporal Gaussian over the 11 frames, the stride-3 lobe
-   pooling ``Conv`` and the L2 normalisation.
+4. the 11-tap temporal Gaussian over the 11 frames (one ``MatMul``), the
+   stride-3 lobe pooling ``Conv`` and the L2 normalisation.
 
 Input ``frames`` ``(19, height, width, 3) uint8``; output ``descriptors``
 ``(rows * cols, 221) float32`` (2079 x 221 on 117 x 208).  The per-frame
@@ -67,11 +67,10 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     gy = ops.fir(g, ops.slice_axis(g, mid, 2, fr, fr + w), spatial, 1, h)
     rho = ops.magnitude(g, gx, gy)
     m = ops.magnitude(g, gx, gy, gt)
-    az = ops.azimuth_channels(g, gx, gy, rho, m, ref.N_AZIMUTH, ref.POWER, undefined_azimuth)
-    el = ops.elevation_channels(g, gt, rho, m, ref.N_ELEVATION, ref.POWER)
-    chans = g.op("Concat", [az, el], axis=1)  # (11, 13, h, w)
-    chans = ops.fir(g, chans, smooth, 0, 1)
-    chans = g.op("Squeeze", [chans, g.const(ops._i64([0]), "axis0")])  # (13, h, w)
+    parts = ops.azimuth_channels(g, gx, gy, rho, m, ref.N_AZIMUTH, ref.POWER, undefined_azimuth)
+    parts.append(ops.elevation_channels(g, gt, rho, m, ref.N_ELEVATION, ref.POWER))
+    # the temporal Gaussian over the 11 frames, then the 13 channels side by side
+    chans = g.op("Concat", [ops.temporal_sum(g, p, smooth) for p in parts], axis=0)  # (13, h, w)
     d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
     d = ops.normalise(g, d, eps)
     params = {"height": height, "width": width, "border": border, "stride": stride, "eps": eps,

@@ -7,12 +7,12 @@ a 21-frame window:
    at the default border 9);
 2. the 11-tap temporal Gaussian, summed in symmetric pairs of ``Slice``,
    giving frames 5..15;
-3. one ``Conv`` with the two flipped 5 x 5 odd Gabors over those 11 frames
-   (frames on the batch axis): ``gx``, ``gy``;
+3. ``gx``, ``gy``: the two 5 x 5 odd Gabors, which are separable, as a row
+   pass and a column pass each (:func:`_derivative`);
 4. the 8 azimuth channels without trigonometry
    (:func:`lobe_ops.azimuth_channels`, weight ``|(gx, gy)|``);
-5. the 11-tap temporal Gaussian again, the stride-3 lobe pooling ``Conv``
-   and the L2 normalisation.
+5. the 11-tap temporal Gaussian again (one ``MatMul``), the stride-3 lobe
+   pooling ``Conv`` and the L2 normalisation.
 
 Input ``frames`` ``(21, height, width, 3) uint8``; output ``descriptors``
 ``(rows * cols, 136) float32`` (2079 x 136 on 117 x 208).
@@ -27,6 +27,23 @@ from edge.descriptors.lobes import LOBE_SIZE, grid_shape, pooling_lobes
 from edge.frames import THUMB_H, THUMB_W
 from edge.graphs import lobe_ops as ops
 from edge.graphs.builder import GraphBuilder
+
+
+def _derivative(g, x: str, kernel: np.ndarray, h: int, w: int) -> str:
+    """``(T, h + 2r, w + 2r)`` -> ``(T, h, w)``: valid 2-D convolution with ``kernel``.
+
+    The odd Gabor with a circular Gaussian envelope at 0 (or 90) degrees is
+    separable, ``outer(column, row)``: two 1-D passes of :func:`lobe_ops.fir`
+    (8 multiply-adds a pixel instead of 25, and no padding of 2 output
+    channels to onnxruntime's blocked layout).  Other kernels use ``Conv``.
+    """
+    factors = ops.separable(kernel)
+    if factors is None:
+        wk = g.const(np.ascontiguousarray(kernel[None, None, ::-1, ::-1], dtype=np.float32), "k")
+        y = g.op("Conv", [ops.unsqueeze(g, x, 1), wk], kernel_shape=list(kernel.shape))
+        return g.op("Squeeze", [y, g.const(np.array([1], np.int64), "axis1")])
+    col, row = factors
+    return ops.fir(g, ops.fir(g, x, row, 2, w), col, 1, h)
 
 
 def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORDER,
@@ -49,20 +66,17 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     in_rows, chan_rows = ops.axis_plan(height, border, stride, LOBE_SIZE // 2, fr)
     in_cols, chan_cols = ops.axis_plan(width, border, stride, LOBE_SIZE // 2, fr)
     n_smooth = len(smooth)
+    h, w = len(in_rows) - 2 * fr, len(in_cols) - 2 * fr
 
     g = GraphBuilder("st_gauss")
     frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
     x = ops.grey(g, frames)  # (21, H, W)
     x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)
     x = ops.fir(g, x, smooth, 0, n_smooth)  # (11, h + 4, w + 4)
-    wk = g.const(np.ascontiguousarray(kernels[:, None, ::-1, ::-1], dtype=np.float32), "deriv")
-    grad = g.op("Conv", [ops.unsqueeze(g, x, 1), wk], kernel_shape=list(kernels.shape[-2:]))
-    gx, gy = g.op("Split", [grad, g.const(ops._i64([1, 1]), "split2")], outputs=2, axis=1)
-    gx, gy = (g.op("Squeeze", [t, g.const(ops._i64([1]), "axis1")]) for t in (gx, gy))
+    gx, gy = (_derivative(g, x, k, h, w) for k in kernels)  # (11, h, w) each
     rho = ops.magnitude(g, gx, gy)
-    chans = ops.azimuth_channels(g, gx, gy, rho, rho, ref.N_CHANNELS, ref.POWER)  # (11, 8, h, w)
-    chans = ops.fir(g, chans, smooth, 0, 1)
-    chans = g.op("Squeeze", [chans, g.const(ops._i64([0]), "axis0")])  # (8, h, w)
+    parts = ops.azimuth_channels(g, gx, gy, rho, rho, ref.N_CHANNELS, ref.POWER)
+    chans = g.op("Concat", [ops.temporal_sum(g, p, smooth) for p in parts], axis=0)  # (8, h, w)
     d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
     d = ops.normalise(g, d, eps)
     params = {"height": height, "width": width, "border": border, "stride": stride, "eps": eps,

@@ -37,11 +37,13 @@ def grey(g, frames: str) -> str:
     from onnx import TensorProto
 
     x = g.op("Cast", [frames], to=TensorProto.FLOAT)
-    r, gr, b = g.op("Split", [x, g.const(_i64([1, 1, 1]), "split3")], outputs=3, axis=3)
+    parts = g.op("Split", [x, g.const(_i64([1, 1, 1]), "split3")], outputs=3, axis=3)
+    # squeeze before the arithmetic: onnxruntime broadcasts slowly over a trailing axis of 1
+    r, gr, b = (g.op("Squeeze", [p, g.const(_i64([3]), "axis3")]) for p in parts)
     w = [g.const(np.float32(v), "luma") for v in LUMA_WEIGHTS]
     s = g.op("Add", [g.op("Mul", [r, w[0]]), g.op("Mul", [gr, w[1]])])
     s = g.op("Add", [s, g.op("Mul", [b, w[2]])])
-    return g.op("Squeeze", [g.op("Round", [s]), g.const(_i64([3]), "axis3")])
+    return g.op("Round", [s])
 
 
 def slice_axis(g, x: str, axis: int, start: int, stop: int) -> str:
@@ -96,6 +98,24 @@ def fir(g, x: str, taps: np.ndarray, axis: int, length: int) -> str:
     return total
 
 
+def temporal_sum(g, x: str, taps: np.ndarray) -> str:
+    """``sum_t taps[t] x[t]`` over axis 0 of ``(T, ...)`` (a valid FIR with one output), one ``MatMul``."""
+    shape = g.op("Shape", [x], start=1)
+    flat = g.op("Reshape", [x, g.const(_i64([len(taps), -1]), "shape")])
+    # convolution: output t = r weighs x[2r - k] by taps[k], i.e. x[t] by taps[::-1][t]
+    w = g.const(np.asarray(taps, np.float32)[::-1].reshape(1, -1).copy(), "taps")
+    return g.op("Reshape", [g.op("MatMul", [w, flat]), shape])
+
+
+def separable(kernel: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(col, row)`` with ``outer(col, row) == kernel`` (to 1e-12), or None if not rank 1."""
+    i, j = np.unravel_index(np.abs(kernel).argmax(), kernel.shape)
+    col, row = kernel[:, j] / kernel[i, j], kernel[i, :]
+    if np.abs(np.outer(col, row) - kernel).max() > 1e-12 * np.abs(kernel).max():
+        return None
+    return col, row
+
+
 def pool(g, channels: str, n_channels: int, lobes: np.ndarray, stride: int,
          chan_rows: np.ndarray | None, chan_cols: np.ndarray | None) -> str:
     """``(C, h, w)`` channels -> ``(N, L * C)`` lobe-pooled grid samples, lobe-major.
@@ -113,19 +133,19 @@ def pool(g, channels: str, n_channels: int, lobes: np.ndarray, stride: int,
     k = lobes.shape[-1]
     w = g.const(np.ascontiguousarray(lobes[:, None, ::-1, ::-1], dtype=np.float32), "lobes")
     y = g.op("Conv", [x, w], kernel_shape=[k, k], strides=[stride, stride])  # (C, L, Hg, Wg)
-    y = g.op("Transpose", [y], perm=[2, 3, 1, 0])  # (Hg, Wg, L, C)
-    return g.op("Reshape", [y, g.const(_i64([-1, lobes.shape[0] * n_channels]), "shape")])
+    # (C, L, Hg, Wg) -> (L, C, Hg, Wg) moves whole planes; then one 2-D transpose
+    # (ten times faster in onnxruntime than a single 4-D transpose to (Hg, Wg, L, C))
+    y = g.op("Transpose", [y], perm=[1, 0, 2, 3])
+    y = g.op("Reshape", [y, g.const(_i64([lobes.shape[0] * n_channels, -1]), "shape")])
+    return g.op("Transpose", [y], perm=[1, 0])
 
 
 def normalise(g, d: str, eps: float) -> str:
     """Rows divided by their L2 norm; rows with norm < ``eps`` become zeros."""
-    from onnx import TensorProto
-
     norm = g.op("Sqrt", [g.op("ReduceSumSquare", [d], axes=[1], keepdims=1)])
-    e = g.const(np.float32(eps), "eps")
-    unit = g.op("Div", [d, g.op("Max", [norm, e])])
-    keep = g.op("Cast", [g.op("GreaterOrEqual", [norm, e])], to=TensorProto.FLOAT)
-    return g.op("Mul", [unit, keep])
+    flat = g.op("Less", [norm, g.const(np.float32(eps), "eps")])
+    denom = g.op("Where", [flat, g.const(np.float32(np.inf), "inf"), norm])  # d / inf = 0
+    return g.op("Div", [d, denom])
 
 
 def finish(g, d: str, *, method: str, dim: int, window: int, grid: tuple[int, int],
@@ -166,9 +186,11 @@ def int_power(g, x: str, p: int) -> str:
 
 
 def azimuth_channels(g, gx: str, gy: str, rho: str, weight: str, n: int = 8, power: int = 9,
-                     undefined: str = "zero") -> str:
-    """``(T, h, w)`` inputs -> ``(T, n, h, w)``, as ``filters.azimuth_channels``, without trigonometry.
+                     undefined: str = "zero") -> list[str]:
+    """``(T, h, w)`` inputs -> ``[first, second]``, two ``(T, n / 2, h, w)`` halves.
 
+    Concatenated along axis 1 they are ``filters.azimuth_channels`` (channels
+    ``0..n-1``), computed without trigonometry:
     ``cos(az - phi) = (gx cos(phi) + gy sin(phi)) / rho``; the odd power keeps
     the sign, and direction ``phi + 180`` is the negated projection, so only
     ``n / 2`` projections are computed: ``Relu(u^p)`` then ``Relu(-u^p)``.
@@ -184,8 +206,8 @@ def azimuth_channels(g, gx: str, gy: str, rho: str, weight: str, n: int = 8, pow
     if undefined == "bin0":  # atan2(0, 0) = 0: cos(0 - phi)
         u = g.op("Where", [g.op("Greater", [rho, g.const(np.float32(0), "zero")]), u, cos_phi])
     v = int_power(g, u, power)
-    both = g.op("Concat", [g.op("Relu", [v]), g.op("Relu", [g.op("Neg", [v])])], axis=1)
-    return g.op("Mul", [both, weight])
+    return [g.op("Mul", [g.op("Relu", [v]), weight]),
+            g.op("Mul", [g.op("Relu", [g.op("Neg", [v])]), weight])]
 
 
 def elevation_channels(g, gt: str, rho: str, m: str, n: int = 5, power: int = 9) -> str:
