@@ -31,17 +31,20 @@ def _frames(n, seed=0):
 
 @pytest.fixture(scope="module")
 def encoders(tmp_path_factory):
-    """Saved toy models: window 1 (HA), 3 (VLAD), 4 (HA, even window), 5 (none)."""
+    """Saved toy models: window 1 (HA), 3 (VLAD, symmetric), 4 (HA, even window, symmetric),
+    5 (none, replicate), "5s" (HA, symmetric)."""
     root = tmp_path_factory.mktemp("models")
     specs = {
         1: ("sf_gabor", "ha", toy_vocab(), {}),
         3: ("st_gabor", "vlad", toy_vocab(6, method="st_gabor"), {}),
         4: ("st_gauss", "ha", toy_vocab(method="st_gauss"), {}),
         5: ("lw_color", "none", None, {"single": True}),
+        "5s": ("st_gauss", "ha", toy_vocab(method="st_gauss"), {}),
     }
     paths = {}
     for window, (method, encoding, vocab, kw) in specs.items():
-        model = build_model(method, encoding, vocab, descriptor=toy_descriptor(window, seed=window, **kw))
+        w = int(str(window).rstrip("s"))
+        model = build_model(method, encoding, vocab, descriptor=toy_descriptor(w, seed=w, **kw))
         paths[window] = root / f"{method}_{encoding}.onnx"
         save_model(model, paths[window])
     return paths
@@ -55,8 +58,10 @@ def test_encoder_exposes_its_description(encoders):
     out = enc.encode(_frames(3))
     assert out.shape == (96,) and out.dtype == np.float32
     assert np.linalg.norm(out) == pytest.approx(1.0, abs=1e-5)
+    assert enc.temporal_pad == "symmetric"
     lw = load_encoder(encoders[5])
     assert (lw.encoding, lw.scoring, lw.dim, lw.vocabulary) == ("none", "euclidean", 16, None)
+    assert lw.temporal_pad == "replicate"
 
 
 def test_encode_rejects_wrong_frames(encoders):
@@ -99,12 +104,13 @@ def test_make_session_options_and_errors(encoders):
         make_session(b"not a model")
 
 
-def test_window_indices_replicate_edge_frames():
-    np.testing.assert_array_equal(window_indices(0, 10, 5), [0, 0, 0, 1, 2])
-    np.testing.assert_array_equal(window_indices(9, 10, 5), [7, 8, 9, 9, 9])
-    np.testing.assert_array_equal(window_indices(4, 10, 4), [2, 3, 4, 5])
-    np.testing.assert_array_equal(window_indices(0, 1, 3), [0, 0, 0])
-    with pytest.raises(InputDataError, match="outside a stream of 10 frames"):
+def test_window_indices_fill_the_ends():
+    np.testing.assert_array_equal(window_indices(10, 0, 5, "replicate"), [0, 0, 0, 1, 2])
+    np.testing.assert_array_equal(window_indices(10, 9, 5, "replicate"), [7, 8, 9, 9, 9])
+    np.testing.assert_array_equal(window_indices(10, 0, 5, "symmetric"), [1, 0, 0, 1, 2])
+    np.testing.assert_array_equal(window_indices(10, 4, 4, "replicate"), [2, 3, 4, 5])
+    np.testing.assert_array_equal(window_indices(1, 0, 3, "replicate"), [0, 0, 0])
+    with pytest.raises(InputDataError, match="outside the pass of 10 frames"):
         window_indices(10, 10, 3)
 
 
@@ -117,20 +123,20 @@ def _stream(enc, frames):
     return got, tail
 
 
-@pytest.mark.parametrize("window", [1, 3, 4, 5])
+@pytest.mark.parametrize("window", [1, 3, 4, 5, "5s"])
 @pytest.mark.parametrize("n", [1, 2, 7])
 def test_stream_gives_one_encoding_per_frame_equal_to_offline(encoders, window, n):
     enc = load_encoder(encoders[window])
     frames = _frames(n, seed=n)
     got, tail = _stream(enc, frames)
-    assert len(tail) == min(n, window - 1 - window // 2)  # only the look-ahead waits for flush
+    assert len(tail) == min(n, enc.window - 1 - enc.window // 2)  # only the look-ahead waits for flush
     indices = [i for i, _ in got + tail]
     assert indices == list(range(n))
     offline = encode_frames(enc, frames, show_progress=False)
     assert offline.shape == (n, enc.dim)
     np.testing.assert_array_equal(np.stack([e for _, e in got + tail]), offline)
     # frame 0's window really is the first frame replicated
-    np.testing.assert_array_equal(offline[0], enc.encode(frames[window_indices(0, n, window)]))
+    np.testing.assert_array_equal(offline[0], enc.encode(frames[window_indices(n, 0, enc.window, enc.temporal_pad)]))
 
 
 def test_stream_resets_after_flush(encoders):
@@ -162,7 +168,7 @@ def _write_pass(path, frames):
     return path
 
 
-@pytest.mark.parametrize("window", [1, 5])
+@pytest.mark.parametrize("window", [1, 5, "5s"])
 def test_encode_pass_equals_encode_frames_across_chunks(encoders, tmp_path, window):
     from edge.passes import open_pass
 

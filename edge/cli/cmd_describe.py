@@ -14,8 +14,9 @@ an (N, D) float32 array.
 
 Space-time methods (st_gabor, st_gauss, hog3d, lw_color) need a window of
 frames: the IMAGE list, in the order given, is then treated as one video
-sequence, and each image is described as the centre of its window, the first
-and last images being repeated where the window runs past the sequence's ends.
+sequence, and each image is described as the centre of its window; where the
+window runs past the sequence's ends it is filled as on a pass (the first or
+last image repeated, or mirrored for st_gabor and st_gauss).
 """
 
 
@@ -76,8 +77,8 @@ def run(args) -> int:
     import numpy as np
 
     from edge.errors import ConfigError
-    from edge.graphs.build import canonical_method
-    from edge.graphs.stream import window_indices
+    from edge.descriptors.temporal import window_indices
+    from edge.graphs.build import canonical_method, temporal_pad_for
     from edge.vocab.train import describer
 
     method = canonical_method(args.method)
@@ -86,11 +87,12 @@ def run(args) -> int:
         raise ConfigError("--save writes <stem>.npy per image, but image names repeat: "
                           f"{sorted({s for s in stems if stems.count(s) > 1})}; rename them")
     describe, window = describer(method, parse_params(args.param), args.engine)
+    pad = temporal_pad_for(method)
     thumbs = np.stack([_read(Path(p)) for p in args.images])
     if args.save:
         args.save.mkdir(parents=True, exist_ok=True)
     for i, (path, stem) in enumerate(zip(args.images, stems)):
-        d = np.asarray(describe(thumbs[window_indices(i, len(thumbs), window)]), np.float32)
+        d = np.asarray(describe(thumbs[window_indices(len(thumbs), i, window, pad)]), np.float32)
         line = f"{path}: {d.shape[0]} descriptors x {d.shape[1]}"
         if args.save:
             out = args.save / f"{stem}.npy"

@@ -36,6 +36,9 @@ def register(subparsers) -> None:
     b.add_argument("--vocab", type=Path, metavar="FILE", help="vocabulary .npz (edge vocab train/import)")
     b.add_argument("--count-zero", action="store_true",
                    help="count zero-norm descriptors of flat patches, as the reference does")
+    b.add_argument("--temporal-pad", choices=("replicate", "symmetric"),
+                   help="how windows are filled at a pass's ends (default: the method's own, "
+                   "symmetric for st_gabor/st_gauss, replicate otherwise)")
     b.add_argument("--out", type=Path, required=True, metavar="MODEL", help="output .onnx path")
     b.set_defaults(func=run_build)
 
@@ -54,7 +57,8 @@ def run_build(args) -> int:
 
     vocab = Vocabulary.load(args.vocab) if args.vocab else None
     params = parse_params(args.param) if args.param else None
-    model = build_model(args.method, args.encoding, vocab, params=params, count_zero=args.count_zero)
+    model = build_model(args.method, args.encoding, vocab, params=params, count_zero=args.count_zero,
+                        temporal_pad=args.temporal_pad)
     manifest = save_model(model, args.out)
     meta = manifest["metadata"]
     print(f"{args.out}: {meta['edge.method']} + {meta['edge.encoding']} -> ({meta['edge.dim']},) "
@@ -74,7 +78,8 @@ def run_info(args) -> int:
     print(f"model      {args.model}")
     print(f"method     {m['method']}  params {json.dumps(m['params'], sort_keys=True)}")
     print(f"encoding   {m['encoding']} ({m['words']} words) -> ({m['dim']},), scoring {m['scoring']}")
-    print(f"window     {m['window']} frame(s), descriptor dim {m['descriptor_dim']}")
+    print(f"window     {m['window']} frame(s), {m['temporal_pad']} at pass ends, "
+          f"descriptor dim {m['descriptor_dim']}")
     v = m["vocabulary"]
     if v:
         trained = "unknown" if v.get("trained_on") is None else ", ".join(v["trained_on"])

@@ -20,6 +20,8 @@ and writes what the device needs to know into its ``metadata_props``:
 ``edge.params``             descriptor parameters, JSON
 ``edge.vocabulary``         the vocabulary's provenance (pass ids, route, seed...), JSON
 ``edge.count_zero``         whether zero-norm descriptors are counted
+``edge.temporal_pad``       how a window is filled at a stream's ends:
+                            ``"replicate"`` or ``"symmetric"`` (edge.descriptors.temporal)
 ``edge.input_shape``        JSON shape of input ``frames``
 ``edge.software_version``   edge version that built the model
 ==========================  ====================================================
@@ -39,6 +41,20 @@ from edge.graphs.encoders import ENCODINGS, SCORING, encoder_model
 
 FORMAT = "edge-encoder/1"
 _ALIASES = {"sift": "dsift", "dense_sift": "dsift"}
+#: Temporal padding at a pass's ends per method, as the descriptor modules' docstrings
+#: give it: ST_GABOR and ST_GAUSS mirror (``edge.descriptors.temporal.pad_window``'s
+#: default, MATLAB ``'symmetric'``); HOG3D and LW_COLOR replicate the edge frame.
+TEMPORAL_PAD = {"st_gabor": "symmetric", "st_gauss": "symmetric"}
+PAD_MODES = ("replicate", "symmetric")
+
+
+def temporal_pad_for(method: str, pad: str | None = None) -> str:
+    """The temporal padding of ``method`` (``pad`` overrides it when given)."""
+    if pad is None:
+        return TEMPORAL_PAD.get(canonical_method(method), "replicate")
+    if pad not in PAD_MODES:
+        raise ConfigError(f"unknown temporal padding {pad!r}; choose one of {', '.join(PAD_MODES)}")
+    return pad
 
 
 def canonical_method(name: str) -> str:
@@ -90,7 +106,7 @@ def _io_shapes(desc) -> tuple[list, list]:
 
 
 def build_model(method: str, encoding: str, vocabulary=None, params: dict | None = None,
-                count_zero: bool = False, descriptor=None):
+                count_zero: bool = False, descriptor=None, temporal_pad: str | None = None):
     """One ``onnx.ModelProto`` mapping ``frames (WINDOW, 117, 208, 3) uint8`` to ``encoding (E,)``.
 
     Parameters
@@ -103,6 +119,8 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
     count_zero : count zero-norm descriptors (see :mod:`edge.graphs.encoders`).
     descriptor : a descriptor ``ModelProto`` to use instead of
         ``edge.graphs.desc_<method>.build(**params)``.
+    temporal_pad : ``"replicate"`` or ``"symmetric"``; default per method
+        (:data:`TEMPORAL_PAD`).  Irrelevant for a window of one frame.
     """
     import onnx
     from onnx import compose
@@ -110,6 +128,7 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
     from edge import __version__
 
     method = canonical_method(method)
+    pad = temporal_pad_for(method, temporal_pad)
     if encoding not in ENCODINGS:
         raise ConfigError(f"unknown encoding {encoding!r}; choose one of {', '.join(ENCODINGS)}")
     if encoding == "none" and vocabulary is not None:
@@ -167,6 +186,7 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
         "edge.vocabulary": json.dumps(None if vocabulary is None else vocabulary.provenance(),
                                       sort_keys=True),
         "edge.count_zero": "true" if count_zero else "false",
+        "edge.temporal_pad": pad,
         "edge.input_shape": json.dumps(in_shape),
         "edge.software_version": __version__,
     }

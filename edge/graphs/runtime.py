@@ -108,6 +108,7 @@ def _parse_meta(raw: dict, name: str) -> dict:
             "params": json.loads(raw.get("edge.params", "{}")),
             "vocabulary": json.loads(raw.get("edge.vocabulary", "null")),
             "count_zero": raw.get("edge.count_zero", "false") == "true",
+            "temporal_pad": raw.get("edge.temporal_pad", "replicate"),
             "software_version": raw.get("edge.software_version"),
         }
     except (KeyError, ValueError) as exc:
@@ -137,6 +138,8 @@ class Encoder:
     window = property(lambda self: self.meta["window"], doc="frames per encoding (centre one encoded)")
     dim = property(lambda self: self.meta["dim"], doc="encoding length E")
     vocabulary = property(lambda self: self.meta["vocabulary"], doc="vocabulary provenance or None")
+    temporal_pad = property(lambda self: self.meta["temporal_pad"],
+                            doc='window filling at stream ends: "replicate" or "symmetric"')
 
     def encode(self, frames: np.ndarray) -> np.ndarray:
         """Encode the centre frame of ``frames``.

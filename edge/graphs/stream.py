@@ -1,13 +1,16 @@
-"""One encoding per frame of a stream or a pass, with edge frames replicated.
+"""One encoding per frame of a stream or a pass, edge frames filled in at its ends.
 
 A method with a temporal window of ``W`` frames encodes frame ``i`` from frames
 ``i - W//2 .. i - W//2 + W - 1`` (the encoded frame is the centre one,
 ``W // 2``, as in ``edge.descriptors``).  At the ends of a stream the missing
-neighbours are the first or last frame repeated (index clamping,
-:func:`window_indices`): a stream of ``N`` frames always gives exactly ``N``
-encodings, the same online (:class:`StreamEncoder`) and offline
-(:func:`encode_frames`, :func:`encode_pass`).  For spatial methods (``W = 1``)
-every frame is encoded alone.
+neighbours are filled by the rule of :mod:`edge.descriptors.temporal`
+(:func:`window_indices`), which the model records as ``edge.temporal_pad``:
+``"replicate"`` repeats the first or last frame (HOG3D, LW_COLOR),
+``"symmetric"`` mirrors with the edge frame repeated (ST_GABOR, ST_GAUSS, as
+their docstrings give for the reference).  A stream of ``N`` frames always
+gives exactly ``N`` encodings, the same online (:class:`StreamEncoder`) and
+offline (:func:`encode_frames`, :func:`encode_pass`).  For spatial methods
+(``W = 1``) every frame is encoded alone.
 
 Only NumPy and the standard library: this runs on the device.
 """
@@ -18,20 +21,16 @@ from collections import deque
 
 import numpy as np
 
+from edge.descriptors.temporal import window_indices
 from edge.errors import InputDataError
 from edge.frames import THUMB_SHAPE
 from edge.progress import progress
 
+__all__ = ["StreamEncoder", "encode_frames", "encode_pass", "window_indices"]
 
-def window_indices(centre: int, n: int, window: int) -> np.ndarray:
-    """Frame indices of the window around ``centre`` in a stream of ``n`` frames.
 
-    ``(window,) int64``: ``centre - window//2 + arange(window)`` clamped to
-    ``0 .. n-1`` (edge frames replicated).
-    """
-    if not 0 <= centre < n:
-        raise InputDataError(f"frame index {centre} is outside a stream of {n} frames")
-    return np.clip(centre - window // 2 + np.arange(window), 0, n - 1)
+def _pad(encoder) -> str:
+    return getattr(encoder, "temporal_pad", "replicate")
 
 
 def _check_thumbnail(frame) -> np.ndarray:
@@ -49,8 +48,10 @@ class StreamEncoder:
 
     ``push`` returns the encodings that became computable (a window of ``W``
     delays them by ``W - 1 - W//2`` frames); ``flush`` ends the stream, encodes
-    the remaining frames with the last frame replicated, and resets the encoder
-    for a new stream (indices start again at 0).
+    the remaining frames with the window filled past the last frame, and resets
+    the encoder for a new stream (indices start again at 0).  While pushing,
+    only the start of the stream can need filling, so the result does not
+    depend on where the stream will end.
 
     Example::
 
@@ -67,6 +68,7 @@ class StreamEncoder:
         self.window = int(encoder.window)
         self._before = self.window // 2
         self._after = self.window - 1 - self._before
+        self.mode = _pad(encoder)
         self.reset()
 
     def reset(self) -> None:
@@ -80,9 +82,9 @@ class StreamEncoder:
         """Frames pushed but not yet encoded."""
         return self._count - self._next
 
-    def _encode(self, centre: int, last: int) -> tuple[int, np.ndarray]:
+    def _encode(self, centre: int) -> tuple[int, np.ndarray]:
         first = self._count - len(self._buffer)  # index of the oldest buffered frame
-        idx = np.clip(centre - self._before + np.arange(self.window), 0, last)
+        idx = window_indices(self._count, centre, self.window, self.mode)
         frames = np.stack([self._buffer[i - first] for i in idx])
         return centre, self.encoder.encode(frames)
 
@@ -92,13 +94,13 @@ class StreamEncoder:
         self._count += 1
         out = []
         while self._next + self._after <= self._count - 1:
-            out.append(self._encode(self._next, self._count - 1))
+            out.append(self._encode(self._next))
             self._next += 1
         return out
 
     def flush(self) -> list[tuple[int, np.ndarray]]:
         """End the stream: encode every pending frame, then reset."""
-        out = [self._encode(c, self._count - 1) for c in range(self._next, self._count)]
+        out = [self._encode(c) for c in range(self._next, self._count)]
         self.reset()
         return out
 
@@ -113,7 +115,8 @@ def encode_frames(encoder, thumbnails, show_progress: bool = True, desc: str = "
 
     Returns
     -------
-    ``(N, E) float32``; row ``i`` encodes frame ``i`` with its window clamped to the sequence.
+    ``(N, E) float32``; row ``i`` encodes frame ``i``, its window filled at the
+    sequence's ends by the encoder's ``temporal_pad`` rule.
     """
     thumbs = np.asarray(thumbnails)
     if thumbs.ndim != 4 or thumbs.shape[1:] != THUMB_SHAPE or thumbs.dtype != np.uint8:
@@ -121,13 +124,13 @@ def encode_frames(encoder, thumbnails, show_progress: bool = True, desc: str = "
             f"thumbnails must be an (N, {', '.join(map(str, THUMB_SHAPE))}) uint8 array, got "
             f"{thumbs.shape} {thumbs.dtype}"
         )
-    n = len(thumbs)
+    n, mode = len(thumbs), _pad(encoder)
     out = np.empty((n, encoder.dim), dtype=np.float32)
     items = range(n)
     if show_progress:
         items = progress(items, total=n, desc=desc, unit="frame")
     for i in items:
-        out[i] = encoder.encode(thumbs[window_indices(i, n, encoder.window)])
+        out[i] = encoder.encode(thumbs[window_indices(n, i, encoder.window, mode)])
     return out
 
 
@@ -141,18 +144,18 @@ def encode_pass(encoder, reader, chunk: int = 256, show_progress: bool = True) -
         from edge.passes import open_pass
 
         reader = open_pass(reader)
-    n = len(reader)
+    n, mode = len(reader), _pad(encoder)
     out = np.empty((n, encoder.dim), dtype=np.float32)
-    before = encoder.window // 2
     label = str(reader.meta.get("pass_id", "pass")) if hasattr(reader, "meta") else "pass"
     starts = range(0, n, chunk)
     if show_progress:
         starts = progress(starts, total=len(starts), desc=f"encoding {label}", unit="chunk")
     for start in starts:
         stop = min(start + chunk, n)
-        lo = max(start - before, 0)
-        hi = min(stop - 1 - before + encoder.window - 1, n - 1)
+        windows = [window_indices(n, i, encoder.window, mode) for i in range(start, stop)]
+        lo = min(int(w.min()) for w in windows)
+        hi = max(int(w.max()) for w in windows)
         thumbs = reader.thumbnails(np.arange(lo, hi + 1))
-        for i in range(start, stop):
-            out[i] = encoder.encode(thumbs[window_indices(i, n, encoder.window) - lo])
+        for i, w in zip(range(start, stop), windows):
+            out[i] = encoder.encode(thumbs[w - lo])
     return out

@@ -5,7 +5,8 @@ pass, ``frames_per_pass`` random frames (with replacement), and from each
 drawn frame ``descriptors_per_frame`` random descriptors (with replacement).
 A frame drawn twice is described once and sampled twice.  Frames of a
 space-time method are described with their window, edge frames replicated
-(:func:`edge.graphs.stream.window_indices`).  Zero-norm descriptors (flat
+(:func:`edge.descriptors.temporal.window_indices`, the method's padding
+rule, :func:`edge.graphs.build.temporal_pad_for`).  Zero-norm descriptors (flat
 patches) are left out, as the encoders leave them out.  k-means is
 scikit-learn's (``KMeans``, k-means++ initialisation, one run, 20 iterations,
 fixed seed; or ``MiniBatchKMeans`` for large K).
@@ -21,8 +22,8 @@ import zlib
 
 import numpy as np
 
+from edge.descriptors.temporal import window_indices
 from edge.errors import ConfigError, PassError
-from edge.graphs.stream import window_indices
 from edge.progress import progress
 from edge.vocab.model import Vocabulary
 
@@ -61,7 +62,8 @@ def describer(method: str, params: dict, engine: str = "reference"):
 
 
 def sample_pass(reader, describe, window: int, frames_per_pass: int, descriptors_per_frame: int,
-                seed: int, show_progress: bool = True, chunk: int = 64) -> np.ndarray:
+                seed: int, show_progress: bool = True, chunk: int = 64,
+                temporal_pad: str = "replicate") -> np.ndarray:
     """Descriptors sampled from one pass: ``(frames_per_pass * descriptors_per_frame, D) float32``
     before zero-norm rows are dropped."""
     n = len(reader)
@@ -77,11 +79,12 @@ def sample_pass(reader, describe, window: int, frames_per_pass: int, descriptors
         starts = progress(starts, total=len(starts), desc=f"describing {pass_id}", unit="chunk")
     for start in starts:
         centres = frames[start : start + chunk]
-        lo = max(int(centres[0]) - window // 2, 0)
-        hi = min(int(centres[-1]) - window // 2 + window - 1, n - 1)
+        windows = [window_indices(n, int(c), window, temporal_pad) for c in centres]
+        lo = min(int(w.min()) for w in windows)
+        hi = max(int(w.max()) for w in windows)
         thumbs = reader.thumbnails(np.arange(lo, hi + 1))
-        for c, times in zip(centres, counts[start : start + chunk]):
-            d = np.asarray(describe(thumbs[window_indices(int(c), n, window) - lo]), np.float32)
+        for w, times in zip(windows, counts[start : start + chunk]):
+            d = np.asarray(describe(thumbs[w - lo]), np.float32)
             out.append(d[rng.integers(0, len(d), size=int(times) * descriptors_per_frame)])
     return np.concatenate(out)
 
@@ -125,9 +128,10 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
     -------
     :class:`Vocabulary` with words ``(k, D)`` and the pass ids it was trained on.
     """
-    from edge.graphs.build import canonical_method
+    from edge.graphs.build import canonical_method, temporal_pad_for
 
     method = canonical_method(method)
+    pad = temporal_pad_for(method)
     params = dict(params or {})
     for name, value in (("k", k), ("frames_per_pass", frames_per_pass),
                         ("descriptors_per_frame", descriptors_per_frame), ("max_iter", max_iter)):
@@ -150,7 +154,8 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
             raise PassError(f"pass {pid} is incomplete; finish or recover it ('edge pass recover') first")
     describe, window = describer(method, params, engine)
     samples = np.concatenate([
-        sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame, seed, show_progress)
+        sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame, seed, show_progress,
+                    temporal_pad=pad)
         for r in readers
     ])
     drawn = len(samples)
@@ -172,6 +177,6 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
         sampling={"frames_per_pass": int(frames_per_pass),
                   "descriptors_per_frame": int(descriptors_per_frame),
                   "with_replacement": True, "n_drawn": int(drawn), "n_samples": int(len(samples)),
-                  "engine": engine, "window": window},
+                  "engine": engine, "window": window, "temporal_pad": pad},
         extra=facts,
     )
