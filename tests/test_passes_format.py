@@ -208,3 +208,21 @@ def test_reader_index_errors_and_find_passes(tmp_path):
         assert p.thumbnails([-1]).shape == (1, *THUMB_SHAPE)
     with pytest.raises(PassError, match="not a directory"):
         find_passes(tmp_path / "missing")
+
+
+def test_thumbnails_in_any_order_and_in_long_runs(tmp_path):
+    rng = np.random.default_rng(5)
+    images = [rng.integers(0, 256, (6, 9, 3), dtype=np.uint8) for _ in range(300)]
+    with PassWriter(tmp_path / "t.pass", thumb_codec="raw", durable=False) as w:
+        for k, img in enumerate(images):
+            w.add_frame(img, k, k)
+    with open_pass(tmp_path / "t.pass") as p:
+        every = p.thumbnails()
+        assert len(every) == 300
+        for k in (0, 255, 256, 299):
+            assert np.array_equal(every[k], to_thumbnail(images[k]))
+        order = [7, 3, 3, 299, 0, 1, 2]
+        assert np.array_equal(p.thumbnails(order), every[order])
+        assert p.thumbnails([]).shape == (0, *THUMB_SHAPE)
+        with pytest.raises(ConfigError, match="expected a 1-d sequence of integers"):
+            p.thumbnails([0.5])

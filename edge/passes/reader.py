@@ -127,6 +127,8 @@ class PassReader:
             idx = np.arange(len(self))
         else:
             idx = np.atleast_1d(np.asarray(indices))
+            if idx.size == 0:
+                idx = idx.astype(np.int64)
             if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
                 raise ConfigError(f"thumbnail indices of shape {idx.shape} dtype {idx.dtype}: "
                                   "expected a 1-d sequence of integers")
@@ -136,9 +138,9 @@ class PassReader:
                 idx = idx % len(self)
         out = np.empty((idx.size, *THUMB_SHAPE), np.uint8)
         start = 0
-        while start < idx.size:  # read runs of consecutive frames in one call
+        while start < idx.size:  # read runs of consecutive frames (up to 256) in one call
             stop = start + 1
-            while stop < idx.size and idx[stop] == idx[stop - 1] + 1:
+            while stop < idx.size and idx[stop] == idx[stop - 1] + 1 and stop - start < 256:
                 stop += 1
             first, last = int(idx[start]), int(idx[stop - 1])
             off0 = int(self._idx[first, 3])
