@@ -87,7 +87,10 @@ def bin_kernels(bin_size: int = 3, window_size: float = 2.0) -> np.ndarray:
     ``1 - |x| / bin_size`` times the Gaussian window
     ``exp(-((x - delta_b) / (bin_size * window_size))^2 / 2)`` with
     ``delta_b = bin_size * (b - 1.5)``, for ``x = -(bin_size-1) .. bin_size-1``.  It is applied
-    as a convolution (``out[c] = sum_x k[x] g[c - x]``) centred on the bin's centre.
+    as a convolution (``out[c] = sum_x k[x] g[c - x]``) centred on the bin's centre, so the
+    pixel ``c - x`` lies ``delta_b - x`` from the descriptor's centre: the Gaussian is the
+    descriptor-centred window (sigma = ``window_size`` bins) and the triangle the bilinear
+    spatial weight.
     """
     x = np.arange(-(bin_size - 1), bin_size, dtype=np.float64)
     sigma = bin_size * window_size
@@ -175,8 +178,8 @@ def describe(frames: np.ndarray, step: int = 3, bin_size: int = 3, smooth: float
     clip : ``vl_dsift_process`` L2-normalises, clamps at ``clip`` (0.2) and renormalises;
         None skips the clamp.
     matlab_cap : apply ``min(512 v, 255)`` as VLFeat's MATLAB ``vl_dsift`` does before the
-        reference's own L2 normalisation (changes only descriptors whose energy sits in
-        at most three bins).
+        reference's own L2 normalisation (changes only descriptors dominated by three or
+        fewer bins, whose clamped values exceed 255 / 512 after renormalising).
     min_mass : descriptors whose contrast (VLFeat's keypoint ``norm``: the raw sum over
         the 128 bins divided by ``(3 * bin_size + 1) ** 2``) is below this are zero.  The
         default 1e-5 only drops patches whose gradients are float round-off or the far tail
