@@ -44,3 +44,58 @@ class ClockedMockFactory(MockFactory):
     @staticmethod
     def ticks_diff(later, earlier):
         return later - earlier
+
+
+class QuadratureDriver:
+    """Drives two mock pins through a quadrature signal at exact times on a ManualClock.
+
+    ``times`` ``(K,)`` monotonic seconds, increasing; ``states`` ``(K,)`` the
+    ``AB`` state after each transition (from :meth:`edge.synth.wheel.SimulatedWheel.quadrature`,
+    or any other source).  Each transition is scheduled with
+    :meth:`~edge.hardware.clock.ManualClock.call_at`, so however far the clock
+    is advanced, every edge is driven at its own time and timestamped with it.
+    A transition that changes both bits drives A then B at the same instant.
+    ``bounce`` adds that many extra toggles of the changing pin, ``bounce_s``
+    apart, after every ``bounce_every``-th edge (contact chatter).
+    """
+
+    def __init__(self, clock, pin_a, pin_b, times, states, *, bounce: int = 0,
+                 bounce_s: float = 20e-6, bounce_every: int = 0) -> None:
+        self.clock, self.pin_a, self.pin_b = clock, pin_a, pin_b
+        self.times = [float(t) for t in times]
+        self.states = [int(s) & 3 for s in states]
+        self.bounce, self.bounce_s, self.bounce_every = bounce, bounce_s, bounce_every
+        self.driven = 0
+        self._state = (2 if pin_a.state else 0) | (1 if pin_b.state else 0)
+
+    def start(self) -> None:
+        """Schedule the first transition (the rest follow one by one)."""
+        if self.times:
+            self.clock.call_at(self.times[0], self._fire)
+
+    @staticmethod
+    def _drive(pin, level) -> None:
+        pin.drive_high() if level else pin.drive_low()
+
+    def _fire(self) -> None:
+        k = self.driven
+        new = self.states[k]
+        changed = self._state ^ new
+        if changed & 2:
+            self._drive(self.pin_a, new & 2)
+        if changed & 1:
+            self._drive(self.pin_b, new & 1)
+        self._state = new
+        self.driven += 1
+        if self.bounce and self.bounce_every and self.driven % self.bounce_every == 0 and changed in (1, 2):
+            self._chatter(self.pin_a if changed == 2 else self.pin_b, bool(new & changed), self.bounce)
+        if self.driven < len(self.times):
+            self.clock.call_at(self.times[self.driven], self._fire)
+
+    def _chatter(self, pin, level: bool, n: int) -> None:
+        for i in range(n):
+            self.clock.call_at(self.clock.monotonic() + (i + 1) * self.bounce_s,
+                               lambda p=pin, v=(not level) if i % 2 == 0 else level: self._drive(p, v))
+        if n % 2:  # end on the settled level
+            self.clock.call_at(self.clock.monotonic() + (n + 1) * self.bounce_s,
+                               lambda p=pin: self._drive(p, level))

@@ -1,0 +1,160 @@
+"""Devices from configuration: the camera, wheel and IMU backends ``edge record`` uses.
+
+The backend is chosen by configuration (``[camera] backend``, ``[wheel]
+backend``, ``[imu]``), never by whether a test is running.  The
+``synthetic`` camera renders a corridor of the synthetic world
+(:mod:`edge.synth`) on a :class:`~edge.hardware.clock.ManualClock`; with it,
+``[wheel] backend = "gpio"`` and ``pin_factory = "mock"`` give gpiozero mock
+pins driven edge by edge from the simulated wheel
+(:class:`~edge.hardware.gpio_mock.QuadratureDriver`), so the real GPIO
+decoding path records the pass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from edge.capture.config import RecordConfig
+from edge.errors import ConfigError
+from edge.hardware.base import Camera, WheelEncoder
+from edge.hardware.clock import Clock, ManualClock, SystemClock
+
+
+@dataclass
+class Devices:
+    """What one recording uses; ``meta`` goes into the pass, ``true_positions`` for simulations."""
+
+    clock: Clock
+    camera: Camera
+    wheel: WheelEncoder
+    imu: object | None = None
+    metres_per_tick: float | None = None
+    meta: dict = field(default_factory=dict)
+    simulation: object | None = None
+
+
+def pin_factory_for(name: str, clock: Clock):
+    """A gpiozero pin factory by name: ``""`` gpiozero's default, ``"mock"`` mock pins on ``clock``."""
+    if not name:
+        return None
+    if name == "mock":
+        from edge.hardware.gpio_mock import ClockedMockFactory
+
+        return ClockedMockFactory(clock)
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="gpiozero_pin_factories"):
+        if ep.name == name.lower():
+            try:
+                return ep.load()()
+            except Exception as exc:
+                raise ConfigError(f"pin_factory = {name!r} could not be loaded ({exc}); on a Pi "
+                                  "install python3-lgpio, or use pin_factory = 'mock'") from exc
+    names = sorted(ep.name for ep in entry_points(group="gpiozero_pin_factories"))
+    raise ConfigError(f"pin_factory = {name!r} is not a gpiozero pin factory; known: {', '.join(names)}, mock")
+
+
+def make_camera(cfg: RecordConfig, clock: Clock) -> Camera:
+    c = cfg.camera
+    if c.backend == "v4l2":
+        from edge.hardware.camera_v4l2 import V4L2Camera
+
+        device = int(c.device) if c.device.isdigit() else c.device
+        return V4L2Camera(device, c.width, c.height, c.fps, fourcc=c.fourcc, buffers=c.buffers,
+                          clock=clock, read_timeout_s=c.read_timeout_s)
+    if c.backend == "file":
+        from edge.hardware.camera_file import FileCamera
+
+        return FileCamera(c.path, c.fps, clock=clock, pace=c.pace, loop=c.loop)
+    if c.backend == "picamera2":
+        from edge.hardware.camera_picamera2 import Picamera2Camera
+
+        return Picamera2Camera(c.index, c.width, c.height, c.fps, clock=clock)
+    if c.backend == "mock":
+        from edge.hardware.camera_mock import MockCamera
+
+        return MockCamera(c.frames or None, c.fps, c.width, c.height, clock=clock)
+    raise ConfigError(f"[camera] backend = {c.backend!r} is made by the synthetic world, not here")
+
+
+def make_wheel(cfg: RecordConfig, clock: Clock, pin_factory=None) -> WheelEncoder:
+    w = cfg.wheel
+    if w.backend == "gpio":
+        from edge.hardware.wheel_gpio import GpioWheel
+
+        factory = pin_factory if pin_factory is not None else pin_factory_for(w.pin_factory, clock)
+        return GpioWheel(w.pin_a, w.pin_b, pin_factory=factory, clock=clock,
+                         glitch_s=w.glitch_us * 1e-6, pull=w.pull)
+    if w.backend == "serial":
+        from edge.hardware.wheel_serial import SerialWheel
+
+        return SerialWheel(w.port, w.baudrate, clock=clock)
+    if w.backend == "evdev":
+        from edge.hardware.wheel_evdev import EvdevWheel
+
+        return EvdevWheel(w.device, clock=clock)
+    from edge.hardware.wheel_none import NoWheel
+
+    return NoWheel()
+
+
+def make_imu(cfg: RecordConfig, clock: Clock):
+    i = cfg.imu
+    if not i.enabled:
+        return None
+    from edge.hardware.imu import open_imu
+
+    return open_imu(i.model, i.bus, i.address or None, rate_hz=i.rate_hz, clock=clock, mock=i.mock)
+
+
+def _synthetic(cfg: RecordConfig, pin_factory=None) -> Devices:
+    import numpy as np
+
+    from edge.hardware.gpio_mock import ClockedMockFactory, QuadratureDriver
+    from edge.synth.camera import SyntheticCamera
+    from edge.synth.motion import frame_times, walk
+    from edge.synth.profiles import PROFILES
+    from edge.synth.scene import build_scene
+    from edge.synth.wheel import METRES_PER_TICK, SimulatedWheel
+    from edge.synth.world import build_corridor, pass_conditions
+
+    s = cfg.synthetic
+    if cfg.wheel.backend != "gpio" or cfg.wheel.pin_factory not in ("", "mock"):
+        raise ConfigError("[camera] backend = 'synthetic' drives mock GPIO pins: set [wheel] "
+                          "backend = 'gpio' and pin_factory = 'mock'")
+    profile = PROFILES[s.profile]
+    rng = np.random.default_rng(np.random.SeedSequence([s.seed, 7919, s.corridor]))
+    spec = build_corridor(s.corridor, s.length_m, s.seed)
+    traj = walk(spec.length, profile, rng)
+    cond = pass_conditions(spec, 0, s.seed, traj.duration, traj.position)
+    scene = build_scene(spec, cond)
+    fps = float(rng.uniform(*profile.fps))
+    captures = frame_times(traj.duration, fps, rng)
+    t0 = 1000.0
+    clock = ManualClock(start=t0 - 0.5)  # half a second of standing still before the walk
+    sim = SimulatedWheel(traj.t, traj.z, clock, t0, 0.0)
+    camera = SyntheticCamera(scene, traj, profile, clock, s.width, s.height, fps, captures, s.stride, rng, t0=t0)
+    factory = pin_factory if pin_factory is not None else ClockedMockFactory(clock)
+    wheel = make_wheel(cfg, clock, factory)
+    # the simulated encoder idles at 00; a pulled-up input would read 11 until driven
+    pa, pb = factory.pin(cfg.wheel.pin_a), factory.pin(cfg.wheel.pin_b)
+    wheel.pull = "down"
+    times, states = sim.quadrature()
+    driver = QuadratureDriver(clock, pa, pb, times, states)
+    meta = {"camera_backend": "synthetic", "synthetic": {"seed": s.seed, "corridor": s.corridor,
+            "length_m": spec.length, "lighting": cond.lighting}}
+    return Devices(clock, camera, wheel, None, METRES_PER_TICK, meta, simulation=driver)
+
+
+def open_devices(cfg: RecordConfig, clock: Clock | None = None, pin_factory=None) -> Devices:
+    """Build (not yet open) the devices ``cfg`` names."""
+    if cfg.camera.backend == "synthetic":
+        return _synthetic(cfg, pin_factory)
+    clock = clock if clock is not None else SystemClock()
+    camera = make_camera(cfg, clock)
+    wheel = make_wheel(cfg, clock, pin_factory)
+    imu = make_imu(cfg, clock)
+    mpt = cfg.wheel.metres_per_tick or None
+    return Devices(clock, camera, wheel, imu, mpt if mpt and math.isfinite(mpt) else None,
+                   {"camera_backend": cfg.camera.backend, "wheel_backend": cfg.wheel.backend})

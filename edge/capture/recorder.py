@@ -1,0 +1,302 @@
+"""The capture daemon behind ``edge record``.
+
+:class:`Recorder` opens the configured devices, checks the clock and the
+disk, tells systemd it is ready, and records passes through
+:func:`edge.capture.loop.record` into ``<passes dir>/<name>.pass``:
+
+- without a button: one pass, from start until SIGINT/SIGTERM, the camera's
+  end of stream, ``[control] max_seconds`` or a refusing check;
+- with a button: waits, records while toggled on, waits again, until a signal.
+
+While recording it prints a status line (elapsed, frames, fps, drops,
+distance, speed, NTP, disk) every ``status_interval_s``, feeds the systemd
+watchdog, logs warnings as ``warning`` events in the pass, and restarts a
+failed camera up to ``[camera] restarts`` times.  Every pass is finalised
+(ground truth computed) even when it ends by an error; the error is then
+raised, so the exit status tells systemd to restart.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from edge.capture.checks import Monitor
+from edge.capture.config import RecordConfig
+from edge.capture.control import Control
+from edge.capture.devices import Devices, open_devices, pin_factory_for
+from edge.capture.loop import RecordingStatus, record
+from edge.capture.sdnotify import Notifier
+from edge.capture.status import Speedometer, status_line
+from edge.errors import ConfigError, EdgeError, HardwareError
+from edge.hardware.base import WheelEdge, WheelEncoder
+from edge.hardware.clock import StepDetector
+
+
+class _Relative(WheelEncoder):
+    """The wheel with ticks counted from the start of the pass."""
+
+    def __init__(self, wheel: WheelEncoder, base: int, speed: Speedometer) -> None:
+        self.wheel, self.base, self.speed = wheel, base, speed
+
+    def start(self) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+    def poll(self) -> list[WheelEdge]:
+        out = [WheelEdge(e.t_mono, e.ticks - self.base) for e in self.wheel.poll()]
+        for e in out:
+            self.speed.add(e.t_mono, e.ticks)
+        return out
+
+
+def read_calibration(path: Path) -> float | None:
+    """``metres_per_tick`` from a calibration file written by ``edge wheel calibrate``."""
+    import tomllib
+
+    if not path.is_file():
+        return None
+    try:
+        data = tomllib.loads(path.read_text())
+        value = float(data["metres_per_tick"])
+    except (tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"wheel calibration {path} is unreadable ({exc}); run "
+                          "'edge wheel calibrate --distance 10' again") from exc
+    if not value > 0:
+        raise ConfigError(f"wheel calibration {path}: metres_per_tick = {value} must be > 0")
+    return value
+
+
+class Recorder:
+    """Records passes as ``cfg`` says.
+
+    Parameters
+    ----------
+    cfg : the validated configuration.
+    clock : recording clock (default: the system's; the synthetic camera brings its own).
+    pin_factory : gpiozero pin factory for the wheel, button and LED (default from ``cfg``).
+    environ : environment for ``NOTIFY_SOCKET`` / ``WATCHDOG_USEC`` (default ``os.environ``).
+    out : where status lines go (default stderr).
+    devices : prebuilt :class:`~edge.capture.devices.Devices` (default from ``cfg``).
+    """
+
+    def __init__(self, cfg: RecordConfig, *, clock=None, pin_factory=None, environ=None, out=None,
+                 devices: Devices | None = None) -> None:
+        self.cfg = cfg
+        self.devices = devices if devices is not None else open_devices(cfg, clock, pin_factory)
+        self.clock = self.devices.clock
+        factory = pin_factory
+        if factory is None and (cfg.control.button_pin or cfg.control.led_pin):
+            factory = pin_factory_for(cfg.control.pin_factory, self.clock)
+        self._control_factory = factory
+        self.out = out if out is not None else sys.stderr
+        self.notifier = Notifier(environ, self.clock)
+        self.passes: list[Path] = []
+        self.statuses: list[RecordingStatus] = []
+        self.warnings: list[str] = []
+
+    # -- helpers ---------------------------------------------------------------
+    def _say(self, text: str) -> None:
+        print(f"edge: {text}", file=self.out, flush=True)
+
+    def _metres_per_tick(self) -> float | None:
+        if self.devices.metres_per_tick:
+            return self.devices.metres_per_tick
+        if self.cfg.wheel.backend == "none":
+            return None
+        value = read_calibration(self.cfg.calibration_path())
+        if value is None:
+            raise ConfigError(
+                f"the wheel is not calibrated: no [wheel] metres_per_tick and no calibration file "
+                f"{self.cfg.calibration_path()}; run 'edge wheel calibrate --distance 10' or set "
+                "[wheel] metres_per_tick"
+            )
+        return value
+
+    def _pass_path(self) -> Path:
+        o = self.cfg.output
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(self.clock.wall()))
+        base = o.name.format(route=o.route, time=stamp, n=len(self.passes) + 1)
+        root = self.cfg.passes_dir()
+        path = root / f"{base}.pass"
+        k = 2
+        while path.exists():
+            path = root / f"{base}-{k}.pass"
+            k += 1
+        return path
+
+    # -- running ---------------------------------------------------------------
+    def run(self) -> list[Path]:
+        """Record until done (see the module docstring); returns the passes written."""
+        d, cfg = self.devices, self.cfg
+        mpt = self._metres_per_tick()
+        self.cfg.passes_dir().mkdir(parents=True, exist_ok=True)
+        monitor = Monitor(cfg.checks, self.clock, cfg.passes_dir())
+        for f in monitor.preflight():
+            self.warnings.append(f.message)
+            self._say(f"warning: {f.message}")
+        control = Control(cfg.control.button_pin, cfg.control.led_pin, self._control_factory, self.clock)
+        control.install_signals()
+        try:
+            info = d.camera.open()
+            d.wheel.start()
+            if d.imu is not None:
+                d.imu.start()
+            if d.simulation is not None:
+                d.simulation.start()
+            self.info = info
+            if control.has_button:
+                self.notifier.ready("ready: press the button to record")
+                self._say("ready: press the button to start a pass")
+                while not control.exit.is_set():
+                    control.show("ready")
+                    if not self._wait_toggle(control):
+                        break
+                    self._record_one(info, mpt, monitor, control)
+            else:
+                self.notifier.ready("recording")
+                self._record_one(info, mpt, monitor, control)
+        except EdgeError:
+            control.show("error")
+            raise
+        finally:
+            self.notifier.stopping()
+            for closer in (d.camera.close, d.wheel.stop, getattr(d.imu, "stop", None)):
+                if closer is not None:
+                    try:
+                        closer()
+                    except Exception:
+                        pass
+            control.close()
+            self.notifier.close()
+        return self.passes
+
+    def _wait_toggle(self, control: Control) -> bool:
+        while not control.exit.is_set():
+            if control.toggle.is_set():
+                control.toggle.clear()
+                return True
+            self.notifier.feed()
+            self.clock.sleep(0.05)
+        return False
+
+    def _meta(self, info, mpt) -> dict:
+        o = self.cfg.output
+        return {
+            "site": o.site, "route": o.route, "device_profile": o.device_profile,
+            "width": info.width, "height": info.height, "fps": info.fps,
+            "intrinsics": info.intrinsics, "metres_per_tick": mpt,
+            "ntp_start": self.clock.ntp().as_dict(), "camera": {"backend": info.backend, **info.extra},
+            "wheel_backend": self.cfg.wheel.backend, **self.devices.meta,
+        }
+
+    def _record_one(self, info, mpt, monitor: Monitor, control: Control) -> Path:
+        from edge.passes import PassWriter
+
+        d, cfg = self.devices, self.cfg
+        path = self._pass_path()
+        speed = Speedometer()
+        wheel = _Relative(d.wheel, d.wheel.ticks, speed)
+        status = RecordingStatus()
+        steps = StepDetector(cfg.clock.step_threshold_s)
+        interval = cfg.control.status_interval_s
+        tty = hasattr(self.out, "isatty") and self.out.isatty()
+        state = {"next": None, "prints": 0, "stop": None}
+        start = self.clock.monotonic()
+        monitor.start()
+        control.show("recording")
+        self._say(f"recording {path}")
+
+        with PassWriter(path, self._meta(info, mpt), jpeg_quality=cfg.output.jpeg_quality,
+                        durable=cfg.output.durable) as writer:
+            writer.add_wheel(self.clock.monotonic(), 0)  # the zero reading anchors the route origin
+
+            def on_status(st: RecordingStatus) -> None:
+                monitor.frame(st.last_t_mono)
+                now = self.clock.monotonic()
+                if state["next"] is not None and now < state["next"]:
+                    return
+                state["next"] = now + interval
+                for f in monitor.update(st.last_edge_t_mono):
+                    writer.add_event(now, "warning" if f.active else "warning_cleared",
+                                     {"check": f.check, "mode": f.mode, "message": f.message})
+                    if f.active:
+                        self.warnings.append(f.message)
+                        self._say(f"warning: {f.message}")
+                line = status_line(
+                    elapsed=now - start, frames=st.frames, fps=monitor.fps(), drops=st.dropped,
+                    distance_m=st.ticks * mpt if mpt else None, speed=speed.speed(now, mpt),
+                    ntp=self.clock.ntp().describe(), free_bytes=monitor.disk_free(cfg.passes_dir()),
+                    warnings=[f.check for f in monitor.active.values()])
+                self.notifier.status(line)
+                if tty:
+                    print("\r" + line + "\x1b[K", end="", file=self.out, flush=True)
+                elif state["prints"] % 10 == 0:
+                    print(line, file=self.out, flush=True)
+                state["prints"] += 1
+
+            def should_stop() -> bool:
+                self.notifier.feed()
+                if control.exit.is_set():
+                    state["stop"] = f"signal {control.signal_name}" if control.signal_name else "exit"
+                elif control.toggle.is_set():
+                    control.toggle.clear()
+                    state["stop"] = "button"
+                elif monitor.stop_reason is not None:
+                    state["stop"] = "check"
+                elif cfg.control.max_seconds and self.clock.monotonic() - start >= cfg.control.max_seconds:
+                    state["stop"] = "max_seconds"
+                return state["stop"] is not None
+
+            failure = None
+            restarts = cfg.camera.restarts
+            while True:
+                try:
+                    record(d.camera, wheel, writer, self.clock, should_stop, on_status, imu=d.imu,
+                           step_detector=steps, stall_s=cfg.checks.stall_s, status=status)
+                    break
+                except HardwareError as exc:
+                    writer.add_event(self.clock.monotonic(), "camera_error", str(exc))
+                    writer.commit()
+                    if restarts <= 0:
+                        failure = exc
+                        break
+                    restarts -= 1
+                    self._say(f"warning: {exc}; reopening the camera ({restarts} restarts left)")
+                    try:
+                        d.camera.close()
+                        d.camera.open()
+                        writer.add_event(self.clock.monotonic(), "camera_restart", "")
+                    except HardwareError as again:
+                        failure = again
+                        break
+            if tty:
+                print(file=self.out)
+            ended = "camera_failure" if failure else (state["stop"] or "end_of_stream")
+            counters = getattr(d.wheel, "counters", None)
+            writer.update_meta(
+                ntp_end=self.clock.ntp().as_dict(), ended_by=ended, frames_dropped=status.dropped,
+                clock_steps=status.clock_steps, camera_stalls=status.stalls,
+                wheel_counters=counters() if counters else None,
+                stopped_by_check=monitor.stop_reason)
+            true = getattr(d.camera, "true_positions", None)
+            if true is not None:
+                import numpy as np
+
+                from edge.synth.generate import TRUE_POSITIONS
+
+                np.save(path / TRUE_POSITIONS, np.asarray(true, np.float64))
+                writer.update_meta(true_positions_file=TRUE_POSITIONS)
+        self.passes.append(path)
+        self.statuses.append(status)
+        control.show("ready" if control.has_button else "off")
+        distance = f", {status.ticks * mpt:.2f} m" if mpt else ""
+        self._say(f"wrote {path}: {status.frames} frames{distance} (ended by {ended})")
+        if failure is not None:
+            raise HardwareError(f"{failure} (the pass {path} keeps its {status.frames} frames)")
+        if monitor.stop_reason is not None:
+            raise HardwareError(f"stopped: {monitor.stop_reason} (the pass {path} is complete)")
+        return path

@@ -1,0 +1,60 @@
+"""``edge record``: the capture daemon (camera + wheel into a pass)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+DESCRIPTION = """\
+Record passes: open the configured camera and wheel encoder, write a pass
+under the passes directory, and show a live status line (elapsed time,
+frames, fps, drops, distance walked, speed, NTP state, disk left).  Stops on
+SIGINT/SIGTERM (the pass is finalised cleanly), at the end of a file or
+synthetic stream, after --seconds, or from the push button ([control]
+button_pin) in headless use.  Under systemd (Type=notify) it reports READY
+and feeds the watchdog.  Configuration: a TOML file (docs/CAPTURE.md); an
+unknown key is an error.
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("record", help="record passes from the camera and wheel (the capture daemon)",
+                              description=DESCRIPTION)
+    p.add_argument("--config", "-c", type=Path, default=None,
+                   help="TOML configuration (default: $EDGE_CONFIG, else /etc/edge/record.toml if it exists)")
+    p.add_argument("--out", type=Path, default=None, help="passes directory (overrides [output] dir)")
+    p.add_argument("--route", default=None, help="route name (overrides [output] route)")
+    p.add_argument("--camera", default=None, metavar="BACKEND",
+                   help="camera backend: v4l2, file, picamera2, synthetic, mock (overrides [camera] backend)")
+    p.add_argument("--source", default=None, metavar="PATH",
+                   help="video file or image folder for --camera file (overrides [camera] path)")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import os
+
+    from edge.capture import config as config_mod
+    from edge.capture.recorder import Recorder
+
+    path = args.config or os.environ.get("EDGE_CONFIG") or None
+    if path is None and Path("/etc/edge/record.toml").is_file():
+        path = "/etc/edge/record.toml"
+    cfg = config_mod.load(path)
+    overrides = {}
+    if args.out is not None:
+        overrides.setdefault("output", {})["dir"] = str(args.out)
+    if args.route is not None:
+        overrides.setdefault("output", {})["route"] = args.route
+    if args.camera is not None:
+        overrides.setdefault("camera", {})["backend"] = args.camera
+    if args.source is not None:
+        overrides.setdefault("camera", {})["path"] = str(args.source)
+    if args.seconds is not None:
+        overrides.setdefault("control", {})["max_seconds"] = args.seconds
+    if overrides:
+        cfg = config_mod.merge(cfg, overrides, source="command line")
+    passes = Recorder(cfg).run()
+    for p in passes:
+        print(p)
+    return 0
