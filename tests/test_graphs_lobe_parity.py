@@ -136,6 +136,17 @@ def test_graph_equals_reference_with_other_parameters(name, params):
     assert len(mod.grid_points(117, 208, **params)) == out.shape[0]
 
 
+def test_st_gabor_graph_where_the_azimuth_is_undefined():
+    """Flat blocks that flicker: gx = gy = 0 exactly but gt != 0, in both modes."""
+    t = np.arange(19)[:, None, None]
+    blocks = (np.arange(208)[None, None, :] // 40 + np.arange(117)[None, :, None] // 30) % 3
+    grey = np.round(60 + 40 * blocks + 15 * np.sin(t * (1 + blocks))).astype(np.uint8)
+    frames = np.repeat(grey[..., None], 3, axis=3)
+    zero, _ = _compare("st_gabor", frames, undefined_azimuth="zero")
+    bin0, _ = _compare("st_gabor", frames, undefined_azimuth="bin0")
+    assert np.abs(zero - bin0).max() > 0.1  # the clip does exercise the undefined case
+
+
 @pytest.mark.parametrize("name", METHODS)
 def test_graph_at_the_ends_of_a_pass(name):
     """A window padded at the first frame of a pass encodes the same way in both."""
