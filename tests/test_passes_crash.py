@@ -146,3 +146,23 @@ def test_recover_refuses_a_pass_still_being_written(tmp_path):
             recover_pass(path)
         with open_pass(path) as p:  # but it can be read meanwhile
             assert len(p) == 1 and not p.complete
+
+
+def test_finalising_while_a_reader_is_open(tmp_path):
+    import sqlite3
+
+    path = tmp_path / "busy.pass"
+    w = PassWriter(path)
+    w.add_frame(np.zeros((8, 8, 3), np.uint8), 0, 0)
+    w.commit()
+    reader = open_pass(path)
+    reader._conn.execute("BEGIN")
+    reader._conn.execute("SELECT count(*) FROM frames").fetchone()  # holds a read snapshot
+    w.close()  # still finalises; the database stays in WAL mode meanwhile
+    reader.close()
+    with open_pass(path) as p:
+        assert p.complete and len(p) == 1
+    assert recover_pass(path)["status"] == "already complete"
+    conn = sqlite3.connect(path / "pass.sqlite")
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
+    conn.close()

@@ -14,8 +14,7 @@ from hypothesis import strategies as st
 
 from edge.errors import ConfigError, InputDataError, PassError
 from edge.frames import THUMB_SHAPE, to_thumbnail
-from edge.passes import PassWriter, find_passes, open_pass
-from edge.passes import codec
+from edge.passes import PassWriter, codec, find_passes, open_pass
 
 
 def _jpeg(rgb: np.ndarray, q: int = 90) -> bytes:

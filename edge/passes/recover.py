@@ -12,6 +12,7 @@ Running it again on a complete pass changes nothing (idempotent).
 from __future__ import annotations
 
 import os
+import sqlite3
 import zlib
 
 import numpy as np
@@ -46,6 +47,12 @@ def recover_pass(path) -> dict:
                                 f"is not {FORMAT_VERSION}; use a matching edge release")
             n = conn.execute("SELECT count(*) FROM frames").fetchone()[0]
             if meta.get("complete"):
+                if conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal":
+                    try:  # finalised while a reader was open: make it one file now
+                        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+                        conn.execute("PRAGMA journal_mode=DELETE")
+                    except sqlite3.OperationalError:
+                        pass
                 return {"status": "already complete", "frames": n, "dropped_frames": 0,
                         "truncated_bytes": 0, "gt_source": meta.get("gt_source")}
             dropped, truncated = _trim(conn, directory)

@@ -80,7 +80,7 @@ RESERVED_META = frozenset(
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _POSITIVE_INT = ("width", "height")
-_POSITIVE_FLOAT = ("fps", "metres_per_tick", "jpeg_quality")
+_POSITIVE_FLOAT = ("fps", "metres_per_tick")
 _STRINGS = ("site", "route", "pass_id", "device_profile", "software_version", "timestamps")
 
 

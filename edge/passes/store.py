@@ -163,6 +163,9 @@ def finalise(conn: sqlite3.Connection, positions: np.ndarray | None, extra_meta:
     except BaseException:
         conn.execute("ROLLBACK")
         raise
-    conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-    conn.execute("PRAGMA journal_mode=DELETE")
+    try:  # one self-contained file; needs a moment without readers, else stays WAL (still valid)
+        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        conn.execute("PRAGMA journal_mode=DELETE")
+    except sqlite3.OperationalError:
+        pass
     return fields
