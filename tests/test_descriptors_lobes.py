@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from edge.descriptors import lobes, temporal
 from edge.errors import ConfigError, InputDataError
@@ -36,6 +38,14 @@ def test_grid_rejects_bad_parameters(kwargs):
         lobes.grid_axis(117, **params)
 
 
+@given(n=st.integers(1, 30), start=st.integers(-70, 30), length=st.integers(1, 80))
+def test_symmetric_indices_fold_like_numpy(n, start, length):
+    before, after = max(0, -start), max(0, start + length - n)
+    padded = np.pad(np.arange(n), (before, after), mode="symmetric")
+    got = lobes.symmetric_indices(n, start, start + length)
+    assert np.array_equal(got, padded[start + before:start + before + length])
+
+
 def test_symmetric_indices_match_numpy_symmetric_pad():
     for n in (1, 2, 5, 11):
         x = np.arange(n)
@@ -61,17 +71,15 @@ def test_centre_lobe_peaks_at_centre_and_is_isotropic():
 def test_outer_lobes_point_their_way():
     lb = lobes.pooling_lobes()
     y, x = np.mgrid[-5:6, -5:6]
-    for n, rho in enumerate(lobes.RHOS):
-        radii = []
+    radii = np.zeros((2, 8))
+    for n in range(len(lobes.RHOS)):
         for m in range(8):
             lobe = lb[1 + 8 * n + m]
             cy, cx = (lobe * y).sum(), (lobe * x).sum()  # centre of mass; y points down
             angle = np.degrees(np.arctan2(cy, cx)) % 360
             assert min(abs(angle - 45 * m), 360 - abs(angle - 45 * m)) < 1.0
-            radii.append(np.hypot(cy, cx))
-        if n == 1:
-            assert min(radii) > max(inner)
-        inner = radii
+            radii[n, m] = np.hypot(cy, cx)
+    assert radii[1].min() > radii[0].max()  # rho = 0.6 lies outside rho = 0.45
 
 
 def test_antialiased_resize_differs_from_plain_sampling():

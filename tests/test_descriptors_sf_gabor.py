@@ -132,3 +132,8 @@ def test_wrong_input_shapes(shape):
 def test_wrong_dtype():
     with pytest.raises(InputDataError, match="dtype float64"):
         sf_gabor.describe(np.zeros((1, 117, 208, 3)))
+
+
+def test_frame_too_small_for_the_grid():
+    with pytest.raises(ConfigError, match="no point on an axis of 12 pixels"):
+        sf_gabor.describe(np.zeros((1, 12, 40, 3), np.uint8))

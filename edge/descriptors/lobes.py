@@ -226,7 +226,7 @@ def normalise_rows(d: np.ndarray, eps: float) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- input checks
-def check_frames(frames, window: int, method: str, min_size: int = 1) -> np.ndarray:
+def check_frames(frames, window: int, method: str) -> np.ndarray:
     """Validate ``frames`` as ``(window, H, W, 3) uint8`` RGB and return it as an array."""
     if not isinstance(frames, np.ndarray):
         raise InputDataError(
@@ -241,10 +241,5 @@ def check_frames(frames, window: int, method: str, min_size: int = 1) -> np.ndar
     if frames.dtype != np.uint8:
         raise InputDataError(
             f"{method} frames have dtype {frames.dtype}; expected uint8 RGB (0..255)"
-        )
-    if min(frames.shape[1:3]) < min_size:
-        raise InputDataError(
-            f"{method} frames of {frames.shape[2]} x {frames.shape[1]} pixels are too small; "
-            f"need at least {min_size} pixels on each side"
         )
     return frames
