@@ -81,11 +81,13 @@ class Recorder:
     environ : environment for ``NOTIFY_SOCKET`` / ``WATCHDOG_USEC`` (default ``os.environ``).
     out : where status lines go (default stderr).
     devices : prebuilt :class:`~edge.capture.devices.Devices` (default from ``cfg``).
+    disk_free : ``(path) -> free bytes`` (default: ``shutil.disk_usage``).
     """
 
     def __init__(self, cfg: RecordConfig, *, clock=None, pin_factory=None, environ=None, out=None,
-                 devices: Devices | None = None) -> None:
+                 devices: Devices | None = None, disk_free=None) -> None:
         self.cfg = cfg
+        self._disk_free = disk_free
         self.devices = devices if devices is not None else open_devices(cfg, clock, pin_factory)
         self.clock = self.devices.clock
         factory = pin_factory
@@ -134,7 +136,8 @@ class Recorder:
         d, cfg = self.devices, self.cfg
         mpt = self._metres_per_tick()
         self.cfg.passes_dir().mkdir(parents=True, exist_ok=True)
-        monitor = Monitor(cfg.checks, self.clock, cfg.passes_dir())
+        monitor = Monitor(cfg.checks, self.clock, cfg.passes_dir(), **(
+            {"disk_free": self._disk_free} if self._disk_free is not None else {}))
         for f in monitor.preflight():
             self.warnings.append(f.message)
             self._say(f"warning: {f.message}")
