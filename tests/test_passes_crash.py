@@ -166,3 +166,30 @@ def test_finalising_while_a_reader_is_open(tmp_path):
     conn = sqlite3.connect(path / "pass.sqlite")
     assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
     conn.close()
+
+
+def test_frame_bytes_are_synced_before_their_index_rows_commit(tmp_path, monkeypatch):
+    import sqlite3
+
+    import edge.passes.writer as writer_module
+
+    path = tmp_path / "order.pass"
+    seen = []
+    real_sync = os.fdatasync
+
+    def spy(fd):
+        real_sync(fd)
+        conn = sqlite3.connect(path / "pass.sqlite")  # what a crash right now would leave
+        rows = conn.execute("SELECT count(*) FROM frames").fetchone()[0]
+        conn.close()
+        seen.append((os.fstat(fd).st_size, rows))
+
+    monkeypatch.setattr(writer_module.os, "fdatasync", spy)
+    rng = np.random.default_rng(0)
+    with PassWriter(path, commit_frames=2) as w:
+        for k in range(6):
+            w.add_frame(rng.integers(0, 256, (8, 8, 3), dtype=np.uint8), k, k)
+            if w.committed == len(w):
+                assert len(seen) == k + 1  # two files synced per commit of two frames
+    assert [rows for _, rows in seen] == [0, 0, 2, 2, 4, 4]  # synced while not yet indexed
+    assert all(size > 0 for size, _ in seen)
