@@ -60,6 +60,7 @@ def run(work: Path) -> None:
     rng = np.random.default_rng(0)
     print(f"machine: {platform.machine()} {platform.processor() or ''} "
           f"{os.cpu_count()} cpus, python {platform.python_version()}; disk of {work.resolve()}")
+    print("load average at start: {:.2f} {:.2f} {:.2f} (figures scale with it)".format(*os.getloadavg()))
     print("images: synthetic camera-like scenes (structure + edges + sensor noise)\n")
 
     n_hd = 150
