@@ -289,7 +289,7 @@ class Recorder:
             if true is not None:
                 import numpy as np
 
-                from edge.synth.generate import TRUE_POSITIONS
+                from edge.synth.site import TRUE_POSITIONS
 
                 np.save(path / TRUE_POSITIONS, np.asarray(true, np.float64))
                 writer.update_meta(true_positions_file=TRUE_POSITIONS)

@@ -17,22 +17,22 @@ Modules: :mod:`~edge.synth.world` (layout and per-pass conditions),
 :mod:`~edge.synth.scene` (lit atlases and sprites), :mod:`~edge.synth.render`
 (the ray caster), :mod:`~edge.synth.motion` (walking), :mod:`~edge.synth.profiles`
 (devices, camera response), :mod:`~edge.synth.camera`, :mod:`~edge.synth.wheel`,
-:mod:`~edge.synth.generate`, :mod:`~edge.synth.preview`.
+:mod:`~edge.synth.site`, :mod:`~edge.synth.preview`.
 """
 
 from __future__ import annotations
 
 
 def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: str = "mini", **kw):
-    """Write a synthetic site; see :func:`edge.synth.generate.generate`."""
-    from edge.synth.generate import generate as _generate
+    """Write a synthetic site; see :func:`edge.synth.site.generate`."""
+    from edge.synth.site import generate as _generate
 
     return _generate(out, corridors, passes, seed, scale, **kw)
 
 
 def true_positions(pass_path):
-    """Simulated true positions of a synthetic pass; see :func:`edge.synth.generate.true_positions`."""
-    from edge.synth.generate import true_positions as _tp
+    """Simulated true positions of a synthetic pass; see :func:`edge.synth.site.true_positions`."""
+    from edge.synth.site import true_positions as _tp
 
     return _tp(pass_path)
 

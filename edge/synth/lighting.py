@@ -21,6 +21,8 @@ CELL = 0.10
 DAYLIGHT_RGB = np.array([0.85, 0.93, 1.05], np.float32)
 PANEL_INTENSITY = 4.0
 WINDOW_RADIANCE = 2.2
+REACH = 12.0
+BLOCK = 4.0
 
 
 def sources(spec: CorridorSpec, cond: PassConditions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -46,11 +48,28 @@ def sources(spec: CorridorSpec, cond: PassConditions) -> tuple[np.ndarray, np.nd
     return (np.asarray(pos, np.float32), np.asarray(nrm, np.float32), np.asarray(rgb, np.float32))
 
 
-def irradiance(points: np.ndarray, normal, src) -> np.ndarray:
-    """Irradiance ``(P, 3)`` at ``points (P, 3)`` with one shared ``normal`` from ``src`` (see :func:`sources`)."""
-    pos, nrm, rgb = src
+def irradiance(points: np.ndarray, normal, src, reach: float = REACH) -> np.ndarray:
+    """Irradiance ``(P, 3)`` at ``points (P, 3)`` with one shared ``normal`` from ``src`` (see :func:`sources`).
+
+    Sources more than ``reach`` metres away along ``z`` are left out (their
+    contribution falls as the fourth power of distance); points are processed
+    in blocks of :data:`BLOCK` metres of ``z``.
+    """
+    pos = src[0]
+    out = np.zeros((len(points), 3), np.float32)
     if len(pos) == 0:
-        return np.zeros((len(points), 3), np.float32)
+        return out
+    pz = points[:, 2]
+    for z0 in np.arange(float(pz.min()), float(pz.max()) + BLOCK, BLOCK):
+        m = (pz >= z0) & (pz < z0 + BLOCK)
+        near = np.abs(pos[:, 2] - (z0 + BLOCK / 2)) < reach + BLOCK / 2
+        if m.any() and near.any():
+            out[m] = _irradiance(points[m], normal, tuple(a[near] for a in src))
+    return out
+
+
+def _irradiance(points: np.ndarray, normal, src) -> np.ndarray:
+    pos, nrm, rgb = src
     v = pos[None, :, :] - points[:, None, :]  # point -> light, (P, K, 3)
     d2 = np.maximum((v * v).sum(-1), 0.04)
     cos_s = np.maximum(v @ np.asarray(normal, np.float32), 0)

@@ -75,6 +75,22 @@ class Renderer:
 
         ``t_pass`` (seconds since the pass started) places the moving people.
         """
+        hit = self.cast(pose)
+        img = self._sample(hit["surface"], hit["level"], hit["u"], hit["v"])
+        img *= hit["shade"][:, None]
+        if self.scene.sprites:
+            x, y, z = (float(p) for p in pose[:3])
+            self._sprites(img, hit["t"], hit["d"], (x, y, z), hit["R"], t_pass)
+        return img.reshape(self.intr.height, self.intr.width, 3)
+
+    def cast(self, pose) -> dict:
+        """Intersect every pixel's ray with the corridor (sprites aside).
+
+        Returns flat ``(H*W,)`` arrays: ``t`` distance along the unit ray (m),
+        ``surface`` index into :data:`edge.synth.scene.SURFACES`, ``u``, ``v``
+        atlas coordinates (m), ``level`` mip level, ``shade`` (pillar side
+        faces are darker); plus ``d`` ``(H*W, 3)`` ray directions and ``R``.
+        """
         x, y, z, yaw, pitch, roll = (float(p) for p in pose)
         R = rotation(yaw, pitch, roll)
         d = self.rays @ R.T
@@ -103,11 +119,9 @@ class Renderer:
         cosi = np.abs(np.where(hit_side, dx, np.where(hit_fc, dy, dz)))
         foot = t * self.pix / np.sqrt(np.maximum(cosi, 0.05))
         level = np.clip(np.floor(np.log2(np.maximum(foot, 1e-6) / TEXEL) + 0.5), 0, self.scene.levels - 1).astype(np.int64)
-        img = self._sample(sid, level, u.astype(np.float32), v.astype(np.float32))
-        img *= np.where(hit_side, shade, 1)[:, None]
-        if self.scene.sprites:
-            self._sprites(img, t, d, (x, y, z), R, t_pass)
-        return img.reshape(self.intr.height, self.intr.width, 3)
+        shade = np.where(hit_side, shade, 1).astype(np.float32)
+        return {"t": t, "surface": sid, "u": u.astype(np.float32), "v": v.astype(np.float32),
+                "level": level, "shade": shade, "d": d, "R": R}
 
     def _pillars(self, x, z, dx, dz, sx, hw, t_side, u_side, shade):
         sp = self.scene.spec
