@@ -195,11 +195,12 @@ def describe(frames: np.ndarray, step: int = 3, subblock_size: int = 2) -> np.nd
     q = quantise(subblock_means(gradients(to_grey(frames)), s))  # (6, T, Hb, Wb)
     hb, wb = q.shape[2:]
     hc, wc = hb - s * (SUBBLOCKS - 1), wb - s * (SUBBLOCKS - 1)
-    cells = np.zeros((N_BINS, q.shape[1], hc, wc), np.float32)
+    # a cell sums its 3 x 3 x 3 sub-blocks: first over its frames, then over space
+    q = q.reshape(N_BINS, T_CELLS, SUBBLOCKS * SUBBLOCK_FRAMES, hb, wb).sum(axis=2)
+    cells = np.zeros((N_BINS, T_CELLS, hc, wc), np.float32)
     for sy in range(SUBBLOCKS):
         for sx in range(SUBBLOCKS):
             cells += q[:, :, s * sy:s * sy + hc, s * sx:s * sx + wc]
-    cells = cells.reshape(N_BINS, T_CELLS, SUBBLOCKS * SUBBLOCK_FRAMES, hc, wc).sum(axis=2)
     cell = SUBBLOCKS * s
     out = np.empty((rows, cols, XY_CELLS, XY_CELLS, T_CELLS, N_BINS), np.float32)
     for cy in range(XY_CELLS):

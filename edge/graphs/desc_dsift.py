@@ -13,7 +13,7 @@ opset-17 operators only:
    triangular x Gaussian kernels of the row bins, then along columns with
    those of the column bins (each kernel placed at its bin's offset inside
    one ``3 * bin_size + 2 * bin_size - 1`` tall/wide filter, stride ``step``);
-5. ``Reshape``/``Transpose`` into VLFeat's bin order and the normalisations.
+5. ``Gather`` + 2-D ``Transpose`` into VLFeat's bin order, and the normalisations.
 
 Input ``frames`` ``(1, 117, 208, 3) uint8``; output ``descriptors``
 ``(N, 128) float32`` with ``N = rows * cols`` as in
@@ -109,9 +109,7 @@ def build(step: int = 3, bin_size: int = 3, smooth: float | None = 1.2,
     wx = g.const(wx.reshape(n_t * n_b * n_b, 1, 1, -1), "pool_cols")
     y = g.op("Conv", [ops.pad_edge(g, y, 0, 0, p, p), wx], group=n_t * n_b, strides=[1, step])
     # channels are (t, by, bx); VLFeat's order is t + 8 * (bx + 4 * by)
-    y = g.op("Reshape", [y, ops.ints(g, [n_t, n_b, n_b, rows, cols])])
-    y = g.op("Transpose", [y], perm=[3, 4, 1, 2, 0])
-    d = g.op("Reshape", [y, ops.ints(g, [rows * cols, ref.DIM])])
+    d = ops.channels_to_rows(g, y, (n_t, n_b, n_b), (1, 2, 0), rows * cols)
     if min_mass > 0:
         area = float((bin_size * (n_b - 1) + 1) ** 2)
         mass = g.op("Div", [g.op("ReduceSum", [d, ops.ints(g, [1])], keepdims=1),

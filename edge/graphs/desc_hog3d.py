@@ -9,11 +9,11 @@ time axis of the window as the batch axis:
    reference reads the same means from an integral video);
 3. projection on the 6 dodecahedron axes as a 1 x 1 ``Conv``, then ``Abs``,
    threshold (``Sub`` + ``Relu``) and rescaling to the gradient magnitude;
-4. cell histograms as a depthwise ``Conv`` of ones with dilation ``s`` (3 x 3
-   sub-blocks) and a ``ReduceSum`` over each cell's 3 frames;
+4. cell histograms as a ``ReduceSum`` over each cell's 3 frames and a depthwise
+   ``Conv`` of ones with dilation ``s`` (3 x 3 sub-blocks);
 5. the 4 x 4 cells of every patch gathered exactly by a depthwise one-hot ``Conv``
-   with dilation = cell size and stride = grid step, then ``Reshape``/``Transpose``
-   and the L2 normalisation.
+   with dilation = cell size and stride = grid step, then ``Gather`` + 2-D
+   ``Transpose`` into the descriptor's order and the L2 normalisation.
 
 Input ``frames`` ``(8, 117, 208, 3) uint8``; output ``descriptors``
 ``(rows * cols, 192) float32`` (1984 rows with the defaults).
@@ -73,12 +73,12 @@ def build(step: int = 3, subblock_size: int = 2):
     qn = g.op("Sqrt", [g.op("ReduceSum", [g.op("Mul", [qp, qp]), ops.ints(g, [1])], keepdims=1)])
     q = g.op("Div", [g.op("Mul", [mag, qp]), g.op("Add", [qn, ops.scalar(g, ref._EPS)])])
 
+    # sum each temporal cell's frames first (3x less work for the spatial sum that follows)
+    hb, wb = h - s + 1, w - s + 1
+    q = g.op("Reshape", [q, ops.ints(g, [ref.T_CELLS, nt // ref.T_CELLS, nb, hb, wb])])
+    q = g.op("ReduceSum", [q, ops.ints(g, [1])], keepdims=0)  # (ct, bin, Hb, Wb)
     ones = np.ones((nb, 1, sb, sb), np.float32)
     cells = g.op("Conv", [q, g.const(ones, "cell_sum")], group=nb, dilations=[s, s])
-    hc = h - s + 1 - s * (sb - 1)
-    wc = w - s + 1 - s * (sb - 1)
-    cells = g.op("Reshape", [cells, ops.ints(g, [ref.T_CELLS, nt // ref.T_CELLS, nb, hc, wc])])
-    cells = g.op("ReduceSum", [cells, ops.ints(g, [1])], keepdims=0)  # (ct, bin, Hc, Wc)
 
     pick = np.zeros((nb, nc * nc, 1, nc, nc), np.float32)
     for cy in range(nc):
@@ -87,9 +87,8 @@ def build(step: int = 3, subblock_size: int = 2):
     cell = sb * s
     d = g.op("Conv", [cells, g.const(pick.reshape(nb * nc * nc, 1, nc, nc), "cell_pick")],
              group=nb, dilations=[cell, cell], strides=[step, step])  # (ct, bin*16+cy*4+cx, r, c)
-    d = g.op("Reshape", [d, ops.ints(g, [ref.T_CELLS, nb, nc, nc, rows, cols])])
-    d = g.op("Transpose", [d], perm=[4, 5, 2, 3, 0, 1])
-    d = g.op("Reshape", [d, ops.ints(g, [rows * cols, ref.DIM])])
+    # channels are (ct, bin, cy, cx); the descriptor's order is (cy, cx, ct, bin)
+    d = ops.channels_to_rows(g, d, (ref.T_CELLS, nb, nc, nc), (2, 3, 0, 1), rows * cols)
     d = ops.l2_normalise(g, d, ref._EPS)
     g.output(d, "descriptors", TensorProto.FLOAT, [rows * cols, ref.DIM])
     meta = {"method": "hog3d", "dim": ref.DIM, "window": ref.WINDOW,

@@ -44,14 +44,12 @@ def grey(g, frames: str) -> str:
     Same arithmetic as :func:`edge.frames.to_grey`: ``(r*R + g*G) + b*B`` in float32,
     then round half to even.
     """
-    from onnx import TensorProto
-
-    f = g.op("Cast", [frames], to=TensorProto.FLOAT)
-    chans = g.op("Split", [f, ints(g, [1, 1, 1])], outputs=3, axis=3)
+    # channel planes first: elementwise ops on (T, 1, H, W) planes are far faster in
+    # onnxruntime than on the (T, H, W, 1) slices of the interleaved image
+    chans = g.op("Split", [rgb_float(g, frames), ints(g, [1, 1, 1])], outputs=3, axis=1)
     terms = [g.op("Mul", [c, scalar(g, w)]) for c, w in zip(chans, LUMA_WEIGHTS, strict=True)]
     y = g.op("Add", [g.op("Add", [terms[0], terms[1]]), terms[2]])
-    y = g.op("Round", [y])
-    return g.op("Transpose", [y], perm=[0, 3, 1, 2])
+    return g.op("Round", [y])
 
 
 def pad_edge(g, x: str, top: int, bottom: int, left: int, right: int) -> str:
@@ -99,6 +97,20 @@ def central_difference(g, x: str, axis: int, length: int) -> str:
     index[axis] = length - 1
     ends[tuple(index)] = 2.0
     return g.op("Mul", [half, g.const(ends, "ends")])
+
+
+def channels_to_rows(g, x: str, shape: tuple[int, ...], order: tuple[int, ...], n: int) -> str:
+    """``(B, C, rows, cols)`` feature maps -> ``(n = rows * cols, prod(shape))`` descriptors.
+
+    The maps' leading ``B * C`` channels are indexed by ``shape`` (row-major); the
+    descriptor's columns are those axes permuted by ``order``.  Done as a ``Gather`` of
+    whole channel planes and one 2-D ``Transpose`` (much cheaper than a many-axis one).
+    """
+    dim = int(np.prod(shape))
+    perm = np.arange(dim).reshape(shape).transpose(order).ravel().astype(np.int64)
+    y = g.op("Reshape", [x, ints(g, [dim, n])])
+    y = g.op("Gather", [y, g.const(perm, "layout")], axis=0)
+    return g.op("Transpose", [y], perm=[1, 0])
 
 
 def l2_normalise(g, x: str, eps: float, axis: int = 1) -> str:
