@@ -171,7 +171,10 @@ def test_writer_rejects_bad_input(tmp_path):
             w.add_frame(np.zeros((8, 8), np.uint8), 2.0, 2.0)
         with pytest.raises(InputDataError, match="finite"):
             w.add_frame(img, float("nan"), 2.0)
-        w.add_wheel(5.0, 1)
+        for bad in (None, "3", 1.5, float("inf")):
+            with pytest.raises(InputDataError, match="expected an integer"):
+                w.add_wheel(5.0, bad)
+        w.add_wheel(5.0, np.int64(1))
         with pytest.raises(InputDataError, match="must not decrease"):
             w.add_wheel(4.0, 2)
         with pytest.raises(InputDataError, match="accel"):

@@ -170,6 +170,7 @@ class PassWriter:
                 )
             from edge.frames import to_thumbnail
 
+            rgb = np.ascontiguousarray(rgb)
             jpeg = codec.encode_jpeg(rgb, self.jpeg_quality)
             size = (rgb.shape[1], rgb.shape[0])
             thumb = to_thumbnail(rgb)
@@ -194,7 +195,11 @@ class PassWriter:
         """Log the wheel's cumulative signed tick count ``ticks`` after an edge at ``t_mono``."""
         self._check_open()
         t_mono = _finite(t_mono, "wheel t_mono")
-        if isinstance(ticks, bool) or int(ticks) != ticks:
+        try:
+            whole = not isinstance(ticks, bool | str) and int(ticks) == ticks
+        except (TypeError, ValueError, OverflowError):
+            whole = False
+        if not whole:
             raise InputDataError(f"wheel ticks={ticks!r} at t_mono {t_mono}: expected an integer")
         if self._last_wheel_t is not None and t_mono < self._last_wheel_t:
             raise InputDataError(
