@@ -228,3 +228,19 @@ def test_thumbnails_in_any_order_and_in_long_runs(tmp_path):
         assert p.thumbnails([]).shape == (0, *THUMB_SHAPE)
         with pytest.raises(ConfigError, match="expected a 1-d sequence of integers"):
             p.thumbnails([0.5])
+
+
+def test_sqlite_utils_reads_meta_and_ground_truth(tmp_path):
+    import json
+
+    import sqlite_utils
+
+    with PassWriter(tmp_path / "u.pass", {"site": "lab", "metres_per_tick": 0.5}) as w:
+        w.add_wheel(0.0, 0)
+        w.add_wheel(1.0, 2)
+        w.add_frame(np.zeros((8, 8, 3), np.uint8), 0.5, 0.5)
+    db = sqlite_utils.Database(tmp_path / "u.pass" / "pass.sqlite")
+    assert {"meta", "frames", "wheel", "imu", "events", "ground_truth"} <= set(db.table_names())
+    meta = {r["key"]: json.loads(r["value"]) for r in db["meta"].rows}
+    assert meta["site"] == "lab" and meta["complete"] is True
+    assert list(db["ground_truth"].rows) == [{"idx": 0, "position": 0.5}]
