@@ -37,10 +37,12 @@ def _model(name, **params):
     return _MODELS[key]
 
 
-def _session(model, threads=1):
+def _session(model, threads=1, level=None):
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
+    if level is not None:
+        opts.graph_optimization_level = level
     return ort.InferenceSession(model.SerializeToString(), opts,
                                 providers=["CPUExecutionProvider"])
 
@@ -103,6 +105,18 @@ def test_graph_equals_reference_on_synthetic_frames(name, kind):
     norms = np.linalg.norm(out, axis=1)
     assert np.all((np.abs(norms - 1) < 1e-5) | (norms == 0))
     assert (norms > 0).mean() > 0.99
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_graph_without_onnxruntime_optimisations(name):
+    """The graph as written (no fusions, no blocked layouts) is already the reference."""
+    frames = _synthetic("scene", get_method(name).WINDOW, seed=2)
+    ref = get_method(name).describe(frames)
+    sess = _session(_model(name), level=ort.GraphOptimizationLevel.ORT_DISABLE_ALL)
+    out = sess.run(["descriptors"], {"frames": frames})[0]
+    diff = float(np.abs(out - ref).max())
+    print(f"\n{name} unoptimised: max |graph - reference| = {diff:.2e}")
+    assert diff < TOL
 
 
 @pytest.mark.parametrize("name", METHODS)
