@@ -60,17 +60,19 @@ def test_scores_equal_brute_force(tmp_path, kind):
         assert 0.0 <= res.confidence <= 1.0
 
 
-def test_chi2_chunks_give_the_same_scores(tmp_path, monkeypatch):
-    import edge.index.query as query
-
+def test_chi2_of_words_absent_from_the_index_is_zero(tmp_path):
     path = tmp_path / "site.sqlite"
     sha, truth = make_index(path, "ha", dim=200)
     with open_index(path) as ix:
         db = ix.load_encodings(sha)
-    q = np.random.default_rng(1).poisson(0.5, 200).astype(np.float32)
-    whole = Matcher(db).scores(q)
-    monkeypatch.setattr(query, "_CHUNK", 7)
-    np.testing.assert_allclose(Matcher(db).scores(q), whole, rtol=1e-12)
+    dense = db.to_dense()
+    unused = np.flatnonzero(dense.sum(axis=0) == 0)
+    q = np.zeros(200, np.float32)
+    if unused.size:
+        q[unused] = 3.0
+        assert not Matcher(db).scores(q).any()
+    q[:] = 0
+    assert not Matcher(db).scores(q).any()     # an empty histogram matches nothing
 
 
 def test_query_finds_its_own_frame_and_route(tmp_path):

@@ -32,9 +32,6 @@ from edge import scoring
 from edge.errors import ConfigError, ModelError
 from edge.index.store import EncodingSet
 
-#: Postings touched per vectorised chunk of a chi2 query (bounds temporary memory).
-_CHUNK = 1 << 22
-
 
 def likelihoods(scores: np.ndarray, sharpness: float = 8.0) -> np.ndarray:
     """Turn similarity scores ``(N,)`` into likelihoods ``(N,)`` in ``(0, 1]``, best = 1.
@@ -107,12 +104,14 @@ class Matcher:
         if name == "chi2":
             self._build_inverted_file()
         else:
-            x = db.to_dense().astype(np.float32)
+            x = np.array(db.to_dense(), dtype=np.float32)  # a copy: normalised in place below
             if name == "hellinger":
-                self._x = scoring.hellinger_normalise(x).astype(np.float32)
+                for lo in range(0, self.n, 1024):  # block-wise: no float64 copy of the index
+                    blk = x[lo:lo + 1024]
+                    np.copyto(blk, scoring.hellinger_normalise(blk).astype(np.float32))
             else:
-                self._x = x
                 self._sq = np.einsum("ij,ij->i", x, x, dtype=np.float64)
+            self._x = x
 
     # -- construction ----------------------------------------------------
     def _build_inverted_file(self) -> None:
@@ -177,25 +176,17 @@ class Matcher:
         if q.min() < 0:
             raise ModelError("chi2 scoring needs a non-negative query histogram")
         a = scoring.l2_normalise(q)
-        qw = np.flatnonzero(a > 0)
-        starts = self._post_ptr[qw]
-        lens = self._post_ptr[qw + 1] - starts
         out = np.zeros(self.n, dtype=np.float64)
-        cum = np.cumsum(lens)
-        total = int(cum[-1]) if cum.size else 0
-        # Chunks of the query's words touching at most ~_CHUNK postings each.
-        cuts = np.searchsorted(cum, np.arange(_CHUNK, total, _CHUNK), side="left") + 1
-        edges = np.unique(np.concatenate([[0], cuts, [qw.size]]).astype(np.int64))
-        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-            s, ln = starts[lo:hi], lens[lo:hi]
-            count = int(ln.sum())
-            if not count:
+        ptr, rows, vals = self._post_ptr, self._post_rows, self._post_vals
+        # One posting list per shared word; a row occurs at most once in a list,
+        # so the fancy-indexed += is a correct scatter-add.
+        for w in np.flatnonzero(a > 0):
+            lo, hi = ptr[w], ptr[w + 1]
+            if lo == hi:
                 continue
-            idx = np.repeat(s - (np.cumsum(ln) - ln), ln) + np.arange(count)
-            b = self._post_vals[idx].astype(np.float64)
-            av = np.repeat(a[qw[lo:hi]], ln)
-            out += np.bincount(self._post_rows[idx], weights=2.0 * av * b / (av + b),
-                               minlength=self.n)
+            b = vals[lo:hi]
+            aw = np.float32(a[w])
+            out[rows[lo:hi]] += (2.0 * aw) * b / (aw + b)
         return out
 
     def query(self, q: np.ndarray, k: int = 5, route: str | None = None,

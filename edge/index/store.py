@@ -317,31 +317,47 @@ class Index:
             "JOIN indexed_passes ip ON ip.pass_id = p.pass_id AND ip.model_sha256 = e.model_sha256 "
             f"WHERE {' AND '.join(where)} ORDER BY p.route, p.pass_id, f.idx"
         )
-        rows = self.conn.execute(sql, params).fetchall()
-        if not rows:
+        dim = int(model["dim"])
+        kind = codec.kind_for(model["encoding"])
+        meta_rows, words, values = [], [], []
+        dense = None
+        if kind == "dense":
+            count = self.conn.execute(f"SELECT count(*) FROM ({sql})", params).fetchone()[0]
+            dense = np.empty((count, dim), dtype=np.float32)
+        cur = self.conn.execute(sql, params)
+        for i, r in enumerate(cur):
+            meta_rows.append(r[:5])
+            if kind == "dense":
+                v = np.frombuffer(r[7], dtype=codec.VALUE_DTYPE)
+                if v.size != dim or i >= len(dense):
+                    raise IndexStoreError(
+                        f"index {self.path}: frame {r[0]} has a dense encoding of {v.size} "
+                        f"values, model {model_sha256[:12]} makes {dim}; rebuild the index")
+                dense[i] = v
+            else:
+                words.append(r[5])
+                values.append(r[6])
+        if not meta_rows:
             raise IndexStoreError(
                 f"index {self.path} has no complete passes encoded by model {model_sha256[:12]}"
                 + (f" on routes {', '.join(routes)}" if routes else "")
                 + "; add some with 'edge index add'"
             )
-        dim = int(model["dim"])
-        kind = codec.kind_for(model["encoding"])
         out = EncodingSet(
             model=model, kind=kind, dim=dim,
-            frame_ids=np.array([r[0] for r in rows], dtype=np.int64),
-            frame_idx=np.array([r[1] for r in rows], dtype=np.int64),
-            pass_ids=np.array([r[2] for r in rows], dtype=object),
-            routes=np.array([r[3] for r in rows], dtype=object),
-            positions=np.array([r[4] for r in rows], dtype=np.float64),
+            frame_ids=np.array([r[0] for r in meta_rows], dtype=np.int64),
+            frame_idx=np.array([r[1] for r in meta_rows], dtype=np.int64),
+            pass_ids=np.array([r[2] for r in meta_rows], dtype=object),
+            routes=np.array([r[3] for r in meta_rows], dtype=object),
+            positions=np.array([r[4] for r in meta_rows], dtype=np.float64),
         )
         if kind == "dense":
-            blob = b"".join(r[7] for r in rows)
-            out.dense = np.frombuffer(blob, dtype=codec.VALUE_DTYPE).reshape(len(rows), dim).copy()
+            out.dense = dense[:len(meta_rows)]
         else:
-            lengths = np.array([len(r[5]) // 4 for r in rows], dtype=np.int64)
+            lengths = np.array([len(w) // 4 for w in words], dtype=np.int64)
             out.indptr = np.concatenate([[0], np.cumsum(lengths)])
-            out.words = np.frombuffer(b"".join(r[5] for r in rows), dtype=codec.WORD_DTYPE).copy()
-            out.values = np.frombuffer(b"".join(r[6] for r in rows), dtype=codec.VALUE_DTYPE).copy()
+            out.words = np.frombuffer(b"".join(words), dtype=codec.WORD_DTYPE).copy()
+            out.values = np.frombuffer(b"".join(values), dtype=codec.VALUE_DTYPE).copy()
             if out.words.size != out.values.size or (out.words.size and out.words.max() >= dim):
                 raise IndexStoreError(
                     f"index {self.path}: sparse encodings of model {model_sha256[:12]} are "
