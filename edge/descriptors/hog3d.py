@@ -127,7 +127,9 @@ def quantise(g: np.ndarray) -> np.ndarray:
     """
     p = face_axes()
     mag = np.sqrt(np.sum(g * g, axis=0, keepdims=True))
-    proj = np.abs(np.tensordot(p, g, axes=1)) / (mag + np.float32(_EPS))
+    axes = p.reshape(N_BINS, 3, *([1] * (g.ndim - 1)))
+    dot = axes[:, 0] * g[0] + axes[:, 1] * g[1] + axes[:, 2] * g[2]  # P g, one axis per row
+    proj = np.abs(dot) / (mag + np.float32(_EPS))
     qp = np.maximum(proj - np.float32(THRESHOLD), 0)
     qn = np.sqrt(np.sum(qp * qp, axis=0, keepdims=True))
     return (mag * qp / (qn + np.float32(_EPS))).astype(np.float32)
@@ -203,8 +205,8 @@ def describe(frames: np.ndarray, step: int = 3, subblock_size: int = 2) -> np.nd
             cells += q[:, :, s * sy:s * sy + hc, s * sx:s * sx + wc]
     cell = SUBBLOCKS * s
     out = np.empty((rows, cols, XY_CELLS, XY_CELLS, T_CELLS, N_BINS), np.float32)
-    for cy in range(XY_CELLS):
-        for cx in range(XY_CELLS):
+    for cy in range(XY_CELLS):  # cell (cy, cx) of patch (i, j) starts at
+        for cx in range(XY_CELLS):  # (step * i + cy * cell, step * j + cx * cell)
             block = cells[:, :, cy * cell::step, cx * cell::step][:, :, :rows, :cols]
             out[:, :, cy, cx] = block.transpose(2, 3, 1, 0)
     d = out.reshape(rows * cols, DIM)

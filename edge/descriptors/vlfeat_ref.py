@@ -154,6 +154,13 @@ def dsift(grey, step: int = 3, bin_size: int = 3, smooth: float | None = 1.2,
         raise ConfigError(f"vl_dsift_new_basic refused width {w}, height {h}, step {step}, "
                           f"bin size {bin_size}")
     try:
+        f = filt.contents
+        seen = (f.imWidth, f.imHeight, f.stepX, f.stepY, f.geom.binSizeX, f.geom.numBinT)
+        if seen != (w, h, step, step, bin_size, 8):
+            raise ConfigError(
+                f"this libvl's VlDsiftFilter layout differs from VLFeat 0.9.21's (read back "
+                f"{seen}); use Debian's libvlfeat1 0.9.21 or point EDGE_LIBVL at one"
+            )
         filt.contents.useFlatWindow = int(bool(flat_window))
         filt.contents.windowSize = float(window_size)
         lib._vl_dsift_update_buffers(filt)
