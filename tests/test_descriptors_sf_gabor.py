@@ -67,9 +67,10 @@ def test_shape_formula_and_unit_norms(texture):
     for h, w, border, stride in [(60, 80, 6, 3), (117, 208, 10, 4), (40, 41, 0, 2)]:
         frame = _grey_rgb(texture[:h, :w])
         n = len(sf_gabor.grid_points(h, w, border=border, stride=stride))
-        rows = len(range(-(-border // stride) * stride, h - border - 1, stride))
-        cols = len(range(-(-border // stride) * stride, w - border - 1, stride))
-        assert n == rows * cols
+        def count(size):  # the docstring's n(S)
+            return (size - border - 2) // stride - int(np.ceil(border / stride)) + 1
+
+        assert n == count(h) * count(w)
         assert sf_gabor.describe(frame, border=border, stride=stride).shape == (n, 136)
 
 

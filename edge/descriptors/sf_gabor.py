@@ -18,8 +18,9 @@ therefore large where the intensity *decreases* along direction ``k * 45``
 degrees (``y`` pointing down the image): a left-to-right brightening edge
 lights channel 4 (180 degrees), not channel 0.
 
-Output shape: ``N = rows * cols`` with ``rows = len(grid_axis(H, border, stride))``,
-``cols = len(grid_axis(W, border, stride))``; ``(N, 136)``.
+Output shape: ``(N, 136)`` with ``N = n(H) * n(W)``,
+``n(S) = floor((S - border - 2) / stride) - ceil(border / stride) + 1``
+(35 x 65 = 2275 on 117 x 208 with border 6, stride 3).
 
 Departures from the paper
 -------------------------

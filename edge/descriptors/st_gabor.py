@@ -25,7 +25,9 @@ With convolutions, ``(gx, gy, gt)`` points *down* the intensity gradient
 For the first and last frames of a pass, cut the window with
 :func:`edge.descriptors.temporal.pad_window` (symmetric by default).
 
-Output shape: ``(rows * cols, 221)``, ``rows, cols = grid_shape(H, W, border, stride)``.
+Output shape: ``(N, 221)`` with ``N = n(H) * n(W)``,
+``n(S) = floor((S - border - 2) / stride) - ceil(border / stride) + 1``
+(33 x 63 = 2079 on 117 x 208 with border 9, stride 3).
 
 Departures from the paper
 -------------------------

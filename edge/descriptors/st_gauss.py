@@ -19,7 +19,9 @@ On the greyscale stack (ITU-R 601 luma, rounded, 0..255) of a window of
 For the first and last frames of a pass, cut the window with
 :func:`edge.descriptors.temporal.pad_window` (symmetric by default).
 
-Output shape: ``(rows * cols, 136)``, ``rows, cols = grid_shape(H, W, border, stride)``.
+Output shape: ``(N, 136)`` with ``N = n(H) * n(W)``,
+``n(S) = floor((S - border - 2) / stride) - ceil(border / stride) + 1``
+(33 x 63 = 2079 on 117 x 208 with border 9, stride 3).
 
 Departures from the paper
 -------------------------
