@@ -104,3 +104,16 @@ def test_every_command_has_help(sub, capsys):
         main(["pass", sub, "--help"])
     assert exc.value.code == 0
     assert "PASS" in capsys.readouterr().out
+
+
+def test_export_refuses_frame_positions_and_missing_ground_truth(tmp_path, capsys):
+    w = PassWriter(tmp_path / "seq.pass", {"route": "C1", "pass_id": "C1_P01",
+                                           "position_unit": "frame"})
+    w.add_frame(np.zeros((8, 8, 3), np.uint8), 0, 0)
+    w.set_positions([0])
+    w.close()
+    assert main(["pass", "export", str(tmp_path / "seq.pass"), "--out", str(tmp_path / "o")]) == 1
+    assert "not metres" in capsys.readouterr().err
+    _record(tmp_path / "open.pass", finish=False)
+    assert main(["pass", "export", str(tmp_path / "open.pass"), "--out", str(tmp_path / "o")]) == 1
+    assert "no ground truth: it is incomplete" in capsys.readouterr().err
