@@ -61,10 +61,10 @@ def pad_edge(g, x: str, top: int, bottom: int, left: int, right: int) -> str:
 
 
 def separable_smooth(g, x: str, taps: np.ndarray) -> str:
-    """Convolve every channel of ``(N, C, H, W)`` with ``taps`` along H then W, border replicated.
+    """Convolve ``(N, 1, H, W)`` with ``taps`` along H then W, border replicated.
 
-    ``taps`` must be symmetric (odd length); ``C`` is taken from the kernel being
-    depthwise over a channel dimension of 1 after reshaping, so any ``C`` works.
+    ``taps`` is an odd-length symmetric kernel (``Conv`` correlates; for a symmetric
+    kernel that is the convolution); the result has the input's shape.
     """
     taps = _f32(taps)
     p = len(taps) // 2
