@@ -127,3 +127,35 @@ class WheelEncoder(ABC):
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """One IMU reading: ``accel`` (3,) m/s^2 and ``gyro`` (3,) rad/s at ``t_mono`` seconds."""
+
+    t_mono: float
+    accel: tuple[float, float, float]
+    gyro: tuple[float, float, float]
+
+
+class Imu(ABC):
+    """An accelerometer and gyroscope sampled at a fixed rate; drained by the recording loop."""
+
+    @abstractmethod
+    def start(self) -> None:
+        """Configure the sensor and start sampling."""
+
+    @abstractmethod
+    def poll(self) -> list[ImuSample]:
+        """Samples taken since the previous call, oldest first."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Stop sampling; safe to call twice."""
+
+    def __enter__(self) -> Imu:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
