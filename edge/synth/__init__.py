@@ -17,7 +17,7 @@ Modules: :mod:`~edge.synth.world` (layout and per-pass conditions),
 :mod:`~edge.synth.scene` (lit atlases and sprites), :mod:`~edge.synth.render`
 (the ray caster), :mod:`~edge.synth.motion` (walking), :mod:`~edge.synth.profiles`
 (devices, camera response), :mod:`~edge.synth.camera`, :mod:`~edge.synth.wheel`,
-:mod:`~edge.synth.site`, :mod:`~edge.synth.preview`.
+:mod:`~edge.synth.site`, :mod:`~edge.synth.sheet`.
 """
 
 from __future__ import annotations
@@ -38,8 +38,8 @@ def true_positions(pass_path):
 
 
 def preview(out, **kw):
-    """Contact sheet of a generated site; see :func:`edge.synth.preview.preview`."""
-    from edge.synth.preview import preview as _preview
+    """Contact sheet of a generated site; see :func:`edge.synth.sheet.preview`."""
+    from edge.synth.sheet import preview as _preview
 
     return _preview(out, **kw)
 

@@ -100,7 +100,7 @@ def walk(length: float, profile: DeviceProfile, rng: np.random.Generator) -> Tra
     moving = np.clip(speed / 1.3, 0, 1.3)
     step_hz = 1.75 + 0.5 * (speed - 1.3)
     phase = 2 * np.pi * np.cumsum(step_hz * (speed > 0.05)) * DT + rng.uniform(0, 2 * np.pi)
-    lat = rng.uniform(-0.35, 0.35) + 0.06 * _smooth(rng, t, 0.02, 0.08)
+    lat = rng.uniform(-0.25, 0.25) + 0.05 * _smooth(rng, t, 0.02, 0.08)
     x = lat + profile.sway_m * moving * np.sin(phase / 2)
     h0 = rng.uniform(*profile.height_m)
     y = h0 + profile.bob_m * moving * np.cos(phase)
