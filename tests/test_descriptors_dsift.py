@@ -176,3 +176,18 @@ def test_vlfeat_binding_reports_missing_library(monkeypatch):
     assert not vlfeat_ref.available()
     with pytest.raises(ConfigError, match="libvlfeat1"):
         vlfeat_ref.dsift(np.zeros((20, 20), np.float32))
+
+
+@vlfeat
+def test_vlfeat_binding_options():
+    grey = to_grey(_synthetic(4))
+    kp_g, mass_g, gauss = vlfeat_ref.dsift(grey)
+    kp_f, _, flat = vlfeat_ref.dsift(grey, flat_window=True)
+    assert gauss.shape == flat.shape == (2412, 128)
+    np.testing.assert_array_equal(kp_g, kp_f)
+    assert np.all(mass_g > 0)
+    assert np.abs(gauss - flat).max() > 1e-3  # a different window really was used
+    smoothed = vlfeat_ref.imsmooth(grey, 1.2)
+    assert smoothed.shape == grey.shape and smoothed.std() < grey.std()
+    _, _, d4 = vlfeat_ref.dsift(grey, step=4, bin_size=4, smooth=None)
+    assert d4.shape == (len(dsift.grid_points(step=4, bin_size=4)), 128)
