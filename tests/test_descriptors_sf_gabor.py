@@ -59,6 +59,11 @@ def test_convolve2d_is_convolution_with_symmetric_borders():
     np.testing.assert_allclose(filters.convolve2d(img, k), expected, atol=1e-12)
 
 
+def _count(size, border, stride):
+    """The docstring's ``n(S)``."""
+    return (size - border - 2) // stride - int(np.ceil(border / stride)) + 1
+
+
 def test_shape_formula_and_unit_norms(texture):
     d = sf_gabor.describe(_grey_rgb(texture))
     assert d.dtype == np.float32 and d.shape == (2275, 136)
@@ -67,10 +72,7 @@ def test_shape_formula_and_unit_norms(texture):
     for h, w, border, stride in [(60, 80, 6, 3), (117, 208, 10, 4), (40, 41, 0, 2)]:
         frame = _grey_rgb(texture[:h, :w])
         n = len(sf_gabor.grid_points(h, w, border=border, stride=stride))
-        def count(size):  # the docstring's n(S)
-            return (size - border - 2) // stride - int(np.ceil(border / stride)) + 1
-
-        assert n == count(h) * count(w)
+        assert n == _count(h, border, stride) * _count(w, border, stride)
         assert sf_gabor.describe(frame, border=border, stride=stride).shape == (n, 136)
 
 

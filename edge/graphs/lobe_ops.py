@@ -13,6 +13,10 @@ and mirrors one function of the NumPy reference:
 - :func:`pool`: the 17-lobe pooling sampled on the grid, as one strided
   ``Conv`` (stride = grid stride) with the lobes as output channels and the
   channels moved to the batch axis, then the lobe-major layout;
+- :func:`temporal_sum`: a temporal filter with one output frame, as one ``MatMul``;
+- :func:`separable`: the rank-1 factors of a 2-D kernel, for two :func:`fir` passes;
+- :func:`azimuth_channels`, :func:`elevation_channels`: the ``cos^9``
+  orientation channels of ``edge.descriptors.filters``, without trigonometry;
 - :func:`normalise`: ``edge.descriptors.lobes.normalise_rows``;
 - :func:`finish`: output, metadata, checked model.
 """
@@ -28,7 +32,8 @@ from edge.descriptors.lobes import grid_axis, symmetric_indices
 from edge.frames import LUMA_WEIGHTS
 
 
-def _i64(values) -> np.ndarray:
+def ints(values) -> np.ndarray:
+    """``values`` as an int64 array (for shape, axis and index constants)."""
     return np.asarray(values, dtype=np.int64)
 
 
@@ -37,9 +42,9 @@ def grey(g, frames: str) -> str:
     from onnx import TensorProto
 
     x = g.op("Cast", [frames], to=TensorProto.FLOAT)
-    parts = g.op("Split", [x, g.const(_i64([1, 1, 1]), "split3")], outputs=3, axis=3)
+    parts = g.op("Split", [x, g.const(ints([1, 1, 1]), "split3")], outputs=3, axis=3)
     # squeeze before the arithmetic: onnxruntime broadcasts slowly over a trailing axis of 1
-    r, gr, b = (g.op("Squeeze", [p, g.const(_i64([3]), "axis3")]) for p in parts)
+    r, gr, b = (g.op("Squeeze", [p, g.const(ints([3]), "axis3")]) for p in parts)
     w = [g.const(np.float32(v), "luma") for v in LUMA_WEIGHTS]
     s = g.op("Add", [g.op("Mul", [r, w[0]]), g.op("Mul", [gr, w[1]])])
     s = g.op("Add", [s, g.op("Mul", [b, w[2]])])
@@ -48,13 +53,13 @@ def grey(g, frames: str) -> str:
 
 def slice_axis(g, x: str, axis: int, start: int, stop: int) -> str:
     """``x[..., start:stop, ...]`` along ``axis``."""
-    return g.op("Slice", [x, g.const(_i64([start]), "st"), g.const(_i64([stop]), "en"),
-                          g.const(_i64([axis]), "ax")])
+    return g.op("Slice", [x, g.const(ints([start]), "st"), g.const(ints([stop]), "en"),
+                          g.const(ints([axis]), "ax")])
 
 
 def take(g, x: str, axis: int, indices: np.ndarray) -> str:
     """``x`` at ``indices`` (a contiguous run becomes a ``Slice``, else a ``Gather``)."""
-    indices = _i64(indices)
+    indices = ints(indices)
     if np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
         return slice_axis(g, x, axis, int(indices[0]), int(indices[-1]) + 1)
     return g.op("Gather", [x, g.const(indices, "fold")], axis=axis)
@@ -101,7 +106,7 @@ def fir(g, x: str, taps: np.ndarray, axis: int, length: int) -> str:
 def temporal_sum(g, x: str, taps: np.ndarray) -> str:
     """``sum_t taps[t] x[t]`` over axis 0 of ``(T, ...)`` (a valid FIR with one output), one ``MatMul``."""
     shape = g.op("Shape", [x], start=1)
-    flat = g.op("Reshape", [x, g.const(_i64([len(taps), -1]), "shape")])
+    flat = g.op("Reshape", [x, g.const(ints([len(taps), -1]), "shape")])
     # convolution: output t = r weighs x[2r - k] by taps[k], i.e. x[t] by taps[::-1][t]
     w = g.const(np.asarray(taps, np.float32)[::-1].reshape(1, -1).copy(), "taps")
     return g.op("Reshape", [g.op("MatMul", [w, flat]), shape])
@@ -129,14 +134,14 @@ def pool(g, channels: str, n_channels: int, lobes: np.ndarray, stride: int,
         x = take(g, x, 1, chan_rows)
     if chan_cols is not None:
         x = take(g, x, 2, chan_cols)
-    x = g.op("Unsqueeze", [x, g.const(_i64([1]), "axis1")])  # (C, 1, h, w)
+    x = g.op("Unsqueeze", [x, g.const(ints([1]), "axis1")])  # (C, 1, h, w)
     k = lobes.shape[-1]
     w = g.const(np.ascontiguousarray(lobes[:, None, ::-1, ::-1], dtype=np.float32), "lobes")
     y = g.op("Conv", [x, w], kernel_shape=[k, k], strides=[stride, stride])  # (C, L, Hg, Wg)
     # (C, L, Hg, Wg) -> (L, C, Hg, Wg) moves whole planes; then one 2-D transpose
     # (ten times faster in onnxruntime than a single 4-D transpose to (Hg, Wg, L, C))
     y = g.op("Transpose", [y], perm=[1, 0, 2, 3])
-    y = g.op("Reshape", [y, g.const(_i64([lobes.shape[0] * n_channels, -1]), "shape")])
+    y = g.op("Reshape", [y, g.const(ints([lobes.shape[0] * n_channels, -1]), "shape")])
     return g.op("Transpose", [y], perm=[1, 0])
 
 
@@ -170,7 +175,7 @@ def finish(g, d: str, *, method: str, dim: int, window: int, grid: tuple[int, in
 
 # ---------------------------------------------------------------- orientation channels
 def unsqueeze(g, x: str, axis: int) -> str:
-    return g.op("Unsqueeze", [x, g.const(_i64([axis]), "axis")])
+    return g.op("Unsqueeze", [x, g.const(ints([axis]), "axis")])
 
 
 def int_power(g, x: str, p: int) -> str:
