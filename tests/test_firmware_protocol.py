@@ -167,3 +167,9 @@ def test_firmware_bridge_output_decodes_on_host(firmware_main):
     assert [m.ticks for m in edges] == list(range(1, 41))
     assert [m.t_us for m in edges] == [10_000 + 1500 * k for k in range(1, 41)]
     assert [m.seq for m in msgs] == list(range(len(msgs)))
+
+
+def test_every_firmware_file_compiles_under_micropython(micropython):
+    for path in sorted(FIRMWARE.glob("*.py")):
+        out = micropython(f"code = compile({path.read_text()!r}, {path.name!r}, 'exec')", "print('ok')")
+        assert out.split() == ["ok"], path.name

@@ -146,7 +146,7 @@ def test_mock_camera_advances_manual_clock_and_faults():
         while True:
             frames.append(cam.read())
     t = [f.t_mono for f in frames]
-    assert all(b > a for a, b in zip(t, t[1:]))
+    assert all(b > a for a, b in zip(t, t[1:], strict=False))
     assert max(np.diff(t)) >= 3.0
     assert cam.dropped == 3
     seqs = [int.from_bytes(f.image[0, :8, 0].tobytes(), "little") for f in frames]

@@ -65,7 +65,7 @@ corruption = st.sampled_from(["none", "none", "flip", "drop", "garbage"])
 @given(messages, st.lists(corruption, min_size=30, max_size=30), st.randoms(use_true_random=False))
 def test_parser_recovers_every_intact_message(msgs, faults, rng):
     stream, intact = bytearray(), []
-    for msg, fault in zip(msgs, faults):
+    for msg, fault in zip(msgs, faults, strict=False):
         frame = bytearray(encode(msg))
         if fault == "none":
             intact.append(msg)

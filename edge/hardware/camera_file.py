@@ -44,7 +44,7 @@ def _folder_times(folder: Path, names: list[str], fps: float) -> list[float]:
     if missing:
         raise InputDataError(f"{csv_path}: no time for {missing[0]} ({len(missing)} images without one)")
     out = [times[n] for n in names]
-    if any(b <= a for a, b in zip(out, out[1:])):
+    if any(b <= a for a, b in zip(out, out[1:], strict=False)):
         raise InputDataError(f"{csv_path}: times must increase with the file names")
     return [t - out[0] for t in out]
 

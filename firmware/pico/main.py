@@ -8,10 +8,9 @@
 import sys
 import time
 
+import edgeproto
 import machine
 import micropython
-
-import edgeproto
 import quad
 
 PIN_A = 2
