@@ -31,12 +31,17 @@ def noisy_scores(rng, routes, positions, true_route, true_pos, outlier):
 
 def test_motion_kernel_mean_matches_walking_speed():
     routes, pos = database()
-    f = GridFilter(routes, pos, FilterConfig(cell_m=0.25))
+    cfg = FilterConfig(cell_m=0.25)
+    f = GridFilter(routes, pos, cfg)
+    mean_speed = (1 - cfg.p_still) * (cfg.v_min + cfg.v_max) / 2   # 1.125 m/s
     for dt in (0.04, 0.5, 2.0):
         k, back = f.motion_kernel(dt)
         offsets = (np.arange(k.size) - back) * 0.25
         assert k.sum() == pytest.approx(1.0)
-        assert (k * offsets).sum() == pytest.approx(1.0 * dt, abs=0.02 + 0.02 * dt)
+        assert (k * offsets).sum() == pytest.approx(mean_speed * dt, abs=0.02 + 0.02 * dt)
+    k, back = f.motion_kernel(2.0)
+    offsets = (np.arange(k.size) - back) * 0.25
+    assert k[np.abs(offsets) <= 0.5].sum() > 0.07   # standing still stays possible
     k, back = f.motion_kernel(1.0, step_hz=2.0)   # 2 steps/s * 0.7 m
     offsets = (np.arange(k.size) - back) * 0.25
     assert (k * offsets).sum() == pytest.approx(1.4, abs=0.03)

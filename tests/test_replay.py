@@ -44,7 +44,7 @@ def write_pass(root: Path, strip, route: str, k: int, length_m: float, fps=8.0, 
     gain = rng.uniform(0.8, 1.2)
     pos = np.minimum(np.arange(n) * speed / fps * rng.uniform(0.95, 1.05), length_m)
     meta = {"route": route, "site": "toy", "device_profile": "handheld", "fps": fps}
-    with PassWriter(path, meta, durable=False) as w:
+    with PassWriter(path, meta, durable=False, thumb_codec="raw") as w:
         for i in range(n):
             x = int(pos[i] * PPM)
             crop = strip[:, x:x + 208].astype(np.float32) * gain + rng.normal(0, 6, (117, 208, 3))

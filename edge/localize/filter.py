@@ -6,10 +6,11 @@ HMM forward algorithm on a grid: every route is cut into cells of
 ``cell_m`` metres, the belief is a probability per cell over all routes,
 and each frame does
 
-1. **predict** with a pedestrian motion model: the displacement in ``dt``
-   seconds is uniform between ``v_min * dt`` and ``v_max * dt`` (0 to 2 m/s
-   by default), blurred by a Gaussian of ``sigma_rate * sqrt(dt)`` metres
-   (backward steps, ground-truth noise).  With a step cadence from an IMU
+1. **predict** with a pedestrian motion model over 0 to ``v_max`` (2 m/s):
+   with probability ``p_still`` the wearer stands (displacement 0), else
+   walks at a speed uniform between ``v_min`` and ``v_max`` (0.5 to 2 m/s);
+   the displacement in ``dt`` seconds is blurred by a Gaussian of
+   ``sigma_rate * sqrt(dt)`` metres (backward steps, ground-truth noise).  With a step cadence from an IMU
    (``step_hz``), the speed is ``step_hz * step_length_m`` +- ``speed_sigma``.
    Mass past a route's ends stays in its end cells.  A share
    ``1 - exp(-route_switch_per_s * dt)`` of each route's mass moves uniformly
@@ -48,7 +49,8 @@ class FilterConfig:
     """Parameters of :class:`GridFilter` (metres, seconds)."""
 
     cell_m: float = 0.5
-    v_min: float = 0.0
+    p_still: float = 0.1
+    v_min: float = 0.5
     v_max: float = 2.0
     sigma_rate: float = 0.3
     step_length_m: float = 0.7
@@ -66,11 +68,13 @@ class FilterConfig:
             value = getattr(self, f.name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"filter parameter {f.name} = {value!r}; give a number >= 0")
-        if self.cell_m <= 0 or self.v_max < self.v_min or self.converge_mass > 1:
+        if self.cell_m <= 0 or self.v_max < self.v_min or self.converge_mass > 1 \
+                or self.p_still > 1:
             raise ConfigError(
                 f"filter parameters cell_m={self.cell_m}, v_min={self.v_min}, "
-                f"v_max={self.v_max}, converge_mass={self.converge_mass}: need cell_m > 0, "
-                f"v_max >= v_min and converge_mass <= 1"
+                f"v_max={self.v_max}, converge_mass={self.converge_mass}, "
+                f"p_still={self.p_still}: need cell_m > 0, v_max >= v_min, "
+                f"converge_mass <= 1 and p_still <= 1"
             )
 
     @classmethod
@@ -160,22 +164,29 @@ class GridFilter:
         if key in self._kernels:
             return self._kernels[key]
         sigma = max(cfg.sigma_rate * math.sqrt(dt), 0.05 * cfg.cell_m)
+        # (weight, lowest, highest displacement, extra blur) of each motion component
         if step_hz is not None:
             v = float(step_hz) * cfg.step_length_m
-            lo = hi = v * dt
-            sigma = math.hypot(sigma, cfg.speed_sigma * dt)
+            parts = [(1.0, v * dt, v * dt, cfg.speed_sigma * dt)]
         else:
-            lo, hi = cfg.v_min * dt, cfg.v_max * dt
+            parts = [(cfg.p_still, 0.0, 0.0, 0.0),
+                     (1.0 - cfg.p_still, cfg.v_min * dt, cfg.v_max * dt, 0.0)]
+        parts = [p for p in parts if p[0] > 0]
         c = cfg.cell_m
-        k_back = int(math.ceil((4 * sigma - lo) / c)) if 4 * sigma > lo else 0
-        k_fwd = int(math.ceil((hi + 4 * sigma) / c))
+        reach = 4 * max(math.hypot(sigma, p[3]) for p in parts)
+        k_back = max(0, int(math.ceil((reach - min(p[1] for p in parts)) / c)))
+        k_fwd = int(math.ceil((max(p[2] for p in parts) + reach) / c))
         sub = 16
         offsets = np.arange(-k_back, k_fwd + 1)
         x = (offsets[:, None] + (np.arange(sub) + 0.5) / sub - 0.5) * c
-        if hi - lo > 1e-9:
-            dens = (_phi((x - lo) / sigma) - _phi((x - hi) / sigma)) / (hi - lo)
-        else:
-            dens = np.exp(-0.5 * ((x - lo) / sigma) ** 2)
+        dens = np.zeros_like(x)
+        for weight, lo, hi, extra in parts:
+            sg = math.hypot(sigma, extra)
+            if hi - lo > 1e-9:
+                d = (_phi((x - lo) / sg) - _phi((x - hi) / sg)) / (hi - lo)
+            else:
+                d = np.exp(-0.5 * ((x - lo) / sg) ** 2) / (sg * math.sqrt(2 * math.pi))
+            dens += weight * d
         kernel = dens.sum(axis=1)
         kernel /= kernel.sum()
         self._kernels[key] = (kernel, k_back)
