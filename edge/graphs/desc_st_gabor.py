@@ -67,8 +67,10 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     gy = ops.fir(g, ops.slice_axis(g, mid, 2, fr, fr + w), spatial, 1, h)
     rho = ops.magnitude(g, gx, gy)
     m = ops.magnitude(g, gx, gy, gt)
-    parts = ops.azimuth_channels(g, gx, gy, rho, m, ref.N_AZIMUTH, ref.POWER, undefined_azimuth)
-    parts.append(ops.elevation_channels(g, gt, rho, m, ref.N_ELEVATION, ref.POWER))
+    shape = (n_smooth, h, w)
+    parts = ops.azimuth_channels(g, gx, gy, rho, m, shape, ref.N_AZIMUTH, ref.POWER,
+                                 undefined_azimuth)
+    parts.append(ops.elevation_channels(g, gt, rho, m, shape, ref.N_ELEVATION, ref.POWER))
     # the temporal Gaussian over the 11 frames, then the 13 channels side by side
     chans = g.op("Concat", [ops.temporal_sum(g, p, smooth) for p in parts], axis=0)  # (13, h, w)
     d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)

@@ -75,7 +75,7 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     x = ops.fir(g, x, smooth, 0, n_smooth)  # (11, h + 4, w + 4)
     gx, gy = (_derivative(g, x, k, h, w) for k in kernels)  # (11, h, w) each
     rho = ops.magnitude(g, gx, gy)
-    parts = ops.azimuth_channels(g, gx, gy, rho, rho, ref.N_CHANNELS, ref.POWER)
+    parts = ops.azimuth_channels(g, gx, gy, rho, rho, (n_smooth, h, w), ref.N_CHANNELS, ref.POWER)
     chans = g.op("Concat", [ops.temporal_sum(g, p, smooth) for p in parts], axis=0)  # (8, h, w)
     d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
     d = ops.normalise(g, d, eps)

@@ -190,43 +190,59 @@ def int_power(g, x: str, p: int) -> str:
     return result
 
 
-def azimuth_channels(g, gx: str, gy: str, rho: str, weight: str, n: int = 8, power: int = 9,
-                     undefined: str = "zero") -> list[str]:
-    """``(T, h, w)`` inputs -> ``[first, second]``, two ``(T, n / 2, h, w)`` halves.
+def _project(g, a: str, b: str, ca: np.ndarray, cb: np.ndarray, shape: tuple[int, int, int]) -> str:
+    """``a * ca[k] + b * cb[k]`` for ``k = 0..K-1``: ``(T, h, w)`` pair -> ``(T, K, h, w)``.
+
+    One batched ``MatMul`` of the stacked pair with the ``(K, 2)`` coefficients,
+    one pass over memory instead of three.
+    """
+    t, h, w = shape
+    pair = g.op("Concat", [unsqueeze(g, a, 1), unsqueeze(g, b, 1)], axis=1)  # (T, 2, h, w)
+    pair = g.op("Reshape", [pair, g.const(ints([t, 2, h * w]), "shape")])
+    coef = g.const(np.stack([ca, cb], axis=1).astype(np.float32), "coef")  # (K, 2)
+    out = g.op("MatMul", [coef, pair])  # (T, K, h * w)
+    return g.op("Reshape", [out, g.const(ints([t, len(ca), h, w]), "shape")])
+
+
+def _weighted_power(g, u: str, weight: str, power: int) -> str:
+    """``u ** power * weight`` (``power >= 2``) as ``u^(power - 1) * (u * weight)``."""
+    return g.op("Mul", [int_power(g, u, power - 1), g.op("Mul", [u, weight])])
+
+
+def azimuth_channels(g, gx: str, gy: str, rho: str, weight: str, shape: tuple[int, int, int],
+                     n: int = 8, power: int = 9, undefined: str = "zero") -> list[str]:
+    """``(T, h, w)`` inputs (``shape``) -> ``[first, second]``, two ``(T, n / 2, h, w)`` halves.
 
     Concatenated along axis 1 they are ``filters.azimuth_channels`` (channels
     ``0..n-1``), computed without trigonometry:
     ``cos(az - phi) = (gx cos(phi) + gy sin(phi)) / rho``; the odd power keeps
     the sign, and direction ``phi + 180`` is the negated projection, so only
-    ``n / 2`` projections are computed: ``Relu(u^p)`` then ``Relu(-u^p)``.
+    ``n / 2`` projections are computed: ``Relu(w u^p)`` then ``Relu(-w u^p)``
+    (``w >= 0``).
     """
     half = n // 2
     phi = 2 * np.pi * np.arange(half) / n
-    cos_phi = g.const(np.cos(phi).reshape(1, half, 1, 1).astype(np.float32), "cos")
-    sin_phi = g.const(np.sin(phi).reshape(1, half, 1, 1).astype(np.float32), "sin")
-    gx, gy, rho, weight = (unsqueeze(g, t, 1) for t in (gx, gy, rho, weight))
-    proj = g.op("Add", [g.op("Mul", [gx, cos_phi]), g.op("Mul", [gy, sin_phi])])
-    tiny = g.const(np.float32(1e-30), "tiny")
-    u = g.op("Div", [proj, g.op("Max", [rho, tiny])])
+    proj = _project(g, gx, gy, np.cos(phi), np.sin(phi), shape)
+    rho, weight = unsqueeze(g, rho, 1), unsqueeze(g, weight, 1)
+    u = g.op("Div", [proj, g.op("Max", [rho, g.const(np.float32(1e-30), "tiny")])])
     if undefined == "bin0":  # atan2(0, 0) = 0: cos(0 - phi)
+        cos_phi = g.const(np.cos(phi).reshape(1, half, 1, 1).astype(np.float32), "cos")
         u = g.op("Where", [g.op("Greater", [rho, g.const(np.float32(0), "zero")]), u, cos_phi])
-    v = int_power(g, u, power)
-    return [g.op("Mul", [g.op("Relu", [v]), weight]),
-            g.op("Mul", [g.op("Relu", [g.op("Neg", [v])]), weight])]
+    v = _weighted_power(g, u, weight, power)
+    return [g.op("Relu", [v]), g.op("Relu", [g.op("Neg", [v])])]
 
 
-def elevation_channels(g, gt: str, rho: str, m: str, n: int = 5, power: int = 9) -> str:
-    """``(T, h, w)`` inputs -> ``(T, n, h, w)``, as ``filters.elevation_channels``.
+def elevation_channels(g, gt: str, rho: str, m: str, shape: tuple[int, int, int], n: int = 5,
+                       power: int = 9) -> str:
+    """``(T, h, w)`` inputs (``shape``) -> ``(T, n, h, w)``, as ``filters.elevation_channels``.
 
     ``cos(el - psi) = (gt cos(psi) + rho sin(psi)) / m`` since ``sin(el) = rho / m >= 0``.
     """
     psi = np.pi * np.arange(n) / (n - 1)
-    cos_psi = g.const(np.cos(psi).reshape(1, n, 1, 1).astype(np.float32), "cos")
-    sin_psi = g.const(np.sin(psi).reshape(1, n, 1, 1).astype(np.float32), "sin")
-    gt, rho, m = (unsqueeze(g, t, 1) for t in (gt, rho, m))
-    proj = g.op("Add", [g.op("Mul", [gt, cos_psi]), g.op("Mul", [rho, sin_psi])])
+    proj = _project(g, gt, rho, np.cos(psi), np.sin(psi), shape)
+    m = unsqueeze(g, m, 1)
     q = g.op("Div", [proj, g.op("Max", [m, g.const(np.float32(1e-30), "tiny")])])
-    return g.op("Mul", [int_power(g, g.op("Relu", [q]), power), m])
+    return _weighted_power(g, g.op("Relu", [q]), m, power)
 
 
 def magnitude(g, *parts: str) -> str:
