@@ -5,11 +5,11 @@ a 19-frame window:
 
 1. greyscale of the 19 frames, cut to the span the grid needs (at the
    default border 9 no padding: rows 2..112, columns 2..202);
-2. ``gt`` on frames 4..14 as the 9-tap odd filter summed in antisymmetric
-   pairs of ``Slice`` (``h(tau) (I[t - tau] - I[t + tau])``), and ``gx``,
-   ``gy`` on the same frames as the 5-tap central difference the same way, so
-   equal grey levels give exactly zero (the flat-region case of
-   ``undefined_azimuth``);
+2. ``gt`` on frames 4..14 as the 9-tap odd filter (one banded ``MatMul``
+   over the frames), and ``gx``, ``gy`` on the same frames as the 5-tap
+   central difference summed in antisymmetric pairs of ``Slice``
+   (``h(tau) (I[x - tau] - I[x + tau])``), so equal grey levels give exactly
+   zero (the flat-region case of ``undefined_azimuth``);
 3. the 13 channels without trigonometry (:func:`lobe_ops.azimuth_channels`,
    :func:`lobe_ops.elevation_channels`);
 4. the 11-tap temporal Gaussian over the 11 frames (one ``MatMul``), the
@@ -61,7 +61,8 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     x = ops.grey(g, frames)  # (19, H, W)
     x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)  # (19, h + 4, w + 4)
     inner = ops.slice_axis(g, ops.slice_axis(g, x, 1, fr, fr + h), 2, fr, fr + w)
-    gt = ops.fir(g, ops.slice_axis(g, inner, 0, c - s - a, c + s + a + 1), temporal, 0, n_smooth)
+    span = ops.slice_axis(g, inner, 0, c - s - a, c + s + a + 1)
+    gt = ops.temporal_fir(g, span, temporal, (2 * (s + a) + 1, h, w))  # (11, h, w)
     mid = ops.slice_axis(g, x, 0, c - s, c + s + 1)  # (11, h + 4, w + 4)
     gx = ops.fir(g, ops.slice_axis(g, mid, 1, fr, fr + h), spatial, 2, w)
     gy = ops.fir(g, ops.slice_axis(g, mid, 2, fr, fr + w), spatial, 1, h)

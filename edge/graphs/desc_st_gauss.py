@@ -5,7 +5,7 @@ a 21-frame window:
 
 1. greyscale of the 21 frames, cut to the span the grid needs (no padding
    at the default border 9);
-2. the 11-tap temporal Gaussian, summed in symmetric pairs of ``Slice``,
+2. the 11-tap temporal Gaussian as one banded ``MatMul`` over the frames,
    giving frames 5..15;
 3. ``gx``, ``gy``: the two 5 x 5 odd Gabors, which are separable, as a row
    pass and a column pass each (:func:`_derivative`);
@@ -72,7 +72,7 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
     x = ops.grey(g, frames)  # (21, H, W)
     x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)
-    x = ops.fir(g, x, smooth, 0, n_smooth)  # (11, h + 4, w + 4)
+    x = ops.temporal_fir(g, x, smooth, (ref.WINDOW, h + 2 * fr, w + 2 * fr))  # (11, h+4, w+4)
     gx, gy = (_derivative(g, x, k, h, w) for k in kernels)  # (11, h, w) each
     rho = ops.magnitude(g, gx, gy)
     parts = ops.azimuth_channels(g, gx, gy, rho, rho, (n_smooth, h, w), ref.N_CHANNELS, ref.POWER)

@@ -13,7 +13,7 @@ and mirrors one function of the NumPy reference:
 - :func:`pool`: the 17-lobe pooling sampled on the grid, as one strided
   ``Conv`` (stride = grid stride) with the lobes as output channels and the
   channels moved to the batch axis, then the lobe-major layout;
-- :func:`temporal_sum`: a temporal filter with one output frame, as one ``MatMul``;
+- :func:`temporal_sum`, :func:`temporal_fir`: temporal filters as one ``MatMul``;
 - :func:`separable`: the rank-1 factors of a 2-D kernel, for two :func:`fir` passes;
 - :func:`azimuth_channels`, :func:`elevation_channels`: the ``cos^9``
   orientation channels of ``edge.descriptors.filters``, without trigonometry;
@@ -110,6 +110,18 @@ def temporal_sum(g, x: str, taps: np.ndarray) -> str:
     # convolution: output t = r weighs x[2r - k] by taps[k], i.e. x[t] by taps[::-1][t]
     w = g.const(np.asarray(taps, np.float32)[::-1].reshape(1, -1).copy(), "taps")
     return g.op("Reshape", [g.op("MatMul", [w, flat]), shape])
+
+
+def temporal_fir(g, x: str, taps: np.ndarray, shape: tuple[int, int, int]) -> str:
+    """Valid FIR along axis 0 of ``(T, h, w)`` (``shape``) -> ``(T - 2r, h, w)``, one banded ``MatMul``."""
+    t, h, w = shape
+    n = len(taps)
+    band = np.zeros((t - n + 1, t), np.float32)
+    for i in range(t - n + 1):
+        band[i, i:i + n] = np.asarray(taps)[::-1]  # output i reads x[i + k] with taps[n - 1 - k]
+    flat = g.op("Reshape", [x, g.const(ints([t, h * w]), "shape")])
+    out = g.op("MatMul", [g.const(band, "band"), flat])
+    return g.op("Reshape", [out, g.const(ints([t - n + 1, h, w]), "shape")])
 
 
 def separable(kernel: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
