@@ -191,3 +191,24 @@ def test_vlfeat_binding_options():
     assert smoothed.shape == grey.shape and smoothed.std() < grey.std()
     _, _, d4 = vlfeat_ref.dsift(grey, step=4, bin_size=4, smooth=None)
     assert d4.shape == (len(dsift.grid_points(step=4, bin_size=4)), 128)
+
+
+def _transpose_descriptors(src):
+    """``vl_dsift_transpose_descriptor`` over rows: swap the x/y bins, t -> (2 - t) mod 8."""
+    s = src.reshape(-1, 4, 4, 8)  # (n, y, x, t) of the transposed view
+    t = (2 - np.arange(8)) % 8
+    dst = np.empty_like(s)
+    dst[:, :, :, t] = s.transpose(0, 2, 1, 3)
+    return dst.reshape(-1, 128)
+
+
+@vlfeat
+def test_matlab_view_equals_ours():
+    # MATLAB's vl_dsift hands VLFeat the column-major image, i.e. the transpose, and
+    # transposes each descriptor back; the result must be ours, descriptor by descriptor
+    rgb = _synthetic(6)
+    kp, _, ref = vlfeat_ref.dsift(to_grey(rgb).T.copy(), step=3, bin_size=3, smooth=1.2)
+    rows, cols = dsift.grid_shape()
+    matlab = _transpose_descriptors(ref).reshape(cols, rows, 128).transpose(1, 0, 2)
+    ours = dsift.describe(rgb[None], matlab_cap=False).reshape(rows, cols, 128)
+    np.testing.assert_allclose(ours, matlab, atol=1e-4)
