@@ -173,8 +173,9 @@ def describe(frames: np.ndarray, step: int = 3, subblock_size: int = 2) -> np.nd
       sampling is the fixed grid above.
     - Temporal sub-blocks are one frame long; the temporal support (6 frames) is centred
       half a frame before the encoded frame, since an 8-frame window has no centre frame.
-    - Partial derivatives are central differences of the grey frames (theirs: simple
-      differences of the video) and no cut-off is applied before the L2 normalisation.
+    - The paper does not fix the derivative filter; edge uses central differences of the
+      grey frames.  Only the L2 normalisation is applied (no clipping and renormalising).
+    - Colour is dropped (ITU-R 601 grey), like every other grey method of the reference.
 
     References
     ----------
