@@ -174,3 +174,9 @@ def test_window_errors():
         temporal.window_indices(10, 0, 5, "wrap")
     with pytest.raises(InputDataError, match="no frames"):
         temporal.pad_window([], 0, 5)
+
+
+def test_lobes_are_fresh_copies():
+    a = lobes.pooling_lobes()
+    a[:] = 0
+    assert lobes.pooling_lobes().sum() == pytest.approx(17.0)

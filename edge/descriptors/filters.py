@@ -153,6 +153,18 @@ def convolve1d(x: np.ndarray, taps: np.ndarray, axis: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- channels
+def int_power(x: np.ndarray, p: int) -> np.ndarray:
+    """``x ** p`` for an integer ``p >= 1`` by repeated squaring (``np.power`` is slow for 9)."""
+    result, base = None, x
+    while p:
+        if p & 1:
+            result = base if result is None else result * base
+        p >>= 1
+        if p:
+            base = base * base
+    return result
+
+
 def azimuth_channels(gx: np.ndarray, gy: np.ndarray, weight: np.ndarray, n: int = 8,
                      power: int = 9, undefined: str = "zero") -> np.ndarray:
     """``weight * max(cos(az - k 2 pi / n), 0)^power``, ``az = atan2(gy, gx)``, ``k = 0..n-1``.
@@ -171,7 +183,7 @@ def azimuth_channels(gx: np.ndarray, gy: np.ndarray, weight: np.ndarray, n: int 
     flat = (gx == 0) & (gy == 0)
     out = []
     for k in range(n):
-        v = weight * np.maximum(np.cos(az - 2 * np.pi * k / n), 0.0) ** power
+        v = weight * int_power(np.maximum(np.cos(az - 2 * np.pi * k / n), 0.0), power)
         if undefined == "zero":
             v = np.where(flat, 0.0, v)
         out.append(v)
@@ -188,5 +200,6 @@ def elevation_channels(gx: np.ndarray, gy: np.ndarray, gt: np.ndarray, n: int = 
     m = np.sqrt(gx**2 + gy**2 + gt**2)
     cos_el = np.divide(gt, m, out=np.zeros_like(m), where=m > 0)
     el = np.arccos(np.clip(cos_el, -1.0, 1.0))
-    out = [m * np.maximum(np.cos(el - np.pi * j / (n - 1)), 0.0) ** power for j in range(n)]
+    out = [m * int_power(np.maximum(np.cos(el - np.pi * j / (n - 1)), 0.0), power)
+           for j in range(n)]
     return np.stack(out, axis=-3)

@@ -52,6 +52,8 @@ comparison of patch descriptor performance", Pattern Recognition Letters
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from edge.errors import ConfigError, InputDataError
@@ -154,6 +156,11 @@ def pooling_lobes(
         centre, lobe ``1 + 8 n + m`` the ring ``rho = (0.45, 0.6)[n]`` at
         ``m * 45`` degrees (``y`` pointing down the image).
     """
+    return _pooling_lobes(int(size), int(grid), form, bool(antialias)).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _pooling_lobes(size: int, grid: int, form: str, antialias: bool) -> np.ndarray:
     if form not in LOBE_FORMS:
         raise ConfigError(f"lobe form {form!r} is unknown; choose one of {', '.join(LOBE_FORMS)}")
     if size < 1 or grid < size:
