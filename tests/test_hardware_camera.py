@@ -151,3 +151,8 @@ def test_mock_camera_advances_manual_clock_and_faults():
     assert cam.dropped == 3
     seqs = [int.from_bytes(f.image[0, :8, 0].tobytes(), "little") for f in frames]
     assert seqs == [f.seq for f in frames]
+
+
+def test_v4l2_missing_device_path_is_clear(tmp_path):
+    with pytest.raises(HardwareError, match="edge-camera.*does not exist"):
+        V4L2Camera(str(tmp_path / "edge-camera")).open()

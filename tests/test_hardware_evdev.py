@@ -59,3 +59,34 @@ def test_absolute_axis_deltas(node):
 def test_missing_node_is_clear(tmp_path):
     with pytest.raises(HardwareError, match="edge-wheel.*rotary-encoder overlay"):
         EvdevWheel(str(tmp_path / "edge-wheel")).start()
+
+
+def test_vanished_node_is_reopened_and_count_continues(node, monkeypatch):
+    import errno
+
+    clock = ManualClock(start=50.0, wall_offset=1.7e9)
+    wheel = EvdevWheel(str(node), clock=clock, reconnect_s=0.5)
+    wheel.start()
+    fd = os.open(node, os.O_WRONLY)
+    os.write(fd, pack_event(1.7e9 + 50.01, EV_REL, 0, 1) + pack_event(1.7e9 + 50.02, EV_REL, 0, 1)[:10])
+    real_read = os.read
+    calls = {"n": 0}
+
+    def flaky_read(f, n):
+        calls["n"] += 1
+        if calls["n"] == 2:  # after the first chunk the device is gone
+            raise OSError(errno.ENODEV, "No such device")
+        return real_read(f, n)
+
+    monkeypatch.setattr(os, "read", flaky_read)
+    assert [e.ticks for e in wheel.poll()] == [1]
+    assert wheel.disconnects == 1
+    assert wheel.poll() == []  # too soon to reopen
+    clock.advance(0.6)
+    monkeypatch.setattr(os, "read", real_read)
+    assert wheel.poll() == []  # reopened: the node is back
+    os.write(fd, pack_event(1.7e9 + 50.7, EV_REL, 0, 1))
+    edges = wheel.poll()
+    os.close(fd)
+    wheel.stop()
+    assert [e.ticks for e in edges] == [2]

@@ -288,3 +288,34 @@ def test_threaded_reader_delivers(tmp_path):
 def test_missing_port_is_a_clear_error(tmp_path):
     with pytest.raises(HardwareError, match="edge-nothing"):
         SerialWheel(str(tmp_path / "edge-nothing")).start()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([1, 1, 1, -1, 0]), min_size=1, max_size=80),
+       st.lists(st.sampled_from(["ok", "ok", "ok", "lost", "twice"]), min_size=80, max_size=80))
+def test_tracker_counts_gaps_exactly_and_never_twice(deltas, fates):
+    """Whatever is lost or repeated, gaps = missing sequence numbers and ticks = the device's."""
+    tr = BridgeTracker()
+    tr.on_message(Message(HELLO, 0, 0, 0, 1, 1), 10.0)
+    ticks, sent = 0, []
+    for k, d in enumerate(deltas, start=1):
+        ticks += d
+        kind = EDGE if d else HEARTBEAT
+        sent.append(Message(kind, k, 1000 * k, ticks))
+    fates = list(fates[: len(sent)])
+    fates[-1] = "ok"  # the last message arrives (otherwise nothing can know it was sent)
+    delivered = []
+    for m, fate in zip(sent, fates, strict=True):
+        if fate == "lost":
+            continue
+        delivered.append(m)
+        tr.on_message(m, 10.0 + m.t_us / 1e6)
+        if fate == "twice":
+            tr.on_message(m, 10.0 + m.t_us / 1e6)
+    assert tr.gaps == fates.count("lost")
+    assert tr.duplicates == fates.count("twice")
+    assert tr.ticks == sent[-1].ticks
+    out = [e.ticks for e in tr.drain()]
+    changes = [m.ticks for i, m in enumerate(delivered)
+               if m.ticks != (delivered[i - 1].ticks if i else 0)]
+    assert out == changes

@@ -55,7 +55,8 @@ class Monitor:
         if state.synchronised:
             return None
         return (f"the clock is not NTP-synchronised ({state.state}); wall times in the pass may be "
-                "wrong: wait for systemd-timesyncd or chrony, or set [checks] ntp = \"warn\"")
+                "wrong: let systemd-timesyncd or chrony synchronise it (or set [checks] ntp = "
+                "\"warn\" or \"off\" to record anyway)")
 
     def _disk(self):
         free = self.disk_free(self.passes_dir)

@@ -209,7 +209,10 @@ def from_dict(data: dict, source: str = "configuration") -> RecordConfig:
                 raise ConfigError(
                     f"{source}: unknown key {key!r} in [{name}]; known keys: {', '.join(known)}"
                 )
-            setattr(section, key, _coerce(name, key, value, getattr(section, key)))
+            try:
+                setattr(section, key, _coerce(name, key, value, getattr(section, key)))
+            except ConfigError as exc:
+                raise ConfigError(f"{source}: {exc}") from None
     _check(cfg, source)
     return cfg
 

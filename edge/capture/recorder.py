@@ -30,8 +30,31 @@ from edge.capture.loop import RecordingStatus, record
 from edge.capture.sdnotify import Notifier
 from edge.capture.status import Speedometer, status_line
 from edge.errors import ConfigError, EdgeError, HardwareError
-from edge.hardware.base import WheelEdge, WheelEncoder
+from edge.hardware.base import Camera, WheelEdge, WheelEncoder
 from edge.hardware.clock import StepDetector
+
+
+class _Since(Camera):
+    """The camera, skipping frames captured before ``t0`` (left in the queue while idle)."""
+
+    def __init__(self, camera: Camera, t0: float) -> None:
+        self.camera, self.t0 = camera, t0
+
+    def open(self):
+        return self.camera.open()
+
+    def read(self):
+        while True:
+            frame = self.camera.read()
+            if frame is None or frame.t_mono >= self.t0:
+                return frame
+
+    def close(self) -> None:
+        self.camera.close()
+
+    @property
+    def dropped(self) -> int:
+        return self.camera.dropped
 
 
 class _Relative(WheelEncoder):
@@ -92,7 +115,12 @@ class Recorder:
         self.clock = self.devices.clock
         factory = pin_factory
         if factory is None and (cfg.control.button_pin or cfg.control.led_pin):
-            factory = pin_factory_for(cfg.control.pin_factory, self.clock)
+            # the button and LED share the wheel's pins' factory unless told otherwise
+            wheel_factory = getattr(self.devices.wheel, "pin_factory", None)
+            if cfg.control.pin_factory or wheel_factory is None:
+                factory = pin_factory_for(cfg.control.pin_factory, self.clock)
+            else:
+                factory = wheel_factory
         self._control_factory = factory
         self.out = out if out is not None else sys.stderr
         self.notifier = Notifier(environ, self.clock)
@@ -254,11 +282,13 @@ class Recorder:
                     state["stop"] = "max_seconds"
                 return state["stop"] is not None
 
+            # while waiting for the button the camera's queue held old frames: skip them
+            camera = _Since(d.camera, start) if control.has_button else d.camera
             failure = None
             restarts = cfg.camera.restarts
             while True:
                 try:
-                    record(d.camera, wheel, writer, self.clock, should_stop, on_status, imu=d.imu,
+                    record(camera, wheel, writer, self.clock, should_stop, on_status, imu=d.imu,
                            step_detector=steps, stall_s=cfg.checks.stall_s, status=status)
                     break
                 except HardwareError as exc:

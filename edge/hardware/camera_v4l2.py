@@ -22,6 +22,8 @@ device unplugged) raises :class:`~edge.errors.HardwareError` naming the device.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from edge.errors import HardwareError
@@ -95,6 +97,11 @@ class V4L2Camera(Camera):
     def open(self) -> CameraInfo:
         import cv2
 
+        if self.capture_factory is None and isinstance(self.device, str) and not os.path.exists(self.device):
+            raise HardwareError(
+                f"camera {self.device!r} does not exist; check that it is plugged in and the udev "
+                "rule in firmware/pi/99-edge.rules (edge doctor lists cameras), or set [camera] device"
+            )
         factory = self.capture_factory or cv2.VideoCapture
         cap = factory(self.device, cv2.CAP_V4L2)
         if cap is None or not cap.isOpened():

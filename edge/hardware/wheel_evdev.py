@@ -11,6 +11,10 @@ The node is read directly as ``struct input_event`` records (``<linux/input.h>``
 evdev package is needed.  ``EVIOCSCLOCKID`` asks the kernel for
 CLOCK_MONOTONIC timestamps; where that ioctl is refused the timestamps are
 CLOCK_REALTIME and are mapped with the clock's current offset.
+
+If the node goes away (``ENODEV``: the overlay's device removed, a USB
+encoder unplugged) the wheel counts a disconnect and reopens the same path
+every ``reconnect_s`` seconds; the tick count carries on.
 """
 
 from __future__ import annotations
@@ -41,7 +45,8 @@ class EvdevWheel(WheelEncoder):
     """Wheel on an evdev node such as ``/dev/input/edge-wheel`` (``axis``: the overlay's ``linux_axis``)."""
 
     def __init__(self, device: str = "/dev/input/edge-wheel", *, axis: int = 0,
-                 clock: Clock | None = None, metres_per_tick: float | None = None) -> None:
+                 clock: Clock | None = None, metres_per_tick: float | None = None,
+                 reconnect_s: float = 1.0) -> None:
         self.device, self.axis = device, axis
         self.clock = clock if clock is not None else SystemClock()
         self.metres_per_tick = metres_per_tick
@@ -50,10 +55,18 @@ class EvdevWheel(WheelEncoder):
         self._ticks = 0
         self._abs_last: int | None = None
         self.timestamps = "monotonic"
+        self.reconnect_s = reconnect_s
+        self.disconnects = 0
+        self._started = False
+        self._last_attempt: float | None = None
 
     def start(self) -> None:
         if self._fd is not None:
             return
+        self._open()
+        self._started = True
+
+    def _open(self) -> None:
         try:
             fd = os.open(self.device, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
         except OSError as exc:
@@ -78,19 +91,38 @@ class EvdevWheel(WheelEncoder):
             except OSError as exc:
                 if exc.errno == errno.EINTR:
                     continue
-                raise HardwareError(f"wheel input device {self.device!r} failed: {exc.strerror} "
-                                    "(unplugged or driver removed)") from exc
+                self._disconnect()  # ENODEV, EIO: unplugged or driver removed
+                break
             if not data:
                 break
             chunks.append(data)
         return b"".join(chunks)
 
+    def _disconnect(self) -> None:
+        fd, self._fd = self._fd, None
+        self.disconnects += 1
+        self._abs_last = None
+        self._last_attempt = self.clock.monotonic()
+        if fd is not None:
+            os.close(fd)
+
     def poll(self) -> list[WheelEdge]:
-        if self._fd is None:
+        if not self._started:
             return []
-        data = self._buf + self._read_all()
+        if self._fd is None:
+            now = self.clock.monotonic()
+            if self._last_attempt is not None and now - self._last_attempt < self.reconnect_s:
+                return []
+            self._last_attempt = now
+            try:
+                self._open()
+            except HardwareError:
+                return []
+        chunk = self._read_all()
+        data = self._buf + chunk
         n = len(data) // EVENT.size * EVENT.size
-        self._buf = data[n:]
+        # a record cut by a disconnect never completes: drop its first half
+        self._buf = data[n:] if self._fd is not None else b""
         out = []
         shift = 0.0
         if self.timestamps == "realtime" and n:
@@ -111,6 +143,7 @@ class EvdevWheel(WheelEncoder):
         return out
 
     def stop(self) -> None:
+        self._started = False
         fd, self._fd = self._fd, None
         if fd is not None:
             os.close(fd)

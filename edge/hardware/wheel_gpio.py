@@ -25,15 +25,19 @@ from edge.hardware.quadrature import QuadratureDecoder
 
 def default_pin_factory():
     """gpiozero's default pin factory, as ``Device.pin_factory`` would pick it."""
+    import warnings
+
     from gpiozero import Device
 
     if Device.pin_factory is None:
         try:
-            Device.pin_factory = Device._default_pin_factory()
+            with warnings.catch_warnings():  # gpiozero warns per factory it falls back from
+                warnings.simplefilter("ignore")
+                Device.pin_factory = Device._default_pin_factory()
         except Exception as exc:  # gpiozero raises BadPinFactory and friends
             raise HardwareError(
                 f"no GPIO pin factory could be loaded ({exc}); on a Raspberry Pi install "
-                "python3-lgpio, or set GPIOZERO_PIN_FACTORY=mock to run without GPIO"
+                "python3-lgpio, or set [wheel] pin_factory = \"mock\" to run without GPIO"
             ) from exc
     return Device.pin_factory
 
