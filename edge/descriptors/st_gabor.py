@@ -5,9 +5,9 @@ On the greyscale stack (ITU-R 601 luma, rounded, 0..255) of a window of
 
 1. three 1-D odd-Gabor filters (true convolutions, :mod:`edge.descriptors.filters`):
    ``gx`` along columns and ``gy`` along rows with the 5-tap centre row of
-   the odd Gabor of sigma 1, wavelength 4, L2-normalised (it is exactly the
-   central difference ``(0, -1, 0, 1, 0) / sqrt(2)``, symmetric spatial
-   borders), and ``gt`` along time with the 9-tap row of the odd Gabor of
+   the odd Gabor of sigma 1, wavelength 4, L2-normalised (its taps are
+   exactly ``(0, -1, 0, 1, 0) / sqrt(2)``, a central difference; symmetric
+   spatial borders), and ``gt`` along time with the 9-tap row of the odd Gabor of
    sigma 2, wavelength 8, L2-normalised (valid in time);
 2. per pixel, ``m = |(gx, gy, gt)|``, azimuth ``atan2(gy, gx)``, elevation
    ``acos(gt / m)``, and 13 channels: 8 azimuth channels
@@ -34,6 +34,8 @@ Departures from the paper
 - The paper's "13 histogram bins according to azimuth and elevation" over
   "around 16 x 16 pixels" are, as in the reference, 8 azimuth plus 5
   elevation channels with ``cos^9`` weights, pooled by the 11 x 11 lobes.
+- The paper describes a 9-frame support; the reference's 11-tap temporal
+  smoothing of the channels makes the window 19 frames.
 - Where ``gx = gy = 0`` the azimuth is undefined: ``undefined_azimuth="zero"``
   (default) gives no azimuth vote; ``"bin0"`` votes as for azimuth 0, what
   the reference's ``atan2(0, 0) = 0`` does (on rounded grey levels

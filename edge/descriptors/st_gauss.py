@@ -25,6 +25,9 @@ Output shape: ``(N, 136)`` with ``N = n(H) * n(W)``,
 
 Departures from the paper
 -------------------------
+- The paper names one 11-point temporal Gaussian; the reference smooths
+  twice, before the derivatives and after the channels, so the window is 21
+  frames.
 - The paper's "8-directional quantization ... weighted gradient magnitude
   voting" is, as in the reference, the 8 ``cos^9`` azimuth channels.
 - The paper's derivative-of-Gaussian masks are the reference's odd Gabor
