@@ -156,3 +156,80 @@ def test_mock_camera_advances_manual_clock_and_faults():
 def test_v4l2_missing_device_path_is_clear(tmp_path):
     with pytest.raises(HardwareError, match="edge-camera.*does not exist"):
         V4L2Camera(str(tmp_path / "edge-camera")).open()
+
+
+class _FakeRequest:
+    def __init__(self, img, ts):
+        self.img, self.ts, self.released = img, ts, False
+
+    def make_array(self, name):
+        assert name == "main"
+        return self.img
+
+    def get_metadata(self):
+        return {"SensorTimestamp": self.ts}
+
+    def release(self):
+        self.released = True
+
+
+def _fake_picamera2(times_s):
+    import types
+
+    class Picamera2:
+        def __init__(self, index):
+            self.index, self.queue, self.config = index, list(times_s), None
+
+        def create_video_configuration(self, main, controls, buffer_count):
+            return {"main": main, "controls": controls, "buffer_count": buffer_count}
+
+        def configure(self, config):
+            self.config = config
+
+        def start(self):
+            pass
+
+        def capture_request(self):
+            t = self.queue.pop(0)
+            w, h = self.config["main"]["size"]
+            bgr = np.zeros((h, w, 3), np.uint8)
+            bgr[..., 0] = 200  # blue, as libcamera's "RGB888" lays it out
+            return _FakeRequest(bgr, int(t * 1e9))
+
+        def stop(self):
+            pass
+
+        def close(self):
+            pass
+
+    return types.SimpleNamespace(Picamera2=Picamera2)
+
+
+def test_picamera2_backend_logic(monkeypatch):
+    import sys
+    import time as _time
+
+    from edge.hardware.camera_picamera2 import Picamera2Camera
+    from edge.hardware.clock import SystemClock
+
+    now = _time.clock_gettime(_time.CLOCK_MONOTONIC)
+    times = [now + k / 30 for k in (0, 1, 2, 4)]
+    monkeypatch.setitem(sys.modules, "picamera2", _fake_picamera2(times))
+    cam = Picamera2Camera(0, 64, 48, 30, clock=SystemClock())
+    info = cam.open()
+    assert info.backend == "picamera2"
+    frames = [cam.read() for _ in times]
+    assert [f.t_mono for f in frames] == pytest.approx(times, abs=1e-6)
+    assert frames[0].image[0, 0].tolist() == [0, 0, 200]  # channels reversed to RGB
+    assert cam.dropped == 1
+    cam.close()
+
+
+def test_picamera2_missing_says_how_to_install(monkeypatch):
+    import sys
+
+    from edge.hardware.camera_picamera2 import Picamera2Camera
+
+    monkeypatch.setitem(sys.modules, "picamera2", None)
+    with pytest.raises(HardwareError, match="apt install python3-picamera2"):
+        Picamera2Camera().open()
