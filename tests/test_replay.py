@@ -223,3 +223,13 @@ def test_index_refuses_another_model(indexed, tmp_path, capsys):
                  "--model", str(other)]) == 1
     err = capsys.readouterr().err
     assert "holds no encodings made by model" in err and "other.onnx" in err
+
+
+def test_localize_from_a_synthetic_camera(indexed, capsys):
+    w = indexed
+    assert main(["localize", "--camera", "synthetic:C1:P02", "--fps", "3", "--max-frames", "3",
+                 "--index", str(w["index"]), "--model", str(w["model"])]) == 0
+    out = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert [o["frame"] for o in out] == [0, 1, 2]
+    assert all(o["t_mono"] >= 1000.0 for o in out)
+    assert out[1]["t_mono"] - out[0]["t_mono"] == pytest.approx(1 / 3, abs=0.15)

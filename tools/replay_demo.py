@@ -1,0 +1,179 @@
+"""``make replay``: synthetic world -> vocabulary -> graph -> index -> replay of a held-out pass.
+
+On a fresh machine this makes (or reuses) the mini synthetic world (one
+corridor walked 10 times, every 10th camera frame: about 130 frames a
+pass), trains an SF_GABOR vocabulary on every pass but the held-out one,
+builds the HA encoder graph, indexes those same passes, and replays the
+held-out pass through the live pipeline twice: as the paper does (every
+frame alone) and with the temporal filter.  It prints the summary table and
+writes a PNG of estimated against true position.
+
+Why K = 500 words: the mini world has 9 training passes of ~130 frames,
+i.e. ~1,200 distinct frames.  Each frame gives 2,275 SF_GABOR descriptors,
+so with 500 words a frame's histogram holds ~4.5 counts a word on average,
+enough for the chi2 kernel to compare frames without being dominated by
+empty bins (HA-4000 would put ~0.6 counts in each bin: most are zero or
+one, and the kernel measures noise).  k-means is fitted on 9 x 130 x 100
+= ~117,000 sampled descriptors, ~230 per word, enough for stable centres;
+4,000 words would get under 30 each.  The paper's HA-4000 was sized for
+RSM's ~15,000 frames per corridor.
+
+Everything is written under ``--work`` (default ``work/replay``); a second
+run reuses the world, the vocabulary, the model and the index.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+
+def step(text: str) -> float:
+    print(f"\n== {text}", flush=True)
+    return time.perf_counter()
+
+
+def done(t0: float, what: str = "") -> None:
+    print(f"   {what}({time.perf_counter() - t0:.1f} s)", flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, default=Path("work/replay"))
+    parser.add_argument("--route", default="C1", help="the corridor to index (default C1)")
+    parser.add_argument("--held-out", default="P04", help="pass number to replay (default P04)")
+    parser.add_argument("--k", type=int, default=500, help="vocabulary size (default 500; see above)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=2, help="processes for generating the world")
+    args = parser.parse_args(argv)
+
+    from edge.errors import EdgeError
+
+    try:
+        return run(args)
+    except EdgeError as exc:
+        print(f"edge: error: {exc}", file=sys.stderr)
+        return 1
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from edge.graphs.build import build_model, save_model
+    from edge.index.build import index_passes
+    from edge.replay import format_table, plot_replays, replay
+    from edge.synth import generate
+    from edge.vocab import Vocabulary, train_vocabulary
+
+    start = time.perf_counter()
+    work = args.work
+    work.mkdir(parents=True, exist_ok=True)
+    corridor = int(args.route.lstrip("Cc"))
+
+    t0 = step(f"synthetic world (mini, corridors C1..C{corridor}, 10 passes each) in {work / 'world'}")
+    paths = generate(work / "world", corridors=corridor, passes=10, seed=args.seed, scale="mini",
+                     jobs=args.jobs)
+    passes = sorted(p for p in paths if p.parent.name == args.route)
+    held = [p for p in passes if p.stem == f"{args.route}_{args.held_out}"]
+    if not held:
+        print(f"edge: error: no pass {args.route}_{args.held_out} in {work / 'world'}", file=sys.stderr)
+        return 1
+    held = held[0]
+    train = [p for p in passes if p != held]
+    done(t0, f"{len(paths)} passes, held out {held.stem} ")
+
+    vocab_path = work / f"vocab_sf_gabor_k{args.k}.npz"
+    ids = sorted(p.stem for p in train)
+    t0 = step(f"vocabulary: SF_GABOR, K={args.k}, trained on {len(train)} passes (not {held.stem})")
+    vocab = None
+    if vocab_path.exists():
+        vocab = Vocabulary.load(vocab_path)
+        if sorted(vocab.trained_on or []) != ids or vocab.k != args.k:
+            vocab = None
+    if vocab is None:
+        vocab = train_vocabulary(train, "sf_gabor", k=args.k, seed=args.seed, frames_per_pass=130,
+                                 descriptors_per_frame=100, engine="graph")
+        vocab.save(vocab_path)
+        done(t0, f"trained, {vocab.sampling.get('n_samples')} descriptors ")
+    else:
+        done(t0, "reused ")
+
+    model = work / "model.onnx"
+    t0 = step(f"graph: sf_gabor + HA-{args.k} -> {model}")
+    manifest = model.with_name(model.name + ".json")
+    current = None
+    if manifest.exists():
+        meta = json.loads(manifest.read_text()).get("metadata", {})
+        current = json.loads(meta.get("edge.vocabulary", "null"))
+    if current is None or current.get("words_sha256") != vocab.words_sha256():
+        save_model(build_model("sf_gabor", "ha", vocab), model)
+        index_file = work / "site.sqlite"
+        if index_file.exists():
+            index_file.unlink()  # encodings of an older model
+        done(t0, "built ")
+    else:
+        done(t0, "reused ")
+
+    index = work / "site.sqlite"
+    t0 = step(f"index: {len(train)} passes of {args.route} -> {index}")
+    results = index_passes(index, train, model)
+    n_new = sum(r.status == "indexed" for r in results)
+    frames = sum(r.frames for r in results)
+    done(t0, f"{frames} frames, {n_new} passes encoded now, {len(results) - n_new} reused ")
+    (work / "held_out.txt").write_text(str(held.resolve()) + "\n")
+
+    t0 = step(f"replay of {held.stem} (as fast as possible, one onnxruntime thread)")
+    single = replay(held, index, model, use_filter=False)
+    filtered = replay(held, index, model, use_filter=True)
+    done(t0)
+    print()
+    print(f"Held-out pass {held.stem} ({single.summary['frames']} frames, "
+          f"{float(single.truth[-1]):.1f} m) against {len(train)} indexed passes of {args.route}:")
+    print(format_table([single, filtered]))
+    png = plot_replays([single, filtered], work / "replay.png",
+                       title=f"{held.stem}: single-frame (paper) vs temporal filter, "
+                             f"SF_GABOR HA-{args.k}, chi2")
+    summary = {"single_frame": single.summary, "filtered": filtered.summary,
+               "k": args.k, "held_out": held.stem, "indexed": ids}
+    (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    errs = np.abs(filtered.estimate - filtered.truth)
+    print(f"\nfiltered: converged on {filtered.summary['converged']:.0%} of frames; "
+          f"error after convergence median {np.median(errs[filtered.converged]):.2f} m"
+          if filtered.converged.any() else "\nfiltered: never converged")
+    try:
+        from edge.synth import true_positions
+
+        true = true_positions(held)
+    except Exception:  # not a synthetic pass: no simulated truth to compare with
+        true = None
+    if true is not None and len(true) == len(filtered.truth):
+        gt = filtered.truth - true
+        print(f"the held-out pass's wheel ground truth is itself off the simulated truth by "
+              f"median {np.median(np.abs(gt)):.2f} m, max {np.abs(gt).max():.2f} m "
+              f"(surveyor's wheel scale error, as in the paper's RSM)")
+        for r, name in ((single, "single frame"), (filtered, "filtered")):
+            e = np.abs(r.estimate - true)
+            print(f"{name:>12} against the simulated truth: median {np.median(e):.2f} m, "
+                  f"p90 {np.percentile(e, 90):.2f} m, mean {e.mean():.2f} m")
+        summary["against_true"] = {
+            "single_median_m": float(np.median(np.abs(single.estimate - true))),
+            "filtered_median_m": float(np.median(np.abs(filtered.estimate - true))),
+            "wheel_gt_error_median_m": float(np.median(np.abs(gt)))}
+        (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"plot: {png}")
+    print(f"summary: {work / 'summary.json'}")
+    print(f"total {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    sys.exit(main())
