@@ -11,6 +11,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 onnx = pytest.importorskip("onnx")
 ort = pytest.importorskip("onnxruntime")
@@ -159,6 +161,27 @@ def test_st_gabor_graph_where_the_azimuth_is_undefined():
     zero, _ = _compare("st_gabor", frames, undefined_azimuth="zero")
     bin0, _ = _compare("st_gabor", frames, undefined_azimuth="bin0")
     assert np.abs(zero - bin0).max() > 0.1  # the clip does exercise the undefined case
+
+
+@settings(max_examples=6, deadline=None)
+@given(name=st.sampled_from(METHODS), height=st.integers(14, 40), width=st.integers(14, 40),
+       border=st.integers(0, 9), stride=st.integers(1, 5), seed=st.integers(0, 2**16))
+def test_graph_equals_reference_on_any_small_frame(name, height, width, border, stride, seed):
+    """Every frame size, border and stride: the symmetric folds of the graph match."""
+    from edge.errors import ConfigError
+
+    mod = get_method(name)
+    try:
+        n = len(mod.grid_points(height, width, border=border, stride=stride))
+    except ConfigError:
+        return  # no grid point fits: both refuse
+    rng = np.random.default_rng(seed)
+    frames = rng.integers(0, 256, (mod.WINDOW, height, width, 3), dtype=np.uint8)
+    model = _graph_module(name).build(height, width, border=border, stride=stride)
+    out = _run(model, frames)
+    ref = mod.describe(frames, border=border, stride=stride)
+    assert out.shape == ref.shape == (n, mod.DIM)
+    assert float(np.abs(out - ref).max()) < TOL
 
 
 @pytest.mark.parametrize("name", METHODS)
