@@ -210,7 +210,10 @@ def test_graph_interface_and_metadata(name):
     assert meta["method"] == name and int(meta["dim"]) == mod.DIM
     assert int(meta["window"]) == mod.WINDOW
     assert json.loads(meta["grid"])[0] * json.loads(meta["grid"])[1] == n
-    assert json.loads(meta["params"])["stride"] == 3
+    params = json.loads(meta["params"])
+    assert params["stride"] == 3
+    frames = _synthetic("scene", mod.WINDOW)
+    np.testing.assert_array_equal(mod.describe(frames, **params), mod.describe(frames))
 
 
 def test_graph_rejects_bad_parameters():

@@ -59,7 +59,7 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     chans = g.op("Concat", [g.op("Relu", [resp]), g.op("Relu", [g.op("Neg", [resp])])], axis=0)
     d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
     d = ops.normalise(g, d, eps)
-    params = {"height": height, "width": width, "border": border, "stride": stride,
+    params = {"border": border, "stride": stride,
               "eps": eps, "lobe_form": lobe_form}
     return ops.finish(g, d, method="sf_gabor", dim=ref.DIM, window=ref.WINDOW, grid=grid,
                       params=params, doc="SF_GABOR (edge.descriptors.sf_gabor)")

@@ -79,7 +79,7 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     chans = g.op("Concat", [ops.temporal_sum(g, p, smooth) for p in parts], axis=0)  # (8, h, w)
     d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
     d = ops.normalise(g, d, eps)
-    params = {"height": height, "width": width, "border": border, "stride": stride, "eps": eps,
+    params = {"border": border, "stride": stride, "eps": eps,
               "lobe_form": lobe_form}
     return ops.finish(g, d, method="st_gauss", dim=ref.DIM, window=ref.WINDOW, grid=grid,
                       params=params, doc="ST_GAUSS (edge.descriptors.st_gauss)")

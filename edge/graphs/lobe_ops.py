@@ -169,8 +169,9 @@ def finish(g, d: str, *, method: str, dim: int, window: int, grid: tuple[int, in
            params: dict, doc: str):
     """Expose ``d`` as ``descriptors`` ``(rows * cols, dim)`` and return the checked model.
 
-    Metadata: ``method``, ``dim``, ``window``, ``params`` (JSON) and ``grid``
-    (JSON ``[rows, cols]``), as the other descriptor graphs.
+    Metadata: ``method``, ``dim``, ``window``, ``params`` (JSON; exactly the
+    keyword arguments of the method's ``describe``, so they can be passed back
+    to it) and ``grid`` (JSON ``[rows, cols]``), as the other descriptor graphs.
     """
     from onnx import TensorProto
 
