@@ -49,6 +49,17 @@ def test_synthetic_world_through_mock_pins_matches_truth(tmp_path):
     assert np.all(np.diff(p.times()) > 0)
 
 
+def test_ground_truth_within_wheel_specification_with_scale_error(tmp_path):
+    # a wheel 4 % large: ground truth is off by at most 5 % of the distance plus one tick
+    rec = Recorder(synthetic_cfg(tmp_path, synthetic={"wheel_scale_error": 0.04}), out=open(tmp_path / "log", "w"))
+    (path,) = rec.run()
+    p = open_pass(path)
+    truth = np.load(path / "true_positions.npy")
+    err = np.abs(p.positions() - truth)
+    assert np.all(err <= 0.05 * truth + METRES_PER_TICK + 1e-9)
+    assert err.max() > 0.02 * truth.max()  # the error is really there
+
+
 def test_bouncing_contacts_do_not_change_ground_truth(tmp_path):
     cfg = synthetic_cfg(tmp_path)
     rec = Recorder(cfg, out=open(tmp_path / "log", "w"))

@@ -126,6 +126,7 @@ class SyntheticConfig:
     height: int = 117
     stride: int = 10
     profile: str = "handheld"
+    wheel_scale_error: float = 0.0  # the simulated wheel's circumference error, within +-0.05
 
 
 @dataclass

@@ -133,7 +133,7 @@ def _synthetic(cfg: RecordConfig, pin_factory=None) -> Devices:
     captures = frame_times(traj.duration, fps, rng)
     t0 = 1000.0
     clock = ManualClock(start=t0 - 0.5)  # half a second of standing still before the walk
-    sim = SimulatedWheel(traj.t, traj.z, clock, t0, 0.0)
+    sim = SimulatedWheel(traj.t, traj.z, clock, t0, s.wheel_scale_error)
     camera = SyntheticCamera(scene, traj, profile, clock, s.width, s.height, fps, captures, s.stride, rng, t0=t0)
     factory = pin_factory if pin_factory is not None else ClockedMockFactory(clock)
     wheel = make_wheel(cfg, clock, factory)
@@ -143,7 +143,8 @@ def _synthetic(cfg: RecordConfig, pin_factory=None) -> Devices:
     times, states = sim.quadrature()
     driver = QuadratureDriver(clock, pa, pb, times, states)
     meta = {"camera_backend": "synthetic", "synthetic": {"seed": s.seed, "corridor": s.corridor,
-            "length_m": spec.length, "lighting": cond.lighting}}
+            "length_m": spec.length, "lighting": cond.lighting,
+            "wheel_scale_error": s.wheel_scale_error}}
     return Devices(clock, camera, wheel, None, METRES_PER_TICK, meta, simulation=driver)
 
 
