@@ -220,8 +220,14 @@ def test_graph_rejects_bad_parameters():
     from edge.errors import ConfigError
 
     for name in METHODS:
-        with pytest.raises(ConfigError):
+        with pytest.raises(ConfigError, match="stride 0"):
             _graph_module(name).build(stride=0)
+        with pytest.raises(ConfigError, match="eps -1"):
+            _graph_module(name).build(eps=-1)
+        with pytest.raises(ConfigError, match="'cubic'"):
+            _graph_module(name).build(lobe_form="cubic")
+    with pytest.raises(ConfigError, match="undefined_azimuth"):
+        _graph_module("st_gabor").build(undefined_azimuth="nan")
 
 
 @pytest.mark.parametrize("name", METHODS)

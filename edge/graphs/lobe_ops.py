@@ -159,6 +159,10 @@ def pool(g, channels: str, n_channels: int, lobes: np.ndarray, stride: int,
 
 def normalise(g, d: str, eps: float) -> str:
     """Rows divided by their L2 norm; rows with norm < ``eps`` become zeros."""
+    from edge.errors import ConfigError
+
+    if not eps > 0:
+        raise ConfigError(f"normalisation eps {eps!r} must be > 0")
     norm = g.op("Sqrt", [g.op("ReduceSumSquare", [d], axes=[1], keepdims=1)])
     flat = g.op("Less", [norm, g.const(np.float32(eps), "eps")])
     denom = g.op("Where", [flat, g.const(np.float32(np.inf), "inf"), norm])  # d / inf = 0
