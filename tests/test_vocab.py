@@ -155,6 +155,8 @@ def test_train_errors(passes, tmp_path):
         train_vocabulary(passes[:1], "dsift", 0, show_progress=False)
     with pytest.raises(ConfigError, match="no passes given"):
         train_vocabulary([], "dsift", 4, show_progress=False)
+    with pytest.raises(ConfigError, match="unknown k-means initialisation 'kpp'"):
+        train_vocabulary(passes[:1], "dsift", 4, init="kpp", show_progress=False)
     with pytest.raises(ConfigError, match="unknown k-means algorithm"):
         train_vocabulary(passes[:1], "dsift", 4, algorithm="birch", show_progress=False)
 
@@ -177,8 +179,9 @@ def test_incomplete_pass_is_refused(tmp_path):
 def test_minibatch_and_graph_engine(passes):
     pytest.importorskip("onnx")
     v = train_vocabulary(passes[:1], "dsift", 5, frames_per_pass=4, descriptors_per_frame=20,
-                         algorithm="minibatch", engine="graph", show_progress=False)
+                         algorithm="minibatch", engine="graph", init="k-means++", show_progress=False)
     assert v.source == "minibatch-kmeans" and v.sampling["engine"] == "graph"
+    assert v.extra["init"] == "k-means++"
     assert v.words.shape == (5, 128)
 
 

@@ -37,6 +37,9 @@ def register(subparsers) -> None:
     t.add_argument("--iterations", type=int, default=20, help="k-means iterations (default 20)")
     t.add_argument("--algorithm", choices=("kmeans", "minibatch"), default="kmeans",
                    help="scikit-learn KMeans (default) or MiniBatchKMeans (faster for large K)")
+    t.add_argument("--init", choices=("random", "k-means++"), default="random",
+                   help="k-means initialisation: random samples (default, as VLFeat) or k-means++")
+    t.add_argument("--threads", type=int, default=1, help="threads for k-means (default 1)")
     t.add_argument("--engine", choices=("reference", "graph"), default="reference",
                    help="compute descriptors with the NumPy reference (default) or the ONNX graph")
     t.add_argument("--out", type=Path, required=True, metavar="FILE", help="output .npz")
@@ -88,7 +91,8 @@ def run_train(args) -> int:
                              frames_per_pass=args.frames_per_pass,
                              descriptors_per_frame=args.descriptors_per_frame,
                              params=parse_params(args.param), max_iter=args.iterations,
-                             algorithm=args.algorithm, engine=args.engine)
+                             algorithm=args.algorithm, engine=args.engine, init=args.init,
+                             threads=args.threads)
     vocab.save(args.out)
     print(f"{args.out}: {vocab.k} words x {vocab.dim} ({vocab.method}), route {vocab.route}, "
           f"trained on {', '.join(vocab.trained_on)} ({vocab.sampling['n_samples']} descriptors)")

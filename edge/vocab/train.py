@@ -8,8 +8,14 @@ space-time method are described with their window, edge frames replicated
 (:func:`edge.descriptors.temporal.window_indices`, the method's padding
 rule, :func:`edge.graphs.build.temporal_pad_for`).  Zero-norm descriptors (flat
 patches) are left out, as the encoders leave them out.  k-means is
-scikit-learn's (``KMeans``, k-means++ initialisation, one run, 20 iterations,
-fixed seed; or ``MiniBatchKMeans`` for large K).
+scikit-learn's (``KMeans``: Lloyd, one run, 20 iterations, fixed seed; or
+``MiniBatchKMeans`` for large K).  Initialisation defaults to ``"random"``:
+K distinct samples drawn at random, VLFeat ``vl_kmeans``' default
+(``RANDSEL``); ``"k-means++"`` is available but costs far more than the
+iterations for large K (about 14 s for K = 400 on 40,000 x 136 samples on one
+core, against 4 s for 20 Lloyd iterations).  k-means runs with ``threads``
+BLAS/OpenMP threads (default 1): on a shared machine, oversubscribed OpenMP
+threads made the same fit about 20 times slower.
 
 Each pass's draws use their own generator seeded by ``(seed, crc32(pass_id))``,
 so a pass's samples do not depend on which other passes are trained with it.
@@ -28,6 +34,7 @@ from edge.progress import progress
 from edge.vocab.model import Vocabulary
 
 ALGORITHMS = ("kmeans", "minibatch")
+INITS = ("random", "k-means++")
 ENGINES = ("reference", "graph")
 
 
@@ -89,26 +96,35 @@ def sample_pass(reader, describe, window: int, frames_per_pass: int, descriptors
     return np.concatenate(out)
 
 
-def kmeans(samples: np.ndarray, k: int, seed: int, max_iter: int = 20, algorithm: str = "kmeans"):
-    """k-means centres ``(k, D) float32`` of ``samples (M, D)`` and facts about the run."""
-    from sklearn.cluster import KMeans, MiniBatchKMeans
+def kmeans(samples: np.ndarray, k: int, seed: int, max_iter: int = 20, algorithm: str = "kmeans",
+           init: str = "random", threads: int | None = 1):
+    """k-means centres ``(k, D) float32`` of ``samples (M, D)`` and facts about the run.
 
+    ``threads`` limits BLAS/OpenMP threads during the fit (None: the libraries' default).
+    """
+    from sklearn.cluster import KMeans, MiniBatchKMeans
+    from threadpoolctl import threadpool_limits
+
+    if init not in INITS:
+        raise ConfigError(f"unknown k-means initialisation {init!r}; choose one of {', '.join(INITS)}")
     if algorithm == "kmeans":
-        km = KMeans(n_clusters=k, init="k-means++", n_init=1, max_iter=max_iter, random_state=seed)
+        km = KMeans(n_clusters=k, init=init, n_init=1, max_iter=max_iter, random_state=seed)
     elif algorithm == "minibatch":
-        km = MiniBatchKMeans(n_clusters=k, init="k-means++", n_init=1, max_iter=max_iter,
+        km = MiniBatchKMeans(n_clusters=k, init=init, n_init=1, max_iter=max_iter,
                              batch_size=max(4096, 4 * k), random_state=seed)
     else:
         raise ConfigError(f"unknown k-means algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
-    km.fit(samples)
-    facts = {"algorithm": type(km).__name__, "max_iter": max_iter, "n_iter": int(km.n_iter_),
-             "inertia": float(km.inertia_)}
+    with threadpool_limits(limits=threads):
+        km.fit(samples)
+    facts = {"algorithm": type(km).__name__, "init": init, "max_iter": max_iter,
+             "n_iter": int(km.n_iter_), "inertia": float(km.inertia_)}
     return km.cluster_centers_.astype(np.float32), facts
 
 
 def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass: int = 800,
                      descriptors_per_frame: int = 200, params: dict | None = None,
                      max_iter: int = 20, algorithm: str = "kmeans", engine: str = "reference",
+                     init: str = "random", threads: int | None = 1,
                      show_progress: bool = True) -> Vocabulary:
     """Train one route's vocabulary.
 
@@ -123,6 +139,8 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
     max_iter : k-means iterations (reference: 20).
     algorithm : ``"kmeans"`` or ``"minibatch"``.
     engine : compute descriptors with the ``"reference"`` describe or the ``"graph"``.
+    init : k-means initialisation, ``"random"`` (VLFeat's default) or ``"k-means++"``.
+    threads : BLAS/OpenMP threads of the k-means fit (None: the libraries' default).
 
     Returns
     -------
@@ -139,6 +157,8 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
             raise ConfigError(f"{name} must be a positive integer, got {value!r}")
     if algorithm not in ALGORITHMS:
         raise ConfigError(f"unknown k-means algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
+    if init not in INITS:
+        raise ConfigError(f"unknown k-means initialisation {init!r}; choose one of {', '.join(INITS)}")
     readers = [_open(p) for p in passes]
     if not readers:
         raise ConfigError("no passes given to train a vocabulary from")
@@ -165,7 +185,7 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
             f"only {len(samples)} non-zero descriptors were sampled for {k} words; sample more "
             "(frames_per_pass, descriptors_per_frame) or use fewer words"
         )
-    words, facts = kmeans(samples, int(k), int(seed), int(max_iter), algorithm)
+    words, facts = kmeans(samples, int(k), int(seed), int(max_iter), algorithm, init, threads)
     return Vocabulary(
         words=words,
         method=method,
