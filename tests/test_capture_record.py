@@ -16,6 +16,7 @@ from edge.hardware.clock import ManualClock
 from edge.hardware.gpio_mock import ClockedMockFactory
 from edge.hardware.wheel_gpio import GpioWheel
 from edge.passes import open_pass
+from edge.synth import true_positions
 from edge.synth.wheel import METRES_PER_TICK
 
 
@@ -36,7 +37,7 @@ def test_synthetic_world_through_mock_pins_matches_truth(tmp_path):
     rec = Recorder(synthetic_cfg(tmp_path), out=open(tmp_path / "log", "w"))
     (path,) = rec.run()
     p = open_pass(path)
-    truth = np.load(path / "true_positions.npy")
+    truth = true_positions(path)
     assert p.complete and len(p) == len(truth) > 10
     gt = p.positions()
     # wheel specification: 0.1 m per tick, so within one tick of the simulated truth
@@ -54,7 +55,7 @@ def test_ground_truth_within_wheel_specification_with_scale_error(tmp_path):
     rec = Recorder(synthetic_cfg(tmp_path, synthetic={"wheel_scale_error": 0.04}), out=open(tmp_path / "log", "w"))
     (path,) = rec.run()
     p = open_pass(path)
-    truth = np.load(path / "true_positions.npy")
+    truth = true_positions(path)
     err = np.abs(p.positions() - truth)
     assert np.all(err <= 0.05 * truth + METRES_PER_TICK + 1e-9)
     assert err.max() > 0.02 * truth.max()  # the error is really there
@@ -66,7 +67,7 @@ def test_bouncing_contacts_do_not_change_ground_truth(tmp_path):
     rec.devices.simulation.bounce, rec.devices.simulation.bounce_every = 3, 2  # chatter on every 2nd edge
     (path,) = rec.run()
     p = open_pass(path)
-    truth = np.load(path / "true_positions.npy")
+    truth = true_positions(path)
     assert np.abs(p.positions() - truth).max() <= METRES_PER_TICK + 1e-9
     c = p.meta["wheel_counters"]
     assert c["bounces"] > 10 and c["errors"] == 0
