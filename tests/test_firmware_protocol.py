@@ -119,8 +119,16 @@ class _Pin:
 
 
 class _Clock:
+    """Stands in for main.Clock64: raw readings are already 64-bit here."""
+
     def __init__(self):
         self.t = 10_000
+
+    def raw(self):
+        return self.t
+
+    def extend(self, raw):
+        return raw
 
     def now(self):
         return self.t
@@ -128,7 +136,7 @@ class _Clock:
 
 @pytest.fixture
 def firmware_main(monkeypatch):
-    machine = types.SimpleNamespace(Pin=_Pin, disable_irq=lambda: 0, enable_irq=lambda s: None)
+    machine = types.SimpleNamespace(Pin=_Pin)
     micropython = types.SimpleNamespace(alloc_emergency_exception_buf=lambda n: None)
     monkeypatch.setitem(sys.modules, "machine", machine)
     monkeypatch.setitem(sys.modules, "micropython", micropython)
@@ -173,3 +181,22 @@ def test_every_firmware_file_compiles_under_micropython(micropython):
     for path in sorted(FIRMWARE.glob("*.py")):
         out = micropython(f"code = compile({path.read_text()!r}, {path.name!r}, 'exec')", "print('ok')")
         assert out.split() == ["ok"], path.name
+
+
+def test_firmware_clock_extends_wrapping_ticks(firmware_main, monkeypatch):
+    """Clock64 under a ticks_us that wraps at 2**30, as on the rp2 port."""
+    period = 2**30
+    now = {"t": period - 500}
+    fake_time = types.SimpleNamespace(
+        ticks_us=lambda: now["t"] % period,
+        ticks_diff=lambda a, b: ((a - b + period // 2) % period) - period // 2,
+    )
+    monkeypatch.setattr(firmware_main, "time", fake_time)
+    clock = firmware_main.Clock64()
+    raws = []
+    for _ in range(5):
+        now["t"] += 300  # crosses the wrap
+        raws.append(clock.raw())
+    assert [clock.extend(r) for r in raws] == [300, 600, 900, 1200, 1500]
+    now["t"] += 10
+    assert clock.now() == 1510
