@@ -105,11 +105,14 @@ def test_unknown_key_names_it(tmp_path, capsys):
     assert err.startswith("edge: error: ") and "'framerate'" in err and "[camera]" in err and "fps" in err
 
 
-def _mock_devices(frames=90, fps=30.0, clock=None):
+def _mock_devices(frames=90, fps=30.0, clock=None, imu=False):
+    from edge.hardware.imu import open_imu
+
     clock = clock or ManualClock(start=500.0)
     factory = ClockedMockFactory(clock)
     wheel = GpioWheel(17, 18, pin_factory=factory, clock=clock, pull="down", glitch_s=0.0)
-    return Devices(clock, MockCamera(frames, fps, 64, 48, clock=clock), wheel, None, 0.05), factory
+    sensor = open_imu("mpu6050", rate_hz=100, clock=clock, mock=True) if imu else None
+    return Devices(clock, MockCamera(frames, fps, 64, 48, clock=clock), wheel, sensor, 0.05), factory
 
 
 def test_button_starts_and_stops_passes_and_led_shows_state(tmp_path):
@@ -150,7 +153,7 @@ def rec_control_exit(rec):
 
 
 def test_sigterm_finishes_pass_cleanly(tmp_path):
-    devices, factory = _mock_devices(frames=None)
+    devices, factory = _mock_devices(frames=None, imu=True)
     cfg = from_dict({"output": {"dir": str(tmp_path / "p"), "durable": False}, "camera": {"backend": "mock"}})
     rec = Recorder(cfg, devices=devices, out=open(tmp_path / "log", "w"))
     devices.clock.call_at(devices.clock.monotonic() + 2.0, lambda: rec_control_exit(rec))
@@ -158,6 +161,8 @@ def test_sigterm_finishes_pass_cleanly(tmp_path):
     p = open_pass(path)
     assert p.complete and p.meta["ended_by"] == "signal SIGTERM"
     assert len(p) == pytest.approx(60, abs=2)
+    t_imu, accel, _ = p.imu()  # the IMU recorded alongside the frames, 100 Hz for 2 s
+    assert len(t_imu) == pytest.approx(200, abs=4) and accel[:, 2].mean() == pytest.approx(9.81, abs=0.01)
 
 
 def test_sd_notify_ready_status_watchdog(tmp_path):
