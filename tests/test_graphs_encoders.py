@@ -141,8 +141,6 @@ def test_ha_graph_agrees_with_reference_on_real_descriptors(method, shared_data)
 
     if importlib.util.find_spec(f"edge.graphs.desc_{method}") is None:
         pytest.skip(f"edge/graphs/desc_{method}.py is not in this checkout yet")
-    from sklearn.cluster import MiniBatchKMeans
-
     from edge.descriptors import get_method
     from edge.graphs.build import build_model
     from edge.graphs.runtime import make_session
@@ -151,9 +149,11 @@ def test_ha_graph_agrees_with_reference_on_real_descriptors(method, shared_data)
     ref = get_method(method)
     thumbs = _nordland_thumbs(shared_data, 6)
     descs = [ref.describe(t[None]) for t in thumbs]
+    # Words as k-means makes them: averages of real descriptors (here of random groups of 4).
     train = np.concatenate(descs[:3])
-    km = MiniBatchKMeans(200, n_init=1, max_iter=5, random_state=0, batch_size=4096).fit(train)
-    vocab = Vocabulary(km.cluster_centers_, method, ["nordland_summer"], "nordland")
+    train = train[np.linalg.norm(train, axis=1) > 0]
+    groups = np.random.default_rng(0).choice(len(train), size=(200, 4))
+    vocab = Vocabulary(train[groups].mean(axis=1), method, ["nordland_summer"], "nordland")
     session = make_session(build_model(method, "ha", vocab).SerializeToString())
     total = agree = 0
     for t, d in zip(thumbs, descs):
