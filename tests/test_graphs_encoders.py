@@ -156,7 +156,7 @@ def test_ha_graph_agrees_with_reference_on_real_descriptors(method, shared_data)
     vocab = Vocabulary(train[groups].mean(axis=1), method, ["nordland_summer"], "nordland")
     session = make_session(build_model(method, "ha", vocab).SerializeToString())
     total = agree = 0
-    for t, d in zip(thumbs, descs):
+    for t, d in zip(thumbs, descs, strict=True):
         h_graph = session.run(None, {"frames": t[None]})[0]
         h_ref = ha_encode(d, vocab.words)
         total += h_ref.sum()

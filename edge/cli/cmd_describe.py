@@ -76,8 +76,8 @@ def _read(path: Path):
 def run(args) -> int:
     import numpy as np
 
-    from edge.errors import ConfigError
     from edge.descriptors.temporal import window_indices
+    from edge.errors import ConfigError
     from edge.graphs.build import canonical_method, temporal_pad_for
     from edge.vocab.train import describer
 
@@ -91,7 +91,7 @@ def run(args) -> int:
     thumbs = np.stack([_read(Path(p)) for p in args.images])
     if args.save:
         args.save.mkdir(parents=True, exist_ok=True)
-    for i, (path, stem) in enumerate(zip(args.images, stems)):
+    for i, (path, stem) in enumerate(zip(args.images, stems, strict=True)):
         d = np.asarray(describe(thumbs[window_indices(len(thumbs), i, window, pad)]), np.float32)
         line = f"{path}: {d.shape[0]} descriptors x {d.shape[1]}"
         if args.save:

@@ -156,6 +156,6 @@ def encode_pass(encoder, reader, chunk: int = 256, show_progress: bool = True) -
         lo = min(int(w.min()) for w in windows)
         hi = max(int(w.max()) for w in windows)
         thumbs = reader.thumbnails(np.arange(lo, hi + 1))
-        for i, w in zip(range(start, stop), windows):
+        for i, w in zip(range(start, stop), windows, strict=True):
             out[i] = encoder.encode(thumbs[w - lo])
     return out

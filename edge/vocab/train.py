@@ -90,7 +90,7 @@ def sample_pass(reader, describe, window: int, frames_per_pass: int, descriptors
         lo = min(int(w.min()) for w in windows)
         hi = max(int(w.max()) for w in windows)
         thumbs = reader.thumbnails(np.arange(lo, hi + 1))
-        for w, times in zip(windows, counts[start : start + chunk]):
+        for w, times in zip(windows, counts[start : start + chunk], strict=True):
             d = np.asarray(describe(thumbs[w - lo]), np.float32)
             out.append(d[rng.integers(0, len(d), size=int(times) * descriptors_per_frame)])
     return np.concatenate(out)
@@ -169,7 +169,7 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
                           "train one vocabulary per route")
     if len(set(ids)) != len(ids):
         raise ConfigError(f"pass ids repeat among the training passes: {ids}")
-    for r, pid in zip(readers, ids):
+    for r, pid in zip(readers, ids, strict=True):
         if not r.meta.get("complete", False):
             raise PassError(f"pass {pid} is incomplete; finish or recover it ('edge pass recover') first")
     describe, window = describer(method, params, engine)

@@ -163,7 +163,7 @@ def _bench_method(method: str, work: Path, frames: np.ndarray, rng) -> dict:
     data = model.SerializeToString()
     for threads in (1, 2):
         s = make_session(data, threads=threads)
-        row[f"enc_ms_{threads}t"] = _median_ms(lambda: s.run(None, {"frames": window}), 7)
+        row[f"enc_ms_{threads}t"] = _median_ms(lambda s=s: s.run(None, {"frames": window}), 7)
     if vlad is not None:
         s = make_session(vlad.SerializeToString(), threads=1)
         row["vlad_ms"] = _median_ms(lambda: s.run(None, {"frames": window}), 7)
@@ -215,7 +215,7 @@ def run(work: Path) -> None:
     for name, model in ((f"HA-{HA_K}", ha_model(words)), (f"VLAD-{VLAD_K}", vlad_model(words[:VLAD_K]))):
         for threads in (1, 2):
             s = make_session(model.SerializeToString(), threads=threads)
-            ms = _median_ms(lambda: s.run(None, {"descriptors": desc}), 9)
+            ms = _median_ms(lambda s=s: s.run(None, {"descriptors": desc}), 9)
             print(f"{name} assignment of 2275 x 136 descriptors, {threads} thread(s): {ms:.1f} ms "
                   f"({sum(count_flops(model, {'N': 2275}).values()) / 1e9:.2f} GFLOP)")
 
