@@ -1,0 +1,411 @@
+"""Vocabulary trees: hierarchical k-means words for a fast hard assignment.
+
+A flat vocabulary of ``K`` words assigns a descriptor with ``K`` dot
+products.  A vocabulary tree (Nister and Stewenius, "Scalable recognition
+with a vocabulary tree", CVPR 2006) of branching ``b`` and depth ``L`` has
+``K = b ** L`` leaves, and a descriptor descends from the root choosing, at
+each level, the best of the current node's ``b`` children: ``b * L`` dot
+products (48 instead of 4096 for 16 x 16 x 16).  The leaf is the word.  The
+answer can differ from the exact nearest leaf (a descriptor near a boundary
+between two top-level cells); :func:`word_agreement` measures how often.
+
+Layout.  ``levels[l]`` is ``(b ** l, b, D) float32``: for each node of
+level ``l`` (row-major path index), its ``b`` children's centres, scaled to
+unit L2 norm.  The word of a descriptor whose chosen children are
+``c_0, ..., c_{L-1}`` is ``sum_l c_l * b ** (L - 1 - l)``, so the leaves
+``levels[-1].reshape(K, D)`` are the words in word order.
+
+A *residual* vocabulary (``kind="residual"``; Juang and Gray's multistage
+vector quantisation, as in Jegou et al.'s IVFADC) trades the per-node
+children for codebooks shared by all nodes: ``levels[l]`` is ``(K_l, D)``;
+level 0 picks the coarse word by the largest dot product with its unit
+centres (as HA), each later level the Euclidean-nearest centre to the
+residual ``x - sum of the centres chosen so far``.  Its leaves are the sums,
+``K = prod K_l`` words, word = mixed-radix ``((c_0 * K_1) + c_1) * K_2 ...``.
+Nothing per descriptor has to be gathered but one ``(D,)`` centre per
+level, so in a graph every level is one small dense ``MatMul``.
+
+Choice of child in a tree, as the flat HA (METHODS.md, "Vocabularies and encodings"):
+the largest dot product between the descriptor and the L2-normalised
+centres (first index on ties).  Training routes each sample by the same
+rule, so a node's children are trained on exactly the descriptors that
+reach it.  A node that receives fewer than ``b`` samples repeats them (and
+an empty node its parent's centre); the repeats can never win, so their
+leaves stay empty words.
+
+:class:`VocabularyTree` holds the levels and a :class:`~edge.vocab.Vocabulary`
+of the leaves (provenance: method, route, training passes, seed), so
+:func:`edge.vocab.ensure_not_trained_on` and the graph builders work with it
+unchanged.  Saved as one ``.npz`` (``level0``.., ``provenance``), NumPy only.
+Training (:func:`train_tree`, :func:`train_vocabulary_tree`) needs scikit-learn.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import ConfigError, ModelError
+from edge.vocab.model import Vocabulary
+
+FORMAT = "edge-vocabulary-tree/1"
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    return np.divide(x, n, out=np.zeros_like(x), where=n > 0).astype(np.float32)
+
+
+KINDS = ("tree", "residual")
+
+
+def levels_kind(levels) -> str:
+    """``"tree"`` for ``(b ** l, b, D)`` levels, ``"residual"`` for ``(K_l, D)`` ones."""
+    return "residual" if np.ndim(levels[0]) == 2 else "tree"
+
+
+def check_levels(levels) -> list[np.ndarray]:
+    """Validate tree or residual levels (module docstring); returns float32 arrays."""
+    out = [np.ascontiguousarray(lv, dtype=np.float32) for lv in levels]
+    if not out:
+        raise ModelError("a vocabulary tree needs at least one level")
+    if out[0].ndim == 2:
+        d = out[0].shape[1]
+        for i, lv in enumerate(out):
+            if lv.ndim != 2 or lv.shape[1] != d or lv.shape[0] < 1 or (i == 0 and d < 1):
+                raise ModelError(f"residual vocabulary level {i} has shape {lv.shape}, expected "
+                                 f"(K_{i}, {d}); retrain it")
+            if not np.all(np.isfinite(lv)):
+                raise ModelError(f"residual vocabulary level {i} has NaN or infinite centres")
+        return out
+    b, d = out[0].shape[1:] if out[0].ndim == 3 else (0, 0)
+    for i, lv in enumerate(out):
+        if lv.ndim != 3 or lv.shape != (b ** i, b, d) or b < 2 or d < 1:
+            raise ModelError(
+                f"vocabulary tree level {i} has shape {lv.shape}, expected ({b}**{i}, {b}, D) "
+                "with branching >= 2; retrain the tree"
+            )
+        if not np.all(np.isfinite(lv)):
+            raise ModelError(f"vocabulary tree level {i} has NaN or infinite centres; retrain it")
+    return out
+
+
+def n_words(levels) -> int:
+    """Number of leaves (words) ``K`` of tree or residual ``levels``."""
+    if levels_kind(levels) == "residual":
+        return int(np.prod([len(lv) for lv in levels]))
+    return int(levels[-1].shape[0] * levels[-1].shape[1])
+
+
+def leaves(levels) -> np.ndarray:
+    """The words ``(K, D) float32`` in word order (module docstring)."""
+    levels = check_levels(levels)
+    if levels_kind(levels) == "tree":
+        return levels[-1].reshape(-1, levels[-1].shape[-1])
+    acc = levels[0].astype(np.float64)
+    for lv in levels[1:]:
+        acc = (acc[:, None, :] + lv[None, :, :]).reshape(-1, acc.shape[1])
+    return acc.astype(np.float32)
+
+
+def residual_assign(descriptors, levels) -> np.ndarray:
+    """Word of each descriptor in a residual vocabulary: ``(N, D) -> (N,) int64``."""
+    levels = check_levels(levels)
+    d = np.asarray(descriptors, dtype=np.float32)
+    c0 = _unit(levels[0])
+    word = np.argmax(d @ c0.T, axis=1)
+    r = d - levels[0][word]
+    for lv in levels[1:]:
+        c = np.argmax(r @ lv.T - 0.5 * np.einsum("ij,ij->i", lv, lv), axis=1)
+        r = r - lv[c]
+        word = word * len(lv) + c
+    return word
+
+
+def tree_assign(descriptors, levels) -> np.ndarray:
+    """Leaf word of each descriptor by descent: ``(N, D) -> (N,) int64`` in ``0..K - 1``.
+
+    Works for both kinds (a residual vocabulary goes to :func:`residual_assign`).
+    """
+    levels = check_levels(levels)
+    if levels_kind(levels) == "residual":
+        return residual_assign(descriptors, levels)
+    d = np.asarray(descriptors, dtype=np.float32)
+    b = levels[0].shape[1]
+    node = np.zeros(len(d), dtype=np.int64)
+    for lv in levels:
+        # (N, b): each descriptor against its current node's children
+        s = np.einsum("nj,nkj->nk", d, lv[node])
+        node = node * b + np.argmax(s, axis=1)
+    return node
+
+
+def tree_encode(descriptors, levels, count_zero: bool = False) -> np.ndarray:
+    """HA histogram of raw counts over the tree's leaves: ``(N, D) -> (b**L,) float32``.
+
+    Zero-norm descriptors are left out unless ``count_zero`` (as
+    :func:`edge.graphs.encoders.ha_encode`).
+    """
+    levels = check_levels(levels)
+    d = np.asarray(descriptors, dtype=np.float32)
+    k = n_words(levels)
+    keep = np.ones(len(d), bool) if count_zero else np.einsum("ij,ij->i", d, d) > 0
+    return np.bincount(tree_assign(d[keep], levels), minlength=k).astype(np.float32)
+
+
+def word_agreement(descriptors, levels) -> float:
+    """Share of (non-zero) descriptors whose tree word is also their exact nearest leaf.
+
+    The exact word is the flat HA over all ``K`` leaves
+    (:func:`edge.graphs.encoders.ha_assign` with :func:`leaves` as words).
+    """
+    from edge.graphs.encoders import ha_assign
+
+    levels = check_levels(levels)
+    d = np.asarray(descriptors, dtype=np.float32)
+    d = d[np.einsum("ij,ij->i", d, d) > 0]
+    if not len(d):
+        raise ConfigError("word agreement needs at least one non-zero descriptor")
+    words = leaves(levels)
+    exact = np.concatenate([ha_assign(d[i:i + 4096], words) for i in range(0, len(d), 4096)])
+    return float(np.mean(tree_assign(d, levels) == exact))
+
+
+def train_residual(samples, sizes=(256, 16), seed: int = 0, max_iter: int = 20) -> list[np.ndarray]:
+    """Residual vocabulary of ``samples (M, D)``: one codebook per level of ``sizes``.
+
+    Level 0 is k-means of the samples (k-means++, one run, ``max_iter``
+    iterations, scikit-learn; MiniBatchKMeans above 1024 words), and samples
+    are routed to it by the largest dot product with its unit centres; each
+    later level is k-means of the residuals left by the earlier levels.
+    Returns ``[(K_0, D), (K_1, D), ...] float32`` (module docstring).
+    """
+    from sklearn.cluster import KMeans, MiniBatchKMeans
+
+    sizes = [int(k) for k in sizes]
+    if not sizes or any(k < 1 for k in sizes) or sizes[0] < 2:
+        raise ConfigError(f"residual sizes must be positive with at least 2 coarse words, got {sizes}")
+    x = np.asarray(samples, dtype=np.float32)
+    if x.ndim != 2:
+        raise ConfigError(f"samples must be (M, D), got shape {x.shape}")
+    x = x[np.einsum("ij,ij->i", x, x) > 0]
+    if len(x) < max(sizes):
+        raise ConfigError(f"{len(x)} non-zero samples cannot train {max(sizes)} words; sample more")
+    levels = []
+    r = x
+    for i, k in enumerate(sizes):
+        cls = KMeans if k <= 1024 else MiniBatchKMeans
+        km = cls(n_clusters=k, init="k-means++", n_init=1, max_iter=int(max_iter),
+                 random_state=int(seed) + i)
+        km.fit(r)
+        c = km.cluster_centers_.astype(np.float32)
+        if i == 0:
+            a = np.argmax(x @ _unit(c).T, axis=1)
+        else:
+            a = np.argmax(r @ c.T - 0.5 * np.einsum("ij,ij->i", c, c), axis=1)
+        levels.append(c)
+        r = r - c[a]
+    return levels
+
+
+def _kmeans_node(x: np.ndarray, b: int, seed: int, max_iter: int, fallback: np.ndarray):
+    """``(b, D)`` unit centres for the samples ``x`` reaching one node."""
+    if len(x) == 0:
+        return np.repeat(fallback[None], b, axis=0)
+    if len(x) <= b:
+        return _unit(np.concatenate([x, np.repeat(x[-1:], b - len(x), axis=0)]))
+    from sklearn.cluster import KMeans
+
+    km = KMeans(n_clusters=b, init="k-means++", n_init=1, max_iter=max_iter, random_state=seed)
+    km.fit(x)
+    return _unit(km.cluster_centers_)
+
+
+def train_tree(samples, branching: int = 16, depth: int = 3, seed: int = 0,
+               max_iter: int = 20) -> list[np.ndarray]:
+    """Hierarchical k-means of ``samples (M, D)`` into ``branching ** depth`` leaves.
+
+    Returns the levels (module docstring).  Each node's k-means is
+    scikit-learn's (k-means++, one run, ``max_iter`` iterations) with seed
+    ``seed + node number``; samples are routed by the largest dot product.
+    """
+    for name, value in (("branching", branching), ("depth", depth), ("max_iter", max_iter)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+    if branching < 2:
+        raise ConfigError(f"branching must be at least 2, got {branching}")
+    x = np.asarray(samples, dtype=np.float32)
+    if x.ndim != 2 or len(x) < branching:
+        raise ConfigError(
+            f"a tree of branching {branching} needs at least {branching} samples (M, D); got "
+            f"shape {x.shape}; sample more descriptors"
+        )
+    x = x[np.einsum("ij,ij->i", x, x) > 0]
+    b = int(branching)
+    levels: list[np.ndarray] = []
+    node = np.zeros(len(x), dtype=np.int64)  # node of level l each sample reached
+    parent_centres = _unit(x.mean(axis=0, keepdims=True))
+    for lv in range(int(depth)):
+        n_nodes = b ** lv
+        cent = np.empty((n_nodes, b, x.shape[1]), np.float32)
+        order = np.argsort(node, kind="stable")
+        bounds = np.searchsorted(node[order], np.arange(n_nodes + 1))
+        for j in range(n_nodes):
+            members = x[order[bounds[j]:bounds[j + 1]]]
+            cent[j] = _kmeans_node(members, b, int(seed) + lv * 100_003 + j, int(max_iter),
+                                   parent_centres[j])
+        levels.append(cent)
+        s = np.einsum("nj,nkj->nk", x, cent[node])
+        node = node * b + np.argmax(s, axis=1)
+        parent_centres = cent.reshape(-1, x.shape[1])
+    return levels
+
+
+@dataclass(frozen=True)
+class VocabularyTree:
+    """A vocabulary tree or residual vocabulary: its levels and the :class:`Vocabulary` of its leaves.
+
+    Attributes
+    ----------
+    levels : tree: ``(b ** l, b, D) float32`` unit centres, ``l = 0 .. L-1``;
+        residual: ``(K_l, D) float32`` codebooks.
+    vocabulary : the leaves ``(K, D)`` as words, with the provenance
+        (``extra["tree"]`` = ``{"kind", "sizes"}``: sizes ``[b] * L`` or ``[K_0, K_1, ...]``).
+    """
+
+    levels: list
+    vocabulary: Vocabulary
+
+    def __post_init__(self) -> None:
+        levels = check_levels(self.levels)
+        object.__setattr__(self, "levels", levels)
+        words = leaves(levels)
+        if self.vocabulary.words.shape != words.shape or not np.allclose(
+                self.vocabulary.words, words, rtol=0, atol=1e-6):
+            raise ModelError("a vocabulary tree's vocabulary must hold its leaves as words")
+
+    kind = property(lambda self: levels_kind(self.levels), doc='"tree" or "residual"')
+    depth = property(lambda self: len(self.levels), doc="levels L")
+    k = property(lambda self: self.vocabulary.k, doc="leaves (words) K")
+    dim = property(lambda self: self.vocabulary.dim, doc="descriptor dimension D")
+    method = property(lambda self: self.vocabulary.method, doc="descriptor method")
+    params = property(lambda self: self.vocabulary.params, doc="descriptor parameters")
+
+    @property
+    def sizes(self) -> list[int]:
+        """Choices per level: ``[b] * L`` for a tree, ``[K_0, K_1, ...]`` for a residual one."""
+        if self.kind == "tree":
+            return [int(self.levels[0].shape[1])] * self.depth
+        return [int(len(lv)) for lv in self.levels]
+
+    def provenance(self) -> dict:
+        """The leaves' vocabulary provenance (with the tree's kind and sizes in ``extra``)."""
+        return self.vocabulary.provenance()
+
+    def assign(self, descriptors) -> np.ndarray:
+        """:func:`tree_assign` with this tree."""
+        return tree_assign(descriptors, self.levels)
+
+    def encode(self, descriptors, count_zero: bool = False) -> np.ndarray:
+        """:func:`tree_encode` with this tree."""
+        return tree_encode(descriptors, self.levels, count_zero)
+
+    @classmethod
+    def from_levels(cls, levels, method: str, trained_on, route=None, params=None, seed=None,
+                    sampling=None, extra=None) -> VocabularyTree:
+        """Wrap trained ``levels`` with their provenance."""
+        levels = check_levels(levels)
+        kind = levels_kind(levels)
+        facts = dict(extra or {})
+        facts["tree"] = {"kind": kind, "sizes": [int(levels[0].shape[1])] * len(levels)
+                         if kind == "tree" else [int(len(lv)) for lv in levels]}
+        vocab = Vocabulary(words=leaves(levels), method=method, trained_on=trained_on,
+                           route=route, params=dict(params or {}), seed=seed,
+                           source=f"{'hierarchical' if kind == 'tree' else 'residual'}-kmeans",
+                           sampling=dict(sampling or {}), extra=facts)
+        return cls(levels, vocab)
+
+    def save(self, path) -> Path:
+        """Write ``path`` (``.npz``: ``level0``.., ``provenance`` JSON); return it."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        prov = {**self.provenance(), "tree_format": FORMAT}
+        arrays = {f"level{i}": lv for i, lv in enumerate(self.levels)}
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, provenance=np.array(json.dumps(prov, sort_keys=True)), **arrays)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path) -> VocabularyTree:
+        """Read a tree written by :meth:`save`; ModelError if it is not one."""
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(f"vocabulary tree {path} not found; train one with train_vocabulary_tree")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                prov = json.loads(str(data["provenance"]))
+                n = sum(1 for k in data.files if k.startswith("level"))
+                levels = [data[f"level{i}"] for i in range(n)]
+        except (OSError, ValueError, KeyError) as exc:
+            raise ModelError(f"{path} is not an edge vocabulary tree: {exc}") from None
+        if prov.get("tree_format") != FORMAT:
+            raise ModelError(f"{path}: unknown tree format {prov.get('tree_format')!r} "
+                             f"(expected {FORMAT!r})")
+        tree = cls.from_levels(levels, prov["method"], prov.get("trained_on"), prov.get("route"),
+                               prov.get("params"), prov.get("seed"), prov.get("sampling"),
+                               {k: v for k, v in (prov.get("extra") or {}).items() if k != "tree"})
+        if prov.get("words_sha256") != tree.vocabulary.words_sha256():
+            raise ModelError(f"{path}: leaves do not match their recorded sha256; the file is damaged")
+        return tree
+
+
+def train_levels(samples, kind: str = "residual", sizes=(256, 16), seed: int = 0,
+                 max_iter: int = 20) -> list[np.ndarray]:
+    """:func:`train_residual` (``sizes``) or :func:`train_tree` (``sizes = [b] * L``)."""
+    if kind not in KINDS:
+        raise ConfigError(f"unknown vocabulary tree kind {kind!r}; choose one of {', '.join(KINDS)}")
+    sizes = [int(k) for k in sizes]
+    if kind == "residual":
+        return train_residual(samples, sizes, seed, max_iter)
+    if len(set(sizes)) != 1:
+        raise ConfigError(f"a vocabulary tree has one branching for all levels, got sizes {sizes}")
+    return train_tree(samples, sizes[0], len(sizes), seed, max_iter)
+
+
+def train_vocabulary_tree(passes, method: str, kind: str = "residual", sizes=(256, 16),
+                          seed: int = 0, frames_per_pass: int = 800, descriptors_per_frame: int = 200,
+                          params: dict | None = None, max_iter: int = 20,
+                          engine: str = "reference", show_progress: bool = False) -> VocabularyTree:
+    """Train one route's vocabulary tree from its passes (sampling as
+    :func:`edge.vocab.train.train_vocabulary`)."""
+    from edge.graphs.build import canonical_method, temporal_pad_for
+    from edge.vocab.train import _open, describer, sample_pass
+
+    method = canonical_method(method)
+    pad = temporal_pad_for(method)
+    params = dict(params or {})
+    readers = [_open(p) for p in passes]
+    if not readers:
+        raise ConfigError("no passes given to train a vocabulary tree from")
+    ids = [str(r.meta.get("pass_id")) for r in readers]
+    routes = sorted({str(r.meta.get("route")) for r in readers})
+    if len(routes) != 1:
+        raise ConfigError(f"a vocabulary tree belongs to one route, but the passes are of routes "
+                          f"{routes}; train one per route")
+    describe, window = describer(method, params, engine)
+    samples = np.concatenate([
+        sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame, seed,
+                    show_progress, temporal_pad=pad) for r in readers])
+    levels = train_levels(samples, kind, sizes, seed, max_iter)
+    return VocabularyTree.from_levels(
+        levels, method, ids, routes[0], params, int(seed),
+        {"frames_per_pass": int(frames_per_pass), "descriptors_per_frame": int(descriptors_per_frame),
+         "with_replacement": True, "n_samples": int(len(samples)), "engine": engine,
+         "window": window, "temporal_pad": pad},
+        {"max_iter": int(max_iter)})
