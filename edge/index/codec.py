@@ -1,6 +1,6 @@
 """Encodings as SQLite blobs, and the sparse/dense choice per encoding type.
 
-Hard-assignment histograms (``ha``) are sparse: a frame of ~2000 descriptors
+Hard-assignment histograms (``ha``, and ``ha_tree`` of :mod:`edge.graphs.tree`) are sparse: a frame of ~2000 descriptors
 touches at most ~2000 of K words, so they are stored as ascending word ids
 (``uint32``) and their values (``float32``).  Everything else (VLAD, LW_COLOR,
 raw encodings) is stored dense as ``float32``.  All blobs are little-endian.
@@ -16,7 +16,7 @@ WORD_DTYPE = np.dtype("<u4")
 VALUE_DTYPE = np.dtype("<f4")
 
 #: encoding type -> storage kind.
-SPARSE_ENCODINGS = ("ha",)
+SPARSE_ENCODINGS = ("ha", "ha_tree")
 
 
 def kind_for(encoding: str) -> str:
