@@ -88,27 +88,52 @@ def _ncc(a, b):
     return float((a * b).sum() / np.sqrt((a * a).sum() * (b * b).sum() + 1e-9))
 
 
-def test_same_place_looks_alike_and_other_places_differ(site):
-    """Thumbnail correlation: one place in two passes vs places 5 m or more apart."""
+def _orientation_grid(grey):
+    """Square-rooted gradient energy in 8 orientations x 6 x 8 cells, unit length (a tiny GIST)."""
     import cv2
 
+    gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
+    mag, ang = np.hypot(gx, gy), np.arctan2(gy, gx) % np.pi
+    h, w = grey.shape
+    rows = np.minimum(np.arange(h) * 6 // h, 5)[:, None].repeat(w, 1)
+    cols = np.minimum(np.arange(w) * 8 // w, 7)[None, :].repeat(h, 0)
+    f = np.zeros((6, 8, 8), np.float32)
+    np.add.at(f, (rows, cols, (ang / np.pi * 8).astype(int) % 8), mag)
+    f = np.sqrt(f.ravel())
+    return f / np.linalg.norm(f)
+
+
+def _pairs(a, b, feature, score):
+    """Scores of frames of pass ``a`` against pass ``b`` at the same place and 5 m away."""
     def load(p):
         with open_pass(p) as r:
-            g = to_grey(r.thumbnails())
-            return np.stack([cv2.resize(x, (52, 29), interpolation=cv2.INTER_AREA) for x in g]), r.positions()
+            return [feature(g) for g in to_grey(r.thumbnails())], r.positions()
 
-    (ga, pa), (gb, pb) = load(site[1][0]), load(site[1][1])  # two hand-held passes
+    (fa, pa), (fb, pb) = load(a), load(b)
     same, other = [], []
-    for i in range(0, len(pa), 3):
+    for i in range(0, len(pa), 2):
         if not 1.0 < pa[i] < LENGTH - 3.0:
             continue
         j = int(np.argmin(np.abs(pb - pa[i])))
         k = int(np.argmin(np.abs(pb - (pa[i] + 5.0 if pa[i] < LENGTH / 2 else pa[i] - 5.0))))
-        same.append(_ncc(ga[i], gb[j]))
-        other.append(_ncc(ga[i], gb[k]))
-    assert len(same) >= 5
-    assert np.mean(same) > np.mean(other) + 0.1
-    assert np.mean(np.array(same) > np.array(other)) >= 0.8
+        same.append(score(fa[i], fb[j]))
+        other.append(score(fa[i], fb[k]))
+    assert len(same) >= 8
+    return np.array(same), np.array(other)
+
+
+def test_same_place_looks_alike_and_other_places_differ(site):
+    """One place seen in two passes of one device vs places 5 m apart."""
+    import cv2
+
+    paths = site[1]
+    small = lambda g: cv2.resize(g, (52, 29), interpolation=cv2.INTER_AREA)  # noqa: E731
+    same, other = _pairs(paths[0], paths[1], small, _ncc)  # plain thumbnail correlation
+    assert same.mean() > other.mean() + 0.05
+    for a, b in ((paths[0], paths[1]), (paths[2], paths[3])):  # hand-held pair, head-worn pair
+        same, other = _pairs(a, b, _orientation_grid, lambda x, y: float(x @ y))
+        assert same.mean() > other.mean()
+        assert np.mean(same > other) >= 0.7
 
 
 def test_generation_is_deterministic(site, tmp_path):

@@ -67,6 +67,10 @@ HEADWORN = DeviceProfile(
 
 PROFILES = {p.name: p for p in (HANDHELD, HEADWORN)}
 
+#: Resolution and range of the tone-curve table (linear values per step, largest value).
+LUT_STEPS = 4096
+LUT_MAX = 4.0
+
 
 class Response:
     """The stateful camera response of one pass (auto exposure remembers the previous frame)."""
@@ -80,8 +84,11 @@ class Response:
         self.M = np.asarray(profile.colour, np.float32).T
         self.gain: float | None = None
         self.last_t: float | None = None
+        # Tone curve and gamma as one table over linear values 0..LUT_MAX.
         k = profile.shoulder
-        self.norm = np.float32(1 / (1 - np.exp(-k)))
+        v = np.arange(int(LUT_MAX * LUT_STEPS) + 1, dtype=np.float64) / LUT_STEPS
+        tone = np.clip((1 - np.exp(-k * v)) / (1 - np.exp(-k)), 0, 1) ** (1 / profile.gamma)
+        self.lut = (tone * 255 + 0.5).astype(np.uint8)
 
     def __call__(self, radiance: np.ndarray, t: float, motion_px: tuple[float, float]) -> np.ndarray:
         """``(H, W, 3) uint8`` RGB from radiance; ``t`` seconds; ``motion_px`` image motion (dx, dy) during exposure."""
@@ -115,7 +122,6 @@ class Response:
         sd = p.noise / 255 * np.sqrt(max(self.gain, 1.0))
         noise = self.rng.standard_normal((self.h, self.w, 1), np.float32) * 0.6
         noise = noise + self.rng.standard_normal((self.h, self.w, 3), np.float32) * 0.8
-        img = np.maximum(img + noise * np.float32(sd), 0)
-        img = (1 - np.exp(-p.shoulder * img)) * self.norm
-        img = np.clip(img, 0, 1) ** np.float32(1 / p.gamma)
-        return (img * 255 + 0.5).astype(np.uint8)
+        img += noise * np.float32(sd)
+        np.clip(img, 0, (len(self.lut) - 1) / LUT_STEPS, out=img)
+        return self.lut[(img * LUT_STEPS).astype(np.int32)]

@@ -89,11 +89,16 @@ def _paint_wall(spec: CorridorSpec, cond: PassConditions, side: int, day: bool):
     mott = 0.93 + 0.1 * tx.value_noise((rows, cols), 40, rng) + 0.03 * tx.value_noise((rows, cols), 2, rng)
     alb[:] = np.asarray(spec.wall_rgb, np.float32) * mott[..., None]
     style = spec.seed % 3 if spec.index % 2 else (spec.seed + 1) % 3
-    if style == 1:  # dado: lower part in the accent colour with a rail
-        alb[: int(1.0 / s)] = np.asarray(spec.accent_rgb, np.float32) * mott[: int(1.0 / s), :, None]
-        alb[int(1.0 / s) - 2:int(1.0 / s) + 2] = 0.6
-    elif style == 2:  # a band at hand height
-        alb[int(0.9 / s):int(1.05 / s)] = np.asarray(spec.accent_rgb, np.float32)
+    bounds = [0] + [int(round((p - spec.z_min) / s)) for p in spec.portals] + [cols]
+    for k, (c0, c1) in enumerate(zip(bounds, bounds[1:])):
+        accent = np.asarray(spec.zone_rgb[k] if spec.zone_rgb else spec.accent_rgb, np.float32)
+        if style == 1:  # dado: lower part in the zone's accent colour with a rail
+            alb[: int(1.0 / s), c0:c1] = accent * mott[: int(1.0 / s), c0:c1, None]
+            alb[int(1.0 / s) - 2:int(1.0 / s) + 2, c0:c1] = 0.6
+        elif style == 2:  # a band at hand height
+            alb[int(0.9 / s):int(1.05 / s), c0:c1] = accent
+        elif k % 2:  # plain walls: every other zone slightly tinted
+            alb[:, c0:c1] *= 0.85 + 0.3 * accent
     alb[: int(0.1 / s)] = 0.12  # skirting board
     emi = np.zeros_like(alb)
     model_seed = spec.seed * 7 + spec.index * 131 + 5
@@ -281,6 +286,25 @@ def _prop_sprite(spec: CorridorSpec, maps, p: Prop) -> Sprite:
     return Sprite(p.z, p.x - p.width / 2, p.x + p.width / 2, 0.0, p.height, rgba.astype(np.float32))
 
 
+def _portal_sprite(spec: CorridorSpec, maps, zp: float) -> Sprite:
+    """A fire-door frame across the corridor at ``zp``: jambs, a lintel, doors held open."""
+    s = tx.TEXEL
+    h, w = int(round(spec.height / s)), int(round(spec.width / s))
+    alb = np.empty((h, w, 3), np.float32)
+    alb[:] = np.asarray(spec.wall_rgb, np.float32) * 0.9
+    a = np.ones((h, w), np.float32)
+    jamb, top = int(0.14 / s), h - int(2.1 / s)
+    a[top:, jamb:w - jamb] = 0
+    alb[top:, :jamb] = alb[top:, w - jamb:] = np.asarray(spec.door_rgb, np.float32) * 0.6
+    alb[top - 3:top, jamb:w - jamb] = 0.2
+    sign = tx.exit_sign(int(0.2 / s), int(0.4 / s))
+    r0, c0 = max(top - 3 - sign.shape[0] - 2, 0), w // 2 - sign.shape[1] // 2
+    alb[r0:r0 + sign.shape[0], c0:c0 + sign.shape[1]] = sign
+    hw = spec.width / 2
+    rgba = np.concatenate([alb * illumination_along(spec, maps, zp), a[..., None]], -1)
+    return Sprite(zp, -hw, hw, 0.0, spec.height, rgba.astype(np.float32))
+
+
 def build_scene(spec: CorridorSpec, cond: PassConditions) -> Scene:
     """Paint, light and pack the corridor ``spec`` as it is during one pass (``cond``)."""
     day = cond.lighting.startswith("day")
@@ -294,6 +318,7 @@ def build_scene(spec: CorridorSpec, cond: PassConditions) -> Scene:
     near = np.ascontiguousarray(near[:, ::-1])  # seen from inside, looking back
     atlas, cols, ro, co, hg, wd = _pack([left, right, floor, ceiling, far, near])
     sprites = [_prop_sprite(spec, maps, p) for p in cond.props]
+    sprites += [_portal_sprite(spec, maps, zp) for zp in spec.portals]
     s = tx.TEXEL
     for k, person in enumerate(cond.people):
         h, w = int(person.height / s), int(0.5 / s)

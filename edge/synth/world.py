@@ -85,6 +85,12 @@ class CorridorSpec:
     items: tuple[Item, ...]
     props: tuple[Prop, ...]
     end_style: int
+    portals: tuple[float, ...] = ()
+    zone_rgb: tuple[tuple[float, float, float], ...] = ()
+
+    def zone(self, z: float) -> int:
+        """Index of the zone (between fire-door portals) that ``z`` lies in."""
+        return int(sum(z >= p for p in self.portals))
 
     @property
     def z_min(self) -> float:
@@ -219,10 +225,24 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
             w = float(rng.uniform(0.9, 1.6)) if kind == "board" else float(rng.uniform(0.45, 0.8))
             h = float(rng.uniform(0.7, 1.0)) if kind == "board" else w * float(rng.uniform(1.2, 1.5))
             y0 = float(rng.uniform(1.0, 1.25))
-            if rng.random() < 0.55 and _free(occ[side], z, z + w):
+            if rng.random() < 0.7 and _free(occ[side], z, z + w):
                 add(kind, side, z, z + w, y0, y0 + h, pad=0.05)
                 z += w
             z += float(rng.uniform(0.3, 1.5))
+    # Fire-door portals across the corridor, one per 20-30 m; the zones between
+    # them may be painted differently.
+    portals = []
+    if length > 20:
+        for k in range(int(length // 25)):
+            zp = (k + 1) * length / (int(length // 25) + 1) + float(rng.normal(0, 1.0))
+            for dz in np.arange(0.0, 4.0, 0.1):  # the nearest spot clear on both walls
+                spot = next((zp + sg * dz for sg in (1, -1)
+                             if all(_free(occ[w], zp + sg * dz - 0.2, zp + sg * dz + 0.2, 0.0) for w in (-1, 1))), None)
+                if spot is not None:
+                    portals.append(round(float(spot), 3))
+                    break
+    zone_rgb = tuple(accent if k == 0 or rng.random() < 0.4 else _rgb(rng, 0.15, 0.55, 0.25)
+                     for k in range(len(portals) + 1))
     # Movable props against the walls.
     props = []
     hw = width / 2
@@ -239,7 +259,8 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
         height=height, margin=margin, wall_rgb=wall, accent_rgb=accent, floor_rgb=floor_rgb,
         floor_style=int(rng.integers(3)), door_rgb=door_rgb, door_width=door_width,
         light_z=lights, light_rgb=light_rgb, pillar_depth=pillar_depth, items=tuple(items),
-        props=tuple(props), end_style=int(rng.integers(3)),
+        props=tuple(props), end_style=int(rng.integers(3)), portals=tuple(portals),
+        zone_rgb=zone_rgb,
     )
 
 
