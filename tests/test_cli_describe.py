@@ -137,3 +137,18 @@ def test_vocab_import_from_mat(tmp_path, capsys):
     assert "6 words x 128 (dsift)" in capsys.readouterr().out
     assert main(["vocab", "info", str(out)]) == 0
     assert "trained on C1_P01, C1_P02" in capsys.readouterr().out
+
+
+def test_graph_build_none_for_lw_color(tmp_path, capsys):
+    import importlib.util
+
+    pytest.importorskip("onnx")
+    if importlib.util.find_spec("edge.graphs.desc_lw_color") is None:
+        pytest.skip("edge/graphs/desc_lw_color.py is not in this checkout yet")
+    model = tmp_path / "lw_color.onnx"
+    assert main(["graph", "build", "--method", "lw_color", "--encoding", "none", "--out", str(model)]) == 0
+    assert "lw_color + none -> (144,) euclidean, window 3" in capsys.readouterr().out
+    assert main(["graph", "info", str(model)]) == 0
+    assert "replicate at pass ends" in capsys.readouterr().out
+    assert main(["graph", "build", "--method", "sf_gabor", "--encoding", "none", "--out", str(model)]) == 1
+    assert "one descriptor per frame" in capsys.readouterr().err

@@ -203,3 +203,44 @@ def test_device_path_loads_and_encodes_without_onnx(encoders):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[0, 1, 2, 3] 96"
+
+
+class _FrameIdEncoder:
+    """Stands in for an Encoder: the 'encoding' is the ids of the window's frames
+    (each test frame carries its index in its first pixel)."""
+
+    def __init__(self, window: int, mode: str) -> None:
+        self.window, self.dim, self.temporal_pad = window, window, mode
+
+    def encode(self, frames):
+        assert frames.shape == (self.window, 117, 208, 3)
+        return frames[:, 0, 0, 0].astype(np.float32)
+
+
+def _id_frames(n):
+    frames = np.zeros((n, 117, 208, 3), np.uint8)
+    frames[:, 0, 0, 0] = np.arange(n)
+    return frames
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=150, deadline=None)
+@given(n=st.integers(1, 40), window=st.integers(1, 23), mode=st.sampled_from(["replicate", "symmetric"]),
+       flush_early=st.booleans())
+def test_stream_windows_are_the_pass_rule_at_every_frame(n, window, mode, flush_early):
+    enc = _FrameIdEncoder(window, mode)
+    frames = _id_frames(n)
+    stream = StreamEncoder(enc)
+    got = []
+    for f in frames:
+        got += stream.push(f)
+    assert stream.pending == min(n, window - 1 - window // 2)
+    got += stream.flush()
+    assert [i for i, _ in got] == list(range(n))
+    for i, e in got:
+        np.testing.assert_array_equal(e, window_indices(n, i, window, mode))
+    np.testing.assert_array_equal(encode_frames(enc, frames, show_progress=False),
+                                  np.stack([e for _, e in got]))
