@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from edge.errors import HardwareError, InputDataError
+from edge.hardware.base import Camera, CameraInfo, Frame
 from edge.hardware.camera_file import FileCamera
 from edge.hardware.camera_mock import FaultyCamera, MockCamera
 from edge.hardware.camera_v4l2 import DropCounter, V4L2Camera
@@ -43,9 +44,12 @@ def test_folder_timestamps_must_cover_every_image(tmp_path):
         FileCamera(tmp_path).open()
 
 
-def test_video_file_frames_and_times(tmp_path):
-    path = tmp_path / "walk.avi"
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (64, 48))
+@pytest.mark.parametrize("fourcc, suffix", [("MJPG", ".avi"), ("mp4v", ".mp4")])
+def test_video_file_frames_and_times(tmp_path, fourcc, suffix):
+    path = tmp_path / f"walk{suffix}"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 25.0, (64, 48))
+    if not writer.isOpened():
+        pytest.skip(f"this OpenCV cannot write {fourcc}")
     for i in range(10):
         writer.write(MockCamera(width=64, height=48).image(i)[..., ::-1].copy())
     writer.release()
@@ -59,7 +63,12 @@ def test_video_file_frames_and_times(tmp_path):
     cam.close()
     assert len(frames) == 10
     assert np.diff([f.t_mono for f in frames]) == pytest.approx(np.full(9, 0.04), abs=1e-6)
-    assert abs(int(frames[3].image[5, 5, 1]) - int(MockCamera(width=64, height=48).image(3)[5, 5, 1])) < 8
+    if fourcc == "MJPG":  # JPEG packets pass through undecoded
+        assert all(f.jpeg is not None and f.jpeg[:2] == b"\xff\xd8" for f in frames)
+    else:
+        assert all(f.image is not None for f in frames)
+    ref = MockCamera(width=64, height=48).image(3)
+    assert np.abs(frames[3].rgb().astype(int) - ref.astype(int))[4:-4, 4:-4, 1].mean() < 8
 
 
 def test_missing_source_names_it(tmp_path):
@@ -233,3 +242,69 @@ def test_picamera2_missing_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "picamera2", None)
     with pytest.raises(HardwareError, match="apt install python3-picamera2"):
         Picamera2Camera().open()
+
+
+class _ListCamera(Camera):
+    def __init__(self, n, fail_at=None):
+        self.n, self.fail_at, self.i, self.closed = n, fail_at, 0, False
+
+    def open(self):
+        return CameraInfo(8, 8, 30.0, "list")
+
+    def read(self):
+        if self.fail_at is not None and self.i == self.fail_at:
+            raise HardwareError("camera 'list' delivered no frame")
+        if self.i >= self.n:
+            return None
+        self.i += 1
+        return Frame(self.i - 1, float(self.i), 1e9 + self.i, image=np.zeros((8, 8, 3), np.uint8))
+
+    def close(self):
+        self.closed = True
+
+
+def _wait(cond, timeout=10.0):
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(0.005)  # waiting for the reader thread, not timing it
+    assert cond()
+
+
+def test_threaded_camera_delivers_in_order_then_ends():
+    from edge.hardware.camera_thread import ThreadedCamera
+
+    cam = ThreadedCamera(_ListCamera(200), max_queue=300)
+    cam.open()
+    seqs = []
+    while (f := cam.read()) is not None:
+        seqs.append(f.seq)
+    assert seqs == list(range(200)) and cam.read() is None and cam.dropped == 0
+    cam.close()
+    assert cam.camera.closed
+
+
+def test_threaded_camera_full_queue_discards_oldest_and_counts():
+    from edge.hardware.camera_thread import ThreadedCamera
+
+    cam = ThreadedCamera(_ListCamera(100), max_queue=10)
+    cam.open()
+    _wait(lambda: cam.dropped == 90)  # nobody read while 100 frames came
+    seqs = []
+    while (f := cam.read()) is not None:
+        seqs.append(f.seq)
+    assert seqs == list(range(90, 100))
+    cam.close()
+
+
+def test_threaded_camera_raises_after_queued_frames():
+    from edge.hardware.camera_thread import ThreadedCamera
+
+    cam = ThreadedCamera(_ListCamera(100, fail_at=5), max_queue=50)
+    cam.open()
+    got = [cam.read().seq for _ in range(5)]
+    with pytest.raises(HardwareError, match="no frame"):
+        cam.read()
+    assert got == [0, 1, 2, 3, 4]
+    cam.close()

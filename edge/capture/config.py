@@ -63,6 +63,8 @@ class CameraConfig:
     frames: int = 0  # mock backend: frames to deliver (0: endless)
     read_timeout_s: float = 2.0
     restarts: int = 2  # reopen a failed camera this many times per pass
+    reader: str = "auto"  # thread | inline | auto (a thread for v4l2 and picamera2)
+    queue_frames: int = 60  # frames the reader thread may hold while the writer is busy
 
 
 @dataclass
@@ -155,6 +157,7 @@ class RecordConfig:
 CHOICES = {
     ("camera", "backend"): ("v4l2", "file", "picamera2", "synthetic", "mock"),
     ("camera", "fourcc"): ("MJPG", "YUYV"),
+    ("camera", "reader"): ("auto", "thread", "inline"),
     ("wheel", "backend"): ("gpio", "evdev", "serial", "none"),
     ("wheel", "pull"): ("up", "down", "floating"),
     ("imu", "model"): ("mpu6050", "lsm6ds3"),
@@ -224,7 +227,7 @@ def _check(cfg: RecordConfig, source: str) -> None:
             raise ConfigError(f"{source}: [{section}] {key} = {getattr(getattr(cfg, section), key)!r}: must be > 0")
 
     for section, key in (("camera", "width"), ("camera", "height"), ("camera", "fps"),
-                         ("camera", "buffers"), ("camera", "read_timeout_s"), ("imu", "rate_hz"),
+                         ("camera", "buffers"), ("camera", "read_timeout_s"), ("camera", "queue_frames"), ("imu", "rate_hz"),
                          ("clock", "step_threshold_s"), ("control", "status_interval_s")):
         positive(section, key)
     if cfg.wheel.metres_per_tick < 0:

@@ -56,6 +56,17 @@ def pin_factory_for(name: str, clock: Clock):
 
 
 def make_camera(cfg: RecordConfig, clock: Clock) -> Camera:
+    """The camera of ``[camera]``, read in its own thread where ``reader`` says so."""
+    camera = _make_camera(cfg, clock)
+    c = cfg.camera
+    if c.reader == "thread" or (c.reader == "auto" and c.backend in ("v4l2", "picamera2")):
+        from edge.hardware.camera_thread import ThreadedCamera
+
+        return ThreadedCamera(camera, c.queue_frames)
+    return camera
+
+
+def _make_camera(cfg: RecordConfig, clock: Clock) -> Camera:
     c = cfg.camera
     if c.backend == "v4l2":
         from edge.hardware.camera_v4l2 import V4L2Camera

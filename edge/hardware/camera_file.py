@@ -1,7 +1,9 @@
 """A camera that plays a video file or a folder of images, with their timestamps.
 
 - A video file (anything OpenCV reads): frames decoded to RGB; frame times
-  from ``CAP_PROP_POS_MSEC`` (the container's timestamps).
+  from ``CAP_PROP_POS_MSEC`` (the container's timestamps).  MJPG videos are
+  read as raw packets (``CAP_PROP_FORMAT = -1``), so their JPEG frames pass
+  through undecoded, as from an MJPG camera.
 - A folder of JPEG/PNG images, sorted by name (``00001.jpg``, ...): JPEG
   files are handed over as bytes, undecoded.  Frame times come from a
   ``timestamps.csv`` beside them (``filename,t`` in seconds, or
@@ -77,6 +79,7 @@ class FileCamera(Camera):
         self._offset = 0.0  # added per loop
         self._last_t = 0.0
         self._last_rel = 0.0
+        self._raw = False  # MJPG packets passed through
 
     def open(self) -> CameraInfo:
         import cv2
@@ -96,6 +99,15 @@ class FileCamera(Camera):
             cap = cv2.VideoCapture(str(self.path))
             if not cap.isOpened():
                 raise InputDataError(f"video {self.path} could not be opened by OpenCV")
+            fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little")
+            if fourcc == b"MJPG":
+                raw = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+                if raw.isOpened() and raw.set(cv2.CAP_PROP_FORMAT, -1):
+                    cap.release()
+                    cap = raw
+                    self._raw = True
+                else:
+                    raw.release()
             self._cap = cap
             width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
             height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
@@ -121,7 +133,7 @@ class FileCamera(Camera):
             if bgr is None:
                 raise InputDataError(f"{path} does not decode as an image")
             return t, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None
-        ok, bgr = self._cap.read()
+        ok, data = self._cap.read()
         if not ok:
             return None
         t = self._cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
@@ -129,7 +141,15 @@ class FileCamera(Camera):
             t = self._last_rel + 1.0 / self.fps  # containers without usable timestamps
         self._i += 1
         self._last_rel = t
-        return t, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None
+        if self._raw:
+            packet = data.reshape(-1)
+            if packet.size > 2 and packet[0] == 0xFF and packet[1] == 0xD8:
+                return t, None, packet.tobytes()
+            bgr = cv2.imdecode(packet, cv2.IMREAD_COLOR)
+            if bgr is None:
+                raise InputDataError(f"video {self.path}: frame {self._i} does not decode")
+            return t, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None
+        return t, cv2.cvtColor(data, cv2.COLOR_BGR2RGB), None
 
     def _rewind(self) -> None:
         import cv2

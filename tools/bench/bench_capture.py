@@ -4,8 +4,9 @@
    camera paced at 30 fps on the system clock, durable pass writer, mock GPIO
    wheel, status line, checks): CPU seconds (``time.process_time``, all
    threads) per wall second, i.e. the fraction of one core.  Sources: a
-   folder of 1280x720 JPEGs (an MJPG camera's case: bytes kept, thumbnails
-   from a reduced decode) and an MJPG video file (decoded, re-encoded).
+   folder of 1280x720 JPEGs and an MJPG video (an MJPG camera's case: JPEG
+   bytes kept, thumbnails from a reduced decode), and an MPEG-4 video (each
+   frame decoded and JPEG-encoded).
 2. The GPIO quadrature path (gpiozero MockFactory pins -> callbacks ->
    decoder) driven as fast as Python can toggle the pins: edges per second,
    and whether any edge was lost.
@@ -15,6 +16,7 @@
 from __future__ import annotations
 
 import io
+import os
 import shutil
 import time
 from pathlib import Path
@@ -36,12 +38,12 @@ def _frames(folder: Path, n: int, w: int = 1280, h: int = 720) -> None:
         cv2.imwrite(str(folder / f"{i + 1:05d}.jpg"), img, [cv2.IMWRITE_JPEG_QUALITY, 85])
 
 
-def _video(folder: Path, path: Path) -> None:
+def _video(folder: Path, path: Path, fourcc: str = "MJPG") -> None:
     import cv2
 
     files = sorted(folder.glob("*.jpg"))
     first = cv2.imread(str(files[0]))
-    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (first.shape[1], first.shape[0]))
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 30.0, (first.shape[1], first.shape[0]))
     for f in files:
         vw.write(cv2.imread(str(f)))
     vw.release()
@@ -56,7 +58,8 @@ def _record(work: Path, source: Path, seconds: float) -> dict:
     shutil.rmtree(out, ignore_errors=True)
     cfg = from_dict({
         "output": {"dir": str(out), "route": "B1"},
-        "camera": {"backend": "file", "path": str(source), "fps": 30.0, "pace": True, "loop": True},
+        "camera": {"backend": "file", "path": str(source), "fps": 30.0, "pace": True, "loop": True,
+                   "reader": "thread"},
         "wheel": {"backend": "gpio", "pin_factory": "mock", "metres_per_tick": 0.1},
         "checks": {"ntp": "off", "wheel_idle": "off"},
         "control": {"max_seconds": seconds},
@@ -66,7 +69,7 @@ def _record(work: Path, source: Path, seconds: float) -> dict:
     (path,) = rec.run()
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     p = open_pass(path)
-    return {"frames": len(p), "wall_s": wall, "cpu_s": cpu, "fps": (len(p) - 1) / (p.times()[-1] - p.times()[0]),
+    return {"frames": len(p), "wall_s": wall, "cpu_s": cpu,
             "MB": sum(f.stat().st_size for f in path.iterdir()) / 1e6}
 
 
@@ -116,14 +119,24 @@ def run(work: Path) -> None:
     video = work / "walk720p.avi"
     if not video.is_file():
         _video(folder, video)
+    mpeg4 = work / "walk720p.mp4"
+    if not mpeg4.is_file():
+        _video(folder, mpeg4, "mp4v")
     seconds = 10.0
     print(f"recording 1280x720 at 30 fps for {seconds:g} s, paced on the system clock "
           f"(OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads)")
-    print(f"{'source':<22}{'frames':>8}{'fps':>8}{'wall s':>9}{'cpu s':>8}{'core %':>9}{'pass MB':>9}")
-    for name, src in (("JPEG folder (MJPG)", folder), ("MJPG video (decoded)", video)):
+    with open("/proc/loadavg") as f:
+        load = f.read().split()[0]
+    print(f"(load average {load} on {os.cpu_count()} cores: wall-clock rates suffer when the machine is shared;"
+          " CPU per frame does not)")
+    print(f"{'source':<22}{'frames':>8}{'wall s':>8}{'cpu s':>8}{'core %':>8}{'ms/frame':>10}"
+          f"{'% @30fps':>10}{'pass MB':>9}")
+    sources = (("JPEG folder", folder), ("MJPG video (packets)", video), ("MPEG-4 video (decoded)", mpeg4))
+    for name, src in sources:
         r = _record(work, src, seconds)
-        print(f"{name:<22}{r['frames']:>8}{r['fps']:>8.2f}{r['wall_s']:>9.2f}{r['cpu_s']:>8.2f}"
-              f"{100 * r['cpu_s'] / r['wall_s']:>8.1f}%{r['MB']:>9.1f}")
+        per = 1e3 * r["cpu_s"] / max(1, r["frames"])
+        print(f"{name:<22}{r['frames']:>8}{r['wall_s']:>8.2f}{r['cpu_s']:>8.2f}"
+              f"{100 * r['cpu_s'] / r['wall_s']:>7.1f}%{per:>10.2f}{per * 3:>9.1f}%{r['MB']:>9.1f}")
     print("\nGPIO quadrature path (gpiozero MockFactory, pins toggled as fast as possible)")
     print(f"{'glitch window':<22}{'edges':>8}{'edges/s':>12}{'lost':>6}")
     for glitch in (0.0, 200e-6):
