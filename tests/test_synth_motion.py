@@ -75,7 +75,7 @@ def test_wheel_quadrature_signal_decodes_to_the_same_count():
     times, states = wheel.quadrature()
     dec = QuadratureDecoder(initial=0)
     counted = []
-    for t, s in zip(times, states):
+    for t, s in zip(times, states, strict=True):
         counted += dec.sample(float(t), int(s))
     assert [k for _, k in counted] == list(range(1, len(times) + 1))
     assert dec.errors == 0

@@ -36,7 +36,7 @@ def test_walls_items_do_not_overlap(spec):
     for side in (-1, 1):
         spans = sorted((it.z0, it.z1, it.kind) for it in spec.items if it.side == side
                        and it.kind in ("door", "window", "pillar", "board", "poster"))
-        for (a0, a1, ka), (b0, b1, kb) in zip(spans, spans[1:]):
+        for (a0, a1, ka), (b0, b1, kb) in zip(spans, spans[1:], strict=False):
             assert a1 <= b0 + 1e-9, (ka, a0, a1, kb, b0, b1)
 
 

@@ -29,7 +29,7 @@ def sources(spec: CorridorSpec, cond: PassConditions) -> tuple[np.ndarray, np.nd
     """Light sources as ``(positions (K, 3), normals (K, 3), rgb intensities (K, 3))``."""
     pos, nrm, rgb = [], [], []
     light = np.asarray(spec.light_rgb, np.float32) * PANEL_INTENSITY * cond.light_gain
-    for z, on in zip(spec.light_z, cond.lights_on):
+    for z, on in zip(spec.light_z, cond.lights_on, strict=True):
         if on:
             pos.append((0.0, spec.height - 0.01, z))
             nrm.append((0.0, -1.0, 0.0))
@@ -106,7 +106,7 @@ def lightmaps(spec: CorridorSpec, cond: PassConditions) -> dict[str, np.ndarray]
     out["floor"] = (e + ambient) * ao[:, None, None]
     bounce = 0.25 * out["floor"].mean(axis=0, keepdims=True)
     halo = np.zeros((len(xs), len(zs), 3), np.float32)
-    for z, on in zip(spec.light_z, cond.lights_on):
+    for z, on in zip(spec.light_z, cond.lights_on, strict=True):
         if on:
             r = np.sqrt(xs[:, None] ** 2 + (zs[None, :] - z) ** 2)
             halo += (0.06 * PANEL_INTENSITY * cond.light_gain * np.exp(-r / 0.6))[..., None]

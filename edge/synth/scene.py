@@ -90,7 +90,7 @@ def _paint_wall(spec: CorridorSpec, cond: PassConditions, side: int, day: bool):
     alb[:] = np.asarray(spec.wall_rgb, np.float32) * mott[..., None]
     style = spec.seed % 3 if spec.index % 2 else (spec.seed + 1) % 3
     bounds = [0] + [int(round((p - spec.z_min) / s)) for p in spec.portals] + [cols]
-    for k, (c0, c1) in enumerate(zip(bounds, bounds[1:])):
+    for k, (c0, c1) in enumerate(zip(bounds, bounds[1:], strict=False)):
         accent = np.asarray(spec.zone_rgb[k] if spec.zone_rgb else spec.accent_rgb, np.float32)
         if style == 1:  # dado: lower part in the zone's accent colour with a rail
             alb[: int(1.0 / s), c0:c1] = accent * mott[: int(1.0 / s), c0:c1, None]
@@ -185,7 +185,7 @@ def _paint_ceiling(spec: CorridorSpec, cond: PassConditions):
     emi = np.zeros_like(alb)
     hw = spec.width / 2
     light = np.asarray(spec.light_rgb, np.float32) * 3.0 * cond.light_gain
-    for z, on in zip(spec.light_z, cond.lights_on):
+    for z, on in zip(spec.light_z, cond.lights_on, strict=True):
         c0, c1 = int((z - 0.6 - spec.z_min) / s), int((z + 0.6 - spec.z_min) / s)
         r0, r1 = int((hw - 0.3) / s), int((hw + 0.3) / s)
         c0, c1 = max(c0, 0), min(c1, cols)

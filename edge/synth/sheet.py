@@ -28,7 +28,7 @@ def contact_sheet(passes, columns: int = 6) -> np.ndarray:
         hi = min(float(g.max()) for g in gts)
         spots = np.linspace(lo + 0.05 * (hi - lo), lo + 0.95 * (hi - lo), columns)
         rows = []
-        for r, g in zip(readers, gts):
+        for r, g in zip(readers, gts, strict=True):
             idx = [int(np.argmin(np.abs(g - s))) for s in spots]
             thumbs = r.thumbnails(idx)
             tiles = []

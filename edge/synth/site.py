@@ -24,7 +24,7 @@ import os
 import shutil
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +35,7 @@ from edge.errors import ConfigError
 #: Named scales: image size and the stride of kept camera frames.
 SCALES = {"mini": {"size": (208, 117), "stride": 10}, "paper": {"size": (208, 117), "stride": 1}}
 TRUE_POSITIONS = "true_positions.npy"
-_EPOCH = datetime(2026, 3, 2, tzinfo=timezone.utc).timestamp()
+_EPOCH = datetime(2026, 3, 2, tzinfo=UTC).timestamp()
 
 
 @dataclass(frozen=True)
@@ -97,6 +97,51 @@ def resolve(corridors, passes, seed, scale, size, stride, lengths) -> dict:
             "width": int(w), "height": int(h), "stride": int(stride), "lengths": lengths}
 
 
+@dataclass
+class PassSetup:
+    """The pieces of one synthetic pass before recording (see :func:`pass_setup`)."""
+
+    spec: object  # edge.synth.world.CorridorSpec
+    profile: object  # edge.synth.profiles.DeviceProfile
+    trajectory: object  # edge.synth.motion.Trajectory
+    conditions: object  # edge.synth.world.PassConditions
+    scene: object  # edge.synth.scene.Scene
+    fps: float  # sensor frame rate
+    captures: np.ndarray  # sensor capture times, s (pass time)
+    t0: float  # monotonic time of pass time 0
+    wall0: float  # wall-clock time of pass time 0
+    scale_error: float  # the wheel's
+    rng: np.random.Generator  # continues into the camera's sensor noise
+
+
+def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed: int) -> PassSetup:
+    """Corridor, walk, conditions, scene and timing of pass ``pass_index`` (0-based) of ``corridor``.
+
+    Exactly what :func:`record_pass` records, so other tools (live demos,
+    the recorder's synthetic backend) can replay the same pass.
+    """
+    from edge.synth.motion import frame_times, walk
+    from edge.synth.profiles import PROFILES
+    from edge.synth.scene import build_scene
+    from edge.synth.wheel import MAX_SCALE_ERROR
+    from edge.synth.world import build_corridor, pass_conditions
+
+    prof = PROFILES[profile]
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 15485863, corridor, pass_index]))
+    spec = build_corridor(corridor, length, seed)
+    traj = walk(spec.length, prof, rng)
+    cond = pass_conditions(spec, pass_index, seed, traj.duration, traj.position)
+    scene = build_scene(spec, cond)
+    fps = float(rng.uniform(*prof.fps))
+    captures = frame_times(traj.duration, fps, rng)
+    day = cond.lighting.startswith("day")
+    hour = rng.uniform(9.5, 16.5) if day else rng.uniform(19.5, 23.0)
+    t0 = float(1000.0 + rng.uniform(0, 5e5))
+    wall0 = _EPOCH + 86400 * (7 * corridor + pass_index) + 3600 * hour
+    scale_error = float(rng.uniform(-MAX_SCALE_ERROR, MAX_SCALE_ERROR))
+    return PassSetup(spec, prof, traj, cond, scene, fps, captures, t0, wall0, scale_error, rng)
+
+
 def record_pass(job: PassJob) -> tuple[str, int]:
     """Record one synthetic pass (run in a worker process); returns ``(path, frames)``."""
     import cv2
@@ -105,30 +150,16 @@ def record_pass(job: PassJob) -> tuple[str, int]:
     from edge.hardware.clock import ManualClock
     from edge.passes import PassWriter
     from edge.synth.camera import SyntheticCamera
-    from edge.synth.motion import frame_times, walk
-    from edge.synth.profiles import PROFILES
-    from edge.synth.scene import build_scene
-    from edge.synth.wheel import MAX_SCALE_ERROR, SimulatedWheel
-    from edge.synth.world import build_corridor, pass_conditions
+    from edge.synth.wheel import SimulatedWheel
 
     cv2.setNumThreads(1)
-    profile = PROFILES[job.profile]
-    rng = np.random.default_rng(np.random.SeedSequence([job.seed, 15485863, job.corridor, job.pass_index]))
-    spec = build_corridor(job.corridor, job.length, job.seed)
-    traj = walk(spec.length, profile, rng)
-    cond = pass_conditions(spec, job.pass_index, job.seed, traj.duration, traj.position)
-    scene = build_scene(spec, cond)
-    fps = float(rng.uniform(*profile.fps))
-    captures = frame_times(traj.duration, fps, rng)
-    day = cond.lighting.startswith("day")
-    hour = rng.uniform(9.5, 16.5) if day else rng.uniform(19.5, 23.0)
-    t0 = float(1000.0 + rng.uniform(0, 5e5))
-    wall0 = _EPOCH + 86400 * (7 * job.corridor + job.pass_index) + 3600 * hour
-    clock = ManualClock(start=t0, wall_offset=wall0 - t0)
-    scale_error = float(rng.uniform(-MAX_SCALE_ERROR, MAX_SCALE_ERROR))
+    su = pass_setup(job.corridor, job.length, job.pass_index, job.profile, job.seed)
+    spec, profile, traj, cond, fps, t0 = su.spec, su.profile, su.trajectory, su.conditions, su.fps, su.t0
+    scale_error = su.scale_error
+    clock = ManualClock(start=t0, wall_offset=su.wall0 - t0)
     wheel = SimulatedWheel(traj.t, traj.z, clock, t0, scale_error)
-    camera = SyntheticCamera(scene, traj, profile, clock, job.width, job.height, fps, captures,
-                             job.stride, rng, t0=t0)
+    camera = SyntheticCamera(su.scene, traj, profile, clock, job.width, job.height, fps, su.captures,
+                             job.stride, su.rng, t0=t0)
     path = Path(job.path)
     if path.exists():
         shutil.rmtree(path)

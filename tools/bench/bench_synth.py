@@ -50,7 +50,7 @@ def run(work: Path) -> None:
     print(f"{'figure':<44} {'value':>12}")
     for (w, h), n in (((208, 117), 200), ((1280, 720), 20)):
         build, cast, full = _render_rate(w, h, n)
-        print(f"{f'scene build (C1, 57.9 m), s':<44} {build:>12.2f}")
+        print(f"{'scene build (C1, 57.9 m), s':<44} {build:>12.2f}")
         print(f"{f'ray cast {w}x{h}, frames/s (1 core)':<44} {cast:>12.1f}")
         print(f"{f'ray cast + camera {w}x{h}, frames/s':<44} {full:>12.1f}")
     out = work / "mini"
