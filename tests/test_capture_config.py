@@ -39,6 +39,7 @@ def test_file_round_trip(tmp_path):
     ({"camera": {"fps": 0}}, r"\[camera\] fps = 0.0: must be > 0"),
     ({"camera": {"backend": "file"}}, r"needs path"),
     ({"output": {"jpeg_quality": 101}}, r"jpeg_quality = 101"),
+    ({"output": {"name": "{route}_{date}"}}, r"unknown placeholder 'date'.*\{route\}"),
 ])
 def test_mistakes_are_named(data, match):
     with pytest.raises(ConfigError, match=match):

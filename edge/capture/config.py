@@ -234,6 +234,11 @@ def _check(cfg: RecordConfig, source: str) -> None:
         raise ConfigError(f"{source}: [wheel] metres_per_tick = {cfg.wheel.metres_per_tick}: must be >= 0")
     if not 1 <= cfg.output.jpeg_quality <= 100:
         raise ConfigError(f"{source}: [output] jpeg_quality = {cfg.output.jpeg_quality}: expected 1..100")
+    try:
+        cfg.output.name.format(route="R", time="T", n=1)
+    except (KeyError, IndexError, ValueError) as exc:
+        raise ConfigError(f"{source}: [output] name = {cfg.output.name!r}: unknown placeholder {exc}; "
+                          "use {route}, {time} and {n}") from None
     if cfg.camera.backend == "file" and not cfg.camera.path:
         raise ConfigError(f"{source}: [camera] backend = 'file' needs path = '<video file or image folder>'")
 

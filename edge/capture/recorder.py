@@ -29,7 +29,7 @@ from edge.capture.devices import Devices, open_devices, pin_factory_for
 from edge.capture.loop import RecordingStatus, record
 from edge.capture.sdnotify import Notifier
 from edge.capture.status import Speedometer, status_line
-from edge.errors import ConfigError, EdgeError, HardwareError
+from edge.errors import ConfigError, EdgeError, HardwareError, PassError
 from edge.hardware.base import Camera, WheelEdge, WheelEncoder
 from edge.hardware.clock import StepDetector
 
@@ -163,7 +163,11 @@ class Recorder:
         """Record until done (see the module docstring); returns the passes written."""
         d, cfg = self.devices, self.cfg
         mpt = self._metres_per_tick()
-        self.cfg.passes_dir().mkdir(parents=True, exist_ok=True)
+        try:
+            self.cfg.passes_dir().mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise PassError(f"passes directory {self.cfg.passes_dir()} cannot be created ({exc.strerror}); "
+                            "set [output] dir or --out to a writable place") from exc
         monitor = Monitor(cfg.checks, self.clock, cfg.passes_dir(), **(
             {"disk_free": self._disk_free} if self._disk_free is not None else {}))
         for f in monitor.preflight():
