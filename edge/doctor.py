@@ -120,6 +120,7 @@ def disk(passes: Path) -> dict:
         "free_bytes": usage.free,
         "total_bytes": usage.total,
         "exists": passes.exists(),
+        "writable": os.access(probe_at, os.W_OK),
     }
 
 
@@ -210,7 +211,8 @@ def report(info: dict) -> str:
         ("clock (NTP)", [ntp]),
         ("onnxruntime", [f"{ort['version']}, providers {', '.join(ort['providers'])}" if ort["installed"] else f"not installed ({ort['error']})"]),
         ("disk", [f"{d['free_bytes'] / 1e9:.1f} GB free of {d['total_bytes'] / 1e9:.1f} GB at {d['measured_at']}"
-                  + ("" if d["exists"] else f" ({d['passes']} does not exist yet)")]),
+                  + ("" if d["exists"] else f" ({d['passes']} does not exist yet)")
+                  + ("" if d["writable"] else " (not writable by this user)")]),
         ("groups", [", ".join(f"{k}: {v}" for k, v in info["groups"].items())]),
     ]
     width = max(len(k) for k, _ in rows)
