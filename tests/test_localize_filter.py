@@ -29,22 +29,37 @@ def noisy_scores(rng, routes, positions, true_route, true_pos, outlier):
     return s + rng.normal(0, 0.05, size=s.size)
 
 
-def test_motion_kernel_mean_matches_walking_speed():
+def test_motion_moves_each_speed_exactly():
     routes, pos = database()
-    cfg = FilterConfig(cell_m=0.25)
-    f = GridFilter(routes, pos, cfg)
-    mean_speed = (1 - cfg.p_still) * (cfg.v_min + cfg.v_max) / 2   # 1.125 m/s
-    for dt in (0.04, 0.5, 2.0):
-        k, back = f.motion_kernel(dt)
+    f = GridFilter(routes, pos, FilterConfig(cell_m=0.25))
+    for dt in (0.04, 0.37, 2.0):
+        k, back = f.motion_kernel(dt)          # averaged over the speeds 0..2 m/s
         offsets = (np.arange(k.size) - back) * 0.25
         assert k.sum() == pytest.approx(1.0)
-        assert (k * offsets).sum() == pytest.approx(mean_speed * dt, abs=0.02 + 0.02 * dt)
-    k, back = f.motion_kernel(2.0)
-    offsets = (np.arange(k.size) - back) * 0.25
-    assert k[np.abs(offsets) <= 0.5].sum() > 0.07   # standing still stays possible
-    k, back = f.motion_kernel(1.0, step_hz=2.0)   # 2 steps/s * 0.7 m
-    offsets = (np.arange(k.size) - back) * 0.25
-    assert (k * offsets).sum() == pytest.approx(1.4, abs=0.03)
+        assert (k * offsets).sum() == pytest.approx(1.0 * dt, rel=1e-9, abs=1e-12)
+    pure = FilterConfig(cell_m=0.25, reinit_per_s=0, route_switch_per_s=0,
+                        speed_reset_per_s=0, revert_s=0)
+    f = GridFilter(routes, pos, pure)
+    f.belief[:] = 0
+    f.belief[20, 6] = 1.0                      # 5 m, walking at 1.5 m/s
+    for _ in range(5):
+        f.predict(0.2)
+    cells = f.belief.sum(axis=1)
+    assert (cells * f.cell_pos).sum() == pytest.approx(5.0 + 1.5, abs=0.02)
+
+
+def test_speed_is_estimated_and_cadence_informs_it():
+    rng = np.random.default_rng(7)
+    routes, pos = database()
+    f = GridFilter(routes, pos)
+    for i in range(100):
+        f.update(noisy_scores(rng, routes, pos, "C1", 2 + 0.1 * i, False), dt=0.1)
+    assert f.estimate().speed_mps == pytest.approx(1.0, abs=0.25)
+    g = GridFilter(routes, pos)
+    g.update(noisy_scores(rng, routes, pos, "C1", 2, False))
+    for _ in range(3):
+        est = g.update(noisy_scores(rng, routes, pos, "C1", 2, False), dt=0.1, step_hz=2.5)
+    assert est.speed_mps == pytest.approx(1.75, abs=0.3)   # 2.5 steps/s x 0.7 m
 
 
 def test_filter_converges_and_beats_single_frame():

@@ -3,34 +3,44 @@
 The paper localizes each frame alone (best match's position) and notes that
 a motion model would remove many of its errors.  :class:`GridFilter` is the
 HMM forward algorithm on a grid: every route is cut into cells of
-``cell_m`` metres, the belief is a probability per cell over all routes,
-and each frame does
+``cell_m`` metres, and the hidden state is (cell, walking speed), the speed
+taking ``n_speeds`` values from 0 to ``v_max`` (0, 0.25, ..., 2 m/s by
+default).  Each frame does
 
-1. **predict** with a pedestrian motion model over 0 to ``v_max`` (2 m/s):
-   with probability ``p_still`` the wearer stands (displacement 0), else
-   walks at a speed uniform between ``v_min`` and ``v_max`` (0.5 to 2 m/s);
-   the displacement in ``dt`` seconds is blurred by a Gaussian of
-   ``sigma_rate * sqrt(dt)`` metres (backward steps, ground-truth noise).  With a step cadence from an IMU
-   (``step_hz``), the speed is ``step_hz * step_length_m`` +- ``speed_sigma``.
+1. **predict** ``dt`` seconds (the frame time delta) with a pedestrian
+   motion model: the speed drifts back towards walking (``typical_speed``
+   1.3 m/s, time constant ``revert_s``) with a random walk of
+   ``accel_sigma * sqrt(dt)`` m/s, and at rate ``speed_reset_per_s`` it
+   jumps to a speed drawn from the prior (standing with ``p_still``, else
+   about ``typical_speed`` +- ``typical_sigma``): the wearer stops or starts.
+   Then each speed's mass moves ``v * dt`` metres along its route (split
+   between the two nearest cells, so the mean is exact), blurred by
+   ``sigma_rate * sqrt(dt)`` metres (sway, ground-truth noise).  Keeping the speed in the state is what lets the
+   filter coast through a run of frames that match a look-alike place
+   elsewhere (repeated doors): a walker at 1.3 m/s does not jump 20 m back.
    Mass past a route's ends stays in its end cells.  A share
-   ``1 - exp(-route_switch_per_s * dt)`` of each route's mass moves uniformly
-   to the other routes (the user turned into another corridor), and a share
-   ``1 - exp(-reinit_per_s * dt)`` of all mass is spread uniformly (recovery
-   from a wrong lock, i.e. continuous re-initialisation);
-2. **update** with the retrieval scores of the frame: scores become
+   ``1 - exp(-route_switch_per_s * dt)`` of each route's mass moves
+   uniformly to the other routes (the user turned into another corridor),
+   and ``1 - exp(-reinit_per_s * dt)`` of all mass is spread uniformly
+   (continuous re-initialisation, so a wrong lock is escaped);
+2. **cadence** (optional): a step frequency from an IMU (``step_hz``) is a
+   measurement of the speed, ``step_hz * step_length_m`` +- ``speed_sigma``;
+3. **update** with the retrieval scores of the frame: scores become
    likelihoods (:func:`edge.index.query.likelihoods`), each cell takes the
    largest likelihood of the database frames whose ground truth falls in it
    (max over passes), plus a floor ``floor`` so an empty cell is unlikely but
    possible.
 
-The estimate is the route with the most mass and, on it, the belief's mean
-within ``mode_window_m`` of its most likely cell; the uncertainty is the
-root-mean-square distance of the route's belief from that estimate (it
-grows when the belief is multimodal); ``converged`` means that at least
-``converge_mass`` of all mass lies within ``converge_radius_m`` of it.
+The estimate is the route with the most mass and, on it, the position
+belief's mean within ``mode_window_m`` of its most likely cell; the
+uncertainty is the root-mean-square distance of the route's belief from
+that estimate (it grows when the belief is multimodal); ``converged`` means
+that at least ``converge_mass`` of all mass lies within
+``converge_radius_m`` of it.
 
 Cost per frame: ``O(N)`` for the likelihoods of ``N`` database rows plus
-``O(C * w)`` for ``C`` cells and a motion kernel of ``w`` cells.
+``O(C * S * w)`` for ``C`` cells, ``S`` speeds and motion kernels of ``w``
+cells (a few hundred microseconds for a 60 m corridor).
 """
 
 from __future__ import annotations
@@ -46,18 +56,23 @@ from edge.index.query import likelihoods
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """Parameters of :class:`GridFilter` (metres, seconds)."""
+    """Parameters of :class:`GridFilter` (metres, seconds, metres per second)."""
 
     cell_m: float = 0.5
-    p_still: float = 0.1
-    v_min: float = 0.5
     v_max: float = 2.0
-    sigma_rate: float = 0.3
+    n_speeds: int = 9
+    accel_sigma: float = 0.3
+    speed_reset_per_s: float = 0.05
+    typical_speed: float = 1.3
+    typical_sigma: float = 0.35
+    p_still: float = 0.1
+    revert_s: float = 1.0
+    sigma_rate: float = 0.2
     step_length_m: float = 0.7
     speed_sigma: float = 0.3
     route_switch_per_s: float = 0.02
     reinit_per_s: float = 0.02
-    sharpness: float = 8.0
+    sharpness: float = 3.0
     floor: float = 1e-3
     mode_window_m: float = 3.0
     converge_radius_m: float = 2.0
@@ -68,13 +83,12 @@ class FilterConfig:
             value = getattr(self, f.name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"filter parameter {f.name} = {value!r}; give a number >= 0")
-        if self.cell_m <= 0 or self.v_max < self.v_min or self.converge_mass > 1 \
-                or self.p_still > 1:
+        if self.cell_m <= 0 or self.v_max <= 0 or self.converge_mass > 1 \
+                or int(self.n_speeds) != self.n_speeds or self.n_speeds < 2:
             raise ConfigError(
-                f"filter parameters cell_m={self.cell_m}, v_min={self.v_min}, "
-                f"v_max={self.v_max}, converge_mass={self.converge_mass}, "
-                f"p_still={self.p_still}: need cell_m > 0, v_max >= v_min, "
-                f"converge_mass <= 1 and p_still <= 1"
+                f"filter parameters cell_m={self.cell_m}, v_max={self.v_max}, "
+                f"n_speeds={self.n_speeds}, converge_mass={self.converge_mass}: need "
+                f"cell_m > 0, v_max > 0, an integer n_speeds >= 2 and converge_mass <= 1"
             )
 
     @classmethod
@@ -98,6 +112,7 @@ class FilterEstimate:
     uncertainty_m: float
     converged: bool
     route_probability: float
+    speed_mps: float
 
 
 _erf = np.frompyfunc(math.erf, 1, 1)
@@ -147,74 +162,105 @@ class GridFilter:
         self._kernels: dict = {}
         self.reset()
 
+    @property
+    def speeds(self) -> np.ndarray:
+        """``(S,)`` the speed values of the state, m/s."""
+        return np.linspace(0.0, self.config.v_max, int(self.config.n_speeds))
+
+    @property
+    def speed_prior(self) -> np.ndarray:
+        """``(S,)`` prior over speeds: ``p_still`` standing, else about ``typical_speed``."""
+        cfg, v = self.config, self.speeds
+        walk = np.exp(-0.5 * ((v - cfg.typical_speed) / cfg.typical_sigma) ** 2)
+        walk[0] = 0.0
+        prior = (1 - cfg.p_still) * walk / walk.sum()
+        prior[0] += cfg.p_still
+        return prior
+
     def reset(self) -> None:
-        """Forget everything: uniform belief over all cells."""
-        self.belief = np.full(self.n_cells, 1.0 / self.n_cells)
+        """Forget everything: uniform belief over cells, the speed prior over speeds; ``(C, S)``."""
+        self.belief = np.tile(self.speed_prior / self.n_cells, (self.n_cells, 1))
         self.frames = 0
 
     # -- motion model ----------------------------------------------------
-    def motion_kernel(self, dt: float, step_hz: float | None = None) -> tuple[np.ndarray, int]:
-        """Probabilities of moving ``k`` cells in ``dt`` seconds; returns ``(kernel, k_back)``.
+    def _motion(self, dt: float) -> tuple[np.ndarray, list[np.ndarray], int]:
+        """For ``dt``: the speed transition ``(S, S)`` and one position kernel per speed.
 
-        ``kernel[j]`` is the probability of the offset ``j - k_back`` cells.
+        ``kernels[s][j]`` is the probability of moving ``j - k_back`` cells at speed ``s``.
         """
-        cfg = self.config
-        dt = max(0.0, float(dt))
-        key = (round(dt, 3), None if step_hz is None else round(float(step_hz), 2))
+        key = round(dt, 3)
         if key in self._kernels:
             return self._kernels[key]
-        sigma = max(cfg.sigma_rate * math.sqrt(dt), 0.05 * cfg.cell_m)
-        # (weight, lowest, highest displacement, extra blur) of each motion component
-        if step_hz is not None:
-            v = float(step_hz) * cfg.step_length_m
-            parts = [(1.0, v * dt, v * dt, cfg.speed_sigma * dt)]
-        else:
-            parts = [(cfg.p_still, 0.0, 0.0, 0.0),
-                     (1.0 - cfg.p_still, cfg.v_min * dt, cfg.v_max * dt, 0.0)]
-        parts = [p for p in parts if p[0] > 0]
-        c = cfg.cell_m
-        reach = 4 * max(math.hypot(sigma, p[3]) for p in parts)
-        k_back = max(0, int(math.ceil((reach - min(p[1] for p in parts)) / c)))
-        k_fwd = int(math.ceil((max(p[2] for p in parts) + reach) / c))
-        sub = 16
-        offsets = np.arange(-k_back, k_fwd + 1)
-        x = (offsets[:, None] + (np.arange(sub) + 0.5) / sub - 0.5) * c
-        dens = np.zeros_like(x)
-        for weight, lo, hi, extra in parts:
-            sg = math.hypot(sigma, extra)
-            if hi - lo > 1e-9:
-                d = (_phi((x - lo) / sg) - _phi((x - hi) / sg)) / (hi - lo)
-            else:
-                d = np.exp(-0.5 * ((x - lo) / sg) ** 2) / (sg * math.sqrt(2 * math.pi))
-            dens += weight * d
-        kernel = dens.sum(axis=1)
-        kernel /= kernel.sum()
-        self._kernels[key] = (kernel, k_back)
-        return kernel, k_back
+        cfg, v, c = self.config, self.speeds, self.config.cell_m
+        n_s = v.size
+        dv = v[1] - v[0]
+        sd = max(cfg.accel_sigma * math.sqrt(dt), 1e-3 * dv)
+        pull = 1.0 - math.exp(-dt / cfg.revert_s) if cfg.revert_s > 0 else 0.0
+        target = v + (cfg.typical_speed - v) * pull  # drift back towards walking
+        trans = np.exp(-0.5 * ((v[None, :] - target[:, None]) / sd) ** 2)
+        trans /= trans.sum(axis=1, keepdims=True)
+        reset = 1.0 - math.exp(-cfg.speed_reset_per_s * dt)
+        trans = (1 - reset) * trans + reset * self.speed_prior[None, :]
+        # Blur: a cell-integrated Gaussian, symmetric so it keeps the mean.
+        sigma = max(cfg.sigma_rate * math.sqrt(dt), 1e-3 * c)
+        half = int(math.ceil(4 * sigma / c))
+        edges = (np.arange(-half, half + 2) - 0.5) * c
+        blur = np.diff(_phi(edges / sigma))
+        blur /= blur.sum()
+        k_back = half
+        k_fwd = int(math.ceil(v[-1] * dt / c)) + half
+        kernels = []
+        for speed in v:
+            # v*dt metres as a split between the two nearest cell offsets (exact mean)
+            shift = speed * dt / c
+            lo = int(math.floor(shift))
+            frac = shift - lo
+            k = np.zeros(k_back + k_fwd + 1)
+            k[lo:lo + blur.size] += (1 - frac) * blur
+            if frac > 0:
+                k[lo + 1:lo + 1 + blur.size] += frac * blur
+            kernels.append(k)
+        self._kernels[key] = (trans, kernels, k_back)
+        return self._kernels[key]
+
+    def motion_kernel(self, dt: float) -> tuple[np.ndarray, int]:
+        """Cell offsets' probabilities in ``dt`` seconds, averaged over a uniform speed.
+
+        Returns ``(kernel, k_back)``: ``kernel[j]`` is the probability of the
+        offset ``j - k_back`` cells.
+        """
+        _, kernels, k_back = self._motion(max(0.0, float(dt)))
+        return np.mean(kernels, axis=0), k_back
 
     def predict(self, dt: float, step_hz: float | None = None) -> None:
-        """Move the belief forward by ``dt`` seconds of walking."""
+        """Move the belief forward by ``dt`` seconds of walking (and weigh by a cadence)."""
         cfg = self.config
-        kernel, k_back = self.motion_kernel(dt, step_hz)
-        out = np.empty_like(self.belief)
+        dt = max(0.0, float(dt))
+        trans, kernels, k_back = self._motion(dt)
+        b = self.belief @ trans
+        out = np.empty_like(b)
         for off, n in zip(self._offsets, self._sizes, strict=True):
-            b = self.belief[off:off + n]
-            full = np.convolve(b, kernel)
-            moved = full[k_back:k_back + n].copy()
-            moved[0] += full[:k_back].sum()
-            moved[-1] += full[k_back + n:].sum()
-            out[off:off + n] = moved
+            for s_i, kernel in enumerate(kernels):
+                full = np.convolve(b[off:off + n, s_i], kernel)
+                moved = full[k_back:k_back + n].copy()
+                moved[0] += full[:k_back].sum()
+                moved[-1] += full[k_back + n:].sum()
+                out[off:off + n, s_i] = moved
         n_routes = len(self._sizes)
         if n_routes > 1 and cfg.route_switch_per_s > 0:
             p = 1.0 - math.exp(-cfg.route_switch_per_s * dt)
-            mass = np.bincount(self.cell_route, weights=out, minlength=n_routes)
+            mass = np.bincount(self.cell_route, weights=out.sum(axis=1), minlength=n_routes)
             leaving = p * mass
-            sizes = np.asarray(self._sizes, dtype=np.float64)
-            # each route receives the others' leaving mass, spread over its cells
+            sizes = np.asarray(self._sizes, dtype=np.float64) * out.shape[1]
+            # each route receives the others' leaving mass, spread over its cells and speeds
             incoming = (leaving.sum() - leaving) / (n_routes - 1)
-            out = out * (1 - p) + (incoming / sizes)[self.cell_route]
-        e = 1.0 - math.exp(-cfg.reinit_per_s * max(dt, 0.0))
-        out = (1.0 - e) * out + e / self.n_cells
+            out = out * (1 - p) + (incoming / sizes)[self.cell_route][:, None]
+        e = 1.0 - math.exp(-cfg.reinit_per_s * dt)
+        out = (1.0 - e) * out + (e / self.n_cells) * self.speed_prior[None, :]
+        if step_hz is not None:
+            measured = float(step_hz) * cfg.step_length_m
+            w = np.exp(-0.5 * ((self.speeds - measured) / cfg.speed_sigma) ** 2) + 1e-3
+            out = out * w[None, :]
         self.belief = out / out.sum()
 
     # -- measurement -----------------------------------------------------
@@ -230,24 +276,27 @@ class GridFilter:
         """One frame: predict by ``dt`` seconds (skipped on the first frame), then weigh by ``scores``."""
         if self.frames > 0 and dt is not None:
             self.predict(dt, step_hz)
-        post = self.belief * self.cell_likelihoods(scores)
+        post = self.belief * self.cell_likelihoods(scores)[:, None]
         total = post.sum()
         self.belief = post / total if total > 0 and np.isfinite(total) else self.belief
         self.frames += 1
         return self.estimate()
 
     def estimate(self) -> FilterEstimate:
-        """Route, position, uncertainty and convergence of the current belief."""
+        """Route, position, uncertainty, convergence and speed of the current belief."""
         cfg = self.config
-        mass = np.bincount(self.cell_route, weights=self.belief, minlength=len(self._sizes))
+        cells = self.belief.sum(axis=1)
+        mass = np.bincount(self.cell_route, weights=cells, minlength=len(self._sizes))
         r = int(np.argmax(mass))
         off, n = self._offsets[r], self._sizes[r]
-        b = self.belief[off:off + n]
+        b = cells[off:off + n]
         x = self.cell_pos[off:off + n]
         mode = x[int(np.argmax(b))]
         near = np.abs(x - mode) <= cfg.mode_window_m
         est = float((b[near] * x[near]).sum() / b[near].sum())
         unc = float(np.sqrt((b * (x - est) ** 2).sum() / b.sum()))
         within = float(b[np.abs(x - est) <= cfg.converge_radius_m].sum())
+        route_speeds = self.belief[off:off + n].sum(axis=0)
+        speed = float((route_speeds * self.speeds).sum() / route_speeds.sum())
         return FilterEstimate(self.route_names[r], est, unc,
-                              bool(within >= cfg.converge_mass), float(mass[r]))
+                              bool(within >= cfg.converge_mass), float(mass[r]), speed)
