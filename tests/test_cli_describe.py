@@ -120,6 +120,14 @@ def test_vocab_train_info_then_graph_build_info(pass_dir, tmp_path, capsys):
     assert "does not match its manifest" in capsys.readouterr().err
 
 
+def test_vocab_size_from_encoding(pass_dir, tmp_path, capsys):
+    # 256 words for VLAD: more than the 3 x 20 descriptors sampled here, so training says so
+    assert main(["vocab", "train", "--method", "dsift", "--encoding", "vlad", str(pass_dir),
+                 "--frames-per-pass", "1", "--descriptors-per-frame", "20",
+                 "--out", str(tmp_path / "v.npz")]) == 1
+    assert "for 256 words" in capsys.readouterr().err
+
+
 def test_vocab_exclude_of_unknown_pass_is_an_error(pass_dir, tmp_path, capsys):
     assert main(["vocab", "train", "--method", "dsift", "--k", "2", str(pass_dir), "--exclude", "C9_P01",
                  "--out", str(tmp_path / "v.npz")]) == 1

@@ -26,7 +26,10 @@ def register(subparsers) -> None:
     t = sub.add_parser("train", help="k-means vocabulary from passes", description=TRAIN_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_method_args(t)
-    t.add_argument("--k", type=int, required=True, help="number of words (paper: 4000 for HA, 256 for VLAD)")
+    size = t.add_mutually_exclusive_group(required=True)
+    size.add_argument("--k", type=int, help="number of words")
+    size.add_argument("--encoding", choices=("ha", "vlad"),
+                      help="use the paper's size for this encoding: 4000 words for ha, 256 for vlad")
     t.add_argument("passes", nargs="+", type=Path, metavar="PASS", help="pass directories or folders of passes")
     t.add_argument("--exclude", action="append", default=[], metavar="PASS_ID",
                    help="leave out this pass id (repeatable)")
@@ -81,13 +84,16 @@ def run_train(args) -> int:
     from edge.passes import open_pass
     from edge.vocab import train_vocabulary
 
+    from edge.graphs.encoders import DEFAULT_WORDS
+
+    k = args.k if args.k is not None else DEFAULT_WORDS[args.encoding]
     readers = [open_pass(p) for p in _pass_paths(args.passes)]
     excluded = set(args.exclude)
     unknown = excluded - {str(r.meta.get("pass_id")) for r in readers}
     if unknown:
         raise ConfigError(f"--exclude {', '.join(sorted(unknown))}: no such pass among the given ones")
     readers = [r for r in readers if str(r.meta.get("pass_id")) not in excluded]
-    vocab = train_vocabulary(readers, args.method, args.k, seed=args.seed,
+    vocab = train_vocabulary(readers, args.method, k, seed=args.seed,
                              frames_per_pass=args.frames_per_pass,
                              descriptors_per_frame=args.descriptors_per_frame,
                              params=parse_params(args.param), max_iter=args.iterations,

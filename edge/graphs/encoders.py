@@ -41,6 +41,8 @@ import numpy as np
 #: Encoding name -> scoring used to compare two encodings (edge.scoring).
 SCORING = {"ha": "chi2", "vlad": "hellinger", "none": "euclidean"}
 ENCODINGS = tuple(SCORING)
+#: The paper's vocabulary sizes: HA-4000 and VLAD-256.
+DEFAULT_WORDS = {"ha": 4000, "vlad": 256}
 
 
 def _check_words(words) -> np.ndarray:
