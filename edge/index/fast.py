@@ -1,0 +1,229 @@
+"""Fast chi2 queries: a compact projection of every row, exact re-ranking of the few that can win.
+
+:class:`Matcher` scores a query against every row exactly; with HA-4000
+histograms of about a thousand words each, the inverted file touches most
+of the index's non-zeros, tens of milliseconds at the paper's 90,000 frames.
+:class:`ProjectedMatcher` answers the same question in two steps:
+
+1. **compact scores** for all ``N`` rows: each L2-normalised histogram
+   ``b`` is mapped to ``sqrt(b)`` (the Hellinger map, whose dot products
+   ``sum_i sqrt(a_i b_i)`` bound the chi2 kernel ``sum_i 2 a_i b_i / (a_i + b_i)``
+   from above and rank rows alike) and projected on its first ``dims``
+   principal directions (uncentred, a randomised SVD of at most
+   ``fit_rows`` rows of the index itself, Halko et al. 2011), ``(N, dims)
+   float32``.  A query costs one ``(N, dims) @ (dims,)`` product;
+2. **exact re-ranking**: the ``rerank`` rows with the best compact scores get
+   their exact chi2 kernel from their sparse histograms (``O(rerank * nnz)``).
+
+The ``(N,)`` scores returned by :meth:`ProjectedMatcher.scores` are the
+exact chi2 values on the re-ranked rows and, elsewhere, the compact scores
+mapped onto the chi2 scale by the least-squares line fitted on the re-ranked
+rows (so a temporal filter that turns scores into likelihoods sees one
+scale).  The best match is therefore exact whenever the true best row is
+among the ``rerank`` candidates; ``recall_at`` measures how often it is.
+
+:meth:`query` has :meth:`Matcher.query`'s semantics (top-k, route
+restriction, confidence) with routes held as integer codes, which avoids
+comparing ``N`` strings per query.
+
+Memory: ``N * dims * 4`` bytes for the projections (23 MB for 90,000 rows
+at 64 dims) besides the sparse rows.  Load: ``O(nnz * dims)`` (blocks of
+dense ``(rows, K) @ (K, dims)`` products).  NumPy only (device side).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edge import scoring
+from edge.errors import ConfigError, ModelError
+from edge.index.query import Matcher, QueryResult, likelihoods
+from edge.index.store import EncodingSet
+
+
+def _csr(db: EncodingSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``indptr (N+1,) int64, words (nnz,) int64, values (nnz,) float32`` of the rows."""
+    if db.kind == "sparse":
+        return (np.asarray(db.indptr, np.int64), np.asarray(db.words, np.int64),
+                np.asarray(db.values, np.float32))
+    nz = db.dense != 0
+    indptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int64)
+    return indptr, np.nonzero(nz)[1].astype(np.int64), db.dense[nz].astype(np.float32)
+
+
+def _block_dense(indptr, words, values, r0: int, r1: int, dim: int) -> np.ndarray:
+    lo, hi = int(indptr[r0]), int(indptr[r1])
+    out = np.zeros((r1 - r0, dim), np.float32)
+    rows = np.repeat(np.arange(r1 - r0), np.diff(indptr[r0:r1 + 1]))
+    out[rows, words[lo:hi]] = values[lo:hi]
+    return out
+
+
+def fit_projection(rows: np.ndarray, dims: int, seed: int = 0, power: int = 2) -> np.ndarray:
+    """First ``dims`` right singular vectors of ``rows (M, K)``: ``(K, dims) float32``.
+
+    Randomised range finder with ``power`` power iterations (Halko, Martinsson
+    and Tropp, SIAM Review 2011, Alg. 4.4), uncentred.
+    """
+    x = np.asarray(rows, np.float32)
+    m, k = x.shape
+    dims = int(min(dims, m, k))
+    rng = np.random.default_rng(seed)
+    over = min(k, dims + 10)
+    y = x @ rng.standard_normal((k, over)).astype(np.float32)
+    q, _ = np.linalg.qr(y)
+    for _ in range(power):
+        q, _ = np.linalg.qr(x.T @ q)
+        q, _ = np.linalg.qr(x @ q)
+    _, _, vt = np.linalg.svd(q.T @ x, full_matrices=False)
+    return np.ascontiguousarray(vt[:dims].T, dtype=np.float32)
+
+
+class ProjectedMatcher(Matcher):
+    """chi2 queries by compact projections and exact re-ranking (module docstring).
+
+    Parameters
+    ----------
+    db : the loaded encodings of a chi2-scored model (``ha`` or ``ha_tree``).
+    dims : projection dimensions (64 by default; 32 to 256 are sensible).
+    rerank : rows re-ranked exactly per query (at least the ``k`` asked for).
+    fit_rows : rows of the index used to fit the projection.
+    seed : seed of the row sample and of the randomised SVD.
+    """
+
+    def __init__(self, db: EncodingSet, dims: int = 64, rerank: int = 100,
+                 fit_rows: int = 4000, seed: int = 0) -> None:
+        name = db.model.get("scoring")
+        if name != "chi2":
+            raise ConfigError(
+                f"ProjectedMatcher serves chi2-scored histograms, not {name!r} encodings; "
+                "use edge.index.Matcher for them"
+            )
+        for what, value in (("dims", dims), ("rerank", rerank), ("fit_rows", fit_rows)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ConfigError(f"{what} must be a positive integer, got {value!r}")
+        # Matcher's attributes, without its inverted file
+        self.db = db
+        self.scoring = "chi2"
+        self.n = len(db)
+        self.dim = db.dim
+        self.route_names = sorted(set(db.routes))
+        if self.n == 0:
+            raise ModelError("the index holds no encodings of this model; index some passes first")
+        self.rerank = int(min(rerank, self.n))
+        code = {r: i for i, r in enumerate(self.route_names)}
+        self._route_code = np.array([code[r] for r in db.routes], dtype=np.int32)
+        self._positions = np.asarray(db.positions, np.float64)
+        indptr, words, values = _csr(db)
+        if values.size and values.min() < 0:
+            raise ModelError("chi2 scoring needs non-negative histograms; use hellinger for VLAD")
+        rows = np.repeat(np.arange(self.n), np.diff(indptr))
+        norms = np.sqrt(np.bincount(rows, weights=values.astype(np.float64) ** 2, minlength=self.n))
+        values = (values / np.where(norms > 0, norms, 1.0)[rows]).astype(np.float32)
+        self._indptr, self._words, self._values = indptr, words, values
+        rng = np.random.default_rng(seed)
+        pick = np.sort(rng.choice(self.n, size=min(self.n, int(fit_rows)), replace=False))
+        sample = np.concatenate([_block_dense(indptr, words, np.sqrt(values), int(i), int(i) + 1,
+                                              self.dim) for i in pick])
+        self.projection = fit_projection(sample, int(dims), seed)  # (K, d)
+        self.dims = self.projection.shape[1]
+        self._z = np.empty((self.n, self.dims), np.float32)
+        root = np.sqrt(values)
+        for r0 in range(0, self.n, 2048):
+            r1 = min(self.n, r0 + 2048)
+            self._z[r0:r1] = _block_dense(indptr, words, root, r0, r1, self.dim) @ self.projection
+
+    # -- scores ------------------------------------------------------------
+    def compact_scores(self, q: np.ndarray) -> np.ndarray:
+        """``(N,) float32`` projected Hellinger scores of the ``(K,)`` query ``q``."""
+        a = self._query(q)
+        nz = np.flatnonzero(a > 0)
+        zq = np.sqrt(a[nz]).astype(np.float32) @ self.projection[nz]
+        return self._z @ zq
+
+    def exact_scores(self, q: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``(len(rows),) float64`` exact chi2 kernel of ``q`` against ``rows``."""
+        a = self._query(q)
+        rows = np.asarray(rows, np.int64)
+        lo, hi = self._indptr[rows], self._indptr[rows + 1]
+        lens = hi - lo
+        idx = np.repeat(lo - np.cumsum(np.r_[0, lens[:-1]]), lens) + np.arange(lens.sum())
+        b = self._values[idx].astype(np.float64)
+        aw = a[self._words[idx]]
+        terms = np.divide(2.0 * aw * b, aw + b, out=np.zeros_like(b), where=aw > 0)
+        return np.bincount(np.repeat(np.arange(rows.size), lens), weights=terms,
+                           minlength=rows.size)
+
+    def _query(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64).ravel()
+        if q.size != self.dim:
+            raise ModelError(
+                f"query encoding has {q.size} values but the index's model "
+                f"{self.db.model['sha256'][:12]} makes {self.dim}; use the same model"
+            )
+        if q.size and q.min() < 0:
+            raise ModelError("chi2 scoring needs a non-negative query histogram")
+        return scoring.l2_normalise(q)
+
+    def candidates(self, q: np.ndarray, mask: np.ndarray | None = None):
+        """``(rows, compact)``: the ``rerank`` best rows by compact score, and all compact scores."""
+        c = self.compact_scores(q)
+        if mask is not None:
+            c = np.where(mask, c, -np.inf).astype(np.float32)
+        r = self.rerank
+        top = np.argpartition(-c, r - 1)[:r] if r < self.n else np.arange(self.n)
+        if mask is not None:
+            top = top[np.isfinite(c[top])]
+        return top, c
+
+    def scores(self, q: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        """``(N,) float64`` scores: exact chi2 on the candidates, calibrated compact elsewhere."""
+        top, c = self.candidates(q, mask)
+        exact = self.exact_scores(q, top)
+        x = c[top].astype(np.float64)
+        if top.size >= 2 and np.ptp(x) > 0:
+            slope, icpt = np.polyfit(x, exact, 1)
+        else:
+            slope, icpt = 1.0, 0.0
+        slope = max(float(slope), 0.0)
+        s = c.astype(np.float64) * slope + icpt
+        if mask is not None:
+            s[~mask] = -np.inf
+        # never rank a non-candidate above a re-ranked row it was below
+        floor = exact.min() if exact.size else -np.inf
+        np.minimum(s, floor, out=s)
+        s[top] = exact
+        return s
+
+    def recall_at(self, queries: np.ndarray, exact: Matcher | None = None) -> float:
+        """Share of ``queries (Q, K)`` whose exact best row is among the candidates."""
+        exact = exact or Matcher(self.db)
+        hits = [int(np.argmax(exact.scores(q))) in set(self.candidates(q)[0].tolist())
+                for q in np.atleast_2d(queries)]
+        return float(np.mean(hits))
+
+    # -- queries -----------------------------------------------------------
+    def query(self, q: np.ndarray, k: int = 5, route: str | None = None,
+              radius_m: float = 2.0, sharpness: float = 8.0) -> QueryResult:
+        """As :meth:`edge.index.Matcher.query`, with the fast scores."""
+        mask = None
+        if route is not None:
+            if route not in self.route_names:
+                raise ConfigError(
+                    f"route {route!r} is not in the index (routes: {', '.join(self.route_names)})"
+                )
+            mask = self._route_code == self.route_names.index(route)
+        s = self.scores(q, mask)
+        k = max(1, min(int(k), self.n))
+        top = np.argpartition(-s, k - 1)[:k]
+        top = top[np.argsort(-s[top], kind="stable")]
+        matches = [self._match(int(i), float(s[i])) for i in top]
+        best = matches[0]
+        lik = np.zeros(self.n)
+        valid = slice(None) if mask is None else mask
+        lik[valid] = likelihoods(s[valid], sharpness)
+        near = (self._route_code == self.route_names.index(best.route)) & \
+            (np.abs(self._positions - best.position_m) <= radius_m)
+        total = lik.sum()
+        conf = float(lik[near].sum() / total) if total > 0 else 0.0
+        return QueryResult(best.route, best.position_m, best.score, conf, matches, s)
