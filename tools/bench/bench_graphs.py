@@ -15,9 +15,9 @@
   that loads the HA-4000 model with the device runtime and encodes 5 windows,
   and, for comparison, of a process that only imports NumPy and onnxruntime.
 
-Then the HA-4000 assignment alone (2275 x 136 descriptors, the SF_GABOR
-shape) and, where VLFeat's shared library is installed, dense SIFT against
-VLFeat's ``vl_dsift``.  Vocabularies are random (speed does not depend on the
+Then the HA-4000 and VLAD-256 assignment alone (2275 x 136 descriptors, the
+SF_GABOR shape), the time of k-means training at K = 256 and 400, and, where
+VLFeat's shared library is installed, dense SIFT against VLFeat's ``vl_dsift``.  Vocabularies are random (speed does not depend on the
 words); frames are smoothed noise.
 """
 
@@ -218,6 +218,17 @@ def run(work: Path) -> None:
             ms = _median_ms(lambda s=s: s.run(None, {"descriptors": desc}), 9)
             print(f"{name} assignment of 2275 x 136 descriptors, {threads} thread(s): {ms:.1f} ms "
                   f"({sum(count_flops(model, {'N': 2275}).values()) / 1e9:.2f} GFLOP)")
+
+    # Vocabulary training cost (edge.vocab.train.kmeans: random init, 20 Lloyd iterations).
+    from edge.vocab.train import kmeans
+
+    samples = np.abs(rng.standard_normal((40_000, 136))).astype(np.float32)
+    samples /= np.linalg.norm(samples, axis=1, keepdims=True)
+    for k in (256, 400):
+        t = time.perf_counter()
+        _, facts = kmeans(samples, k, seed=0, threads=1)
+        print(f"k-means K={k} on 40,000 x 136 samples, 1 thread: {time.perf_counter() - t:.1f} s "
+              f"({facts['n_iter']} iterations)")
 
     # Dense SIFT against VLFeat, where its library is installed.
     try:
