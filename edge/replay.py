@@ -6,6 +6,10 @@ one by one into the same :class:`~edge.localize.pipeline.Localizer` that
 fast as possible or at the recording's own pace (``realtime``), and compares
 every estimate with the pass's ground truth.
 
+Where the pass has IMU samples, each frame's walking cadence
+(:func:`edge.localize.cadence.step_cadence`) goes to the filter as a
+measurement of speed, as it would live.
+
 Errors are ``|estimate - truth|`` in metres, over the frames whose route
 was recognised correctly; ``within_1m`` counts a frame on a wrong route as
 not within.  A model whose vocabulary was trained on the replayed pass is
@@ -44,6 +48,7 @@ class ReplayResult:
     latency: np.ndarray
     seconds: float
     excluded_self: bool = False
+    cadence_share: float = 0.0
     summary: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -64,6 +69,7 @@ def summarise(r: ReplayResult) -> dict:
         "within_1m": float(np.sum(ok & (err <= 1.0)) / n),
         "route_accuracy": float(ok.mean()),
         "converged": float(np.mean(r.converged)) if r.filtered else float("nan"),
+        "imu_cadence": r.cadence_share,
         "fps": n / r.seconds if r.seconds > 0 else float("inf"),
         "latency_ms_median": float(np.median(r.latency) * 1e3),
         "latency_ms_p90": float(np.percentile(r.latency, 90) * 1e3),
@@ -74,11 +80,14 @@ def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
                   excluded_self: bool = False, clock=None) -> ReplayResult:
     """Replay an open pass ``reader`` through ``localizer`` (reset first)."""
     from edge.hardware.clock import SystemClock
+    from edge.localize.cadence import step_cadence
 
     clock = clock or SystemClock()
     truth = reader.positions()
     times = reader.times()
     n = len(reader)
+    imu_t, imu_acc, _ = reader.imu()
+    cadence = [step_cadence(imu_t, imu_acc, float(t)) for t in times] if imu_t.size else [None] * n
     localizer.reset()
     estimates = []
     start_wall = clock.monotonic()
@@ -88,7 +97,7 @@ def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
             i = lo + j
             if realtime:
                 clock.sleep(start_wall + (times[i] - times[0]) - clock.monotonic())
-            estimates += localizer.push(thumb, float(times[i]))
+            estimates += localizer.push(thumb, float(times[i]), step_hz=cadence[i])
     estimates += localizer.flush()
     seconds = clock.monotonic() - start_wall
     if len(estimates) != n:
@@ -105,6 +114,7 @@ def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
         match_position=np.array([e.match_position_m for e in estimates]),
         latency=np.array([e.latency_s for e in estimates]),
         seconds=seconds, excluded_self=excluded_self,
+        cadence_share=float(np.mean([c is not None for c in cadence])),
     )
 
 

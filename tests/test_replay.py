@@ -49,6 +49,9 @@ def write_pass(root: Path, strip, route: str, k: int, length_m: float, fps=8.0, 
             x = int(pos[i] * PPM)
             crop = strip[:, x:x + 208].astype(np.float32) * gain + rng.normal(0, 6, (117, 208, 3))
             w.add_frame(np.clip(crop, 0, 255).astype(np.uint8), 100.0 + i / fps, 1.7e9 + i / fps)
+        for t in 100.0 + np.arange(0, n / fps, 0.02):      # a 50 Hz IMU, 1.7 steps/s
+            bump = 1.5 * np.sin(2 * np.pi * 1.7 * t)
+            w.add_imu(float(t), [0.1, 0.0, 9.81 + bump], [0.0, 0.0, 0.0])
         w.set_positions(pos)
     return path
 
@@ -125,6 +128,7 @@ def test_replay_with_and_without_filter(indexed, tmp_path):
     assert filtered.summary["median_m"] < 1.0
     assert filtered.summary["p90_m"] <= single.summary["p90_m"] + 0.25
     assert filtered.converged[-20:].all()
+    assert filtered.summary["imu_cadence"] > 0.8        # cadence from the IMU after 2 s
     table = format_table([single, filtered])
     assert "median_m" in table and "off" in table and "on" in table
     png = plot_replays([single, filtered], tmp_path / "replay.png")

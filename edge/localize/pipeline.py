@@ -43,6 +43,7 @@ class Estimate:
     confidence : 0..1, the single-frame query's confidence.
     match_route, match_position_m, score : the best database match of this frame alone.
     latency_s : seconds from the frame's arrival to this estimate.
+    speed_mps : the filter's walking speed estimate, m/s (``None`` without a filter).
     """
 
     frame: int
@@ -56,11 +57,12 @@ class Estimate:
     match_position_m: float
     score: float
     latency_s: float
+    speed_mps: float | None = None
 
     def to_json(self) -> str:
         """One JSON line (no trailing newline); floats rounded for reading."""
         d = asdict(self)
-        for key in ("position_m", "match_position_m", "uncertainty_m"):
+        for key in ("position_m", "match_position_m", "uncertainty_m", "speed_mps"):
             if d[key] is not None:
                 d[key] = round(d[key], 3)
         d["confidence"] = round(d["confidence"], 4)
@@ -154,6 +156,7 @@ class Localizer:
     def _localize(self, index: int, encoding: np.ndarray) -> Estimate:
         t_mono, arrived, step_hz = self._times.pop(index)
         res = self.matcher.query(encoding, k=self.k, route=self.route)
+        speed = None
         if self.filter is None:
             route, pos, unc, conv = res.route, res.position_m, None, None
         else:
@@ -163,8 +166,9 @@ class Localizer:
                 scores = np.where(np.isfinite(scores), scores, np.min(scores[np.isfinite(scores)]))
             fe = self.filter.update(scores, dt=dt, step_hz=step_hz)
             route, pos, unc, conv = fe.route, fe.position_m, fe.uncertainty_m, fe.converged
+            speed = fe.speed_mps
         self._last_t = t_mono
         latency = time.perf_counter() - arrived
         return Estimate(index, t_mono, route, float(pos),
                         None if unc is None or not math.isfinite(unc) else float(unc), conv,
-                        res.confidence, res.route, res.position_m, res.score, latency)
+                        res.confidence, res.route, res.position_m, res.score, latency, speed)
