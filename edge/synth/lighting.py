@@ -91,7 +91,7 @@ def lightmaps(spec: CorridorSpec, cond: PassConditions) -> dict[str, np.ndarray]
     src = sources(spec, cond)
     hw, h = spec.width / 2, spec.height
     ys, zs, xs = _grid(0, h), _grid(spec.z_min, spec.z_max), _grid(-hw, hw)
-    ambient = np.float32(0.05 if cond.lighting.startswith("day") else 0.015)
+    ambient = np.float32(0.05 if cond.lighting.startswith("day") else 0.03)
     out = {}
     for name, side in (("left", -1), ("right", 1)):
         Y, Z = np.meshgrid(ys, zs, indexing="ij")

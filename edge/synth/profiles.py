@@ -12,7 +12,7 @@ blur, brighter exposure).  They differ in every stage of the response:
    constant ``ae_tau_s``, biased by ``ev_bias`` stops, limited to ``max_gain``;
 4. colour: a 3x3 matrix ``colour`` (white balance, saturation) on linear RGB;
 5. sensor noise: Gaussian, ``noise`` (in 8-bit steps at unit gain) growing
-   with the square root of the gain;
+   with the gain to the power 0.4;
 6. tone curve: soft highlight shoulder, then gamma ``1/gamma``.
 """
 
@@ -119,7 +119,7 @@ class Response:
         self.last_t = t
         img = img * np.float32(self.gain * 2 ** p.ev_bias)
         img = img @ self.M
-        sd = p.noise / 255 * np.sqrt(max(self.gain, 1.0))
+        sd = p.noise / 255 * max(self.gain, 1.0) ** 0.4
         noise = self.rng.standard_normal((self.h, self.w, 1), np.float32) * 0.6
         noise = noise + self.rng.standard_normal((self.h, self.w, 3), np.float32) * 0.8
         img += noise * np.float32(sd)

@@ -24,6 +24,9 @@ import numpy as np
 from edge.synth.scene import Scene
 from edge.synth.textures import TEXEL
 
+#: Pixels cast per block (keeps the temporaries in cache at high resolutions).
+CHUNK = 16384
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -75,25 +78,33 @@ class Renderer:
 
         ``t_pass`` (seconds since the pass started) places the moving people.
         """
-        hit = self.cast(pose)
-        img = self._sample(hit["surface"], hit["level"], hit["u"], hit["v"])
-        img *= hit["shade"][:, None]
+        n = len(self.rays)
+        img = np.empty((n, 3), np.float32)
+        depth = np.empty(n, np.float32)
+        R = None
+        for a in range(0, n, CHUNK):  # blocks small enough for the CPU caches
+            hit = self.cast(pose, slice(a, a + CHUNK))
+            img[a:a + CHUNK] = self._sample(hit["surface"], hit["level"], hit["u"], hit["v"])
+            img[a:a + CHUNK] *= hit["shade"][:, None]
+            depth[a:a + CHUNK] = hit["t"]
+            R = hit["R"]
         if self.scene.sprites:
             x, y, z = (float(p) for p in pose[:3])
-            self._sprites(img, hit["t"], hit["d"], (x, y, z), hit["R"], t_pass)
+            self._sprites(img, depth, (x, y, z), R, t_pass)
         return img.reshape(self.intr.height, self.intr.width, 3)
 
-    def cast(self, pose) -> dict:
-        """Intersect every pixel's ray with the corridor (sprites aside).
+    def cast(self, pose, pixels: slice = slice(None)) -> dict:
+        """Intersect the rays of ``pixels`` (default: all) with the corridor (sprites aside).
 
-        Returns flat ``(H*W,)`` arrays: ``t`` distance along the unit ray (m),
-        ``surface`` index into :data:`edge.synth.scene.SURFACES`, ``u``, ``v``
-        atlas coordinates (m), ``level`` mip level, ``shade`` (pillar side
-        faces are darker); plus ``d`` ``(H*W, 3)`` ray directions and ``R``.
+        Returns flat ``(n,)`` arrays over the pixels in row-major order: ``t``
+        distance along the unit ray (m), ``surface`` index into
+        :data:`edge.synth.scene.SURFACES`, ``u``, ``v`` atlas coordinates (m),
+        ``level`` mip level, ``shade`` (pillar side faces are darker); plus
+        ``d`` ``(n, 3)`` ray directions and ``R`` the camera rotation.
         """
         x, y, z, yaw, pitch, roll = (float(p) for p in pose)
         R = rotation(yaw, pitch, roll)
-        d = self.rays @ R.T
+        d = self.rays[pixels] @ R.T
         dx, dy, dz = d[:, 0].copy(), d[:, 1].copy(), d[:, 2].copy()
         for a in (dx, dy, dz):
             a[np.abs(a) < 1e-6] = 1e-6
@@ -118,7 +129,7 @@ class Renderer:
         v = np.where(hit_fc, px + hw, py)
         cosi = np.abs(np.where(hit_side, dx, np.where(hit_fc, dy, dz)))
         foot = t * self.pix / np.sqrt(np.maximum(cosi, 0.05))
-        level = np.clip(np.floor(np.log2(np.maximum(foot, 1e-6) / TEXEL) + 0.5), 0, self.scene.levels - 1).astype(np.int64)
+        level = np.clip(np.floor(np.log2(np.maximum(foot, 1e-6) / TEXEL) + 0.5), 0, self.scene.levels - 1).astype(np.int32)
         shade = np.where(hit_side, shade, 1).astype(np.float32)
         return {"t": t, "surface": sid, "u": u.astype(np.float32), "v": v.astype(np.float32),
                 "level": level, "shade": shade, "d": d, "R": R}
@@ -170,7 +181,7 @@ class Renderer:
         top += (bot - top) * ay
         return top
 
-    def _sprites(self, img, depth, d, origin, R, t_pass):
+    def _sprites(self, img, depth, origin, R, t_pass):
         sc, intr = self.scene, self.intr
         x, y, z = origin
         W, H, f = intr.width, intr.height, intr.f
@@ -201,7 +212,7 @@ class Renderer:
             if c0 >= c1 or r0 >= r1:
                 continue
             idx = (np.arange(r0, r1)[:, None] * W + np.arange(c0, c1)[None, :]).ravel()
-            dd = d[idx]
+            dd = self.rays[idx] @ R.T
             ddz = np.where(dd[:, 2] > 1e-6, dd[:, 2], np.float32(1e-6))
             tt = dist / ddz
             hx, hy = x + tt * dd[:, 0], y + tt * dd[:, 1]
