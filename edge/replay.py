@@ -19,7 +19,6 @@ the replayed pass itself, its frames are left out of the search.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 

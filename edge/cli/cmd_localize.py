@@ -42,6 +42,8 @@ def register(subparsers) -> None:
     p.add_argument("--voice", default="en", help="espeak-ng voice (default en)")
     p.add_argument("--fps", type=float, default=15.0, help="frame rate of image folders and synthetic walks")
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--realtime", action="store_true",
+                   help="play video files and image folders at their own pace (default: as fast as possible)")
     p.add_argument("--quiet", action="store_true", help="no JSON lines on standard output")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
     p.set_defaults(func=run)
@@ -55,7 +57,7 @@ def run(args) -> int:
     from edge.localize.sources import open_source
     from edge.localize.speech import Announcer
 
-    source = open_source(args.camera, fps=args.fps)
+    source = open_source(args.camera, fps=args.fps, pace=args.realtime)
     localizer = Localizer.from_index(args.index, args.model, route=args.route,
                                      use_filter=not args.no_filter, threads=args.threads)
     socket_path = args.socket

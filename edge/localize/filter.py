@@ -192,7 +192,6 @@ class GridFilter:
         if key in self._kernels:
             return self._kernels[key]
         cfg, v, c = self.config, self.speeds, self.config.cell_m
-        n_s = v.size
         dv = v[1] - v[0]
         sd = max(cfg.accel_sigma * math.sqrt(dt), 1e-3 * dv)
         pull = 1.0 - math.exp(-dt / cfg.revert_s) if cfg.revert_s > 0 else 0.0
