@@ -17,13 +17,13 @@ TINY = Preset(k_ha=64, k_vlad=4, frames_per_pass=4, descriptors_per_frame=40, km
 
 def _world(root, routes=("C1", "C2"), passes=4, frames=14):
     """Corridors as panoramas; a frame is the crop at its position, with noise and lighting."""
+    import cv2
+
     from edge.passes import PassWriter
 
     rng = np.random.default_rng(0)
-    for r, route in enumerate(routes):
+    for route in routes:
         base = rng.integers(0, 256, size=(117, 60, 3)).astype(np.float32)
-        import cv2
-
         pano = cv2.resize(base, (208 * 6, 117), interpolation=cv2.INTER_CUBIC)
         for k in range(passes):
             pid = f"{route}_P{k + 1:02d}"

@@ -43,6 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("--k-vlad", type=int, default=None, help="override the VLAD vocabulary size")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of sampling, k-means and bootstrap")
+    p.add_argument("--backend", choices=("onnx", "reference"), default="onnx",
+                   help="descriptors from the device's ONNX graphs (default, faster) or from "
+                   "the NumPy reference implementations")
     p.add_argument("--no-route-id", action="store_true",
                    help="skip route identification (saves one encoding per other route)")
     p.add_argument("--tolerance", type=int, default=2,
@@ -60,12 +63,12 @@ def run(args: argparse.Namespace) -> int:
         report = run_sequences(args.sequences[0], args.sequences[1], args.out,
                                methods=args.methods, preset=args.preset or "mini",
                                k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs,
-                               seed=args.seed, tolerance=args.tolerance)
+                               seed=args.seed, tolerance=args.tolerance, backend=args.backend)
     else:
         preset = args.preset or ("mini" if args.synthetic == "mini" else "paper")
         report = run_passes(args.out, synthetic=args.synthetic, world=args.world, rsm=args.rsm,
                             methods=args.methods, routes=args.routes, preset=preset,
                             k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs, seed=args.seed,
-                            route_id=not args.no_route_id)
+                            route_id=not args.no_route_id, backend=args.backend)
     print(report)
     return 0

@@ -10,8 +10,8 @@ Presets fix the vocabulary sizes and the sampling of training descriptors.
 ``paper`` is the paper's (HA-4000, VLAD-256; 800 frames x 200 descriptors per
 training pass, METHODS.md).  ``mini`` is for the mini synthetic world on a
 two-core machine: 10 leave-one-journey-out vocabularies per route and method
-make the k-means and the assignment matmuls the cost, so it uses HA-400 and
-VLAD-32 trained on 40 frames x 100 descriptors per pass.
+make the k-means and the assignment matmuls the cost, so it uses HA-128 and
+VLAD-32 trained on 20 frames x 100 descriptors per training pass.
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ class Preset:
 
 PRESETS = {
     "paper": Preset(k_ha=4000, k_vlad=256, frames_per_pass=800, descriptors_per_frame=200),
-    "mini": Preset(k_ha=400, k_vlad=32, frames_per_pass=40, descriptors_per_frame=100),
+    "mini": Preset(k_ha=128, k_vlad=32, frames_per_pass=20, descriptors_per_frame=100),
 }
 
 

@@ -40,11 +40,15 @@ def prepare_world(
     world: Path | None = None,
     rsm: Path | None = None,
     seed: int = 0,
+    corridors: int = 6,
+    jobs: int = 1,
 ) -> Path:
     """The folder of passes to evaluate: exactly one of the three sources.
 
-    ``synthetic``: generate the ``mini`` or ``paper`` synthetic world into
-    ``out/world`` (reused when it is already complete there); ``world``: an
+    ``synthetic``: generate the ``mini`` or ``paper`` synthetic world of
+    ``corridors`` corridors (routes ``C1``..) into ``out/world`` with ``jobs``
+    processes (complete passes made with the same parameters are reused; a
+    world made with other parameters is replaced); ``world``: an
     existing folder of passes; ``rsm``: an RSM-layout dataset, imported once
     into ``out/rsm-passes`` with :mod:`edge.importers`.
     """
@@ -65,17 +69,10 @@ def prepare_world(
             f"unknown synthetic scale {synthetic!r}; choose one of {', '.join(SYNTHETIC_SCALES)}"
         )
     target = Path(out) / "world"
-    done = target / ".edge-evaluate-complete"
-    if done.is_file() and done.read_text().strip() == f"{synthetic} seed={seed}":
-        return target
-    try:
-        from edge import synth
-    except ImportError as exc:  # pragma: no cover - depends on the installed package
-        raise EvaluationError(
-            f"the synthetic world generator is not available ({exc}); use --world DIR"
-        ) from exc
-    synth.generate(target, seed=seed, scale=synthetic)
-    done.write_text(f"{synthetic} seed={seed}\n")
+    from edge import synth
+
+    synth.generate(target, corridors=corridors, seed=seed, scale=synthetic, jobs=jobs,
+                   overwrite=True)
     return target
 
 

@@ -34,8 +34,10 @@ from edge.evaluate.summary import summarise_rows
 from edge.evaluate.vocabularies import train, vocab_ref
 
 
-def method_status(method: str) -> str | None:
-    """``None`` when the descriptor ``method`` can run here, else why not."""
+def method_status(method: str, backend: str = "onnx") -> str | None:
+    """``None`` when the descriptor ``method`` can run here with ``backend``, else why not."""
+    import importlib.util
+
     if method == "random":
         return None
     from edge.descriptors import get_method
@@ -46,13 +48,15 @@ def method_status(method: str) -> str | None:
         return f"descriptor {method} is not available in this build ({exc.name or exc})"
     if not hasattr(mod, "describe"):
         return f"edge.descriptors.{method} has no describe()"
+    if backend == "onnx" and importlib.util.find_spec(f"edge.graphs.desc_{method}") is None:
+        return f"descriptor {method} has no ONNX graph in this build (use --backend reference)"
     return None
 
 
 def _sample_job(args):
-    out, info, method, preset, seed = args
+    out, info, method, preset, seed, backend = args
     return sample_descriptors(out, info, method, preset.frames_per_pass,
-                              preset.descriptors_per_frame, seed)
+                              preset.descriptors_per_frame, seed, backend)
 
 
 def _vocab_job(args):
@@ -61,8 +65,8 @@ def _vocab_job(args):
 
 
 def _encode_job(args):
-    out, info, method, refs = args
-    return encode_pass(out, info, method, refs)
+    out, info, method, refs, backend = args
+    return encode_pass(out, info, method, refs, backend)
 
 
 def _positions(out: Path, info: PassInfo) -> tuple[str, str]:
@@ -89,6 +93,7 @@ def evaluate(
     seed: int = 0,
     route_id: bool = True,
     kernel_query: str | None = None,
+    backend: str = "onnx",
     log=print,
 ) -> Path:
     """Run the comparison; returns ``OUT/results.json`` (see module docstring)."""
@@ -100,7 +105,7 @@ def evaluate(
         by_route[p.route].append(p)
     splits = leave_one_journey_out({r: [p.pass_id for p in ps] for r, ps in by_route.items()})
     info_of = {p.pass_id: p for p in passes}
-    status = {r.method: method_status(r.method) for r in rows}
+    status = {r.method: method_status(r.method, backend) for r in rows}
     for m, why in status.items():
         if why:
             log(f"edge evaluate: skipping {m}: {why}")
@@ -111,7 +116,7 @@ def evaluate(
     kernel_query = kernel_query or splits[0][1]
 
     t0 = time.perf_counter()
-    sample_items = [(cdir, p, m, preset, seed) for m in coded for p in passes]
+    sample_items = [(cdir, p, m, preset, seed, backend) for m in coded for p in passes]
     sample_paths = dict(zip([(a[2], a[1].pass_id) for a in sample_items],
                             run_jobs(_sample_job, sample_items, jobs, "descriptor samples", "pass"),
                             strict=True))
@@ -141,12 +146,12 @@ def evaluate(
                     for e in encs_of[m]]
             theirs = [refs[(m, r, rid_held[r], e)] for r in by_route if r != p.route
                       for e in encs_of[m]] if route_id else []
-            enc_items.append((cdir, p, m, mine + theirs))
-    enc_items += [(cdir, p, m, None) for m in raw for p in passes]
+            enc_items.append((cdir, p, m, mine + theirs, backend))
+    enc_items += [(cdir, p, m, None, backend) for m in raw for p in passes]
     enc_paths = run_jobs(_encode_job, enc_items, jobs, "encodings", "pass")
     enc_of: dict[tuple[str, str, str], str] = {}  # (method, pass_id, vocab name or "raw")
     for item, paths in zip(enc_items, enc_paths, strict=True):
-        _, p, m, vrefs = item
+        _, p, m, vrefs, _ = item
         for ref, path in zip(vrefs or [None], paths, strict=True):
             enc_of[(m, p.pass_id, ref.name if ref else "raw")] = str(path)
     timings["encodings"] = time.perf_counter() - t0
@@ -196,6 +201,7 @@ def evaluate(
         "seed": seed,
         "jobs": jobs,
         "route_id": route_id,
+        "backend": backend,
         "kernel_query": kernel_query,
         "timings_s": timings,
     }

@@ -13,6 +13,19 @@ from pathlib import Path
 from edge.errors import ConfigError
 from edge.evaluate.config import PRESETS, Preset, select_rows
 
+#: Routes evaluated by default on a synthetic world.  The mini world's 6
+#: corridors x 10 passes (about 6,900 frames) with 10 leave-one-journey-out
+#: vocabularies per route and method take about an hour on two cores, so
+#: ``--synthetic mini`` evaluates its first two corridors unless ``--routes``
+#: says otherwise (``--routes C1,C2,C3,C4,C5,C6`` for all).
+DEFAULT_SYNTHETIC_ROUTES = {"mini": ("C1", "C2"), "paper": tuple(f"C{i}" for i in range(1, 7))}
+
+
+def _corridor_number(route: str) -> int:
+    if not (route[:1] == "C" and route[1:].isdigit() and int(route[1:]) >= 1):
+        raise ConfigError(f"route {route!r}: synthetic routes are named C1, C2, ...; give e.g. C1,C2")
+    return int(route[1:])
+
 
 def make_preset(name: str, k_ha: int | None = None, k_vlad: int | None = None) -> Preset:
     """The named preset with optional vocabulary-size overrides."""
@@ -31,6 +44,7 @@ def run_passes(
     out: Path, synthetic: str | None = None, world: Path | None = None, rsm: Path | None = None,
     methods: str = "", routes: str = "", preset: str = "mini", k_ha: int | None = None,
     k_vlad: int | None = None, jobs: int = 1, seed: int = 0, route_id: bool = True,
+    backend: str = "onnx",
 ) -> Path:
     """Evaluate on passes; writes ``out/results.json``, ``out/report.md``, ``out/figures``."""
     from edge.evaluate.dataset import list_passes, prepare_world
@@ -41,12 +55,19 @@ def run_passes(
     p = make_preset(preset, k_ha, k_vlad)
     out = Path(out)
     start = time.perf_counter()
-    t0 = time.perf_counter()
-    folder = prepare_world(out, synthetic=synthetic, world=world, rsm=rsm, seed=seed)
-    world_s = time.perf_counter() - t0
     wanted = [r.strip() for r in routes.split(",") if r.strip()] or None
+    if synthetic and wanted is None:
+        wanted = list(DEFAULT_SYNTHETIC_ROUTES[synthetic])
+    corridors = 6
+    if synthetic:
+        corridors = max(_corridor_number(r) for r in wanted)
+    t0 = time.perf_counter()
+    folder = prepare_world(out, synthetic=synthetic, world=world, rsm=rsm, seed=seed,
+                           corridors=corridors, jobs=jobs)
+    world_s = time.perf_counter() - t0
     passes = list_passes(folder, wanted)
-    results = evaluate(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id)
+    results = evaluate(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id,
+                       backend=backend)
     source = (f"synthetic world ({synthetic}) in {folder}" if synthetic
               else f"RSM dataset {rsm}" if rsm else f"passes under {folder}")
     return write_report(results, out, source=source, preset_name=preset,
@@ -56,7 +77,7 @@ def run_passes(
 def run_sequences(
     dir_a: Path, dir_b: Path, out: Path, methods: str = "", preset: str = "mini",
     k_ha: int | None = None, k_vlad: int | None = None, jobs: int = 1, seed: int = 0,
-    tolerance: int = 2,
+    tolerance: int = 2, backend: str = "onnx",
 ) -> Path:
     """Place recognition between two corresponding sequences; returns ``out/report.md``."""
     from edge.evaluate.sequences import evaluate_sequences, write_sequence_report
@@ -64,5 +85,5 @@ def run_sequences(
     rows = select_rows(methods)
     p = make_preset(preset, k_ha, k_vlad)
     results = evaluate_sequences(Path(dir_a), Path(dir_b), Path(out), rows, p, jobs=jobs,
-                                 seed=seed, tolerance=tolerance)
+                                 seed=seed, tolerance=tolerance, backend=backend)
     return write_sequence_report(results, Path(out))
