@@ -63,7 +63,7 @@ def test_frame_rate_and_walking_speed_are_plausible(site):
         dt = np.diff(t)
         assert np.all(dt > 0)
         assert 2.2 < 1 / np.median(dt) < 3.2  # every 10th frame of 24-30 fps
-        assert 1.0 <= LENGTH / (t[-1] - t[0]) <= 1.6 + 0.2  # mean speed (including start and stop)
+        assert 0.8 <= LENGTH / (t[-1] - t[0]) <= 1.6  # mean speed, including starting and stopping
         assert np.median(np.diff(gt)) < 0.8  # about one frame per half metre
 
 

@@ -68,7 +68,7 @@ class Trajectory:
 
 def walk(length: float, profile: DeviceProfile, rng: np.random.Generator) -> Trajectory:
     """Simulate one walk of ``length`` metres carrying a camera of ``profile``."""
-    v_mean = rng.uniform(1.1, 1.5)
+    v_mean = rng.uniform(1.02, 1.3)
     v_amp = rng.uniform(0.05, 0.15)
     t_start = rng.uniform(0.4, 1.0)
     n_max = int((length / 0.5 + 10) / DT)

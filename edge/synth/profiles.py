@@ -58,7 +58,7 @@ HANDHELD = DeviceProfile(
 )
 
 HEADWORN = DeviceProfile(
-    name="headworn", hfov_deg=72.0, height_m=(1.58, 1.75), pitch_deg=-1.0, fps=(27.0, 30.0),
+    name="headworn", hfov_deg=72.0, height_m=(1.58, 1.75), pitch_deg=-1.0, fps=(28.0, 30.0),
     bob_m=0.028, sway_m=0.02, yaw_deg=2.5, tremor_deg=0.1, blur_px=0.9, exposure_s=1 / 30,
     vignette=0.3, target=0.34, ev_bias=0.2, ae_tau_s=0.8, max_gain=12.0,
     colour=((0.86, 0.1, 0.04), (0.06, 0.88, 0.06), (0.04, 0.12, 1.04)),
