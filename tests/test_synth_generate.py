@@ -55,6 +55,16 @@ def test_ground_truth_matches_the_true_path_within_the_wheel_spec(site):
         assert true[0] < 0.2 and true[-1] == pytest.approx(LENGTH)
 
 
+def test_one_wheel_surveys_the_site(site):
+    """The wheel's scale error is mostly the site wheel's own, shared by its passes."""
+    errors = []
+    for p in site[1]:
+        with open_pass(p) as r:
+            errors.append(r.meta["synthetic"]["wheel_scale_error"])
+    assert all(abs(e) <= MAX_SCALE_ERROR for e in errors)
+    assert len(set(errors)) == len(errors) and np.ptp(errors) < 0.04
+
+
 def test_frame_rate_and_walking_speed_are_plausible(site):
     for p in site[1]:
         with open_pass(p) as r:

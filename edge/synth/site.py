@@ -35,6 +35,8 @@ from edge.errors import ConfigError
 #: Named scales: image size and the stride of kept camera frames.
 SCALES = {"mini": {"size": (208, 117), "stride": 10}, "paper": {"size": (208, 117), "stride": 1}}
 TRUE_POSITIONS = "true_positions.npy"
+#: Spread of the wheel's scale error from pass to pass around the site's wheel's own.
+PASS_SCALE_SD = 0.007
 _EPOCH = datetime(2026, 3, 2, tzinfo=UTC).timestamp()
 
 
@@ -110,7 +112,7 @@ class PassSetup:
     captures: np.ndarray  # sensor capture times, s (pass time)
     t0: float  # monotonic time of pass time 0
     wall0: float  # wall-clock time of pass time 0
-    scale_error: float  # the wheel's
+    scale_error: float  # the wheel's in this pass: the site wheel's error + N(0, PASS_SCALE_SD), within +-5 %
     rng: np.random.Generator  # continues into the camera's sensor noise
 
 
@@ -138,7 +140,10 @@ def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed
     hour = rng.uniform(9.5, 16.5) if day else rng.uniform(19.5, 23.0)
     t0 = float(1000.0 + rng.uniform(0, 5e5))
     wall0 = _EPOCH + 86400 * (7 * corridor + pass_index) + 3600 * hour
-    scale_error = float(rng.uniform(-MAX_SCALE_ERROR, MAX_SCALE_ERROR))
+    # One wheel surveys the whole site: its calibration error is shared by every
+    # pass, and each pass adds a little of its own (slip, the line walked).
+    site_error = float(np.random.default_rng([seed, 7727]).uniform(-0.8, 0.8) * MAX_SCALE_ERROR)
+    scale_error = float(np.clip(site_error + rng.normal(0.0, PASS_SCALE_SD), -MAX_SCALE_ERROR, MAX_SCALE_ERROR))
     return PassSetup(spec, prof, traj, cond, scene, fps, captures, t0, wall0, scale_error, rng)
 
 
