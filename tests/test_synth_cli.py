@@ -24,6 +24,14 @@ def test_bad_arguments_are_one_line_errors(tmp_path, capsys, args, message):
     assert "Traceback" not in err
 
 
+def test_unwritable_output_is_a_one_line_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert main(["synth", "--out", str(blocker / "site"), "--corridors", "1", "--passes", "1"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("edge: error: output directory") and "Traceback" not in err
+
+
 def test_makes_a_small_site_with_a_preview(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("EDGE_PROGRESS", "0")
     out = tmp_path / "s"

@@ -256,7 +256,11 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
             if (out / "passes").is_dir():
                 shutil.rmtree(out / "passes")
         reuse = old == params
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"output directory {out}: cannot create it ({exc.strerror}); "
+                          "choose a writable place") from None
     site = f"synthetic-s{params['seed']}"
     todo, paths, routes = [], [], []
     for c in range(params["corridors"]):
