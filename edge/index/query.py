@@ -145,7 +145,9 @@ class Matcher:
             rows = np.repeat(np.arange(r0, r1, dtype=np.int64), np.diff(indptr[r0:r1 + 1]))
             norms = np.sqrt(np.bincount(rows - r0, weights=v * v, minlength=r1 - r0))
             v = v / np.where(norms > 0, norms, 1.0)[rows - r0]
-            order = np.argsort(w, kind="stable")
+            # a stable sort of 16-bit keys is a radix sort in NumPy: several times faster
+            keys = w.astype(np.uint16) if self.dim <= 1 << 16 else w
+            order = np.argsort(keys, kind="stable")
             ws = w[order]
             group_start = np.flatnonzero(np.r_[True, ws[1:] != ws[:-1]])
             group_len = np.diff(np.r_[group_start, ws.size])
