@@ -237,3 +237,21 @@ def test_localize_from_a_synthetic_camera(indexed, capsys):
     assert [o["frame"] for o in out] == [0, 1, 2]
     assert all(o["t_mono"] >= 1000.0 for o in out)
     assert out[1]["t_mono"] - out[0]["t_mono"] == pytest.approx(1 / 3, abs=0.15)
+
+
+def test_realtime_replay_keeps_the_recordings_pace(indexed):
+    from edge.hardware.clock import ManualClock
+    from edge.localize.pipeline import Localizer
+    from edge.passes import open_pass
+    from edge.replay import replay_reader
+
+    w = indexed
+    loc = Localizer.from_index(w["index"], w["model"], route="C2", use_filter=False,
+                               exclude_passes=["C2_P02"])
+    clock = ManualClock(500.0)
+    with open_pass(w["passes"]["C2"][1]) as reader:
+        t = reader.times()
+        r = replay_reader(reader, loc, realtime=True, clock=clock)
+    assert r.seconds == pytest.approx(t[-1] - t[0], abs=1e-6)   # waited for every frame
+    assert r.summary["fps"] == pytest.approx(len(t) / (t[-1] - t[0]))
+    assert r.summary["route_accuracy"] == 1.0
