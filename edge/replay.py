@@ -154,8 +154,13 @@ def format_table(results: list[ReplayResult]) -> str:
     return "\n".join(lines)
 
 
-def plot_replays(results: list[ReplayResult], out: str | Path, title: str | None = None) -> Path:
-    """PNG of estimated against true position over time (and the error), one panel pair."""
+def plot_replays(results: list[ReplayResult], out: str | Path, title: str | None = None,
+                 true_positions: np.ndarray | None = None) -> Path:
+    """PNG of estimated against true position over time (and the error), one panel pair.
+
+    ``true_positions`` ``(N,)`` (a synthetic pass's simulated truth, metres) is
+    drawn too, to show how far the wheel's ground truth itself is off.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -167,6 +172,9 @@ def plot_replays(results: list[ReplayResult], out: str | Path, title: str | None
                                   gridspec_kw={"height_ratios": [3, 1.4]})
     first = results[0]
     ax.plot(first.t, first.truth, color="black", lw=2, label="ground truth (wheel)")
+    if true_positions is not None and len(true_positions) == len(first.t):
+        ax.plot(first.t, true_positions, color="grey", lw=1.2, ls="--",
+                label="simulated true position")
     colours = {False: "tab:orange", True: "tab:blue"}
     for r in results:
         c = colours[r.filtered]

@@ -138,9 +138,6 @@ def run(args) -> int:
     print(f"Held-out pass {held.stem} ({single.summary['frames']} frames, "
           f"{float(single.truth[-1]):.1f} m) against {len(train)} indexed passes of {args.route}:")
     print(format_table([single, filtered]))
-    png = plot_replays([single, filtered], work / "replay.png",
-                       title=f"{held.stem}: single-frame (paper) vs temporal filter, "
-                             f"SF_GABOR HA-{args.k}, chi2")
     summary = {"single_frame": single.summary, "filtered": filtered.summary,
                "k": args.k, "held_out": held.stem, "indexed": ids}
     (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -168,6 +165,10 @@ def run(args) -> int:
             "filtered_median_m": float(np.median(np.abs(filtered.estimate - true))),
             "wheel_gt_error_median_m": float(np.median(np.abs(gt)))}
         (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    png = plot_replays([single, filtered], work / "replay.png",
+                       title=f"{held.stem}: single-frame (paper) vs temporal filter, "
+                             f"SF_GABOR HA-{args.k}, chi2",
+                       true_positions=true if true is not None and len(true) == len(single.t) else None)
     print(f"plot: {png}")
     print(f"summary: {work / 'summary.json'}")
     print(f"total {time.perf_counter() - start:.0f} s")
