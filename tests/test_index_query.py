@@ -118,3 +118,17 @@ def test_likelihoods_are_scale_free():
     assert a.max() == 1.0 and np.argmax(a) == 3
     np.testing.assert_allclose(likelihoods(10 * s - 3), a)
     assert np.all(likelihoods(np.zeros(4)) == 1.0)
+
+
+def test_hellinger_in_place_saves_the_copy(tmp_path):
+    path = tmp_path / "site.sqlite"
+    sha, truth = make_index(path, "vlad", dim=64)
+    with open_index(path) as ix:
+        db = ix.load_encodings(sha)
+    raw = db.dense.copy()
+    q = raw[5]
+    a = Matcher(db).scores(q)
+    np.testing.assert_array_equal(db.dense, raw)           # the default leaves db alone
+    b = Matcher(db, copy=False).scores(q)
+    np.testing.assert_allclose(a, b, rtol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(db.dense, axis=1), 1.0, rtol=1e-5)

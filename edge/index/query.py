@@ -88,9 +88,11 @@ class Matcher:
     ----------
     db : the loaded encodings (one model).
     scoring_name : ``chi2``, ``hellinger`` or ``euclidean``; default the model's.
+    copy : for Hellinger, normalise a copy of ``db.dense``; ``False`` normalises it
+        in place (half the memory; ``db`` then holds the normalised rows).
     """
 
-    def __init__(self, db: EncodingSet, scoring_name: str | None = None) -> None:
+    def __init__(self, db: EncodingSet, scoring_name: str | None = None, copy: bool = True) -> None:
         name = scoring_name or db.model["scoring"]
         if name not in scoring.SCORINGS:
             raise ConfigError(
@@ -104,7 +106,9 @@ class Matcher:
         if name == "chi2":
             self._build_inverted_file()
         else:
-            x = np.array(db.to_dense(), dtype=np.float32)  # a copy: normalised in place below
+            x = np.asarray(db.to_dense(), dtype=np.float32)
+            if copy and name == "hellinger" and np.shares_memory(x, db.to_dense()):
+                x = x.copy()  # normalised in place below
             if name == "hellinger":
                 for lo in range(0, self.n, 1024):  # block-wise: no float64 copy of the index
                     blk = x[lo:lo + 1024]

@@ -124,7 +124,7 @@ class Localizer:
                 )
             db = ix.load_encodings(sha, routes=[route] if route else None,
                                    exclude_passes=list(exclude_passes))
-        return cls(encoder, Matcher(db), use_filter=use_filter, filter_config=filter_config,
+        return cls(encoder, Matcher(db, copy=False), use_filter=use_filter, filter_config=filter_config,
                    route=route, k=k)
 
     def reset(self) -> None:
