@@ -43,6 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("--k-vlad", type=int, default=None, help="override the VLAD vocabulary size")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of sampling, k-means and bootstrap")
+    p.add_argument("--frame-stride", type=int, default=None,
+                   help="evaluate every Nth frame of each pass, as query and as database frame "
+                   "(default: 2 for the mini world, else 1)")
     p.add_argument("--backend", choices=("onnx", "reference"), default="onnx",
                    help="descriptors from the device's ONNX graphs (default, faster) or from "
                    "the NumPy reference implementations")
@@ -69,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         report = run_passes(args.out, synthetic=args.synthetic, world=args.world, rsm=args.rsm,
                             methods=args.methods, routes=args.routes, preset=preset,
                             k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs, seed=args.seed,
-                            route_id=not args.no_route_id, backend=args.backend)
+                            route_id=not args.no_route_id, backend=args.backend,
+                            frame_stride=args.frame_stride)
     print(report)
     return 0

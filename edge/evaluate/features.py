@@ -149,31 +149,32 @@ def sample_descriptors(
 
 
 def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None,
-                  backend: str = "onnx") -> Path:
-    """Where the ``(N, E) float32`` encodings of a pass under ``vocab`` are kept."""
+                  backend: str = "onnx", stride: int = 1) -> Path:
+    """Where the ``(ceil(N / stride), E) float32`` encodings of a pass under ``vocab`` are kept."""
     if vocab is None:
         k = cache.key(stage="raw", pass_path=info.path, n=info.n_frames, method=method,
-                      backend=backend)
+                      backend=backend, stride=stride)
         return Path(out) / "encodings" / method / info.pass_id / f"raw-{k}.npy"
     k = cache.key(stage="enc", pass_path=info.path, n=info.n_frames, method=method,
-                  vocab=vocab.key, backend=backend)
+                  vocab=vocab.key, backend=backend, stride=stride)
     return Path(out) / "encodings" / method / info.pass_id / f"{vocab.name}-{k}.npy"
 
 
 def encode_pass(
     out: Path, info: PassInfo, method: str, vocabs: list[VocabRef] | None,
-    backend: str = "onnx",
+    backend: str = "onnx", stride: int = 1,
 ) -> list[Path]:
-    """Encode every frame of a pass under each vocabulary (or raw, ``vocabs=None``).
+    """Encode every ``stride``-th frame of a pass under each vocabulary (or raw, ``vocabs=None``).
 
-    Describes each frame once; the encodings already on disk are skipped.
+    Describes each of those frames once (space-time windows still read the
+    pass's consecutive frames); the encodings already on disk are skipped.
     Returns the ``.npy`` paths in the order of ``vocabs`` (one path when raw).
     """
     from edge.evaluate.encode import MultiEncoder
     from edge.evaluate.vocabularies import load_words
 
     targets = [None] if vocabs is None else list(vocabs)
-    paths = [encoding_path(out, info, method, v, backend) for v in targets]
+    paths = [encoding_path(out, info, method, v, backend, stride) for v in targets]
     todo = [(v, p) for v, p in zip(targets, paths, strict=True) if not p.is_file()]
     if not todo:
         return paths
@@ -181,7 +182,7 @@ def encode_pass(
     encoder = MultiEncoder([(v.encoding, load_words(v.path)) for v, _ in coded])
     rows: dict[str, list[np.ndarray]] = {str(p): [] for _, p in todo}
     thumbs = _thumbnails(info)
-    for desc in _describe_all(method, thumbs, np.arange(info.n_frames), backend):
+    for desc in _describe_all(method, thumbs, np.arange(0, info.n_frames, stride), backend):
         if coded:
             for (_, p), enc in zip(coded, encoder(desc), strict=True):
                 rows[str(p)].append(enc)

@@ -65,22 +65,22 @@ def _vocab_job(args):
 
 
 def _encode_job(args):
-    out, info, method, refs, backend = args
-    return encode_pass(out, info, method, refs, backend)
+    out, info, method, refs, backend, *stride = args
+    return encode_pass(out, info, method, refs, backend, *stride)
 
 
-def _positions(out: Path, info: PassInfo) -> tuple[str, str]:
-    """Ground truth (metres) and ``t_mono`` of a pass's frames as ``.npy`` paths."""
+def _positions(out: Path, info: PassInfo, stride: int = 1) -> tuple[str, str]:
+    """Ground truth (metres) and ``t_mono`` of every ``stride``-th frame, as ``.npy`` paths."""
     from edge.passes import open_pass
 
-    k = cache.key(stage="positions", pass_path=info.path, n=info.n_frames)
+    k = cache.key(stage="positions", pass_path=info.path, n=info.n_frames, stride=stride)
     path = Path(out) / "positions" / f"{info.pass_id}-{k}.npy"
     times = path.with_name(f"{info.pass_id}-{k}.times.npy")
     if not (path.is_file() and times.is_file()):
         p = open_pass(info.path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.save(times, np.asarray(p.times(), dtype=np.float64))
-        np.save(path, np.asarray(p.positions(), dtype=np.float64))
+        np.save(times, np.asarray(p.times(), dtype=np.float64)[::stride])
+        np.save(path, np.asarray(p.positions(), dtype=np.float64)[::stride])
     return str(path), str(times)
 
 
@@ -94,9 +94,15 @@ def evaluate(
     route_id: bool = True,
     kernel_query: str | None = None,
     backend: str = "onnx",
+    frame_stride: int = 1,
     log=print,
 ) -> Path:
-    """Run the comparison; returns ``OUT/results.json`` (see module docstring)."""
+    """Run the comparison; returns ``OUT/results.json`` (see module docstring).
+
+    ``frame_stride`` > 1 evaluates every ``frame_stride``-th frame of each pass
+    (as query and as database frame); descriptor windows and vocabulary
+    samples still use all frames.
+    """
     out = Path(out)
     cdir = out / "cache"
     timings: dict[str, float] = {}
@@ -146,18 +152,18 @@ def evaluate(
                     for e in encs_of[m]]
             theirs = [refs[(m, r, rid_held[r], e)] for r in by_route if r != p.route
                       for e in encs_of[m]] if route_id else []
-            enc_items.append((cdir, p, m, mine + theirs, backend))
-    enc_items += [(cdir, p, m, None, backend) for m in raw for p in passes]
+            enc_items.append((cdir, p, m, mine + theirs, backend, frame_stride))
+    enc_items += [(cdir, p, m, None, backend, frame_stride) for m in raw for p in passes]
     enc_paths = run_jobs(_encode_job, enc_items, jobs, "encodings", "pass")
     enc_of: dict[tuple[str, str, str], str] = {}  # (method, pass_id, vocab name or "raw")
     for item, paths in zip(enc_items, enc_paths, strict=True):
-        _, p, m, vrefs, _ = item
+        _, p, m, vrefs, _, _ = item
         for ref, path in zip(vrefs or [None], paths, strict=True):
             enc_of[(m, p.pass_id, ref.name if ref else "raw")] = str(path)
     timings["encodings"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    frames_of = {p.pass_id: _positions(cdir, p) for p in passes}
+    frames_of = {p.pass_id: _positions(cdir, p, frame_stride) for p in passes}
     pos_of = {k: v[0] for k, v in frames_of.items()}
     match_items = []
     for row in live:
@@ -202,6 +208,7 @@ def evaluate(
         "jobs": jobs,
         "route_id": route_id,
         "backend": backend,
+        "frame_stride": frame_stride,
         "kernel_query": kernel_query,
         "timings_s": timings,
     }

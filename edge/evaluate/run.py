@@ -18,6 +18,10 @@ from edge.evaluate.config import PRESETS, Preset, select_rows
 #: vocabularies per route and method take about an hour on two cores, so
 #: ``--synthetic mini`` evaluates its first two corridors unless ``--routes``
 #: says otherwise (``--routes C1,C2,C3,C4,C5,C6`` for all).
+#: Frame stride evaluated by default: the mini world's every other frame (its
+#: frames are about 0.4 m apart; nine database passes at 0.8 m spacing still
+#: leave a database frame within a few centimetres of any position).
+DEFAULT_FRAME_STRIDE = {"mini": 2}
 DEFAULT_SYNTHETIC_ROUTES = {"mini": ("C1", "C2"), "paper": tuple(f"C{i}" for i in range(1, 7))}
 
 
@@ -44,7 +48,7 @@ def run_passes(
     out: Path, synthetic: str | None = None, world: Path | None = None, rsm: Path | None = None,
     methods: str = "", routes: str = "", preset: str = "mini", k_ha: int | None = None,
     k_vlad: int | None = None, jobs: int = 1, seed: int = 0, route_id: bool = True,
-    backend: str = "onnx",
+    backend: str = "onnx", frame_stride: int | None = None,
 ) -> Path:
     """Evaluate on passes; writes ``out/results.json``, ``out/report.md``, ``out/figures``."""
     from edge.evaluate.dataset import list_passes, prepare_world
@@ -66,8 +70,12 @@ def run_passes(
                            corridors=corridors, jobs=jobs)
     world_s = time.perf_counter() - t0
     passes = list_passes(folder, wanted)
+    if frame_stride is None:
+        frame_stride = DEFAULT_FRAME_STRIDE.get(synthetic, 1)
+    if frame_stride < 1:
+        raise ConfigError(f"--frame-stride {frame_stride}: give 1 (every frame) or more")
     results = evaluate(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id,
-                       backend=backend)
+                       backend=backend, frame_stride=frame_stride)
     source = (f"synthetic world ({synthetic}) in {folder}" if synthetic
               else f"RSM dataset {rsm}" if rsm else f"passes under {folder}")
     return write_report(results, out, source=source, preset_name=preset,
