@@ -106,3 +106,14 @@ def test_evaluate_end_to_end_and_cached(tiny_world, tmp_path):
     assert all(f"not run: descriptor {m}" in text for m in missing)
     for name in ("cdf.png", "kernel.png", "trajectories.png", "settings.png"):
         assert (tmp_path / "figures" / name).stat().st_size > 5000
+
+
+def test_frame_stride_evaluates_every_other_frame(tiny_world, tmp_path):
+    passes = list_passes(tiny_world)
+    res = json.loads(evaluate(tmp_path, passes, [Row("random", "random", "random")], TINY,
+                              frame_stride=2, route_id=False).read_text())
+    row = res["rows"][0]
+    assert res["meta"]["frame_stride"] == 2
+    assert row["settings"]["all"]["n"] == 8 * 7 and row["route_id"] is None
+    z = np.load(row["matches"][0]["path"])
+    assert len(z["q_pos"]) == 7 and len(z["db_pos"]) == 3 * 7
