@@ -51,6 +51,18 @@ def likelihoods(scores: np.ndarray, sharpness: float = 8.0) -> np.ndarray:
     return np.exp(sharpness * ((s - med) / spread - 1.0))
 
 
+def _hellinger_in_place(x: np.ndarray, block: int = 256) -> None:
+    """:func:`edge.scoring.hellinger_normalise` of float32 rows, in place, block by block."""
+    for lo in range(0, x.shape[0], block):
+        blk = x[lo:lo + block]
+        sign = np.signbit(blk)
+        np.abs(blk, out=blk)
+        np.sqrt(blk, out=blk)
+        blk[sign] *= -1.0
+        norms = np.sqrt(np.einsum("ij,ij->i", blk, blk, dtype=np.float64))
+        blk /= np.where(norms > 0, norms, 1.0).astype(np.float32)[:, None]
+
+
 @dataclass(frozen=True)
 class Match:
     """One database frame and its score."""
@@ -110,9 +122,7 @@ class Matcher:
             if copy and name == "hellinger" and np.shares_memory(x, db.to_dense()):
                 x = x.copy()  # normalised in place below
             if name == "hellinger":
-                for lo in range(0, self.n, 1024):  # block-wise: no float64 copy of the index
-                    blk = x[lo:lo + 1024]
-                    np.copyto(blk, scoring.hellinger_normalise(blk).astype(np.float32))
+                _hellinger_in_place(x)
             else:
                 self._sq = np.einsum("ij,ij->i", x, x, dtype=np.float64)
             self._x = x

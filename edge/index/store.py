@@ -410,6 +410,10 @@ def open_index(path: str | Path, create: bool = False) -> Index:
         conn.close()
         raise IndexStoreError(f"index file {path} is empty; build it with 'edge index add'")
     conn.execute("PRAGMA foreign_keys = ON")
+    if version == 0:
+        # dense encodings are blobs of 1-140 kB: larger pages mean shorter overflow chains
+        conn.execute("PRAGMA page_size = 16384")
+        conn.execute("VACUUM")
     schema.migrate(conn, str(path))
     if version == 0:
         from edge import __version__

@@ -191,6 +191,8 @@ class GridFilter:
         key = round(dt, 3)
         if key in self._kernels:
             return self._kernels[key]
+        if len(self._kernels) >= 512:  # frame intervals jitter: keep the cache bounded
+            self._kernels.clear()
         cfg, v, c = self.config, self.speeds, self.config.cell_m
         dv = v[1] - v[0]
         sd = max(cfg.accel_sigma * math.sqrt(dt), 1e-3 * dv)
