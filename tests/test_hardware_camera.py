@@ -308,3 +308,32 @@ def test_threaded_camera_raises_after_queued_frames():
         cam.read()
     assert got == [0, 1, 2, 3, 4]
     cam.close()
+
+
+class _Hangs(_ListCamera):
+    """Delivers ``n`` frames, then hangs inside read (a driver that never returns)."""
+
+    def __init__(self, n, clock):
+        super().__init__(n)
+        self.clock, self.release = clock, __import__("threading").Event()
+
+    def read(self):
+        if self.i >= self.n:
+            self.clock.advance(10.0)  # time passes while the driver hangs
+            self.release.wait(timeout=10)  # bounded, so a failing test ends
+            return None
+        return super().read()
+
+
+def test_threaded_camera_stalled_driver_is_a_clear_error():
+    from edge.hardware.camera_thread import ThreadedCamera
+
+    clock = ManualClock()
+    inner = _Hangs(3, clock)
+    cam = ThreadedCamera(inner, timeout_s=3.0, clock=clock, name="camera '/dev/video0'")
+    cam.open()
+    assert [cam.read().seq for _ in range(3)] == [0, 1, 2]
+    with pytest.raises(HardwareError, match=r"camera '/dev/video0' delivered no frame for 1\d\.\d s"):
+        cam.read()
+    inner.release.set()
+    cam.close()

@@ -62,7 +62,8 @@ def make_camera(cfg: RecordConfig, clock: Clock) -> Camera:
     if c.reader == "thread" or (c.reader == "auto" and c.backend in ("v4l2", "picamera2")):
         from edge.hardware.camera_thread import ThreadedCamera
 
-        return ThreadedCamera(camera, c.queue_frames)
+        name = f"camera {c.device!r}" if c.backend == "v4l2" else f"camera {c.backend}"
+        return ThreadedCamera(camera, c.queue_frames, timeout_s=c.read_timeout_s + 1.0, clock=clock, name=name)
     return camera
 
 
