@@ -104,8 +104,8 @@ def route_table(results: dict) -> list[str]:
 
 
 def render_markdown(results: dict, source: str = "", preset_name: str = "",
-                    figures: dict[str, str] | None = None) -> str:
-    """The whole report as Markdown text."""
+                    figures: dict[str, str] | None = None, notes: list[str] | None = None) -> str:
+    """The whole report as Markdown text (``notes``: extra bullet points on the setup)."""
     meta = results["meta"]
     passes = meta["passes"]
     pre = meta["preset"]
@@ -134,9 +134,11 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         "",
         *table4(results, "all"),
         "",
-        "The paper's columns are its Table 4 (RSM dataset, single device). Std is over all "
-        "queries as METHODS.md defines it; the paper's much smaller sigma cannot be a per-query "
-        "spread of errors whose mean is larger, so the std of per-pass means is listed below too.",
+        "The paper's columns are its Table 4 (RSM dataset, single device). Std here is over all "
+        "queries, as METHODS.md defines it. The paper's sigma (38.8 cm for SF_GABOR chi2) cannot "
+        "be that: its own CDFs put most errors under 1 m with a tail beyond 2.5 m, which gives a "
+        "per-query spread larger than the mean; it is more likely a spread over runs or passes, "
+        "so the std of per-pass mean errors is listed in the route table below.",
     ]
     exp = expected_random_auc(results)
     rnd = next((r for r in results["rows"] if r["method"] == "random" and r.get("status") == "ok"), None)
@@ -167,6 +169,8 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         "",
         *route_table(results),
     ]
+    if notes:
+        lines += ["", "## Notes on this run", ""] + [f"- {n}" for n in notes]
     if figures:
         lines += ["", "## Figures", ""]
         for title, rel in figures.items():
@@ -175,7 +179,8 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
 
 
 def write_report(results_path: Path, out: Path, source: str = "", preset_name: str = "",
-                 extra_timings: dict[str, float] | None = None) -> Path:
+                 extra_timings: dict[str, float] | None = None,
+                 notes: list[str] | None = None) -> Path:
     """Write ``out/report.md`` and ``out/figures/*.png`` from ``results_path``; returns the report."""
     from edge.evaluate import figures as F
 
@@ -200,7 +205,8 @@ def write_report(results_path: Path, out: Path, source: str = "", preset_name: s
             if tr:
                 figs["Estimated vs true position (paper Fig. 9)"] = tr
     rel = {k: str(Path(v).relative_to(out)) for k, v in figs.items()}
-    text = render_markdown(results, source=source, preset_name=preset_name, figures=rel)
+    text = render_markdown(results, source=source, preset_name=preset_name, figures=rel,
+                           notes=notes)
     path = Path(out) / "report.md"
     path.write_text(text)
     return path

@@ -78,8 +78,39 @@ def run_passes(
                        backend=backend, frame_stride=frame_stride)
     source = (f"synthetic world ({synthetic}) in {folder}" if synthetic
               else f"RSM dataset {rsm}" if rsm else f"passes under {folder}")
+    notes = setup_notes(synthetic, wanted, frame_stride, p, preset)
     return write_report(results, out, source=source, preset_name=preset,
-                        extra_timings={"world": world_s, "total": time.perf_counter() - start})
+                        extra_timings={"world": world_s, "total": time.perf_counter() - start},
+                        notes=notes)
+
+
+def setup_notes(synthetic: str | None, routes: list[str] | None, frame_stride: int,
+                preset: Preset, preset_name: str) -> list[str]:
+    """How this run departs from the paper's setup, for the report."""
+    notes = []
+    if synthetic:
+        notes.append(
+            f"Data are edge's synthetic corridor world ({synthetic}), not the RSM dataset: "
+            "the numbers compare methods with each other and with RANDOM, not with the paper's "
+            "absolute values.")
+        if synthetic == "mini":
+            notes.append(
+                "The mini world keeps every 10th camera frame, so the space-time descriptors' "
+                "windows (ST_GABOR 19 frames, ST_GAUSS 21, HOG3D, LW_COLOR) span ten times the "
+                "walking time they span in the paper, which used every frame.")
+    if routes and synthetic and len(routes) < 6:
+        notes.append(f"Only routes {', '.join(routes)} of the synthetic site are evaluated, to fit "
+                     "the run on two cores (--routes chooses others).")
+    if frame_stride > 1:
+        notes.append(f"Every {frame_stride}th frame of each pass is evaluated, as query and as "
+                     "database frame (--frame-stride 1 for all).")
+    if preset_name != "paper":
+        notes.append(f"Vocabularies are HA-{preset.k_ha} and VLAD-{preset.k_vlad} trained on "
+                     f"{preset.frames_per_pass} frames x {preset.descriptors_per_frame} descriptors "
+                     "per training pass, not the paper's HA-4000 and VLAD-256 on 800 x 200: ten "
+                     "leave-one-journey-out vocabularies per route and method make the k-means and "
+                     "the assignment matmuls the cost (--preset paper for the paper's).")
+    return notes
 
 
 def run_sequences(
