@@ -319,3 +319,9 @@ def test_tracker_counts_gaps_exactly_and_never_twice(deltas, fates):
     changes = [m.ticks for i, m in enumerate(delivered)
                if m.ticks != (delivered[i - 1].ticks if i else 0)]
     assert out == changes
+
+
+def test_port_in_use_is_a_clear_error(link):
+    pty, wheel, clock = link
+    with pytest.raises(HardwareError, match="could not be opened"):
+        SerialWheel(pty.link, threaded=False).start()

@@ -178,7 +178,7 @@ class SerialWheel(WheelEncoder):
     def _open(self):
         import serial
 
-        return serial.Serial(self.port, self.baudrate, timeout=0)
+        return serial.Serial(self.port, self.baudrate, timeout=0, exclusive=True)
 
     def start(self) -> None:
         if self._ser is not None or self._thread is not None:
