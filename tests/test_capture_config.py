@@ -60,3 +60,16 @@ def test_merge_validates_overrides():
     assert cfg.output.route == "C4" and cfg.camera.backend == "mock"
     with pytest.raises(ConfigError, match="command line.*'webcam'"):
         merge(cfg, {"camera": {"backend": "webcam"}}, source="command line")
+
+
+def test_cli_prints_resolved_configuration(tmp_path, capsys):
+    import json
+
+    from edge.cli import main
+
+    f = tmp_path / "r.toml"
+    f.write_text('[camera]\nbackend = "mock"\n')
+    assert main(["record", "-c", str(f), "--route", "C3", "--seconds", "5", "--print-config"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["camera"]["backend"] == "mock" and data["output"]["route"] == "C3"
+    assert data["control"]["max_seconds"] == 5.0 and data["wheel"]["backend"] == "gpio"

@@ -38,3 +38,12 @@ def test_overlay_pins_match_the_gpio_defaults():
     cfg = RecordConfig()
     assert (f"GPIO{m.group(1)}", f"GPIO{m.group(2)}") == (cfg.wheel.pin_a, cfg.wheel.pin_b)
     assert "dtparam=i2c_arm=on" in text
+
+
+def test_example_configuration_loads():
+    from edge.capture.config import load
+
+    cfg = load(PI / "record.toml")
+    assert cfg.camera.device == "/dev/edge-camera" and cfg.control.button_pin == "GPIO27"
+    unit = (PI.parent.parent / "systemd" / "edge-record.service").read_text()
+    assert "--config /etc/edge/record.toml" in unit

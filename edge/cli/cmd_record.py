@@ -28,6 +28,8 @@ def register(subparsers) -> None:
     p.add_argument("--source", default=None, metavar="PATH",
                    help="video file or image folder for --camera file (overrides [camera] path)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--print-config", action="store_true",
+                   help="print the resolved configuration (file + options + defaults) as JSON and exit")
     p.set_defaults(func=run)
 
 
@@ -54,6 +56,11 @@ def run(args) -> int:
         overrides.setdefault("control", {})["max_seconds"] = args.seconds
     if overrides:
         cfg = config_mod.merge(cfg, overrides, source="command line")
+    if args.print_config:
+        import json
+
+        print(json.dumps(config_mod.as_dict(cfg), indent=2))
+        return 0
     passes = Recorder(cfg).run()
     for p in passes:
         print(p)
