@@ -101,6 +101,20 @@ def rotary_encoders(root: Path) -> list[dict]:
     return out
 
 
+def pin_factories() -> dict:
+    """gpiozero pin factories whose backing library is importable (no pin is touched)."""
+    import importlib.util
+
+    libs = {"lgpio": "lgpio", "rpigpio": "RPi.GPIO", "pigpio": "pigpio"}
+    out = {}
+    for name, module in libs.items():
+        try:
+            out[name] = importlib.util.find_spec(module) is not None
+        except (ImportError, ValueError):
+            out[name] = False
+    return out
+
+
 def onnxruntime_info() -> dict:
     try:
         import onnxruntime as ort
@@ -167,6 +181,7 @@ def probe(root: str | os.PathLike = "/", passes: str | os.PathLike | None = None
         "cameras": cameras(root),
         "picamera2": picam,
         "gpio_chips": gpio_chips(root),
+        "pin_factories": pin_factories(),
         "i2c_buses": i2c_buses(root),
         "serial_ports": serial_ports(root),
         "rotary_encoders": rotary_encoders(root),
@@ -205,6 +220,8 @@ def report(info: dict) -> str:
         ("cameras (V4L2)", _items(info["cameras"])),
         ("picamera2", ["importable" if info["picamera2"] else "not importable (apt install python3-picamera2 on a Pi)"]),
         ("GPIO chips", _items(info["gpio_chips"])),
+        ("pin factories", [", ".join(f"{k} {'importable' if v else 'missing'}" for k, v in info["pin_factories"].items())
+                           + ("" if info["pin_factories"].get("lgpio") else " (on a Pi: apt install python3-lgpio)")]),
         ("I2C buses", _items(info["i2c_buses"])),
         ("serial ports", _items(info["serial_ports"])),
         ("rotary encoders", _items(info["rotary_encoders"])),
