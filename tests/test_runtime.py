@@ -244,3 +244,40 @@ def test_stream_windows_are_the_pass_rule_at_every_frame(n, window, mode, flush_
         np.testing.assert_array_equal(e, window_indices(n, i, window, mode))
     np.testing.assert_array_equal(encode_frames(enc, frames, show_progress=False),
                                   np.stack([e for _, e in got]))
+
+
+@pytest.fixture(scope="module")
+def synthetic_route(tmp_path_factory):
+    from edge.synth import generate
+
+    out = tmp_path_factory.mktemp("synth")
+    return generate(out, corridors=1, passes=3, seed=1, scale="mini", jobs=1, lengths=[30.0],
+                    show_progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method, encoding, k", [("dsift", "ha", 64), ("sf_gabor", "ha", 64),
+                                                 ("dsift", "vlad", 16)])
+def test_held_out_pass_localizes_on_a_synthetic_route(synthetic_route, tmp_path, method, encoding, k):
+    """Vocabulary from two passes -> model -> encode all three -> match the held-out one."""
+    from edge.errors import ModelError
+    from edge.passes import open_pass
+    from edge.scoring import score
+    from edge.vocab import ensure_not_trained_on, train_vocabulary
+
+    train, query = synthetic_route[:2], synthetic_route[2]
+    vocab = train_vocabulary(train, method, k, frames_per_pass=20, descriptors_per_frame=100,
+                             show_progress=False)
+    save_model(build_model(method, encoding, vocab), tmp_path / "m.onnx")
+    enc = load_encoder(tmp_path / "m.onnx")
+    q = open_pass(query)
+    ensure_not_trained_on(enc, q.meta["pass_id"])
+    with pytest.raises(ModelError):
+        ensure_not_trained_on(enc, open_pass(train[0]).meta["pass_id"])
+    db = [open_pass(p) for p in train]
+    qe = encode_pass(enc, q, show_progress=False)
+    de = np.concatenate([encode_pass(enc, r, show_progress=False) for r in db])
+    qp, dp = q.positions(), np.concatenate([r.positions() for r in db])
+    err = np.array([abs(qp[i] - dp[np.argmax(score(enc.scoring, qe[i], de))]) for i in range(len(qe))])
+    chance = np.median(np.abs(qp[:, None] - dp[None, :]))
+    assert np.median(err) < 0.5 * chance
