@@ -25,6 +25,8 @@ def test_save_load_round_trip(tmp_path):
     assert w.provenance() == v.provenance()
     assert (w.method, w.trained_on, w.route, w.params, w.seed, w.k, w.dim) == (
         "sf_gabor", ("C1_P01", "C1_P02"), "C1", {"sigma": 2}, 3, 5, 8)
+    assert repr(w) == ("Vocabulary(sf_gabor, K=5, D=8, route=C1, trained_on=[C1_P01, C1_P02], "
+                       "seed=3, source=kmeans)")
 
 
 def test_load_errors_name_the_file(tmp_path):

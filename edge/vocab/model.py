@@ -68,6 +68,11 @@ class Vocabulary:
         if self.trained_on is not None:
             object.__setattr__(self, "trained_on", tuple(str(p) for p in self.trained_on))
 
+    def __repr__(self) -> str:
+        trained = "unknown" if self.trained_on is None else ", ".join(self.trained_on)
+        return (f"Vocabulary({self.method}, K={self.k}, D={self.dim}, route={self.route}, "
+                f"trained_on=[{trained}], seed={self.seed}, source={self.source})")
+
     @property
     def k(self) -> int:
         """Number of words ``K``."""
