@@ -150,6 +150,19 @@ def test_stream_resets_after_flush(encoders):
     assert stream.flush() == []
 
 
+def test_stream_keeps_its_own_copy_of_a_reused_frame_buffer(encoders):
+    enc = load_encoder(encoders[3])
+    frames = _frames(5, seed=9)
+    buffer = np.empty_like(frames[0])
+    stream, got = StreamEncoder(enc), []
+    for f in frames:
+        buffer[...] = f  # a camera refilling one buffer
+        got += stream.push(buffer)
+    got += stream.flush()
+    np.testing.assert_array_equal(np.stack([e for _, e in got]),
+                                  encode_frames(enc, frames, show_progress=False))
+
+
 def test_stream_rejects_non_thumbnails(encoders):
     stream = StreamEncoder(load_encoder(encoders[1]))
     with pytest.raises(InputDataError, match="thumbnails of shape"):

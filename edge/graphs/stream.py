@@ -90,7 +90,8 @@ class StreamEncoder:
 
     def push(self, thumbnail) -> list[tuple[int, np.ndarray]]:
         """Add the next ``(117, 208, 3) uint8`` frame; return the encodings now complete."""
-        self._buffer.append(_check_thumbnail(thumbnail))
+        # a copy: cameras often hand out the same buffer, refilled, for every frame
+        self._buffer.append(np.array(_check_thumbnail(thumbnail), copy=True))
         self._count += 1
         out = []
         while self._next + self._after <= self._count - 1:
