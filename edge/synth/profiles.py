@@ -5,8 +5,9 @@ phone (LG Nexus 4, held at chest height) and a head-worn camera (Google
 Glass, at eye level, wider field of view, cooler and noisier, more motion
 blur, brighter exposure).  They differ in every stage of the response:
 
-1. optics: Gaussian blur ``blur_px`` (pixels at 208 px width, scaled with
-   the image) and motion blur along the image motion during ``exposure_s``;
+1. optics: Gaussian blur ``blur_px`` (pixels of a 1280-wide image, scaled
+   with the image), combined with a 0.45 px anti-aliasing blur of the
+   rendered pixels, and motion blur along the image motion during ``exposure_s``;
 2. vignetting ``vignette`` (relative fall-off at the corners);
 3. auto exposure: a gain that steers mean luminance to ``target`` with time
    constant ``ae_tau_s``, biased by ``ev_bias`` stops, limited to ``max_gain``;
@@ -51,7 +52,7 @@ class DeviceProfile:
 
 HANDHELD = DeviceProfile(
     name="handheld", hfov_deg=58.0, height_m=(1.15, 1.35), pitch_deg=-4.0, fps=(24.0, 30.0),
-    bob_m=0.012, sway_m=0.01, yaw_deg=1.5, tremor_deg=0.35, blur_px=0.45, exposure_s=1 / 60,
+    bob_m=0.012, sway_m=0.01, yaw_deg=1.5, tremor_deg=0.35, blur_px=1.0, exposure_s=1 / 60,
     vignette=0.12, target=0.30, ev_bias=0.0, ae_tau_s=0.35, max_gain=24.0,
     colour=((1.08, -0.06, -0.02), (-0.04, 1.06, -0.02), (-0.02, -0.08, 0.98)),
     noise=1.6, gamma=2.2, shoulder=1.4,
@@ -59,7 +60,7 @@ HANDHELD = DeviceProfile(
 
 HEADWORN = DeviceProfile(
     name="headworn", hfov_deg=72.0, height_m=(1.58, 1.75), pitch_deg=-1.0, fps=(28.0, 30.0),
-    bob_m=0.028, sway_m=0.02, yaw_deg=2.5, tremor_deg=0.1, blur_px=0.9, exposure_s=1 / 30,
+    bob_m=0.028, sway_m=0.02, yaw_deg=2.5, tremor_deg=0.1, blur_px=2.2, exposure_s=1 / 30,
     vignette=0.3, target=0.34, ev_bias=0.2, ae_tau_s=0.8, max_gain=12.0,
     colour=((0.86, 0.1, 0.04), (0.06, 0.88, 0.06), (0.04, 0.12, 1.04)),
     noise=3.5, gamma=2.0, shoulder=0.9,
@@ -67,6 +68,8 @@ HEADWORN = DeviceProfile(
 
 PROFILES = {p.name: p for p in (HANDHELD, HEADWORN)}
 
+#: Blur (pixels) standing in for the anti-aliasing the ray caster does not do.
+ANTIALIAS_PX = 0.45
 #: Resolution and range of the tone-curve table (linear values per step, largest value).
 LUT_STEPS = 4096
 LUT_MAX = 4.0
@@ -77,7 +80,6 @@ class Response:
 
     def __init__(self, profile: DeviceProfile, width: int, height: int, rng: np.random.Generator) -> None:
         self.p, self.w, self.h, self.rng = profile, width, height, rng
-        self.px_scale = width / 208.0
         yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
         r2 = ((xx - (width - 1) / 2) ** 2 + (yy - (height - 1) / 2) ** 2) / ((width / 2) ** 2 + (height / 2) ** 2)
         self.vig = (1 - profile.vignette * r2)[..., None].astype(np.float32)
@@ -96,7 +98,7 @@ class Response:
 
         p = self.p
         img = radiance
-        sigma = p.blur_px * self.px_scale
+        sigma = float(np.hypot(p.blur_px * self.w / 1280.0, ANTIALIAS_PX))
         if sigma > 0.25:
             img = cv2.GaussianBlur(img, (0, 0), sigma)
         mx, my = motion_px
