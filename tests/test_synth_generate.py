@@ -183,6 +183,17 @@ def test_preview_contact_sheet(site):
     png = preview(site[0])
     img = cv2.imread(str(png))
     assert img.shape == (2 * 129, 6 * 208, 3)
+    png = preview(site[0], passes=("C1_P01", "C1_P02", "C1_P04"), columns=3, path=site[0] / "three.png")
+    assert cv2.imread(str(png)).shape == (3 * 129, 3 * 208, 3)
+
+
+def test_preview_errors_name_the_route_and_pass(site, tmp_path):
+    from edge.errors import PassError
+
+    with pytest.raises(PassError, match="route 'C9'"):
+        preview(site[0], route="C9")
+    with pytest.raises(ConfigError, match="C1_P07"):
+        preview(site[0], passes=("C1_P01", "C1_P07"))
 
 
 @pytest.mark.parametrize("kw, match", [
