@@ -2,15 +2,19 @@
 
 Deterministic from a seed.  A building of corridors (by default six, with
 the RSM corridors' lengths) with a repeated door model, notice boards,
-posters, signs, fire extinguishers, windows, pillars, ceiling lights and
-textured floors and walls; passes walked with a hand-held or a head-worn
+posters, signs, room plates, fire extinguishers, windows, pillars,
+fire-door portals, ceiling lights and textured floors and walls; passes walked with a hand-held or a head-worn
 camera profile under changing conditions (day, night, lights off, people,
 moved objects), rendered by a vectorised ray caster and recorded through
 the same loop as real recordings (:func:`edge.capture.loop.record`) with a
 synthetic camera and a simulated surveyor's wheel.
 
 >>> from edge.synth import generate                          # doctest: +SKIP
->>> paths = generate("work/site", corridors=6, passes=10, seed=0, scale="mini")
+>>> paths = generate("work/site", corridors=6, passes=10, seed=0, scale="mini")  # doctest: +SKIP
+
+Scales: ``mini`` (208x117, every 10th camera frame: about 7,600 frames, one
+per 0.5 m) and ``paper`` (every frame: about 76,000 frames; the RSM dataset
+has 90,302).  ``size=(1280, 720)`` renders at full resolution.
 
 Modules: :mod:`~edge.synth.world` (layout and per-pass conditions),
 :mod:`~edge.synth.textures`, :mod:`~edge.synth.lighting`,

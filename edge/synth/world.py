@@ -151,7 +151,7 @@ def _free(occupied: list[tuple[float, float]], z0: float, z1: float, gap: float 
 def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
     """Lay out corridor ``C<index+1>`` of ``length`` metres, deterministically from ``seed``.
 
-    Raises nothing: ``length`` is validated by the caller (:func:`edge.synth.site`).
+    Raises nothing: ``length`` is validated by the caller (:func:`edge.synth.site.generate`).
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7919, index]))
     width = float(rng.uniform(2.0, 2.6))
