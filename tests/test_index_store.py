@@ -114,6 +114,27 @@ def test_corrupt_index_names_the_file(tmp_path):
         open_index(path)
 
 
+def test_quick_check_failure_names_the_file_and_the_damage(tmp_path):
+    path = tmp_path / "site.sqlite"
+    fill(path)
+    conn = sqlite3.connect(path)
+    try:
+        page = conn.execute("SELECT pageno FROM dbstat WHERE name = 'frames_by_pass'").fetchone()[0]
+    except sqlite3.OperationalError:
+        pytest.skip("this SQLite has no dbstat table to find a b-tree page with")
+    size = conn.execute("PRAGMA page_size").fetchone()[0]
+    conn.close()
+    data = bytearray(path.read_bytes())
+    off = (page - 1) * size
+    data[off + 3:off + 5] = (200).to_bytes(2, "big")   # the page claims 200 cells
+    path.write_bytes(bytes(data))
+    with pytest.raises(IndexStoreError) as exc:
+        open_index(path)
+    msg = str(exc.value)
+    assert "site.sqlite is damaged (quick_check:" in msg and "tree page" in msg
+    assert "more" in msg and len(msg) < 400
+
+
 def test_other_sqlite_file_is_not_an_index(tmp_path):
     path = tmp_path / "other.sqlite"
     sqlite_utils.Database(path)["dogs"].insert({"name": "Cleo"})

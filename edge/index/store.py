@@ -387,7 +387,8 @@ def open_index(path: str | Path, create: bool = False) -> Index:
         conn = sqlite3.connect(str(path))
         check = conn.execute("PRAGMA quick_check").fetchall()
         if check != [("ok",)]:
-            detail = "; ".join(str(r[0]) for r in check[:3])
+            lines = [ln for r in check for ln in str(r[0]).splitlines() if "***" not in ln]
+            detail = "; ".join(lines[:2]) + (f"; ... {len(lines) - 2} more" if len(lines) > 2 else "")
             conn.close()
             raise IndexStoreError(
                 f"index file {path} is damaged (quick_check: {detail}); rebuild it with "
