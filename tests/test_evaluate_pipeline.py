@@ -83,6 +83,8 @@ def test_evaluate_end_to_end_and_cached(tiny_world, tmp_path):
     assert vlad["settings"]["all"]["mean_cm"] < 0.2 * by["RANDOM"]["settings"]["all"]["mean_cm"]
     assert vlad["route_id"]["frame_accuracy"] > 0.75
     assert by["RANDOM"]["route_id"]["frame_accuracy"] < 0.75
+    rnd = by["RANDOM"]["settings"]["all"]
+    assert rnd["auc_min"] - 2 < by["RANDOM"]["expected_auc"] < rnd["auc_max"] + 2
     assert set(sift["settings"]) >= {"all", "same", "cross"}
     for m in missing:  # a descriptor not in this build is reported, never given numbers
         row = by[Row(m, "ha", "chi2").label]

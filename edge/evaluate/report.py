@@ -144,8 +144,11 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
     rnd = next((r for r in results["rows"] if r["method"] == "random" and r.get("status") == "ok"), None)
     if exp is not None and rnd:
         s = rnd["settings"]["all"]
-        lines += ["", f"Sanity check: RANDOM's AUC {s['auc_min']:.2f}-{s['auc_max']:.2f} against "
-                  f"{exp:.2f} expected for uniformly distributed positions on these corridors."]
+        exact = rnd.get("expected_auc")
+        lines += ["", f"Sanity check: RANDOM's AUC {s['auc_min']:.2f}-{s['auc_max']:.2f}; a uniformly "
+                  "random match on exactly these queries and databases has expected AUC "
+                  + (f"{exact:.2f}" if exact is not None else "-")
+                  + f", and {exp:.2f} if positions were uniform along the corridors."]
     lines += [
         "",
         "## Single-device table",

@@ -19,7 +19,34 @@ import numpy as np
 from edge.evaluate.cache import load_npz
 from edge.evaluate.config import Row
 from edge.evaluate.matching import SETTINGS
-from edge.evaluate.protocol import BOOTSTRAP_DRAWS, BOOTSTRAP_RUNS, summarise
+from edge.evaluate.protocol import (
+    BIN_CENTRES_CM,
+    BOOTSTRAP_DRAWS,
+    BOOTSTRAP_RUNS,
+    auc,
+    bin_index,
+    summarise,
+)
+
+
+def random_expectation(matches: list[dict]) -> float:
+    """RANDOM's expected AUC on exactly these queries and databases.
+
+    A uniformly random best match makes a query's error CDF the fraction of
+    its database frames within each bin; averaged over all queries (each
+    query weighs the same, as in the pooled errors) this is the CDF an
+    infinite bootstrap of RANDOM would give.
+    """
+    nb = BIN_CENTRES_CM.size
+    total = np.zeros(nb)
+    n = 0
+    for m in matches:
+        z = load_npz(m["path"])
+        for q in z["q_pos"]:
+            bins = bin_index(np.abs(z["db_pos"] - q) * 100.0)
+            total += np.bincount(bins, minlength=nb) / len(bins)
+            n += 1
+    return float(auc(np.cumsum(total / max(n, 1))))
 
 
 def summarise_row(
@@ -49,7 +76,9 @@ def summarise_row(
     settings = {}
     for name, parts in pooled.items():
         settings[name] = summarise(np.concatenate(parts), runs=runs, draws=draws, seed=seed).to_dict()
+    extra = {"expected_auc": random_expectation(matches)} if row.method == "random" else {}
     return {
+        **extra,
         "label": row.label, "method": row.method, "encoding": row.encoding,
         "scoring": row.scoring, "status": "ok",
         "settings": settings,
