@@ -27,7 +27,7 @@ restriction, confidence) with routes held as integer codes, which avoids
 comparing ``N`` strings per query.
 
 Memory: ``N * dims * 4`` bytes for the projections (23 MB for 90,000 rows
-at 64 dims) besides the sparse rows.  Load: ``O(nnz * dims)`` (blocks of
+at 64 dims, 12 MB at the default 32) besides the sparse rows.  Load: ``O(nnz * dims)`` (blocks of
 dense ``(rows, K) @ (K, dims)`` products).  NumPy only (device side).
 """
 
@@ -85,13 +85,13 @@ class ProjectedMatcher(Matcher):
     Parameters
     ----------
     db : the loaded encodings of a chi2-scored model (``ha`` or ``ha_tree``).
-    dims : projection dimensions (64 by default; 32 to 256 are sensible).
+    dims : projection dimensions (32 by default; 16 to 256 are sensible).
     rerank : rows re-ranked exactly per query (at least the ``k`` asked for).
     fit_rows : rows of the index used to fit the projection.
     seed : seed of the row sample and of the randomised SVD.
     """
 
-    def __init__(self, db: EncodingSet, dims: int = 64, rerank: int = 100,
+    def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0) -> None:
         name = db.model.get("scoring")
         if name != "chi2":
@@ -121,14 +121,16 @@ class ProjectedMatcher(Matcher):
         norms = np.sqrt(np.bincount(rows, weights=values.astype(np.float64) ** 2, minlength=self.n))
         values = (values / np.where(norms > 0, norms, 1.0)[rows]).astype(np.float32)
         self._indptr, self._words, self._values = indptr, words, values
+        root = np.sqrt(values)
         rng = np.random.default_rng(seed)
         pick = np.sort(rng.choice(self.n, size=min(self.n, int(fit_rows)), replace=False))
-        sample = np.concatenate([_block_dense(indptr, words, np.sqrt(values), int(i), int(i) + 1,
-                                              self.dim) for i in pick])
+        lens = indptr[pick + 1] - indptr[pick]
+        at = np.repeat(indptr[pick] - np.cumsum(np.r_[0, lens[:-1]]), lens) + np.arange(lens.sum())
+        sample = np.zeros((pick.size, self.dim), np.float32)
+        sample[np.repeat(np.arange(pick.size), lens), words[at]] = root[at]
         self.projection = fit_projection(sample, int(dims), seed)  # (K, d)
         self.dims = self.projection.shape[1]
         self._z = np.empty((self.n, self.dims), np.float32)
-        root = np.sqrt(values)
         for r0 in range(0, self.n, 2048):
             r1 = min(self.n, r0 + 2048)
             self._z[r0:r1] = _block_dense(indptr, words, root, r0, r1, self.dim) @ self.projection
@@ -143,16 +145,23 @@ class ProjectedMatcher(Matcher):
 
     def exact_scores(self, q: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(len(rows),) float64`` exact chi2 kernel of ``q`` against ``rows``."""
-        a = self._query(q)
-        rows = np.asarray(rows, np.int64)
-        lo, hi = self._indptr[rows], self._indptr[rows + 1]
-        lens = hi - lo
-        idx = np.repeat(lo - np.cumsum(np.r_[0, lens[:-1]]), lens) + np.arange(lens.sum())
-        b = self._values[idx].astype(np.float64)
+        return self._exact(self._query(q).astype(np.float32), np.asarray(rows, np.int64))
+
+    def _exact(self, a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        lo = self._indptr[rows]
+        lens = self._indptr[rows + 1] - lo
+        ends = np.cumsum(lens)
+        starts = ends - lens
+        idx = np.arange(int(ends[-1]) if ends.size else 0) + np.repeat(lo - starts, lens)
+        b = self._values[idx]
         aw = a[self._words[idx]]
-        terms = np.divide(2.0 * aw * b, aw + b, out=np.zeros_like(b), where=aw > 0)
-        return np.bincount(np.repeat(np.arange(rows.size), lens), weights=terms,
-                           minlength=rows.size)
+        # stored values are > 0, so aw + b > 0 and aw = 0 gives a zero term
+        terms = (2.0 * aw * b) / (aw + b)
+        out = np.zeros(rows.size, np.float64)
+        nz = lens > 0
+        if terms.size:
+            out[nz] = np.add.reduceat(terms.astype(np.float64), starts[nz])
+        return out
 
     def _query(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=np.float64).ravel()
@@ -178,8 +187,11 @@ class ProjectedMatcher(Matcher):
 
     def scores(self, q: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """``(N,) float64`` scores: exact chi2 on the candidates, calibrated compact elsewhere."""
+        return self._scores(q, mask)[0]
+
+    def _scores(self, q: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         top, c = self.candidates(q, mask)
-        exact = self.exact_scores(q, top)
+        exact = self._exact(self._query(q).astype(np.float32), top)
         x = c[top].astype(np.float64)
         if top.size >= 2 and np.ptp(x) > 0:
             slope, icpt = np.polyfit(x, exact, 1)
@@ -193,7 +205,7 @@ class ProjectedMatcher(Matcher):
         floor = exact.min() if exact.size else -np.inf
         np.minimum(s, floor, out=s)
         s[top] = exact
-        return s
+        return s, top
 
     def recall_at(self, queries: np.ndarray, exact: Matcher | None = None) -> float:
         """Share of ``queries (Q, K)`` whose exact best row is among the candidates."""
@@ -213,15 +225,21 @@ class ProjectedMatcher(Matcher):
                     f"route {route!r} is not in the index (routes: {', '.join(self.route_names)})"
                 )
             mask = self._route_code == self.route_names.index(route)
-        s = self.scores(q, mask)
+        s, cand = self._scores(q, mask)
         k = max(1, min(int(k), self.n))
-        top = np.argpartition(-s, k - 1)[:k]
-        top = top[np.argsort(-s[top], kind="stable")]
+        if k <= cand.size:  # every other row scores at most the lowest candidate
+            order = np.lexsort((cand, -s[cand]))[:k]
+            top = cand[order]
+        else:
+            top = np.argpartition(-s, k - 1)[:k]
+            top = top[np.argsort(-s[top], kind="stable")]
         matches = [self._match(int(i), float(s[i])) for i in top]
         best = matches[0]
-        lik = np.zeros(self.n)
-        valid = slice(None) if mask is None else mask
-        lik[valid] = likelihoods(s[valid], sharpness)
+        if mask is None:
+            lik = likelihoods(s, sharpness)
+        else:
+            lik = np.zeros(self.n)
+            lik[mask] = likelihoods(s[mask], sharpness)
         near = (self._route_code == self.route_names.index(best.route)) & \
             (np.abs(self._positions - best.position_m) <= radius_m)
         total = lik.sum()
