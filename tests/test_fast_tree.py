@@ -194,3 +194,77 @@ def test_model_refuses_another_methods_tree(sf_tree):
     other = VocabularyTree.from_levels(tree.levels, "dsift", ["C1_P02"], "C1")
     with pytest.raises(ModelError, match="dsift"):
         build_tree_model("sf_gabor", other)
+
+
+# ----------------------------------------------------------------------------- word cells
+
+
+@pytest.fixture(scope="module")
+def cells(data):
+    from edge.vocab.model import Vocabulary
+    from edge.vocab.train import kmeans
+    from edge.vocab.tree import word_cells
+
+    words, _ = kmeans(data["x"][:2000], 60, seed=0, max_iter=10)
+    vocab = Vocabulary(words, "sf_gabor", ["C1_P02"], "C1")
+    return word_cells(vocab, cells=6, seed=0)
+
+
+def test_cells_search_matches_a_loop_and_mostly_the_exact_word(data, cells):
+    from edge.graphs.encoders import normalised_words
+
+    x = data["x"][2000:2300]
+    wn = normalised_words(cells.vocabulary.words)
+    got = cells.assign(x)
+    for d, w in zip(x, got, strict=True):
+        c = int(np.argmax(cells.centres @ d))
+        members = np.flatnonzero(cells.cell == c)
+        assert w == members[int(np.argmax(wn[members] @ d))]
+    assert 0.6 < cells.agreement(x) <= 1.0
+    one = type(cells)(cells.vocabulary, cells.centres[:1], np.zeros(cells.k, np.int64))
+    assert one.agreement(x) == 1.0  # one cell holding every word is the exact HA
+
+
+def test_cells_graph_equals_numpy(data, cells):
+    from edge.graphs.runtime import make_session
+    from edge.graphs.tree import tree_model
+
+    x = data["x"][2000:2600].copy()
+    x[:3] = 0
+    for threads in (1, 2):
+        s = make_session(tree_model(cells).SerializeToString(), threads=threads)
+        np.testing.assert_array_equal(s.run(None, {"descriptors": x})[0], cells.encode(x))
+    s = make_session(tree_model(cells).SerializeToString(), threads=1)
+    assert s.run(None, {"descriptors": x[:0]})[0].sum() == 0  # no descriptors at all
+
+
+def test_cells_round_trip_and_refusals(tmp_path, cells):
+    from edge.vocab.tree import WordCells, word_cells
+
+    back = WordCells.load(cells.save(tmp_path / "c.npz"))
+    np.testing.assert_array_equal(back.cell, cells.cell)
+    assert back.vocabulary.words_sha256() == cells.vocabulary.words_sha256()
+    with pytest.raises(ModelError, match="every cell a word"):
+        WordCells(cells.vocabulary, np.concatenate([cells.centres, cells.centres[:1]]), cells.cell)
+    with pytest.raises(ConfigError, match="cells"):
+        word_cells(cells.vocabulary, cells=0)
+    with pytest.raises(ModelError, match="not found"):
+        WordCells.load(tmp_path / "none.npz")
+
+
+def test_cells_model_is_an_ha_tree_encoder(tmp_path, sf_tree):
+    from edge.graphs.build import save_model
+    from edge.graphs.runtime import load_encoder
+    from edge.graphs.tree import build_tree_model
+    from edge.vocab.model import Vocabulary
+    from edge.vocab.train import kmeans
+    from edge.vocab.tree import word_cells
+
+    _, frame, desc = sf_tree
+    words, _ = kmeans(desc[desc.any(axis=1)], 50, seed=0, max_iter=5)
+    wc = word_cells(Vocabulary(words, "sf_gabor", ["C1_P02"], "C1"), cells=5)
+    save_model(build_tree_model("sf_gabor", wc), tmp_path / "m.onnx")
+    enc = load_encoder(tmp_path / "m.onnx")
+    assert (enc.encoding, enc.dim) == ("ha_tree", 50)
+    assert json.loads(enc.session.get_modelmeta().custom_metadata_map["edge.tree"])["kind"] == "cells"
+    np.testing.assert_array_equal(enc.encode(frame), wc.encode(desc))

@@ -124,6 +124,77 @@ def add_residual_ha(g, descriptors: str, levels, count_zero: bool = False) -> st
     return _histogram(g, descriptors, word, n_words(levels), count_zero)
 
 
+def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
+    """Append the two-stage search over a flat vocabulary's cells to builder ``g``.
+
+    ``cells`` is an :class:`edge.vocab.tree.WordCells`.  ``MatMul`` with the
+    ``C`` unit cell centres and ``ArgMax`` give each descriptor's cell; a
+    ``Loop`` over the cells then takes, per cell, the descriptors in it
+    (``Equal``, ``NonZero``, ``Gather``), scores them against that cell's
+    words only (``MatMul`` with the cell's ``(D, S)`` padded words, padding
+    at -1e30) and writes their words with ``ScatterElements``.  About
+    ``2 * N * (C + K / C) * D`` FLOP (38 MFLOP at 2275 x 136, K = 4000,
+    C = 64) in ``C`` small products.  Returns the ``(K,) float32`` histogram.
+    """
+    from onnx import TensorProto, helper, numpy_helper
+
+    words, bias, ids = cells.tables()
+    n_cells, size = bias.shape
+    centres = np.ascontiguousarray(cells.centres.T)  # (D, C)
+    s = g.op("MatMul", [descriptors, g.const(centres, "cells_centres")], name="cells_s")
+    cell = g.op("ArgMax", [s], axis=1, keepdims=0, name="cells_cell")
+    t_words, t_bias = g.const(words, "cells_words"), g.const(bias, "cells_bias")
+    t_ids = g.const(ids, "cells_ids")
+    n = g.op("Shape", [descriptors], end=1, name="cells_n")
+    start = g.op("ConstantOfShape", [n], value=helper.make_tensor("z", TensorProto.INT64, [1], [0]),
+                 name="cells_w0")
+    b = g.fresh("cells_body")  # every name inside the body is unique in the model
+    i, cond, w_in, w_out, cond_out = (f"{b}/{v}" for v in ("i", "cond", "w_in", "w_out", "cond_out"))
+
+    def node(op, ins, out, **attrs):
+        return helper.make_node(op, ins, [f"{b}/{out}"], name=f"{b}/n_{out}", **attrs)
+
+    body = helper.make_graph(
+        [
+            node("Equal", [cell, i], "eq"),
+            node("NonZero", [f"{b}/eq"], "nz"),
+            node("Squeeze", [f"{b}/nz", f"{b}/axis0"], "idx"),
+            node("Gather", [descriptors, f"{b}/idx"], "x", axis=0),
+            node("Gather", [t_words, i], "w", axis=0),
+            node("MatMul", [f"{b}/x", f"{b}/w"], "s0"),
+            node("Gather", [t_bias, i], "bias", axis=0),
+            node("Add", [f"{b}/s0", f"{b}/bias"], "s"),
+            node("ArgMax", [f"{b}/s"], "local", axis=1, keepdims=0),
+            node("Gather", [t_ids, i], "ids", axis=0),
+            node("Gather", [f"{b}/ids", f"{b}/local"], "word", axis=0),
+            helper.make_node("ScatterElements", [w_in, f"{b}/idx", f"{b}/word"], [w_out],
+                             name=f"{b}/n_scatter", axis=0),
+            helper.make_node("Identity", [cond], [cond_out], name=f"{b}/n_cond"),
+        ],
+        b,
+        [helper.make_tensor_value_info(i, TensorProto.INT64, []),
+         helper.make_tensor_value_info(cond, TensorProto.BOOL, []),
+         helper.make_tensor_value_info(w_in, TensorProto.INT64, ["N"])],
+        [helper.make_tensor_value_info(cond_out, TensorProto.BOOL, []),
+         helper.make_tensor_value_info(w_out, TensorProto.INT64, ["N"])],
+        [numpy_helper.from_array(np.array([0], np.int64), f"{b}/axis0")],
+    )
+    trips = g.const(np.array(n_cells, np.int64), "cells_trips")
+    true = g.const(np.array(True), "cells_true")
+    word = g.op("Loop", [trips, true, start], body=body, name="cells_word")
+    return _histogram(g, descriptors, word, cells.k, count_zero)
+
+
+def add_stage(g, descriptors: str, tree, count_zero: bool = False,
+              strategy: str = "gather") -> str:
+    """The HA stage of ``tree``: :class:`~edge.vocab.tree.WordCells`, a
+    :class:`~edge.vocab.tree.VocabularyTree`, or bare tree/residual levels."""
+    if getattr(tree, "kind", None) == "cells":
+        return add_cells_ha(g, descriptors, tree, count_zero)
+    levels = getattr(tree, "levels", tree)
+    return add_tree_ha(g, descriptors, levels, count_zero, strategy)
+
+
 def _histogram(g, descriptors: str, word: str, k: int, count_zero: bool) -> str:
     """``(k,)`` counts of ``word`` ``(N,) int64``, zero-norm descriptors left out unless ``count_zero``."""
     from onnx import TensorProto, helper
@@ -141,17 +212,32 @@ def _histogram(g, descriptors: str, word: str, k: int, count_zero: bool) -> str:
     return g.op("ScatterElements", [zeros, node, votes], axis=0, reduction="add", name="tree_hist")
 
 
-def tree_model(levels, count_zero: bool = False, strategy: str = "gather", opset: int = 17):
-    """Stand-alone stage: ``descriptors (N, D) float32 -> encoding (b ** L,) float32``."""
+def tree_model(tree, count_zero: bool = False, strategy: str = "gather", opset: int = 17,
+               prefix: str = ""):
+    """Stand-alone stage: ``descriptors (N, D) float32 -> encoding (K,) float32``.
+
+    ``tree``: as :func:`add_stage`.  ``prefix`` starts every internal name (not
+    the input and output), so the stage can be merged into another graph
+    (``onnx.compose.add_prefix`` does not rename a ``Loop`` body's outer-scope
+    references).
+    """
     from onnx import TensorProto
 
     from edge.graphs.builder import GraphBuilder
 
-    levels = check_levels(levels)
-    g = GraphBuilder("encoder_ha_tree", opset=max(int(opset), 16))
-    x = g.input("descriptors", TensorProto.FLOAT, ["N", levels[0].shape[-1]])
-    y = add_tree_ha(g, x, levels, count_zero, strategy)
-    g.output(y, "encoding", TensorProto.FLOAT, [n_words(levels)])
+    class _Builder(GraphBuilder):
+        def fresh(self, hint: str) -> str:
+            return prefix + super().fresh(hint)
+
+    if getattr(tree, "kind", None) == "cells":
+        dim, k = tree.dim, tree.k
+    else:
+        levels = check_levels(getattr(tree, "levels", tree))
+        dim, k = levels[0].shape[-1], n_words(levels)
+    g = _Builder("encoder_ha_tree", opset=max(int(opset), 16))
+    x = g.input("descriptors", TensorProto.FLOAT, ["N", dim])
+    y = add_stage(g, x, tree, count_zero, strategy)
+    g.output(y, "encoding", TensorProto.FLOAT, [k])
     return g.model(doc="edge vocabulary-tree HA encoder")
 
 
@@ -159,7 +245,8 @@ def build_tree_model(method: str, tree, count_zero: bool = False, strategy: str 
                      descriptor=None):
     """One model ``frames (WINDOW, 117, 208, 3) uint8 -> encoding (b ** L,) float32``.
 
-    ``tree`` is an :class:`edge.vocab.tree.VocabularyTree` of ``method``; the
+    ``tree`` is an :class:`edge.vocab.tree.WordCells` or
+    :class:`~edge.vocab.tree.VocabularyTree` of ``method``; the
     descriptor graph is built with the tree's parameters (or ``descriptor``,
     a ``ModelProto`` with the same input and output).  The metadata are those
     of :func:`edge.graphs.build.build_model` with ``edge.encoding`` =
@@ -179,9 +266,8 @@ def build_tree_model(method: str, tree, count_zero: bool = False, strategy: str 
     # by the tree's.
     flat = build_model(method, "ha", tree.vocabulary, count_zero=count_zero, descriptor=desc)
     opset = next((o.version for o in desc.opset_import if o.domain in ("", "ai.onnx")), 17)
-    enc = tree_model(tree.levels, count_zero, strategy, opset=opset)
+    enc = tree_model(tree, count_zero, strategy, opset=opset, prefix="enc/")
     enc.ir_version = desc.ir_version
-    enc = compose.add_prefix(enc, "enc/", rename_inputs=False, rename_outputs=False)
     model = compose.merge_models(desc, enc, io_map=[("descriptors", "descriptors")])
     meta = {p.key: p.value for p in flat.metadata_props}
     meta["edge.encoding"] = ENCODING

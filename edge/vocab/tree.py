@@ -409,3 +409,161 @@ def train_vocabulary_tree(passes, method: str, kind: str = "residual", sizes=(25
          "with_replacement": True, "n_samples": int(len(samples)), "engine": engine,
          "window": window, "temporal_pad": pad},
         {"max_iter": int(max_iter)})
+
+
+# --------------------------------------------------------------------- cells of a flat vocabulary
+
+
+@dataclass(frozen=True)
+class WordCells:
+    """The words of a flat :class:`Vocabulary` grouped into cells, for a two-stage search.
+
+    The vocabulary and its histograms stay those of the exact HA; only the
+    search changes: a descriptor goes to the cell whose unit centre has the
+    largest dot product with it, then to the best word *of that cell* by the
+    HA rule (largest dot product with the unit words).  Each word belongs to
+    the cell its unit vector is closest to (the same rule), so the answer
+    equals the exact word unless the exact word lies in another cell.
+
+    Attributes
+    ----------
+    vocabulary : the flat vocabulary (``K`` words).
+    centres : ``(C, D) float32`` unit cell centres (k-means of the unit words;
+        cells left without words are dropped).
+    cell : ``(K,) int64`` cell of each word.
+    """
+
+    vocabulary: Vocabulary
+    centres: np.ndarray
+    cell: np.ndarray
+
+    def __post_init__(self) -> None:
+        c = np.ascontiguousarray(self.centres, dtype=np.float32)
+        cell = np.asarray(self.cell, dtype=np.int64)
+        if c.ndim != 2 or c.shape[1] != self.vocabulary.dim or cell.shape != (self.vocabulary.k,):
+            raise ModelError(f"word cells of shape {c.shape} / {cell.shape} do not fit a "
+                             f"vocabulary of {self.vocabulary.k} x {self.vocabulary.dim}")
+        if cell.min() < 0 or cell.max() >= len(c) or np.bincount(cell, minlength=len(c)).min() == 0:
+            raise ModelError("every word needs a cell and every cell a word; rebuild the cells")
+        object.__setattr__(self, "centres", c)
+        object.__setattr__(self, "cell", cell)
+
+    kind = property(lambda self: "cells", doc='"cells"')
+    k = property(lambda self: self.vocabulary.k, doc="words K")
+    dim = property(lambda self: self.vocabulary.dim, doc="descriptor dimension D")
+    method = property(lambda self: self.vocabulary.method, doc="descriptor method")
+    params = property(lambda self: self.vocabulary.params, doc="descriptor parameters")
+    sizes = property(lambda self: [len(self.centres), int(np.bincount(self.cell).max())],
+                     doc="[cells, words in the largest cell]")
+
+    def provenance(self) -> dict:
+        """The flat vocabulary's provenance."""
+        return self.vocabulary.provenance()
+
+    def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per cell, padded to the largest: unit words ``(C, D, S)``, bias ``(C, S)``
+        (0, or -1e30 on padding) and word ids ``(C, S) int64``."""
+        from edge.graphs.encoders import normalised_words
+
+        wn = normalised_words(self.vocabulary.words)
+        n_cells, size = len(self.centres), int(np.bincount(self.cell).max())
+        words = np.zeros((n_cells, self.dim, size), np.float32)
+        bias = np.full((n_cells, size), -1e30, np.float32)
+        ids = np.zeros((n_cells, size), np.int64)
+        for c in range(n_cells):
+            m = np.flatnonzero(self.cell == c)
+            words[c, :, :m.size] = wn[m].T
+            bias[c, :m.size] = 0.0
+            ids[c, :m.size] = m
+        return words, bias, ids
+
+    def assign(self, descriptors) -> np.ndarray:
+        """Word of each descriptor by the two-stage search: ``(N, D) -> (N,) int64``."""
+        from edge.graphs.encoders import normalised_words
+
+        d = np.asarray(descriptors, dtype=np.float32)
+        wn = normalised_words(self.vocabulary.words)
+        cell = np.argmax(d @ self.centres.T, axis=1)
+        out = np.zeros(len(d), np.int64)
+        for c in np.unique(cell):
+            sel = cell == c
+            members = np.flatnonzero(self.cell == c)
+            out[sel] = members[np.argmax(d[sel] @ wn[members].T, axis=1)]
+        return out
+
+    def encode(self, descriptors, count_zero: bool = False) -> np.ndarray:
+        """HA histogram ``(K,) float32`` of the two-stage words (zero rows left out)."""
+        d = np.asarray(descriptors, dtype=np.float32)
+        keep = np.ones(len(d), bool) if count_zero else np.einsum("ij,ij->i", d, d) > 0
+        return np.bincount(self.assign(d[keep]), minlength=self.k).astype(np.float32)
+
+    def agreement(self, descriptors) -> float:
+        """Share of non-zero descriptors whose two-stage word is their exact HA word."""
+        from edge.graphs.encoders import ha_assign
+
+        d = np.asarray(descriptors, dtype=np.float32)
+        d = d[np.einsum("ij,ij->i", d, d) > 0]
+        if not len(d):
+            raise ConfigError("word agreement needs at least one non-zero descriptor")
+        exact = np.concatenate([ha_assign(d[i:i + 4096], self.vocabulary.words)
+                                for i in range(0, len(d), 4096)])
+        return float(np.mean(self.assign(d) == exact))
+
+    def save(self, path) -> Path:
+        """Write ``path`` (``.npz``: words, centres, cell, provenance); return it."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        prov = {**self.provenance(), "tree_format": FORMAT, "kind": "cells"}
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, words=self.vocabulary.words, centres=self.centres, cell=self.cell,
+                     provenance=np.array(json.dumps(prov, sort_keys=True)))
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path) -> WordCells:
+        """Read cells written by :meth:`save`; ModelError if they are not."""
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(f"word cells {path} not found; make them with word_cells(vocabulary)")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                prov = json.loads(str(data["provenance"]))
+                words, centres, cell = data["words"], data["centres"], data["cell"]
+        except (OSError, ValueError, KeyError) as exc:
+            raise ModelError(f"{path} is not an edge word-cells file: {exc}") from None
+        if prov.get("tree_format") != FORMAT or prov.get("kind") != "cells":
+            raise ModelError(f"{path}: not a word-cells file of format {FORMAT!r}")
+        vocab = Vocabulary(words=words, method=prov["method"], trained_on=prov.get("trained_on"),
+                           route=prov.get("route"), params=prov.get("params") or {},
+                           seed=prov.get("seed"), source=prov.get("source", "kmeans"),
+                           sampling=prov.get("sampling") or {}, extra=prov.get("extra") or {})
+        if prov.get("words_sha256") != vocab.words_sha256():
+            raise ModelError(f"{path}: words do not match their recorded sha256; the file is damaged")
+        return cls(vocab, centres, cell)
+
+
+def word_cells(vocabulary: Vocabulary, cells: int = 64, seed: int = 0,
+               max_iter: int = 20) -> WordCells:
+    """Group ``vocabulary``'s words into ``cells`` cells (k-means of the unit words).
+
+    Needs scikit-learn.  Cells that end up without words are dropped, so the
+    result may have fewer cells than asked.
+    """
+    from sklearn.cluster import KMeans
+
+    from edge.graphs.encoders import normalised_words
+
+    if isinstance(cells, bool) or not isinstance(cells, int | np.integer) or cells < 1:
+        raise ConfigError(f"cells must be a positive integer, got {cells!r}")
+    wn = normalised_words(vocabulary.words)
+    n = int(min(cells, vocabulary.k))
+    km = KMeans(n_clusters=n, init="k-means++", n_init=1, max_iter=int(max_iter),
+                random_state=int(seed)).fit(wn)
+    centres = _unit(km.cluster_centers_)
+    cell = np.argmax(wn @ centres.T, axis=1)
+    used = np.flatnonzero(np.bincount(cell, minlength=n) > 0)
+    remap = np.full(n, -1, np.int64)
+    remap[used] = np.arange(used.size)
+    return WordCells(vocabulary, centres[used], remap[cell])
