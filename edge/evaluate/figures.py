@@ -40,31 +40,37 @@ def ranked(results: dict) -> list[dict]:
     return sorted(rows, key=lambda r: r["settings"]["all"]["mean_cm"])
 
 
+#: One colour per descriptor (line style tells the scoring), so 12 rows stay distinguishable.
+METHOD_COLOURS = {"sf_gabor": "C0", "st_gauss": "C1", "st_gabor": "C2", "dsift": "C3",
+                  "hog3d": "C4", "lw_color": "C5", "random": "0.4"}
+SCORING_STYLES = {"chi2": "-", "hellinger": "--", "euclidean": "-.", "random": ":"}
+
+
 def plot_cdfs(results: dict, path: Path, setting: str = "all") -> Path:
     """CDF of the localization error (0 to 50 m) of every row, like the paper's Fig. 8."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, ax = plt.subplots(figsize=(10, 5.2))
+    inset = ax.inset_axes([0.55, 0.08, 0.42, 0.5])
     x = BIN_CENTRES_CM / 100.0
     for r in ok_rows(results):
         s = r["settings"].get(setting)
         if not s:
             continue
-        style = {"chi2": "-", "hellinger": "--", "euclidean": "-.", "random": ":"}[r["scoring"]]
-        ax.plot(x, s["cdf"], style, lw=1.6,
+        style = dict(ls=SCORING_STYLES[r["scoring"]], color=METHOD_COLOURS.get(r["method"], "k"))
+        ax.plot(x, s["cdf"], lw=1.6, **style,
                 label=f"{r['label']} (AUC {s['auc_min']:.2f}-{s['auc_max']:.2f})")
+        inset.plot(x, s["cdf"], lw=1.2, **style)
     ax.set_xlabel("localization error |e| (m)")
     ax.set_ylabel("P(error <= |e|)")
     ax.set_xlim(0, 50)
     ax.set_ylim(0, 1.01)
     ax.grid(alpha=0.3)
     ax.set_title(f"Error CDF, mean of bootstrap runs (database: {setting})")
-    ax.legend(fontsize=7, loc="lower right")
-    inset = ax.inset_axes([0.45, 0.42, 0.3, 0.3])
-    for line in ax.get_lines():
-        inset.plot(x, line.get_ydata(), line.get_linestyle(), color=line.get_color(), lw=1.2)
+    ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     inset.set_xlim(0, 5)
     inset.set_ylim(0, 1)
-    inset.set_title("0-5 m", fontsize=7)
+    inset.grid(alpha=0.3)
+    inset.set_title("first 5 m", fontsize=7)
     inset.tick_params(labelsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
