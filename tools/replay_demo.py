@@ -51,6 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--route", default="C1", help="the corridor to index (default C1)")
     parser.add_argument("--held-out", default="P04", help="pass number to replay (default P04)")
     parser.add_argument("--k", type=int, default=500, help="vocabulary size (default 500; see above)")
+    parser.add_argument("--corridors", type=int, default=0, metavar="N",
+                        help="also generate corridors up to CN and index all their passes, so the "
+                             "replay must also tell which corridor it is in (default: only --route)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=2, help="processes for generating the world")
     args = parser.parse_args(argv)
@@ -76,7 +79,7 @@ def run(args) -> int:
     start = time.perf_counter()
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
-    corridor = int(args.route.lstrip("Cc"))
+    corridor = max(int(args.route.lstrip("Cc")), args.corridors)
 
     t0 = step(f"synthetic world (mini, corridors C1..C{corridor}, 10 passes each) in {work / 'world'}")
     paths = generate(work / "world", corridors=corridor, passes=10, seed=args.seed, scale="mini",
@@ -88,6 +91,7 @@ def run(args) -> int:
         return 1
     held = held[0]
     train = [p for p in passes if p != held]
+    others = sorted(p for p in paths if p.parent.name != args.route) if args.corridors else []
     done(t0, f"{len(paths)} passes, held out {held.stem} ")
 
     vocab_path = work / f"vocab_sf_gabor_k{args.k}.npz"
@@ -123,8 +127,9 @@ def run(args) -> int:
         done(t0, "reused ")
 
     index = work / "site.sqlite"
-    t0 = step(f"index: {len(train)} passes of {args.route} -> {index}")
-    results = index_passes(index, train, model)
+    t0 = step(f"index: {len(train)} passes of {args.route}"
+              + (f" and {len(others)} of the other corridors" if others else "") + f" -> {index}")
+    results = index_passes(index, train + others, model)
     n_new = sum(r.status == "indexed" for r in results)
     frames = sum(r.frames for r in results)
     done(t0, f"{frames} frames, {n_new} passes encoded now, {len(results) - n_new} reused ")
@@ -136,10 +141,11 @@ def run(args) -> int:
     done(t0)
     print()
     print(f"Held-out pass {held.stem} ({single.summary['frames']} frames, "
-          f"{float(single.truth[-1]):.1f} m) against {len(train)} indexed passes of {args.route}:")
+          f"{float(single.truth[-1]):.1f} m) against {len(train)} indexed passes of {args.route}"
+          + (f" and {len(others)} of other corridors (all searched)" if others else "") + ":")
     print(format_table([single, filtered]))
     summary = {"single_frame": single.summary, "filtered": filtered.summary,
-               "k": args.k, "held_out": held.stem, "indexed": ids}
+               "k": args.k, "held_out": held.stem, "indexed": ids + [p.stem for p in others]}
     (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     errs = np.abs(filtered.estimate - filtered.truth)
     print(f"\nfiltered: converged on {filtered.summary['converged']:.0%} of frames; "
