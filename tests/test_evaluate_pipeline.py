@@ -82,6 +82,9 @@ def test_evaluate_end_to_end_and_cached(tiny_world, tmp_path):
     vlad = by["SIFT Hellinger"]
     assert vlad["settings"]["all"]["mean_cm"] < 0.2 * by["RANDOM"]["settings"]["all"]["mean_cm"]
     assert vlad["route_id"]["frame_accuracy"] > 0.75
+    # one filter over both routes, route not given: finds the route and the position
+    assert vlad["route_id"]["filter_frame_accuracy"] > 0.75
+    assert vlad["route_id"]["filter_mean_cm_when_right"] < 200
     assert by["RANDOM"]["route_id"]["frame_accuracy"] < 0.75
     rnd = by["RANDOM"]["settings"]["all"]
     assert rnd["auc_min"] - 2 < by["RANDOM"]["expected_auc"] < rnd["auc_max"] + 2

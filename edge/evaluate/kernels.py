@@ -77,3 +77,11 @@ def best_zscore(scores: np.ndarray) -> np.ndarray:
     std = s.std(axis=1)
     z = np.divide(s.max(axis=1) - s.mean(axis=1), std, out=np.zeros(len(s)), where=std > 0)
     return z
+
+
+def standardise_rows(scores: np.ndarray) -> np.ndarray:
+    """``(s - mean) / std`` per row, float32: kernels of different vocabularies made comparable."""
+    s = np.asarray(scores, dtype=np.float64)
+    mean = s.mean(axis=1, keepdims=True)
+    std = s.std(axis=1, keepdims=True)
+    return np.divide(s - mean, std, out=np.zeros_like(s), where=std > 0).astype(np.float32)

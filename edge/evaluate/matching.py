@@ -15,7 +15,9 @@ temporal filter of :mod:`edge.localize` is available, the filtered estimate
 too.  Route identification: the query is also encoded with one vocabulary
 of every other route and scored against all of that route's passes; the
 route whose best score stands furthest above its own score distribution
-(:func:`edge.evaluate.kernels.best_zscore`) is the answer.
+(:func:`edge.evaluate.kernels.best_zscore`) is the answer.  With the filter,
+the standardised kernels of all routes are also fed to one filter over the
+whole site, whose route and position after each frame are kept.
 
 Results are saved as one ``.npz`` per (row, query pass) and the path returned.
 """
@@ -28,10 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from edge.evaluate import cache
-from edge.evaluate.kernels import best_zscore, kernel
+from edge.evaluate.kernels import best_zscore, kernel, standardise_rows
 from edge.evaluate.protocol import best_match_errors
 
 SETTINGS = ("all", "same", "cross")
+#: Bumped when the content of a match file changes, so old cached files are not reused.
+MATCH_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -61,7 +65,8 @@ class MatchJob:
 
     @property
     def path(self) -> Path:
-        k = cache.key(stage="match", job={**self.__dict__, "out": None}, filter=_filter_name())
+        k = cache.key(stage="match", job={**self.__dict__, "out": None}, filter=_filter_name(),
+                      format=MATCH_FORMAT)
         return Path(self.out) / "matches" / self.row_key / f"{self.query[0]}-{k}.npz"
 
 
@@ -127,17 +132,32 @@ def run_match(job: MatchJob) -> Path:
                 result[f"ferr_{s}"] = np.abs(q_pos - est) * 100.0
     routes = [job.route]
     zs = [best_zscore(K)]
+    site_rows, site_routes, site_pos = [standardise_rows(K)], [np.full(K.shape[1], job.route)], [db_pos_a]
     for other_route, enc_path, db_paths in job.others:
+        pos = np.concatenate([np.load(p) for _, p in db_paths])
         if job.scoring == "random":
             qe = q_enc
-            dbe = np.zeros((sum(len(np.load(pos)) for _, pos in db_paths), 1))
+            dbe = np.zeros((len(pos), 1))
         else:
             qe = np.load(enc_path)
             dbe = np.concatenate([np.load(enc) for enc, _ in db_paths])
         routes.append(other_route)
-        zs.append(best_zscore(kernel(job.scoring, qe, dbe, seed=seed + len(routes))))
+        Ko = kernel(job.scoring, qe, dbe, seed=seed + len(routes))
+        zs.append(best_zscore(Ko))
+        site_rows.append(standardise_rows(Ko))
+        site_routes.append(np.full(len(pos), other_route))
+        site_pos.append(pos)
     result["routes"] = np.array(routes)
     result["route_scores"] = np.stack(zs, axis=1)
+    if job.use_filter and len(routes) > 1:
+        from edge.evaluate.tracking import filtered_site_estimates
+
+        found = filtered_site_estimates(np.concatenate(site_rows, axis=1),
+                                        np.concatenate(site_routes), np.concatenate(site_pos),
+                                        q_times)
+        if found is not None:
+            result["rid_filter_route"] = np.array([routes.index(r) for r in found[0]])
+            result["rid_filter_pos"] = found[1]
     if job.keep_kernel:
         result["kernel"] = K.astype(np.float16)
     return cache.save_npz(path, **result)

@@ -88,18 +88,23 @@ def settings_table(results: dict) -> list[str]:
 
 def route_table(results: dict) -> list[str]:
     routes = results["meta"]["routes"]
-    lines = ["| Method | route id (frames) | route id (passes) | std of pass means (cm) | "
+    lines = ["| Method | route id (frames) | route id (passes) | route id, filter (frames) | "
+             "filter error when right (cm) | std of pass means (cm) | "
              + " | ".join(f"{r} mean (cm)" for r in routes) + " |",
-             "| --- | ---: | ---: | ---: |" + " ---: |" * len(routes)]
+             "| --- | ---: | ---: | ---: | ---: | ---: |" + " ---: |" * len(routes)]
     for r in results["rows"]:
         if r.get("status") != "ok":
-            lines.append(f"| {r['label']} | {_not_run(r)} |" + " |" * (len(routes) + 2))
+            lines.append(f"| {r['label']} | {_not_run(r)} |" + " |" * (len(routes) + 4))
             continue
         rid = r.get("route_id")
         a = "-" if not rid else f"{100 * rid['frame_accuracy']:.1f} % of {rid['frames']}"
         b = "-" if not rid else f"{100 * rid['pass_accuracy']:.0f} % of {rid['passes']}"
+        c = ("-" if not rid or "filter_frame_accuracy" not in rid
+             else f"{100 * rid['filter_frame_accuracy']:.1f} %")
+        d = "-" if not rid else _f(rid.get("filter_mean_cm_when_right"))
         per = " | ".join(_f(r["per_route_mean_cm"].get(x)) for x in routes)
-        lines.append(f"| {r['label']} | {a} | {b} | {_f(r.get('pass_mean_std_cm'))} | {per} |")
+        lines.append(f"| {r['label']} | {a} | {b} | {c} | {d} | {_f(r.get('pass_mean_std_cm'))} "
+                     f"| {per} |")
     return lines
 
 
@@ -168,7 +173,10 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         "Route not given: the query is encoded with its own route's held-out vocabulary and with "
         "one vocabulary of every other route (the one trained without that route's first pass), "
         "scored against all frames of each route; the route whose best score stands most standard "
-        "deviations above that route's scores wins (per frame; per pass: summed over frames).",
+        "deviations above that route's scores wins (per frame; per pass: summed over frames). "
+        "With the filter: each route's kernel row is standardised ((s - mean) / std) and one "
+        "GridFilter runs over all routes' frames; its route after each frame is counted, and its "
+        "position error over the frames where that route is right.",
         "",
         *route_table(results),
     ]

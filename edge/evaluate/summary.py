@@ -58,6 +58,8 @@ def summarise_row(
     per_route: dict[str, list[np.ndarray]] = defaultdict(list)
     pass_means: list[float] = []
     rid_frames = rid_correct = rid_passes = rid_pass_correct = 0
+    f_frames = f_correct = 0
+    f_err: list[np.ndarray] = []
     for m in matches:
         z = load_npz(m["path"])
         for s in SETTINGS:
@@ -73,6 +75,11 @@ def summarise_row(
             rid_correct += int(np.sum(np.argmax(rs, axis=1) == 0))
             rid_passes += 1
             rid_pass_correct += int(np.argmax(rs.sum(axis=0)) == 0)
+        if "rid_filter_route" in z:
+            right = z["rid_filter_route"] == 0
+            f_frames += len(right)
+            f_correct += int(right.sum())
+            f_err.append(np.abs(z["rid_filter_pos"] - z["q_pos"])[right] * 100.0)
     settings = {}
     for name, parts in pooled.items():
         settings[name] = summarise(np.concatenate(parts), runs=runs, draws=draws, seed=seed).to_dict()
@@ -88,6 +95,10 @@ def summarise_row(
         "route_id": None if not rid_frames else {
             "frame_accuracy": rid_correct / rid_frames, "frames": rid_frames,
             "pass_accuracy": rid_pass_correct / rid_passes, "passes": rid_passes,
+            **({} if not f_frames else {
+                "filter_frame_accuracy": f_correct / f_frames,
+                "filter_mean_cm_when_right": (float(np.mean(np.concatenate(f_err)))
+                                              if f_correct else None)}),
         },
     }
 
