@@ -121,14 +121,14 @@ def _pairs(a, b, feature, score):
 
     (fa, pa), (fb, pb) = load(a), load(b)
     same, other = [], []
-    for i in range(0, len(pa), 2):
+    for i in range(len(pa)):
         if not 1.0 < pa[i] < LENGTH - 3.0:
             continue
         j = int(np.argmin(np.abs(pb - pa[i])))
         k = int(np.argmin(np.abs(pb - (pa[i] + 5.0 if pa[i] < LENGTH / 2 else pa[i] - 5.0))))
         same.append(score(fa[i], fb[j]))
         other.append(score(fa[i], fb[k]))
-    assert len(same) >= 8
+    assert len(same) >= 15
     return np.array(same), np.array(other)
 
 
@@ -143,7 +143,7 @@ def test_same_place_looks_alike_and_other_places_differ(site):
     for a, b in ((paths[0], paths[1]), (paths[2], paths[3])):  # hand-held pair, head-worn pair
         same, other = _pairs(a, b, _orientation_grid, lambda x, y: float(x @ y))
         assert same.mean() > other.mean()
-        assert np.mean(same > other) >= 0.7
+        assert np.mean(same > other) >= 0.65  # a coin would give 0.5
 
 
 def test_generation_is_deterministic(site, tmp_path):

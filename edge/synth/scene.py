@@ -102,7 +102,10 @@ def _paint_wall(spec: CorridorSpec, cond: PassConditions, side: int, day: bool):
     alb[: int(0.1 / s)] = 0.12  # skirting board
     emi = np.zeros_like(alb)
     model_seed = spec.seed * 7 + spec.index * 131 + 5
-    for k, it in enumerate(spec.items):
+    small = ("socket", "switch", "vent", "callpoint", "pipe", "trunk", "sticker", "stain")
+    order = sorted(range(len(spec.items)), key=lambda k: spec.items[k].kind not in small)
+    for k in order:  # clutter first, so notices and doors hang over it
+        it = spec.items[k]
         if it.side != side:
             continue
         c0, c1 = int(round((it.z0 - spec.z_min) / s)), int(round((it.z1 - spec.z_min) / s))
@@ -130,6 +133,8 @@ def _paint_wall(spec: CorridorSpec, cond: PassConditions, side: int, day: bool):
             patch, alpha = tx.extinguisher(h, w)
         elif it.kind == "window":
             patch, glow = tx.window(h, w, seed, day)
+        elif it.kind in small:
+            patch, alpha = tx.clutter(it.kind, h, w, seed, spec.wall_rgb)
         elif it.kind == "pillar":
             shade = 0.85 + 0.15 * np.sin(np.linspace(0.2, np.pi - 0.2, w, dtype=np.float32))
             patch = np.asarray(spec.wall_rgb, np.float32) * 1.05 * shade[None, :, None] * np.ones((h, 1, 1), np.float32)
@@ -171,6 +176,17 @@ def _paint_floor(spec: CorridorSpec):
         b = int(0.15 / s)
         alb[:b] *= 0.6
         alb[-b:] *= 0.6
+    for _ in range(int((spec.z_max - spec.z_min) / 1.5)):  # scuffs, tape, patched spots
+        r, c = int(rng.integers(0, rows)), int(rng.integers(0, cols))
+        kind = rng.random()
+        if kind < 0.5:
+            rr, cc = int(rng.integers(3, 12)), int(rng.integers(5, 30))
+            alb[max(r - rr, 0):r + rr, max(c - cc, 0):c + cc] *= float(rng.uniform(0.7, 0.9))
+        elif kind < 0.7:
+            alb[:, c:c + 2] = (0.8, 0.7, 0.1) if rng.random() < 0.5 else (0.85, 0.85, 0.85)
+        else:
+            n = int(rng.integers(10, 25))
+            alb[r:r + n, c:c + n] = base * float(rng.uniform(0.6, 1.3))
     return alb.astype(np.float32)
 
 

@@ -259,3 +259,42 @@ def prop(kind: str, h: int, w: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
             box(r, r + 1, w // 2 - half, w // 2 + half, (0.95, 0.8, 0.05))
         _rect(img, h // 3, h // 3 + 4, w // 3, w - w // 3, (0.05, 0.05, 0.05))
     return img, a
+
+
+def clutter(kind: str, h: int, w: int, seed: int, wall_rgb) -> tuple[np.ndarray, np.ndarray]:
+    """Small wall fittings (see :class:`edge.synth.world.Item`); returns ``(albedo, alpha)``."""
+    rng = np.random.default_rng(seed)
+    img = np.empty((h, w, 3), np.float32)
+    a = np.ones((h, w), np.float32)
+    white = (0.88, 0.88, 0.86)
+    if kind in ("socket", "switch"):
+        img[:] = white
+        img[0], img[-1], img[:, 0], img[:, -1] = 0.6, 0.6, 0.6, 0.6
+        if kind == "socket":
+            _rect(img, h // 4, h // 2, w // 4, w // 4 + 1, 0.1)
+            _rect(img, h // 4, h // 2, 3 * w // 4 - 1, 3 * w // 4, 0.1)
+        else:
+            _rect(img, h // 4, 3 * h // 4, w // 3, 2 * w // 3, 0.7)
+    elif kind == "vent":
+        img[:] = 0.7
+        img[1::2] = 0.25
+    elif kind == "callpoint":
+        img[:] = (0.8, 0.05, 0.05)
+        _rect(img, h // 4, 3 * h // 4, w // 4, 3 * w // 4, 0.9)
+    elif kind == "pipe":
+        img[:] = np.linspace(0.35, 0.8, w, dtype=np.float32)[None, :, None]
+        for r in range(int(rng.integers(10, 40)), h, int(rng.integers(30, 60))):
+            img[r:r + 2] = 0.3  # brackets
+    elif kind == "trunk":
+        img[:] = white
+        img[-1] = 0.55
+    elif kind == "sticker":
+        img[:] = rng.uniform(0.1, 0.95, 3)
+        _text_lines(img, rng, 1, h - 1, 1, w - 1, (0.1, 0.1, 0.1), 1, 1)
+    else:  # stain: a soft darker blotch of the wall's own colour
+        blot = value_noise((h, w), 6, rng)
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        fall = np.clip(1 - ((yy - h / 2) ** 2 / (h / 2) ** 2 + (xx - w / 2) ** 2 / (w / 2) ** 2), 0, 1)
+        a = (fall * blot * float(rng.uniform(0.4, 0.9))).astype(np.float32)
+        img[:] = np.asarray(wall_rgb, np.float32) * float(rng.uniform(0.6, 0.8))
+    return img, a

@@ -38,7 +38,8 @@ class Item:
     ``z0 < z1`` along the route (for end walls: ``x0 < x1`` across), ``y0 < y1``
     up, metres.  ``seed`` fixes its painted content; ``kind`` is one of
     ``door``, ``poster``, ``board``, ``sign``, ``plate``, ``extinguisher``,
-    ``window``, ``pillar``, ``exit``.
+    ``window``, ``pillar``, ``exit``, or small clutter: ``socket``, ``switch``,
+    ``vent``, ``callpoint``, ``pipe``, ``trunk``, ``sticker``, ``stain``.
     """
 
     kind: str
@@ -229,6 +230,24 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
                 add(kind, side, z, z + w, y0, y0 + h, pad=0.05)
                 z += w
             z += float(rng.uniform(0.3, 1.5))
+    # Small clutter, everywhere but on doors, windows and pillars: sockets,
+    # switches, vents, call points, pipes, trunking, stickers, stains.  Each is
+    # at its own place, so it tells places apart at the scale of patches.
+    blocking = [(i.z0, i.z1) for i in items if i.kind in ("door", "window", "pillar")]
+    sizes = {"socket": (0.09, 0.09, 0.25, 0.4), "switch": (0.08, 0.08, 1.05, 1.25),
+             "vent": (0.3, 0.18, 2.0, 2.4), "callpoint": (0.1, 0.1, 1.3, 1.5),
+             "pipe": (0.06, height, 0.0, 0.0), "trunk": (1.5, 0.06, 2.2, 2.45),
+             "sticker": (0.12, 0.15, 0.9, 1.7), "stain": (0.6, 0.5, 0.1, 1.8)}
+    for side in (-1, 1):
+        z = float(rng.uniform(0.0, 0.8))
+        while z < length + margin * 0.5:
+            kind = str(rng.choice(list(sizes), p=[0.2, 0.15, 0.1, 0.05, 0.08, 0.12, 0.15, 0.15]))
+            w, h, ylo, yhi = sizes[kind]
+            w *= float(rng.uniform(0.8, 1.6)) if kind in ("trunk", "stain") else 1.0
+            y0 = 0.0 if kind == "pipe" else float(rng.uniform(ylo, max(ylo, yhi - h)))
+            if _free(blocking, z, z + w, 0.05):
+                items.append(Item(kind, side, z, z + w, y0, min(y0 + h, height), int(rng.integers(1 << 31))))
+            z += float(rng.exponential(0.9)) + w
     # Fire-door portals across the corridor, one per 20-30 m; the zones between
     # them may be painted differently.
     portals = []
