@@ -122,3 +122,10 @@ def test_frame_stride_evaluates_every_other_frame(tiny_world, tmp_path):
     assert row["settings"]["all"]["n"] == 8 * 7 and row["route_id"] is None
     z = np.load(row["matches"][0]["path"])
     assert len(z["q_pos"]) == 7 and len(z["db_pos"]) == 3 * 7
+
+
+def test_unknown_route_names_the_routes_present(tiny_world):
+    from edge.errors import EvaluationError
+
+    with pytest.raises(EvaluationError, match="C9 have no complete pass.*present: C1, C2"):
+        list_passes(tiny_world, ["C9"])

@@ -100,6 +100,7 @@ def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
     from edge.passes import find_passes, open_pass
 
     found = []
+    present: set[str] = set()
     for path in find_passes(Path(world)):
         p = open_pass(path)
         if not p.complete:
@@ -108,6 +109,7 @@ def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
         route = str(meta.get("route") or "")
         if not route:
             raise EvaluationError(f"pass {path} has no route in its meta; set it with edge pass")
+        present.add(route)
         if routes and route not in routes:
             continue
         pos = p.positions()
@@ -128,7 +130,7 @@ def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
         if missing:
             raise EvaluationError(
                 f"route(s) {', '.join(missing)} have no complete pass under {world}; "
-                f"routes present: {', '.join(sorted({p.route for p in found})) or 'none'}"
+                f"routes present: {', '.join(sorted(present)) or 'none'}"
             )
     if not found:
         raise EvaluationError(f"no complete passes under {world}; record, import or generate some")
