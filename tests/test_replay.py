@@ -77,7 +77,8 @@ def world(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def indexed(world):
-    argv = ["index", "add", *map(str, world["passes"]["C1"][:3]), *map(str, world["passes"]["C2"]),
+    c2_folder = world["passes"]["C2"][0].parent           # a folder of passes is expanded
+    argv = ["index", "add", *map(str, world["passes"]["C1"][:3]), str(c2_folder),
             "--index", str(world["index"]), "--model", str(world["model"])]
     assert main(argv) == 0
     return world
