@@ -160,3 +160,18 @@ def test_stale_socket_is_replaced_and_live_one_refused(sock_dir):
         EstimateServer(path)
     with pytest.raises(ConfigError, match="does not exist"):
         EstimateServer(sock_dir / "missing" / "loc.sock")
+
+
+def test_sd_notify_tells_systemd(sock_dir, monkeypatch):
+    from edge.localize.live import sd_notify
+
+    path = sock_dir / "notify"
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    s.bind(str(path))
+    s.settimeout(2)
+    monkeypatch.setenv("NOTIFY_SOCKET", str(path))
+    assert sd_notify("READY=1")
+    assert s.recv(100) == b"READY=1"
+    s.close()
+    monkeypatch.delenv("NOTIFY_SOCKET")
+    assert not sd_notify("READY=1")
