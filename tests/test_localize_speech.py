@@ -88,3 +88,15 @@ def test_espeak_renders_the_announcement_to_wav(tmp_path):
     with wave.open(str(out)) as w:
         seconds = w.getnframes() / w.getframerate()
     assert 0.8 < seconds < 5.0
+
+
+def test_paced_by_the_estimates_own_clock_by_default():
+    said = []
+    a = Announcer(min_interval_s=8, min_move_m=3, executable="espeak-ng",
+                  spawn=lambda cmd: said.append(cmd[-1]) or type("P", (), {"poll": lambda s: 0})())
+
+    def at(t, pos):
+        return Estimate(0, t, "C1", pos, 0.3, True, 0.9, "C1", pos, 1.0, 0.01)
+
+    assert a.offer(at(100.0, 5)) and not a.offer(at(104.0, 12)) and a.offer(at(108.5, 12))
+    assert said == ["C1, 5 metres", "C1, 12 metres"]

@@ -72,7 +72,8 @@ def run(args) -> int:
     stop = StopFlag().install()
     try:
         n = run_live(source, localizer, out=None if args.quiet else sys.stdout, server=server,
-                     announcer=announcer, max_frames=args.max_frames, should_stop=lambda: stop.stop)
+                     announcer=announcer, max_frames=args.max_frames, should_stop=lambda: stop.stop,
+                     log=sys.stderr)
     finally:
         stop.restore()
         if server is not None:

@@ -58,11 +58,12 @@ class StopFlag:
 
 def run_live(source: Iterable, localizer: Localizer, out=None, server=None, announcer=None,
              max_frames: int | None = None, should_stop: Callable[[], bool] = lambda: False,
-             on_estimate: Callable[[Estimate], None] | None = None) -> int:
+             on_estimate: Callable[[Estimate], None] | None = None, log=None) -> int:
     """Localize every frame of ``source`` until it ends, ``max_frames`` or ``should_stop()``.
 
     ``out`` (a text stream) gets one JSON line per estimate, flushed; ``server``
-    and ``announcer`` are optional sinks.  Returns the number of estimates.
+    and ``announcer`` are optional sinks; ``log`` (a text stream) is told what
+    was announced.  Returns the number of estimates.
     """
     count = 0
 
@@ -76,7 +77,9 @@ def run_live(source: Iterable, localizer: Localizer, out=None, server=None, anno
             if server is not None:
                 server.publish(line)
             if announcer is not None:
-                announcer.offer(est)
+                said = announcer.offer(est)
+                if said and log is not None:
+                    print(f"edge localize: said {said!r} (frame {est.frame})", file=log, flush=True)
             if on_estimate is not None:
                 on_estimate(est)
             count += 1

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-import time
 from collections.abc import Callable
 
 from edge.errors import ConfigError, HardwareError
@@ -50,14 +49,16 @@ class Announcer:
     min_confidence : without a filter, the query confidence needed to speak.
     voice, words_per_minute : espeak-ng's ``-v`` and ``-s``.
     executable : the espeak-ng program (default: found on ``PATH``).
-    clock : seconds, monotonic (tests pass a manual clock's ``monotonic``).
+    clock : seconds, monotonic; default ``None`` times announcements by the
+        estimates' own ``t_mono`` (the camera's clock, so a file played fast
+        is announced at the pace of its recording).
     spawn : starts the command and returns an object with ``poll()`` (default ``subprocess.Popen``).
     """
 
     def __init__(self, spoken_names: dict[str, str] | None = None, min_interval_s: float = 8.0,
                  min_move_m: float = 3.0, min_confidence: float = 0.5, voice: str = "en",
                  words_per_minute: int = 160, executable: str | None = None,
-                 clock: Callable[[], float] = time.monotonic,
+                 clock: Callable[[], float] | None = None,
                  spawn: Callable | None = None) -> None:
         if min_interval_s < 0 or min_move_m < 0:
             raise ConfigError(f"announcement limits must be >= 0 (interval {min_interval_s} s, "
@@ -82,11 +83,12 @@ class Announcer:
     def text_for(self, route: str, position_m: float) -> str:
         return phrase(self.names.get(route, route), position_m)
 
-    def should_announce(self, route: str, position_m: float, trusted: bool) -> bool:
-        """Rate limit and change test, without speaking."""
+    def should_announce(self, route: str, position_m: float, trusted: bool,
+                        now: float | None = None) -> bool:
+        """Rate limit and change test at time ``now`` (default: the clock), without speaking."""
         if not trusted:
             return False
-        now = self.clock()
+        now = self.clock() if now is None else now
         if self._last is None:
             return True
         t, r, x = self._last
@@ -98,14 +100,15 @@ class Announcer:
         """Speak ``estimate`` (an :class:`~edge.localize.pipeline.Estimate`) if due; return the text."""
         trusted = (estimate.converged if estimate.converged is not None
                    else estimate.confidence >= self.min_confidence)
-        if not self.should_announce(estimate.route, estimate.position_m, trusted):
+        now = self.clock() if self.clock is not None else estimate.t_mono
+        if not self.should_announce(estimate.route, estimate.position_m, trusted, now):
             return None
         if self._proc is not None and self._proc.poll() is None:
             return None  # still speaking the previous one
         text = self.text_for(estimate.route, estimate.position_m)
         self._proc = self.spawn(espeak_command(text, self.voice, self.wpm,
                                                executable=self.executable))
-        self._last = (self.clock(), estimate.route, estimate.position_m)
+        self._last = (now, estimate.route, estimate.position_m)
         self.spoken.append(text)
         return text
 
