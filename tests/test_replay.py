@@ -256,3 +256,28 @@ def test_realtime_replay_keeps_the_recordings_pace(indexed):
     assert r.seconds == pytest.approx(t[-1] - t[0], abs=1e-6)   # waited for every frame
     assert r.summary["fps"] == pytest.approx(len(t) / (t[-1] - t[0]))
     assert r.summary["route_accuracy"] == 1.0
+
+
+def test_localize_process_stops_cleanly_on_sigterm(indexed, tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    w = indexed
+    sock = tmp_path / "loc.sock"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "edge", "localize", "--camera", "synthetic:C1:P01", "--fps", "3",
+         "--index", str(w["index"]), "--model", str(w["model"]), "--socket", str(sock)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stdout.readline()                 # running: one estimate is out
+        assert json.loads(first)["frame"] == 0
+        assert sock.exists()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "frames localized" in err
+    assert not sock.exists()                           # the socket file is cleaned up
