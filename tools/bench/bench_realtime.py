@@ -1,0 +1,464 @@
+"""Real time on one core: every stage of the live pipeline, exact against fast, and its accuracy.
+
+``run(work)`` prints, from one run on this machine:
+
+1. **the core**: single-thread sgemm rate (NumPy float32 1024^3 in a subprocess
+   with ``OMP/OPENBLAS/MKL_NUM_THREADS=1``; also without ``OPENBLAS_CORETYPE``
+   where it is set), and the load average;
+2. **stages**, per method: ms per frame on one thread (median CPU time of the
+   process, ``time.process_time``, which the machine's other jobs do not
+   inflate; wall-clock medians beside it), GFLOP per frame, and the share of
+   the core's sgemm peak.  Stages: ``desc`` (the descriptor graph),
+   ``ha flat`` (exact HA-4000), ``ha cells`` (the same 4000 words searched in
+   64 cells, :func:`edge.vocab.tree.word_cells`), ``query exact`` / ``query
+   fast`` (:class:`edge.index.Matcher` / :class:`edge.index.fast.ProjectedMatcher`
+   over 90,000 frames of six routes), ``filter`` (:class:`edge.localize.filter.GridFilter`);
+3. **query time against index size** (1,000 to 90,000 frames);
+4. **end to end**: frames pushed through :class:`edge.localize.pipeline.Localizer`
+   (stream encoder, query, filter) one by one, CPU ms and frames per second, exact
+   and fast, and *estimates* for one Raspberry Pi 4 / Pi 5 core by the ratio
+   of peak FLOP rates (this core's measured sgemm rate against 14 and 38
+   GFLOPS): ``ms_pi = ms_here * peak_here / peak_pi``;
+5. **accuracy** on a small synthetic world (2 corridors x 4 passes,
+   leave-one-journey-out, SF_GABOR): word agreement of the cells against
+   exact HA, and the localization error (mean, median, AUC; single-frame and
+   filtered) with exact flat HA + exhaustive search against cells + projected
+   search, and each half alone.
+
+Vocabularies for the speed figures are random (speed does not depend on
+the words); index rows are HA-4000 histograms of 2,275 words from a
+place-varying Zipf law (about 950 non-zeros a row, as real SF_GABOR frames
+of the synthetic world have 950-1,200).  Accuracy results are cached in
+``work/accuracy`` (vocabularies take minutes to train the first time).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+PI4_GFLOPS, PI5_GFLOPS = 14.0, 38.0
+METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
+K, CELLS, INDEX_N = 4000, 64, 90_000
+SIZES = (1_000, 10_000, 30_000, 90_000)
+ROUTES = 6
+
+
+def _bench_graphs():
+    spec = importlib.util.spec_from_file_location("bench_graphs", HERE / "bench_graphs.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def timed(fn, reps: int = 9) -> tuple[float, float]:
+    """``(cpu_ms, wall_ms)`` medians of ``reps`` calls after one warm-up."""
+    fn()
+    cpu, wall = [], []
+    for _ in range(reps):
+        c, w = time.process_time(), time.perf_counter()
+        fn()
+        cpu.append(time.process_time() - c)
+        wall.append(time.perf_counter() - w)
+    return 1e3 * float(np.median(cpu)), 1e3 * float(np.median(wall))
+
+
+_SGEMM = """
+import time, numpy as np
+n = 1024
+a = np.random.default_rng(0).random((n, n), dtype=np.float32); b = a.copy()
+a @ b
+cpu = []
+for _ in range(9):
+    t = time.process_time(); a @ b; cpu.append(time.process_time() - t)
+print(2 * n ** 3 / np.median(cpu) / 1e9)
+"""
+
+
+def sgemm_gflops(unset_coretype: bool = False) -> float:
+    """Single-thread float32 sgemm GFLOPS (CPU-time median) in a fresh process."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    if unset_coretype:
+        env.pop("OPENBLAS_CORETYPE", None)
+    out = subprocess.run([sys.executable, "-c", _SGEMM], env=env, capture_output=True, text=True,
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------ synthetic index
+
+
+def synthetic_index(n: int, k: int = K, seed: int = 0, protos: int = 500):
+    """An :class:`edge.index.EncodingSet` of ``n`` HA histograms over ``ROUTES`` routes."""
+    from edge.index.store import EncodingSet
+
+    rng = np.random.default_rng(seed)
+    base = 1.0 / (np.arange(k) + 20.0) ** 0.9
+    proto = []
+    for _ in range(protos):
+        p = base * rng.gamma(0.5, 2.0, size=k)
+        proto.append(np.bincount(rng.choice(k, size=2275, p=p / p.sum()), minlength=k))
+    proto = np.asarray(proto, np.float32)
+    indptr, words, values = [0], [], []
+    for i in range(n):
+        row = np.roll(proto[i % protos], (i // protos) * 7)
+        nz = np.flatnonzero(row)
+        words.append(nz)
+        values.append(row[nz])
+        indptr.append(indptr[-1] + nz.size)
+    per_route = -(-n // ROUTES)
+    route = np.arange(n) // per_route
+    frame = np.arange(n) % 1000
+    return EncodingSet(
+        model={"sha256": "b" * 64, "scoring": "chi2", "encoding": "ha", "method": "sf_gabor"},
+        kind="sparse", dim=k, frame_ids=np.arange(n), frame_idx=frame,
+        pass_ids=np.array([f"C{r + 1}_P{(i % per_route) // 1000 + 1:02d}"
+                           for i, r in zip(range(n), route, strict=True)], dtype=object),
+        routes=np.array([f"C{r + 1}" for r in route], dtype=object),
+        positions=frame * 0.06, indptr=np.asarray(indptr, np.int64),
+        words=np.concatenate(words).astype(np.uint32),
+        values=np.concatenate(values).astype(np.float32))
+
+
+def dense_index(like, dim: int, seed: int = 0):
+    """A dense EncodingSet (LW_COLOR's Euclidean rows) with the frames of ``like``."""
+    from edge.index.store import EncodingSet
+
+    rng = np.random.default_rng(seed)
+    return EncodingSet(model={"sha256": "c" * 64, "scoring": "euclidean", "encoding": "none"},
+                       kind="dense", dim=dim, frame_ids=like.frame_ids, frame_idx=like.frame_idx,
+                       pass_ids=like.pass_ids, routes=like.routes, positions=like.positions,
+                       dense=rng.random((len(like), dim), dtype=np.float32))
+
+
+def query_flop(matcher, q) -> float:
+    """FLOP of one query: 4 per touched posting (exact), 2 N d + 4 per re-ranked value (fast)."""
+    from edge.index.fast import ProjectedMatcher
+
+    if isinstance(matcher, ProjectedMatcher):
+        top, _ = matcher.candidates(q)
+        lens = matcher._indptr[top + 1] - matcher._indptr[top]
+        return 2.0 * matcher.n * matcher.dims + 4.0 * lens.sum()
+    if matcher.scoring == "chi2":
+        w = np.flatnonzero(q > 0)
+        return 4.0 * float((matcher._post_ptr[w + 1] - matcher._post_ptr[w]).sum())
+    return 2.0 * matcher.n * matcher.dim
+
+
+# ------------------------------------------------------------------ stages and end to end
+
+
+def _models(method: str, work: Path, rng):
+    """Exact and fast (cells) models of ``method`` saved in ``work``; ``(paths, words, cells)``."""
+    from edge.descriptors import get_method
+    from edge.graphs.build import build_model, save_model
+    from edge.graphs.tree import build_tree_model
+    from edge.vocab import Vocabulary
+    from edge.vocab.tree import word_cells
+
+    dim = get_method(method).DIM
+    if method == "lw_color":
+        path = work / f"{method}_none.onnx"
+        save_model(build_model(method, "none"), path)
+        return {"exact": path}, None, None
+    words = np.abs(rng.standard_normal((K, dim))).astype(np.float32)
+    vocab = Vocabulary(words, method, ["bench"], "bench")
+    cells = word_cells(vocab, CELLS, seed=0, max_iter=5)
+    paths = {"exact": work / f"{method}_ha.onnx", "fast": work / f"{method}_cells.onnx"}
+    save_model(build_model(method, "ha", vocab), paths["exact"])
+    save_model(build_tree_model(method, cells), paths["fast"])
+    return paths, words, cells
+
+
+def method_stages(method: str, work: Path, frames, rng, bg) -> tuple[list[dict], dict]:
+    """Stage rows of ``method`` and its model paths."""
+    from edge.graphs.build import descriptor_graph
+    from edge.graphs.encoders import ha_model
+    from edge.graphs.runtime import make_session
+    from edge.graphs.tree import tree_model
+
+    desc = descriptor_graph(method)
+    window = desc.graph.input[0].type.tensor_type.shape.dim[0].dim_value
+    s = make_session(desc.SerializeToString(), threads=1)
+    feed = {"frames": frames[:window]}
+    d = s.run(None, feed)[0]
+    reps = 5 if window > 1 else 9
+    rows = [{"method": method, "stage": "desc", "gflop": sum(bg.count_flops(desc).values()) / 1e9,
+             **dict(zip(("cpu", "wall"), timed(lambda: s.run(None, feed), reps), strict=True))}]
+    paths, words, cells = _models(method, work, rng)
+    if words is not None:
+        n, dim = d.shape
+        x = {"descriptors": d}
+        flat = make_session(ha_model(words).SerializeToString(), threads=1)
+        rows.append({"method": method, "stage": "ha flat",
+                     "gflop": sum(bg.count_flops(ha_model(words), {"N": n}).values()) / 1e9,
+                     **dict(zip(("cpu", "wall"), timed(lambda: flat.run(None, x), 5), strict=True))})
+        fast = make_session(tree_model(cells).SerializeToString(), threads=1)
+        size = cells.sizes[1]
+        rows.append({"method": method, "stage": "ha cells",
+                     "gflop": 2.0 * n * dim * (len(cells.centres) + size) / 1e9,
+                     **dict(zip(("cpu", "wall"), timed(lambda: fast.run(None, x), 9), strict=True))})
+    return rows, paths
+
+
+def end_to_end(path: Path, matcher, frames, n_frames: int = 12) -> tuple[float, float]:
+    """Median CPU / wall ms of ``Localizer.push`` per frame (filter on), after the window fills."""
+    from edge.graphs.runtime import load_encoder
+    from edge.localize.pipeline import Localizer
+
+    loc = Localizer(load_encoder(path, threads=1), matcher, use_filter=True)
+    for i in range(loc.encoder.window + 1):
+        loc.push(frames[i % len(frames)], i / 15.0)
+    cpu, wall = [], []
+    for i in range(n_frames):
+        c, w = time.process_time(), time.perf_counter()
+        out = loc.push(frames[i % len(frames)], (i + 30) / 15.0)
+        cpu.append(time.process_time() - c)
+        wall.append(time.perf_counter() - w)
+        assert out, "the localizer gave no estimate for a pushed frame"
+    return 1e3 * float(np.median(cpu)), 1e3 * float(np.median(wall))
+
+
+def _row(label, cpu, wall, gflop, peak) -> str:
+    share = "-" if gflop is None or cpu <= 0 else f"{100 * gflop / (cpu / 1e3) / peak:5.1f}%"
+    g = "-" if gflop is None else f"{gflop:.4f}"
+    return f"{label:<24} {cpu:>9.2f} {wall:>9.2f} {g:>8} {share:>7}"
+
+
+def run(work: Path) -> None:
+    """Measure and print everything (module docstring)."""
+    from edge.index import Matcher
+    from edge.index.fast import ProjectedMatcher
+    from edge.localize.filter import GridFilter
+
+    work = Path(work)
+    work.mkdir(parents=True, exist_ok=True)
+    bg = _bench_graphs()
+    rng = np.random.default_rng(0)
+    peak = sgemm_gflops()
+    line = f"core: sgemm {peak:.1f} GFLOPS (float32 1024^3, 1 thread, CPU time)"
+    if os.environ.get("OPENBLAS_CORETYPE"):
+        line += (f"; with OPENBLAS_CORETYPE={os.environ['OPENBLAS_CORETYPE']} unset: "
+                 f"{sgemm_gflops(unset_coretype=True):.1f} GFLOPS")
+    print(line)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+          "(CPU-time figures are this process's own work; wall figures include waiting)", flush=True)
+
+    frames = bg._frames(21)
+    thumbs = list(frames)
+    t0 = time.process_time()
+    db = synthetic_index(INDEX_N)
+    print(f"synthetic index: {len(db)} frames, {db.words.size / len(db):.0f} non-zeros per row "
+          f"({time.process_time() - t0:.1f} s to make)", flush=True)
+    t0 = time.process_time()
+    exact_m = Matcher(db)
+    build_exact = time.process_time() - t0
+    t0 = time.process_time()
+    fast_m = ProjectedMatcher(db)
+    build_fast = time.process_time() - t0
+    qs = [db.row(int(i)) for i in rng.integers(0, len(db), 9)]
+    it = iter(qs * 10)
+    q_exact = timed(lambda: exact_m.query(next(it)), 5)
+    q_fast = timed(lambda: fast_m.query(next(it)), 9)
+    g_exact = float(np.mean([query_flop(exact_m, q) for q in qs[:3]])) / 1e9
+    g_fast = float(np.mean([query_flop(fast_m, q) for q in qs[:3]])) / 1e9
+    filt = GridFilter(db.routes, db.positions)
+    sc = fast_m.scores(qs[0])
+    f_ms = timed(lambda: filt.update(sc, dt=1 / 15), 9)
+
+    head = f"{'method / stage':<24} {'cpu ms':>9} {'wall ms':>9} {'GFLOP':>8} {'peak':>7}"
+    print("\nstages, one thread (peak = share of this core's sgemm rate)")
+    print(head)
+    print("-" * len(head))
+    lw = dense_index(db, 144)
+    lw_m = Matcher(lw)
+    q_lw = timed(lambda: lw_m.query(lw.dense[7]), 9)
+    e2e = []
+    for method in METHODS:
+        if importlib.util.find_spec(f"edge.graphs.desc_{method}") is None:
+            print(f"{method}: skipped (no edge/graphs/desc_{method}.py)")
+            continue
+        try:
+            rows, paths = method_stages(method, work, frames, rng, bg)
+        except Exception as exc:  # one broken method does not stop the table
+            print(f"{method}: failed: {type(exc).__name__}: {exc}", flush=True)
+            continue
+        for r in rows:
+            print(_row(f"{method} {r['stage']}", r["cpu"], r["wall"], r["gflop"], peak))
+        desc_g = rows[0]["gflop"]
+        if method == "lw_color":
+            print(_row(f"{method} query exact", *q_lw, 2 * INDEX_N * 144 / 1e9, peak))
+            e = end_to_end(paths["exact"], lw_m, thumbs)
+            e2e.append((method, "exact", e, desc_g + 2 * INDEX_N * 144 / 1e9))
+        else:
+            print(_row(f"{method} query exact", *q_exact, g_exact, peak))
+            print(_row(f"{method} query fast", *q_fast, g_fast, peak))
+            e2e.append((method, "exact", end_to_end(paths["exact"], exact_m, thumbs, 5),
+                        desc_g + rows[1]["gflop"] + g_exact))
+            e2e.append((method, "fast", end_to_end(paths["fast"], fast_m, thumbs),
+                        desc_g + rows[2]["gflop"] + g_fast))
+        print(_row(f"{method} filter", *f_ms, None, peak), flush=True)
+    print(f"(index of {INDEX_N} frames: exact inverted file built in {build_exact:.1f} s CPU, "
+          f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU)")
+
+    print("\nquery time against index size (CPU ms per query, median; chi2 HA-4000)")
+    print(f"{'frames':>8} {'exact ms':>9} {'fast ms':>8} {'fast recall':>12}")
+    for n in SIZES:
+        sub = synthetic_index(n, seed=1) if n != INDEX_N else db
+        em = exact_m if n == INDEX_N else Matcher(sub)
+        fm = fast_m if n == INDEX_N else ProjectedMatcher(sub)
+        qq = [sub.row(int(i)) + (rng.random(K) < 0.01) for i in rng.integers(0, n, 9)]
+        it2 = iter(qq * 10)
+        te = timed(lambda em=em, it2=it2: em.query(next(it2)), 5)[0]
+        tf = timed(lambda fm=fm, it2=it2: fm.query(next(it2)), 9)[0]
+        print(f"{n:>8} {te:>9.2f} {tf:>8.2f} {fm.recall_at(np.array(qq), em):>12.2f}", flush=True)
+
+    print("\nend to end (Localizer.push: stream encoder + query over "
+          f"{INDEX_N} frames + filter), one thread")
+    print(f"{'method':<10} {'path':<6} {'cpu ms':>8} {'wall ms':>8} {'fps':>7} {'GFLOP':>7} "
+          f"{'Pi 4 fps*':>10} {'Pi 5 fps*':>10}")
+    results = []
+    for method, path, (cpu, wall), gflop in e2e:
+        pi4, pi5 = (1e3 / (cpu * peak / p) for p in (PI4_GFLOPS, PI5_GFLOPS))
+        print(f"{method:<10} {path:<6} {cpu:>8.2f} {wall:>8.2f} {1e3 / cpu:>7.1f} {gflop:>7.3f} "
+              f"{pi4:>10.1f} {pi5:>10.1f}")
+        results.append({"method": method, "path": path, "cpu_ms": cpu, "wall_ms": wall,
+                        "gflop": gflop, "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
+    print(f"(* estimates by FLOP rate, not measured: ms x {peak:.0f} / {PI4_GFLOPS:.0f} GFLOPS "
+          f"(Pi 4 core) or / {PI5_GFLOPS:.0f} (Pi 5 core))", flush=True)
+
+    acc = accuracy(work / "accuracy")
+    (work / "bench_realtime.json").write_text(json.dumps(
+        {"sgemm_gflops": peak, "end_to_end": results, "accuracy": acc}, indent=2))
+
+
+# ------------------------------------------------------------------ accuracy on a synthetic world
+
+ACC_ROUTES, ACC_PASSES, ACC_SAMPLES = 2, 4, 100  # descriptors per frame sampled for training
+
+
+def _world_descriptors(work: Path) -> dict:
+    """SF_GABOR descriptors (float16) and ground truth of every frame of the small world."""
+    from edge.graphs.build import descriptor_graph
+    from edge.graphs.runtime import make_session
+    from edge.passes import find_passes, open_pass
+    from edge.synth import generate
+
+    world = work / "world"
+    if not (world / "site.json").is_file():
+        generate(world, corridors=ACC_ROUTES, passes=ACC_PASSES, seed=0, scale="mini")
+    session = None
+    out = {}
+    for path in find_passes(world / "passes"):
+        with open_pass(path) as p:
+            pid = str(p.meta["pass_id"])
+            f = work / "desc" / f"{pid}.npz"
+            if not f.is_file():
+                session = session or make_session(descriptor_graph("sf_gabor").SerializeToString())
+                d = np.stack([session.run(None, {"frames": t[None]})[0] for t in p.thumbnails()])
+                f.parent.mkdir(parents=True, exist_ok=True)
+                np.savez(f, desc=d.astype(np.float16), pos=p.positions(), t=p.times(),
+                         route=str(p.meta["route"]))
+        with np.load(f) as z:
+            out[pid] = {k: z[k] for k in z.files}
+    return out
+
+
+def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
+    """Flat HA-4000 k-means words of a fold (cached) and their cells."""
+    from edge.vocab import Vocabulary
+    from edge.vocab.train import kmeans
+    from edge.vocab.tree import word_cells
+
+    f = work / "vocab" / f"{query}.npy"
+    if not f.is_file():
+        rng = np.random.default_rng(0)
+        smp = np.concatenate([
+            data[t]["desc"].reshape(-1, 136)[rng.integers(0, data[t]["desc"].shape[0] * 2275,
+                                                          data[t]["desc"].shape[0] * ACC_SAMPLES)]
+            for t in train]).astype(np.float32)
+        smp = smp[np.einsum("ij,ij->i", smp, smp) > 0]
+        words, _ = kmeans(smp, K, seed=0, max_iter=20)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        np.save(f, words)
+    vocab = Vocabulary(np.load(f), "sf_gabor", train, data[query]["route"].item())
+    return vocab, word_cells(vocab, CELLS, seed=0)
+
+
+def accuracy(work: Path) -> dict:
+    """Leave-one-journey-out errors of exact and fast paths on the small world; prints a table."""
+    from edge.evaluate.protocol import summarise
+    from edge.evaluate.tracking import filtered_estimates
+    from edge.graphs.encoders import ha_encode
+    from edge.index import Matcher
+    from edge.index.fast import ProjectedMatcher
+    from edge.index.store import EncodingSet
+
+    work = Path(work)
+    t0 = time.perf_counter()
+    data = _world_descriptors(work)
+    by_route: dict[str, list[str]] = {}
+    for pid, d in sorted(data.items()):
+        by_route.setdefault(d["route"].item(), []).append(pid)
+    variants = ("exact", "cells+exact search", "flat+fast search", "fast")
+    errs = {v: [] for v in variants}
+    ferrs = {v: [] for v in variants}
+    agree = []
+    for ids in by_route.values():
+        for q in ids:
+            train = [t for t in ids if t != q]
+            vocab, cells = _fold_vocab(work, data, q, train)
+            qd = data[q]["desc"].astype(np.float32)
+            agree.append(cells.agreement(qd[::4].reshape(-1, 136)))
+            enc = {"flat": lambda d, w=vocab.words: ha_encode(d, w), "cells": cells.encode}
+            codes = {name: {p: np.stack([fn(f.astype(np.float32)) for f in data[p]["desc"]])
+                            for p in ids} for name, fn in enc.items()}
+            pos = np.concatenate([data[t]["pos"] for t in train])
+            for variant in variants:
+                code = "flat" if variant in ("exact", "flat+fast search") else "cells"
+                rows = np.concatenate([codes[code][t] for t in train])
+                nz = [np.flatnonzero(r) for r in rows]
+                db = EncodingSet(
+                    model={"sha256": "d" * 64, "scoring": "chi2", "encoding": "ha"}, kind="sparse",
+                    dim=K, frame_ids=np.arange(len(rows)), frame_idx=np.arange(len(rows)),
+                    pass_ids=np.zeros(len(rows), object), routes=np.full(len(rows), "r", object),
+                    positions=pos, indptr=np.r_[0, np.cumsum([x.size for x in nz])].astype(np.int64),
+                    words=np.concatenate(nz).astype(np.uint32),
+                    values=np.concatenate([r[x] for r, x in zip(rows, nz, strict=True)]))
+                m = Matcher(db) if variant in ("exact", "cells+exact search") else ProjectedMatcher(db)
+                scores = np.stack([m.scores(e) for e in codes[code][q]])
+                errs[variant].append(np.abs(data[q]["pos"] - pos[np.argmax(scores, axis=1)]) * 100)
+                est = filtered_estimates(scores, pos, data[q]["t"])
+                ferrs[variant].append(np.abs(data[q]["pos"] - est) * 100)
+    print(f"\naccuracy: synthetic world {ACC_ROUTES} corridors x {ACC_PASSES} passes (mini), "
+          f"SF_GABOR, HA-{K} k-means (20 iterations, {ACC_SAMPLES} descriptors x every frame "
+          f"of each training pass), leave-one-journey-out, chi2; {CELLS} cells; "
+          f"projection 32 dims, re-rank 100")
+    print(f"word agreement of the cells with exact HA: {np.mean(agree):.3f} "
+          f"(folds {min(agree):.3f}-{max(agree):.3f})")
+    print(f"{'path':<20} {'queries':>7} {'mean cm':>8} {'median':>7} {'AUC min-max':>13} "
+          f"{'filtered mean':>14} {'median':>7}")
+    out = {"word_agreement": float(np.mean(agree)), "rows": {}}
+    for v in variants:
+        e, fe = np.concatenate(errs[v]), np.concatenate(ferrs[v])
+        s, fs = summarise(e, runs=200), summarise(fe, runs=200)
+        print(f"{v:<20} {s.n:>7} {s.mean_cm:>8.1f} {s.median_cm:>7.1f} "
+              f"{s.auc_min:>6.2f}-{s.auc_max:<6.2f} {fs.mean_cm:>14.1f} {fs.median_cm:>7.1f}")
+        out["rows"][v] = {"mean_cm": s.mean_cm, "median_cm": s.median_cm, "auc_min": s.auc_min,
+                          "auc_max": s.auc_max, "filtered_mean_cm": fs.mean_cm,
+                          "filtered_median_cm": fs.median_cm, "n": s.n}
+    ratio = out["rows"]["fast"]["mean_cm"] / out["rows"]["exact"]["mean_cm"]
+    print(f"fast / exact mean error: {ratio:.3f} ({time.perf_counter() - t0:.0f} s)")
+    out["fast_over_exact"] = ratio
+    return out
+
+if __name__ == "__main__":
+    run(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("work/bench/bench_realtime"))
