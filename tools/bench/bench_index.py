@@ -112,7 +112,6 @@ def bench_size(work: Path, n: int, kind: str, rng) -> dict:
 def replay_fps(work: Path) -> None:
     root = Path("work/replay")
     model, index = root / "model.onnx", root / "site.sqlite"
-    held = sorted((root / "world").glob("passes/*/*.pass"))
     info = root / "held_out.txt"
     if not (model.exists() and index.exists() and info.exists()):
         print("\nreplay fps: skipped (run 'make replay' first to make work/replay)")
@@ -133,7 +132,6 @@ def replay_fps(work: Path) -> None:
                   f"p90 {s['latency_ms_p90']:.1f} ms")
     finally:
         os.sched_setaffinity(0, old)
-    del held
 
 
 def run(work: Path) -> None:
