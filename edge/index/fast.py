@@ -91,7 +91,7 @@ class ProjectedMatcher(Matcher):
     seed : seed of the row sample and of the randomised SVD.
     """
 
-    def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
+    def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 50,
                  fit_rows: int = 4000, seed: int = 0) -> None:
         name = db.model.get("scoring")
         if name != "chi2":
@@ -180,7 +180,7 @@ class ProjectedMatcher(Matcher):
         if mask is not None:
             c = np.where(mask, c, -np.inf).astype(np.float32)
         r = self.rerank
-        top = np.argpartition(-c, r - 1)[:r] if r < self.n else np.arange(self.n)
+        top = np.argpartition(c, self.n - r)[self.n - r:] if r < self.n else np.arange(self.n)
         if mask is not None:
             top = top[np.isfinite(c[top])]
         return top, c
@@ -197,13 +197,12 @@ class ProjectedMatcher(Matcher):
             slope, icpt = np.polyfit(x, exact, 1)
         else:
             slope, icpt = 1.0, 0.0
-        slope = max(float(slope), 0.0)
-        s = c.astype(np.float64) * slope + icpt
+        s = np.multiply(c, max(float(slope), 0.0), dtype=np.float64)
+        s += icpt
         if mask is not None:
             s[~mask] = -np.inf
         # never rank a non-candidate above a re-ranked row it was below
-        floor = exact.min() if exact.size else -np.inf
-        np.minimum(s, floor, out=s)
+        np.minimum(s, exact.min() if exact.size else -np.inf, out=s)
         s[top] = exact
         return s, top
 

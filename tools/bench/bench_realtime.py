@@ -26,9 +26,12 @@
    search, and each half alone.
 
 Vocabularies for the speed figures are random (speed does not depend on
-the words); index rows are HA-4000 histograms of 2,275 words from a
-place-varying Zipf law (about 950 non-zeros a row, as real SF_GABOR frames
-of the synthetic world have 950-1,200).  Accuracy results are cached in
+the words); index rows are HA-4000 histograms of 2,275 words drawn at
+places along six routes from smoothly drifting mixtures of sparse word
+distributions (:func:`synthetic_index`; real SF_GABOR frames of the
+synthetic world have 950-1,200 non-zeros a row).  Queries are fresh draws
+at a random place, so their recall measures the projection on structured
+rows.  Accuracy results are cached in
 ``work/accuracy`` (vocabularies take minutes to train the first time).
 """
 
@@ -48,6 +51,7 @@ HERE = Path(__file__).resolve().parent
 PI4_GFLOPS, PI5_GFLOPS = 14.0, 38.0
 METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
 K, CELLS, INDEX_N = 4000, 64, 90_000
+DIMS, RERANK = 32, 50  # ProjectedMatcher
 SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
 
@@ -96,36 +100,65 @@ def sgemm_gflops(unset_coretype: bool = False) -> float:
 # ------------------------------------------------------------------ synthetic index
 
 
-def synthetic_index(n: int, k: int = K, seed: int = 0, protos: int = 500):
-    """An :class:`edge.index.EncodingSet` of ``n`` HA histograms over ``ROUTES`` routes."""
+def synthetic_index(n: int, k: int = K, seed: int = 0, topics: int = 48, places: int = 1000):
+    """An :class:`edge.index.EncodingSet` of ``n`` HA histograms over ``ROUTES`` routes.
+
+    Each route has ``places`` places 6 cm apart; a place's word distribution
+    is a mixture of ``topics`` sparse word distributions whose weights drift
+    smoothly along the route, and each of the route's passes draws 2,275
+    words there (so the same place looks alike in every pass, as in real
+    corridors, and neighbouring places partly alike).
+    """
     from edge.index.store import EncodingSet
 
     rng = np.random.default_rng(seed)
-    base = 1.0 / (np.arange(k) + 20.0) ** 0.9
-    proto = []
-    for _ in range(protos):
-        p = base * rng.gamma(0.5, 2.0, size=k)
-        proto.append(np.bincount(rng.choice(k, size=2275, p=p / p.sum()), minlength=k))
-    proto = np.asarray(proto, np.float32)
-    indptr, words, values = [0], [], []
-    for i in range(n):
-        row = np.roll(proto[i % protos], (i // protos) * 7)
-        nz = np.flatnonzero(row)
-        words.append(nz)
-        values.append(row[nz])
-        indptr.append(indptr[-1] + nz.size)
+    topic = rng.gamma(0.08, 1.0, size=(topics, k)) + 1e-9
+    topic /= topic.sum(axis=1, keepdims=True)
     per_route = -(-n // ROUTES)
-    route = np.arange(n) // per_route
-    frame = np.arange(n) % 1000
+    indptr, words, values = [0], [], []
+    for _ in range(ROUTES):
+        walk = np.cumsum(rng.normal(size=(places, topics)), axis=0) / 6.0
+        w = np.exp(walk - walk.max(axis=1, keepdims=True)) ** 2
+        cdf = np.cumsum((w / w.sum(axis=1, keepdims=True)) @ topic, axis=1)  # (places, k)
+        cdf /= cdf[:, -1:]
+        for i in range(per_route):
+            drawn = np.minimum(np.searchsorted(cdf[i % places], rng.random(2275)), k - 1)
+            row = np.bincount(drawn, minlength=k)
+            nz = np.flatnonzero(row)
+            words.append(nz)
+            values.append(row[nz])
+            indptr.append(indptr[-1] + nz.size)
+    route = (np.arange(ROUTES * per_route) // per_route)[:n]
+    frame = (np.arange(ROUTES * per_route) % per_route % places)[:n]
+    indptr = np.asarray(indptr[:n + 1], np.int64)
     return EncodingSet(
         model={"sha256": "b" * 64, "scoring": "chi2", "encoding": "ha", "method": "sf_gabor"},
         kind="sparse", dim=k, frame_ids=np.arange(n), frame_idx=frame,
-        pass_ids=np.array([f"C{r + 1}_P{(i % per_route) // 1000 + 1:02d}"
+        pass_ids=np.array([f"C{r + 1}_P{(i % per_route) // places + 1:02d}"
                            for i, r in zip(range(n), route, strict=True)], dtype=object),
         routes=np.array([f"C{r + 1}" for r in route], dtype=object),
-        positions=frame * 0.06, indptr=np.asarray(indptr, np.int64),
-        words=np.concatenate(words).astype(np.uint32),
-        values=np.concatenate(values).astype(np.float32))
+        positions=frame * 0.06, indptr=indptr,
+        words=np.concatenate(words)[:indptr[-1]].astype(np.uint32),
+        values=np.concatenate(values)[:indptr[-1]].astype(np.float32))
+
+
+def subset(db, rows: np.ndarray):
+    """The sparse EncodingSet ``db`` restricted to ``rows`` (ascending)."""
+    from edge.index.store import EncodingSet
+
+    lo, hi = db.indptr[rows], db.indptr[rows + 1]
+    take = np.concatenate([np.arange(a, b) for a, b in zip(lo, hi, strict=True)])
+    pick = {f: getattr(db, f)[rows] for f in ("frame_ids", "frame_idx", "pass_ids", "routes",
+                                               "positions")}
+    return EncodingSet(model=db.model, kind="sparse", dim=db.dim, **pick,
+                       indptr=np.r_[0, np.cumsum(hi - lo)].astype(np.int64),
+                       words=db.words[take], values=db.values[take])
+
+
+def fresh_draw(row: np.ndarray, rng, m: int = 2275) -> np.ndarray:
+    """A new histogram of ``m`` words drawn from ``row``'s word distribution (a new visit)."""
+    return np.bincount(rng.choice(row.size, size=m, p=row / row.sum()),
+                       minlength=row.size).astype(np.float32)
 
 
 def dense_index(like, dim: int, seed: int = 0):
@@ -262,9 +295,9 @@ def run(work: Path) -> None:
     exact_m = Matcher(db)
     build_exact = time.process_time() - t0
     t0 = time.process_time()
-    fast_m = ProjectedMatcher(db)
+    fast_m = ProjectedMatcher(db, dims=DIMS, rerank=RERANK)
     build_fast = time.process_time() - t0
-    qs = [db.row(int(i)) for i in rng.integers(0, len(db), 9)]
+    qs = [fresh_draw(db.row(int(i)), rng) for i in rng.integers(0, len(db), 9)]
     it = iter(qs * 10)
     q_exact = timed(lambda: exact_m.query(next(it)), 5)
     q_fast = timed(lambda: fast_m.query(next(it)), 9)
@@ -310,16 +343,21 @@ def run(work: Path) -> None:
           f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU)")
 
     print("\nquery time against index size (CPU ms per query, median; chi2 HA-4000)")
-    print(f"{'frames':>8} {'exact ms':>9} {'fast ms':>8} {'fast recall':>12}")
+    print(f"{'frames':>8} {'exact ms':>9} {'fast ms':>8} {'recall':>7} {'same place':>11}")
     for n in SIZES:
-        sub = synthetic_index(n, seed=1) if n != INDEX_N else db
+        sub = subset(db, np.linspace(0, INDEX_N - 1, n).astype(np.int64)) if n != INDEX_N else db
         em = exact_m if n == INDEX_N else Matcher(sub)
-        fm = fast_m if n == INDEX_N else ProjectedMatcher(sub)
-        qq = [sub.row(int(i)) + (rng.random(K) < 0.01) for i in rng.integers(0, n, 9)]
+        fm = fast_m if n == INDEX_N else ProjectedMatcher(sub, dims=DIMS, rerank=RERANK)
+        qq = [fresh_draw(sub.row(int(i)), rng) for i in rng.integers(0, n, 15)]
         it2 = iter(qq * 10)
         te = timed(lambda em=em, it2=it2: em.query(next(it2)), 5)[0]
         tf = timed(lambda fm=fm, it2=it2: fm.query(next(it2)), 9)[0]
-        print(f"{n:>8} {te:>9.2f} {tf:>8.2f} {fm.recall_at(np.array(qq), em):>12.2f}", flush=True)
+        same = np.mean([(a.route, round(a.position_m, 2)) == (b.route, round(b.position_m, 2))
+                        for a, b in ((fm.query(q).matches[0], em.query(q).matches[0]) for q in qq)])
+        print(f"{n:>8} {te:>9.2f} {tf:>8.2f} {fm.recall_at(np.array(qq), em):>7.2f} {same:>11.2f}",
+              flush=True)
+    print("(recall: the exact best row is among the re-ranked; same place: fast and exact answer "
+          "the same route and position)")
 
     print("\nend to end (Localizer.push: stream encoder + query over "
           f"{INDEX_N} frames + filter), one thread")
@@ -433,7 +471,8 @@ def accuracy(work: Path) -> dict:
                     positions=pos, indptr=np.r_[0, np.cumsum([x.size for x in nz])].astype(np.int64),
                     words=np.concatenate(nz).astype(np.uint32),
                     values=np.concatenate([r[x] for r, x in zip(rows, nz, strict=True)]))
-                m = Matcher(db) if variant in ("exact", "cells+exact search") else ProjectedMatcher(db)
+                exhaustive = variant in ("exact", "cells+exact search")
+                m = Matcher(db) if exhaustive else ProjectedMatcher(db, dims=DIMS, rerank=RERANK)
                 scores = np.stack([m.scores(e) for e in codes[code][q]])
                 errs[variant].append(np.abs(data[q]["pos"] - pos[np.argmax(scores, axis=1)]) * 100)
                 est = filtered_estimates(scores, pos, data[q]["t"])
@@ -441,7 +480,7 @@ def accuracy(work: Path) -> dict:
     print(f"\naccuracy: synthetic world {ACC_ROUTES} corridors x {ACC_PASSES} passes (mini), "
           f"SF_GABOR, HA-{K} k-means (20 iterations, {ACC_SAMPLES} descriptors x every frame "
           f"of each training pass), leave-one-journey-out, chi2; {CELLS} cells; "
-          f"projection 32 dims, re-rank 100")
+          f"projection {DIMS} dims, re-rank {RERANK}")
     print(f"word agreement of the cells with exact HA: {np.mean(agree):.3f} "
           f"(folds {min(agree):.3f}-{max(agree):.3f})")
     print(f"{'path':<20} {'queries':>7} {'mean cm':>8} {'median':>7} {'AUC min-max':>13} "
