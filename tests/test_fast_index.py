@@ -132,3 +132,18 @@ def test_refusals(index):
     vlad = type(db)(**{**db.__dict__, "model": {**db.model, "scoring": "hellinger"}})
     with pytest.raises(ConfigError, match="hellinger"):
         ProjectedMatcher(vlad)
+
+
+def test_projected_kernel_matrix(index):
+    from edge.index.fast import projected_kernel
+
+    _, dense, queries = index
+    k = projected_kernel(queries[:6], dense, dims=16, rerank=len(dense))
+    assert k.shape == (6, len(dense)) and k.dtype == np.float32
+    exact = np.stack([scoring.chi2_kernel(q, dense) for q in queries[:6]])
+    np.testing.assert_allclose(k, exact, rtol=1e-5)
+    fast = projected_kernel(queries, dense, dims=16, rerank=20)
+    assert np.mean(np.argmax(fast, axis=1) == np.argmax(
+        np.stack([scoring.chi2_kernel(q, dense) for q in queries]), axis=1)) >= 0.8
+    with pytest.raises(ModelError, match="same vocabulary"):
+        projected_kernel(queries[:, :10], dense)

@@ -244,3 +244,30 @@ class ProjectedMatcher(Matcher):
         total = lik.sum()
         conf = float(lik[near].sum() / total) if total > 0 else 0.0
         return QueryResult(best.route, best.position_m, best.score, conf, matches, s)
+
+
+def projected_kernel(queries: np.ndarray, database: np.ndarray, dims: int = 32, rerank: int = 50,
+                     seed: int = 0) -> np.ndarray:
+    """The fast path's chi2 scores as a plain ``(Q, N) float32`` matrix.
+
+    ``queries (Q, K)`` and ``database (N, K)`` are non-negative histograms;
+    row ``i`` is :meth:`ProjectedMatcher.scores` of query ``i`` against the
+    database (exact chi2 on its ``rerank`` candidates, calibrated compact
+    scores elsewhere), shaped like :func:`edge.evaluate.kernels.kernel`'s
+    ``"chi2"`` matrix so an evaluation can put the fast path beside the exact one.
+    """
+    from edge.index.store import EncodingSet
+
+    db = np.atleast_2d(np.asarray(database, np.float32))
+    q = np.atleast_2d(np.asarray(queries, np.float32))
+    if q.shape[1] != db.shape[1]:
+        raise ModelError(f"query histograms have {q.shape[1]} words but the database's "
+                         f"{db.shape[1]}; encode both with the same vocabulary")
+    n = len(db)
+    rows = EncodingSet(model={"sha256": "0" * 64, "scoring": "chi2", "encoding": "ha"},
+                       kind="dense", dim=db.shape[1], frame_ids=np.arange(n),
+                       frame_idx=np.arange(n), pass_ids=np.zeros(n, object),
+                       routes=np.full(n, "route", object), positions=np.zeros(n), dense=db)
+    m = ProjectedMatcher(rows, dims=dims, rerank=rerank, seed=seed)
+    return np.stack([m.scores(x) for x in q]).astype(np.float32) if len(q) else \
+        np.zeros((0, n), np.float32)
