@@ -130,7 +130,7 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         f"passes of its route; best match's ground truth is the estimate; errors in cm pooled "
         f"over routes and passes; bootstrap {BOOTSTRAP_RUNS} runs x {BOOTSTRAP_DRAWS} draws "
         f"(seed {meta['seed']}); CDF over 100 bins 0-50 m; AUC = trapezoid of the CDF, max 99.",
-        f"Frames evaluated: every {meta.get('frame_stride', 1)} frame(s) of each pass, as "
+        f"Frames evaluated: one in {meta.get('frame_stride', 1)} of each pass, as "
         "query and as database frame; descriptor backend: "
         f"{meta.get('backend', 'onnx')}.",
         "Time per stage (s): " + ", ".join(f"{k} {v:.0f}" for k, v in t.items()) + ".",

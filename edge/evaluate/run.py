@@ -102,7 +102,7 @@ def setup_notes(synthetic: str | None, routes: list[str] | None, frame_stride: i
         notes.append(f"Only routes {', '.join(routes)} of the synthetic site are evaluated, to fit "
                      "the run on two cores (--routes chooses others).")
     if frame_stride > 1:
-        notes.append(f"Every {frame_stride}th frame of each pass is evaluated, as query and as "
+        notes.append(f"One frame in {frame_stride} of each pass is evaluated, as query and as "
                      "database frame (--frame-stride 1 for all).")
     if preset_name != "paper":
         notes.append(f"Vocabularies are HA-{preset.k_ha} and VLAD-{preset.k_vlad} trained on "
