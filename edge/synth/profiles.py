@@ -60,10 +60,10 @@ HANDHELD = DeviceProfile(
 
 HEADWORN = DeviceProfile(
     name="headworn", hfov_deg=72.0, height_m=(1.58, 1.75), pitch_deg=-1.0, fps=(28.0, 30.0),
-    bob_m=0.028, sway_m=0.02, yaw_deg=2.5, tremor_deg=0.1, blur_px=2.2, exposure_s=1 / 30,
-    vignette=0.3, target=0.34, ev_bias=0.2, ae_tau_s=0.8, max_gain=12.0,
-    colour=((0.86, 0.1, 0.04), (0.06, 0.88, 0.06), (0.04, 0.12, 1.04)),
-    noise=3.5, gamma=2.0, shoulder=0.9,
+    bob_m=0.025, sway_m=0.018, yaw_deg=2.0, tremor_deg=0.1, blur_px=2.0, exposure_s=1 / 30,
+    vignette=0.22, target=0.33, ev_bias=0.1, ae_tau_s=0.8, max_gain=12.0,
+    colour=((0.9, 0.07, 0.03), (0.04, 0.92, 0.04), (0.03, 0.1, 1.07)),
+    noise=2.6, gamma=2.0, shoulder=1.1,
 )
 
 PROFILES = {p.name: p for p in (HANDHELD, HEADWORN)}

@@ -27,6 +27,9 @@ RSM_LENGTHS = (57.9, 31.0, 52.7, 49.3, 54.3, 55.9)
 #: Lighting conditions a pass can be recorded under.
 LIGHTINGS = ("day", "night", "day_lights_off", "night_lights_off")
 
+#: Lighting of the five passes of a session, shuffled ("?": sometimes with lights off).
+LIGHTING_SCHEDULE = ("day", "day", "night", "day?", "night?")
+
 #: Props that stand on the floor against a wall (billboards facing along the corridor).
 PROP_KINDS = ("bin", "chair", "boxes", "plant", "cabinet")
 
@@ -287,11 +290,20 @@ def pass_conditions(spec: CorridorSpec, pass_index: int, seed: int, duration: fl
                     z_of_t) -> PassConditions:
     """Draw the conditions of pass ``pass_index`` (0-based) through ``spec``.
 
+    Lighting follows :data:`LIGHTING_SCHEDULE` within each session of five
+    passes (``pass_index // 5``), so every session has daylight and night passes.
+
     ``duration`` is the pass's length in seconds and ``z_of_t`` maps pass time
     (s) to the walker's position (m), so people cross where the camera sees them.
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, 104729, spec.index, pass_index]))
-    lighting = str(rng.choice(LIGHTINGS, p=[0.45, 0.3, 0.15, 0.1]))
+    # Passes come in sessions of five (one device each, as in RSM); each session
+    # has two or three daylight passes and one or two at night, in shuffled order.
+    session = np.random.default_rng(np.random.SeedSequence([seed, 104723, spec.index, pass_index // 5]))
+    slot = LIGHTING_SCHEDULE[int(session.permutation(5)[pass_index % 5])]
+    r = rng.random()
+    lighting = {"day": "day", "night": "night", "day?": "day_lights_off" if r < 0.5 else "day",
+                "night?": "night_lights_off" if r < 0.6 else "night"}[slot]
     n = len(spec.light_z)
     on = np.ones(n, bool)
     if lighting.endswith("lights_off"):
