@@ -131,27 +131,22 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
     ``C`` unit cell centres and ``ArgMax`` give each descriptor's cell; a
     ``Loop`` over the cells then takes, per cell, the descriptors in it
     (``Equal``, ``NonZero``, ``Gather``), scores them against that cell's
-    words only (``MatMul`` of the descriptors with a 1 appended against the
-    cell's ``(D + 1, S)`` padded words, whose last row is 0, or -1e30 on
-    padding) and writes their words with ``ScatterElements``.  About
-    ``2 * N * (C + K / C) * D`` FLOP (38 MFLOP at 2275 x 136, K = 4000,
-    C = 64) in ``C`` small products.  Returns the ``(K,) float32`` histogram.
+    words only (the unit words are stored sorted by cell, ``(D, K)``, and a
+    cell is a ``Slice`` of columns) and writes their words with
+    ``ScatterElements``.  About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean
+    size of the descriptors' cells (about 0.1 GFLOP at 2275 x 136, K = 4000,
+    C = 16 to 64), in ``C`` small products.  Returns the ``(K,) float32`` histogram.
     """
     from onnx import TensorProto, helper, numpy_helper
 
-    words, bias, ids = cells.tables()
-    n_cells, size = bias.shape
-    # the padding bias rides on a constant 1 appended to every descriptor: one MatMul per cell
-    table = np.concatenate([words, bias[:, None, :]], axis=1)  # (C, D + 1, S)
+    words, first, ids = cells.tables()
+    n_cells = first.size - 1
     centres = np.ascontiguousarray(cells.centres.T)  # (D, C)
     s = g.op("MatMul", [descriptors, g.const(centres, "cells_centres")], name="cells_s")
     cell = g.op("ArgMax", [s], axis=1, keepdims=0, name="cells_cell")
+    t_words, t_ids = g.const(words, "cells_words"), g.const(ids, "cells_ids")
+    t_lo, t_hi = g.const(first[:-1, None], "cells_lo"), g.const(first[1:, None], "cells_hi")
     n = g.op("Shape", [descriptors], end=1, name="cells_n")
-    one = helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0])
-    ones = g.op("ConstantOfShape", [g.op("Concat", [n, g.const(np.array([1], np.int64), "one_col")],
-                                          axis=0)], value=one, name="cells_ones")
-    x1 = g.op("Concat", [descriptors, ones], axis=1, name="cells_x1")  # (N, D + 1)
-    t_words, t_ids = g.const(table, "cells_words"), g.const(ids, "cells_ids")
     start = g.op("ConstantOfShape", [n], value=helper.make_tensor("z", TensorProto.INT64, [1], [0]),
                  name="cells_w0")
     b = g.fresh("cells_body")  # every name inside the body is unique in the model
@@ -165,12 +160,14 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
             node("Equal", [cell, i], "eq"),
             node("NonZero", [f"{b}/eq"], "nz"),
             node("Squeeze", [f"{b}/nz", f"{b}/axis0"], "idx"),
-            node("Gather", [x1, f"{b}/idx"], "x", axis=0),
-            node("Gather", [t_words, i], "w", axis=0),
+            node("Gather", [descriptors, f"{b}/idx"], "x", axis=0),
+            node("Gather", [t_lo, i], "lo", axis=0),
+            node("Gather", [t_hi, i], "hi", axis=0),
+            node("Slice", [t_words, f"{b}/lo", f"{b}/hi", f"{b}/axis1"], "w"),  # (D, S_c)
             node("MatMul", [f"{b}/x", f"{b}/w"], "s"),
             node("ArgMax", [f"{b}/s"], "local", axis=1, keepdims=0),
-            node("Gather", [t_ids, i], "ids", axis=0),
-            node("Gather", [f"{b}/ids", f"{b}/local"], "word", axis=0),
+            node("Add", [f"{b}/local", f"{b}/lo"], "col"),
+            node("Gather", [t_ids, f"{b}/col"], "word", axis=0),
             helper.make_node("ScatterElements", [w_in, f"{b}/idx", f"{b}/word"], [w_out],
                              name=f"{b}/n_scatter", axis=0),
             helper.make_node("Identity", [cond], [cond_out], name=f"{b}/n_cond"),
@@ -181,7 +178,8 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
          helper.make_tensor_value_info(w_in, TensorProto.INT64, ["N"])],
         [helper.make_tensor_value_info(cond_out, TensorProto.BOOL, []),
          helper.make_tensor_value_info(w_out, TensorProto.INT64, ["N"])],
-        [numpy_helper.from_array(np.array([0], np.int64), f"{b}/axis0")],
+        [numpy_helper.from_array(np.array([0], np.int64), f"{b}/axis0"),
+         numpy_helper.from_array(np.array([1], np.int64), f"{b}/axis1")],
     )
     trips = g.const(np.array(n_cells, np.int64), "cells_trips")
     true = g.const(np.array(True), "cells_true")

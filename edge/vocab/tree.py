@@ -456,26 +456,25 @@ class WordCells:
     sizes = property(lambda self: [len(self.centres), int(np.bincount(self.cell).max())],
                      doc="[cells, words in the largest cell]")
 
+    def mean_words_searched(self, descriptors) -> float:
+        """Mean number of words a descriptor is compared with in its cell."""
+        d = np.asarray(descriptors, dtype=np.float32)
+        cell = np.argmax(d @ self.centres.T, axis=1)
+        return float(np.bincount(self.cell, minlength=len(self.centres))[cell].mean())
+
     def provenance(self) -> dict:
         """The flat vocabulary's provenance."""
         return self.vocabulary.provenance()
 
     def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per cell, padded to the largest: unit words ``(C, D, S)``, bias ``(C, S)``
-        (0, or -1e30 on padding) and word ids ``(C, S) int64``."""
+        """The unit words sorted by cell ``(D, K)``, each cell's first column ``(C + 1,) int64``
+        (cell ``c`` is columns ``first[c]:first[c + 1]``) and the word id of each column ``(K,)``."""
         from edge.graphs.encoders import normalised_words
 
+        order = np.argsort(self.cell, kind="stable")
         wn = normalised_words(self.vocabulary.words)
-        n_cells, size = len(self.centres), int(np.bincount(self.cell).max())
-        words = np.zeros((n_cells, self.dim, size), np.float32)
-        bias = np.full((n_cells, size), -1e30, np.float32)
-        ids = np.zeros((n_cells, size), np.int64)
-        for c in range(n_cells):
-            m = np.flatnonzero(self.cell == c)
-            words[c, :, :m.size] = wn[m].T
-            bias[c, :m.size] = 0.0
-            ids[c, :m.size] = m
-        return words, bias, ids
+        first = np.r_[0, np.cumsum(np.bincount(self.cell, minlength=len(self.centres)))]
+        return np.ascontiguousarray(wn[order].T), first.astype(np.int64), order.astype(np.int64)
 
     def assign(self, descriptors) -> np.ndarray:
         """Word of each descriptor by the two-stage search: ``(N, D) -> (N,) int64``."""

@@ -10,7 +10,7 @@
    inflate; wall-clock medians beside it), GFLOP per frame, and the share of
    the core's sgemm peak.  Stages: ``desc`` (the descriptor graph),
    ``ha flat`` (exact HA-4000), ``ha cells`` (the same 4000 words searched in
-   64 cells, :func:`edge.vocab.tree.word_cells`), ``query exact`` / ``query
+   16 cells, :func:`edge.vocab.tree.word_cells`), ``query exact`` / ``query
    fast`` (:class:`edge.index.Matcher` / :class:`edge.index.fast.ProjectedMatcher`
    over 90,000 frames of six routes), ``filter`` (:class:`edge.localize.filter.GridFilter`);
 3. **query time against index size** (1,000 to 90,000 frames);
@@ -50,7 +50,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 PI4_GFLOPS, PI5_GFLOPS = 14.0, 38.0
 METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
-K, CELLS, INDEX_N = 4000, 64, 90_000
+K, CELLS, INDEX_N = 4000, 16, 90_000
 DIMS, RERANK = 32, 50  # ProjectedMatcher
 SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
@@ -235,9 +235,9 @@ def method_stages(method: str, work: Path, frames, rng, bg) -> tuple[list[dict],
                      "gflop": sum(bg.count_flops(ha_model(words), {"N": n}).values()) / 1e9,
                      **dict(zip(("cpu", "wall"), timed(lambda: flat.run(None, x), 5), strict=True))})
         fast = make_session(tree_model(cells).SerializeToString(), threads=1)
-        size = cells.sizes[1]
+        searched = cells.mean_words_searched(d)
         rows.append({"method": method, "stage": "ha cells",
-                     "gflop": 2.0 * n * dim * (len(cells.centres) + size) / 1e9,
+                     "gflop": 2.0 * n * dim * (len(cells.centres) + searched) / 1e9,
                      **dict(zip(("cpu", "wall"), timed(lambda: fast.run(None, x), 9), strict=True))})
     return rows, paths
 
