@@ -91,7 +91,7 @@ class ProjectedMatcher(Matcher):
     seed : seed of the row sample and of the randomised SVD.
     """
 
-    def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 50,
+    def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0) -> None:
         name = db.model.get("scoring")
         if name != "chi2":
@@ -246,7 +246,7 @@ class ProjectedMatcher(Matcher):
         return QueryResult(best.route, best.position_m, best.score, conf, matches, s)
 
 
-def projected_kernel(queries: np.ndarray, database: np.ndarray, dims: int = 32, rerank: int = 50,
+def projected_kernel(queries: np.ndarray, database: np.ndarray, dims: int = 32, rerank: int = 100,
                      seed: int = 0) -> np.ndarray:
     """The fast path's chi2 scores as a plain ``(Q, N) float32`` matrix.
 

@@ -51,7 +51,7 @@ HERE = Path(__file__).resolve().parent
 PI4_GFLOPS, PI5_GFLOPS = 14.0, 38.0
 METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
 K, CELLS, INDEX_N = 4000, 16, 90_000
-DIMS, RERANK = 32, 50  # ProjectedMatcher
+DIMS, RERANK = 32, 100  # ProjectedMatcher
 SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
 
