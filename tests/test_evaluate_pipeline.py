@@ -105,6 +105,14 @@ def test_evaluate_end_to_end_and_cached(tiny_world, tmp_path):
     stamp = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("*.np*")}
     evaluate(tmp_path, passes, rows, TINY, jobs=1, seed=0)
     assert stamp == {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("*.np*")}
+    # cache keys do not depend on where the output folder is: a copy is reused as it is
+    import shutil
+
+    moved = tmp_path / "moved"
+    shutil.copytree(tmp_path / "cache", moved / "cache")
+    before = sorted(p.relative_to(moved) for p in (moved / "cache").rglob("*.np*"))
+    evaluate(moved, passes, rows, TINY, jobs=1, seed=0)
+    assert sorted(p.relative_to(moved) for p in (moved / "cache").rglob("*.np*")) == before
     report = write_report(res_path, tmp_path, source="tiny world", preset_name="tiny")
     text = report.read_text()
     assert "| SIFT | chi2 |" in text

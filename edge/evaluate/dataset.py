@@ -7,8 +7,12 @@ frame count, corridor length) into :class:`PassInfo` records.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+import numpy as np
 
 from edge.errors import EvaluationError
 
@@ -20,7 +24,10 @@ SYNTHETIC_SCALES = ("mini", "paper")
 class PassInfo:
     """What the evaluation needs to know about one pass.
 
-    ``length_m`` is the largest ground-truth position of the pass, metres.
+    ``length_m`` is the largest ground-truth position of the pass, metres;
+    ``fingerprint`` a hash of its identity and content (route, id, device,
+    frame times, ground truth, creation time), which keys the cache instead
+    of the pass's location, so a moved or copied folder keeps its cache.
     """
 
     route: str
@@ -29,6 +36,7 @@ class PassInfo:
     path: str
     n_frames: int
     length_m: float
+    fingerprint: str = ""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -115,6 +123,10 @@ def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
         pos = p.positions()
         if len(pos) == 0:
             continue
+        digest = hashlib.sha1(np.asarray(p.times(), np.float64).tobytes())
+        digest.update(np.asarray(pos, np.float64).tobytes())
+        digest.update(json.dumps([route, meta.get("pass_id"), meta.get("device_profile"),
+                                  meta.get("created_wall")], default=str).encode())
         found.append(
             PassInfo(
                 route=route,
@@ -123,6 +135,7 @@ def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
                 path=str(path),
                 n_frames=len(pos),
                 length_m=float(max(pos)),
+                fingerprint=digest.hexdigest()[:16],
             )
         )
     if routes:

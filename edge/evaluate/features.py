@@ -115,7 +115,7 @@ def _thumbnails(info: PassInfo) -> np.ndarray:
 def sample_path(out: Path, info: PassInfo, method: str, frames: int, per_frame: int, seed: int,
                 backend: str = "onnx") -> Path:
     """Where :func:`sample_descriptors` keeps its result."""
-    k = cache.key(stage="samples", pass_path=info.path, n=info.n_frames, method=method,
+    k = cache.key(stage="samples", pass_key=info.fingerprint, n=info.n_frames, method=method,
                   frames=frames, per_frame=per_frame, seed=seed, backend=backend)
     return Path(out) / "samples" / method / f"{info.pass_id}-{k}.npy"
 
@@ -152,10 +152,10 @@ def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None
                   backend: str = "onnx", stride: int = 1) -> Path:
     """Where the ``(ceil(N / stride), E) float32`` encodings of a pass under ``vocab`` are kept."""
     if vocab is None:
-        k = cache.key(stage="raw", pass_path=info.path, n=info.n_frames, method=method,
+        k = cache.key(stage="raw", pass_key=info.fingerprint, n=info.n_frames, method=method,
                       backend=backend, stride=stride)
         return Path(out) / "encodings" / method / info.pass_id / f"raw-{k}.npy"
-    k = cache.key(stage="enc", pass_path=info.path, n=info.n_frames, method=method,
+    k = cache.key(stage="enc", pass_key=info.fingerprint, n=info.n_frames, method=method,
                   vocab=vocab.key, backend=backend, stride=stride)
     return Path(out) / "encodings" / method / info.pass_id / f"{vocab.name}-{k}.npy"
 

@@ -65,9 +65,20 @@ class MatchJob:
 
     @property
     def path(self) -> Path:
-        k = cache.key(stage="match", job={**self.__dict__, "out": None}, filter=_filter_name(),
-                      format=MATCH_FORMAT)
+        job = _relative({**self.__dict__, "out": None}, str(self.out))
+        k = cache.key(stage="match", job=job, filter=_filter_name(), format=MATCH_FORMAT)
         return Path(self.out) / "matches" / self.row_key / f"{self.query[0]}-{k}.npz"
+
+
+def _relative(obj, prefix: str):
+    """``obj`` with every string path under ``prefix`` made relative (location-free cache keys)."""
+    if isinstance(obj, str):
+        return obj[len(prefix):] if prefix and obj.startswith(prefix) else obj
+    if isinstance(obj, dict):
+        return {k: _relative(v, prefix) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_relative(v, prefix) for v in obj]
+    return obj
 
 
 def _filter_name() -> str | None:

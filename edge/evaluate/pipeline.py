@@ -73,7 +73,7 @@ def _positions(out: Path, info: PassInfo, stride: int = 1) -> tuple[str, str]:
     """Ground truth (metres) and ``t_mono`` of every ``stride``-th frame, as ``.npy`` paths."""
     from edge.passes import open_pass
 
-    k = cache.key(stage="positions", pass_path=info.path, n=info.n_frames, stride=stride)
+    k = cache.key(stage="positions", pass_key=info.fingerprint, n=info.n_frames, stride=stride)
     path = Path(out) / "positions" / f"{info.pass_id}-{k}.npy"
     times = path.with_name(f"{info.pass_id}-{k}.times.npy")
     if not (path.is_file() and times.is_file()):

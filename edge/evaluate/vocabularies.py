@@ -31,7 +31,7 @@ def vocab_ref(
 ) -> VocabRef:
     """The :class:`VocabRef` (name, path, key) of one vocabulary, trained or not."""
     kk = cache.key(stage="vocab", method=method, encoding=encoding, k=k, iterations=iterations,
-                   seed=seed, samples=sorted(str(p) for p in sample_paths))
+                   seed=seed, samples=sorted(Path(p).name for p in sample_paths))
     name = f"{route}-minus-{held_out}-{encoding}{k}"
     path = Path(out) / "vocabularies" / method / f"{name}-{kk}.npz"
     return VocabRef(name=name, encoding=encoding, path=str(path), key=kk)
