@@ -53,18 +53,21 @@ def method_status(method: str, backend: str = "onnx") -> str | None:
     return None
 
 
-def _sample_job(args):
+def sample_job(args):
+    """Worker: ``(out, info, method, preset, seed, backend)`` -> descriptor samples path."""
     out, info, method, preset, seed, backend = args
     return sample_descriptors(out, info, method, preset.frames_per_pass,
                               preset.descriptors_per_frame, seed, backend)
 
 
-def _vocab_job(args):
+def vocab_job(args):
+    """Worker: the arguments of :func:`edge.evaluate.vocabularies.train` -> vocabulary path."""
     ref, method, route, trained_on, samples, k, iterations, seed = args
     return train(ref, method, route, trained_on, samples, k, iterations, seed)
 
 
-def _encode_job(args):
+def encode_job(args):
+    """Worker: ``(out, info, method, refs, backend[, stride])`` -> encoding paths."""
     out, info, method, refs, backend, *stride = args
     return encode_pass(out, info, method, refs, backend, *stride)
 
@@ -124,7 +127,7 @@ def evaluate(
     t0 = time.perf_counter()
     sample_items = [(cdir, p, m, preset, seed, backend) for m in coded for p in passes]
     sample_paths = dict(zip([(a[2], a[1].pass_id) for a in sample_items],
-                            run_jobs(_sample_job, sample_items, jobs, "descriptor samples", "pass"),
+                            run_jobs(sample_job, sample_items, jobs, "descriptor samples", "pass"),
                             strict=True))
     timings["samples"] = time.perf_counter() - t0
 
@@ -139,7 +142,7 @@ def evaluate(
                 ref = vocab_ref(cdir, route, held, m, enc, k, smp, preset.kmeans_iterations, seed)
                 refs[(m, route, held, enc)] = ref
                 vocab_items.append((ref, m, route, train_ids, smp, k, preset.kmeans_iterations, seed))
-    run_jobs(_vocab_job, vocab_items, jobs, "vocabularies", "vocabulary")
+    run_jobs(vocab_job, vocab_items, jobs, "vocabularies", "vocabulary")
     timings["vocabularies"] = time.perf_counter() - t0
 
     # Route identification uses, for every other route, the vocabulary held out of its first pass.
@@ -154,7 +157,7 @@ def evaluate(
                       for e in encs_of[m]] if route_id else []
             enc_items.append((cdir, p, m, mine + theirs, backend, frame_stride))
     enc_items += [(cdir, p, m, None, backend, frame_stride) for m in raw for p in passes]
-    enc_paths = run_jobs(_encode_job, enc_items, jobs, "encodings", "pass")
+    enc_paths = run_jobs(encode_job, enc_items, jobs, "encodings", "pass")
     enc_of: dict[tuple[str, str, str], str] = {}  # (method, pass_id, vocab name or "raw")
     for item, paths in zip(enc_items, enc_paths, strict=True):
         _, p, m, vrefs, _, _ = item

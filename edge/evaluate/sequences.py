@@ -23,7 +23,7 @@ from edge.evaluate.config import Preset, Row
 from edge.evaluate.dataset import PassInfo, list_passes
 from edge.evaluate.kernels import kernel
 from edge.evaluate.parallel import run_jobs
-from edge.evaluate.pipeline import _encode_job, _sample_job, method_status
+from edge.evaluate.pipeline import encode_job, method_status, sample_job
 from edge.evaluate.placerec import pr_auc, recall_at_k
 from edge.evaluate.vocabularies import train, vocab_ref
 
@@ -69,7 +69,7 @@ def evaluate_sequences(
         else:
             refs = None
             if row.encoding in ("ha", "vlad"):
-                smp = run_jobs(_sample_job, [(cdir, a, row.method, preset, seed, backend)], 1,
+                smp = run_jobs(sample_job, [(cdir, a, row.method, preset, seed, backend)], 1,
                                f"{row.label} samples", "pass")
                 k = preset.k_ha if row.encoding == "ha" else preset.k_vlad
                 ref = vocab_ref(cdir, "sequence", b.pass_id, row.method, row.encoding, k, smp,
@@ -77,7 +77,7 @@ def evaluate_sequences(
                 train(ref, row.method, "sequence", [a.pass_id], smp, k,
                       preset.kmeans_iterations, seed)
                 refs = [ref]
-            enc_a, enc_b = run_jobs(_encode_job, [(cdir, a, row.method, refs, backend),
+            enc_a, enc_b = run_jobs(encode_job, [(cdir, a, row.method, refs, backend),
                                                   (cdir, b, row.method, refs, backend)],
                                     jobs, f"{row.label} encodings", "sequence")
             K = kernel(row.scoring, np.load(enc_b[0]), np.load(enc_a[0]))
