@@ -90,7 +90,8 @@ def run(args) -> int:
 
     t0 = step(f"synthetic world (mini, corridors C1..C{corridor}, 10 passes each) in {work / 'world'}")
     paths = generate(work / "world", corridors=corridor, passes=10, seed=args.seed, scale="mini",
-                     jobs=args.jobs)
+                     jobs=args.jobs, overwrite=True)
+    _forget_if_world_changed(work)
     passes = sorted(p for p in paths if p.parent.name == args.route)
     held = [p for p in passes if p.stem == f"{args.route}_{args.held_out}"]
     if not held:
@@ -186,6 +187,19 @@ def run(args) -> int:
     print(f"summary: {work / 'summary.json'}")
     print(f"total {time.perf_counter() - start:.0f} s")
     return 0
+
+
+def _forget_if_world_changed(work: Path) -> None:
+    """Drop the vocabulary, model and index made from an earlier world (other parameters
+    or another generator version), so nothing derived from old frames is reused."""
+    params = json.loads((work / "world" / "site.json").read_text()).get("params")
+    stamp = work / "world.stamp.json"
+    if stamp.exists() and json.loads(stamp.read_text()) == params:
+        return
+    for stale in [*work.glob("vocab_*.npz"), work / "model.onnx", work / "model.onnx.json",
+                  work / "site.sqlite"]:
+        stale.unlink(missing_ok=True)
+    stamp.write_text(json.dumps(params) + "\n")
 
 
 if __name__ == "__main__":

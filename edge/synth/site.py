@@ -203,6 +203,21 @@ def true_positions(pass_path) -> np.ndarray:
     return np.load(f)
 
 
+def generator_fingerprint() -> str:
+    """sha256 (first 16 hex digits) of the world generator's sources, ``edge/synth/*.py``.
+
+    Stored with a site's parameters, so a site made by an older generator is
+    never silently reused as if it were what the current code renders.
+    """
+    import hashlib
+
+    digest = hashlib.sha256()
+    for source in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(source.name.encode())
+        digest.update(source.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def _is_complete(path: Path) -> bool:
     from edge.passes import open_pass
 
@@ -238,6 +253,7 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
     from edge.progress import progress
 
     params = resolve(corridors, passes, seed, scale, size, stride, lengths)
+    params["generator"] = generator_fingerprint()
     jobs = (os.cpu_count() or 1) if jobs is None else _check_int("jobs", jobs, 1, 256)
     out = Path(out)
     site_file = out / "site.json"
@@ -250,8 +266,9 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
         if old != params:
             if not overwrite:
                 raise ConfigError(
-                    f"{out} holds a synthetic site made with other parameters ({old}); "
-                    "choose another output directory or overwrite it"
+                    f"{out} holds a synthetic site made with other parameters or by another "
+                    f"version of the generator ({old}); choose another output directory "
+                    "or overwrite it (edge synth --overwrite)"
                 )
             if (out / "passes").is_dir():
                 shutil.rmtree(out / "passes")
