@@ -30,11 +30,7 @@ def synthetic_walk(route: str, pass_no: int = 1, seed: int = 0, fps: float = 15.
     """
     from edge.hardware.clock import ManualClock
     from edge.synth.camera import SyntheticCamera
-    from edge.synth.motion import frame_times, walk
-    from edge.synth.profiles import PROFILES
-    from edge.synth.scene import build_scene
-    from edge.synth.site import profile_for, resolve
-    from edge.synth.world import build_corridor, pass_conditions
+    from edge.synth.site import pass_setup, profile_for, resolve
 
     m = re.fullmatch(r"[Cc](\d+)", route)
     if not m or int(m.group(1)) < 1:
@@ -43,20 +39,13 @@ def synthetic_walk(route: str, pass_no: int = 1, seed: int = 0, fps: float = 15.
     if not 1 <= pass_no <= passes:
         raise ConfigError(f"synthetic pass P{pass_no:02d}: expected P01..P{passes:02d}")
     params = resolve(corridor + 1, passes, seed, "mini", None, 1, None)
-    length = params["lengths"][corridor]
     pass_index = pass_no - 1
-    profile = PROFILES[profile_for(pass_index, passes)]
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 15485863, corridor, pass_index]))
-    spec = build_corridor(corridor, length, seed)
-    traj = walk(spec.length, profile, rng)
-    cond = pass_conditions(spec, pass_index, seed, traj.duration, traj.position)
-    scene = build_scene(spec, cond)
-    sensor_fps = float(rng.uniform(*profile.fps))
-    captures = frame_times(traj.duration, sensor_fps, rng)
-    stride = max(1, int(round(sensor_fps / fps)))
-    clock = ManualClock(start=1000.0)
-    camera = SyntheticCamera(scene, traj, profile, clock, 208, 117, sensor_fps, captures, stride,
-                             rng, t0=1000.0)
+    setup = pass_setup(corridor, params["lengths"][corridor], pass_index,
+                       profile_for(pass_index, passes), seed)
+    stride = max(1, int(round(setup.fps / fps)))
+    clock = ManualClock(start=setup.t0)
+    camera = SyntheticCamera(setup.scene, setup.trajectory, setup.profile, clock, 208, 117,
+                             setup.fps, setup.captures, stride, setup.rng, t0=setup.t0)
     with camera:
         while True:
             frame = camera.read()
