@@ -21,17 +21,17 @@ def test_fps_floor_reported_once_and_cleared():
     m, clock = _monitor(fps_floor=20.0, fps_window_s=2.0, wheel_idle="off", ntp="off")
     m.start()
     found = []
-    for k in range(90):  # 3 s at 30 fps, then 3 s at 10 fps, then 30 fps again
+    for _ in range(90):  # 3 s at 30 fps, then 3 s at 10 fps, then 30 fps again
         clock.advance(1 / 30)
         m.frame(clock.monotonic())
         found += m.update(clock.monotonic())
-    for k in range(30):
+    for _ in range(30):
         clock.advance(1 / 10)
         m.frame(clock.monotonic())
         found += m.update(clock.monotonic())
     assert [(f.check, f.active) for f in found] == [("fps", True)]
     assert "below the floor" in found[0].message and m.fps() == pytest.approx(10.0, abs=0.6)
-    for k in range(120):
+    for _ in range(120):
         clock.advance(1 / 30)
         m.frame(clock.monotonic())
         found += m.update(clock.monotonic())

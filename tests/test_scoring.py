@@ -18,7 +18,7 @@ def _chi2_long(a, b):
     a = a / np.linalg.norm(a) if a.any() else a
     b = b / np.linalg.norm(b) if b.any() else b
     total = 0.0
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         if x + y > 0:
             total += (x - y) ** 2 / (x + y)
     return total

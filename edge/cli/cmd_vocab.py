@@ -81,10 +81,9 @@ def _pass_paths(items: list[Path]) -> list[Path]:
 def run_train(args) -> int:
     from edge.cli.cmd_describe import parse_params
     from edge.errors import ConfigError
+    from edge.graphs.encoders import DEFAULT_WORDS
     from edge.passes import open_pass
     from edge.vocab import train_vocabulary
-
-    from edge.graphs.encoders import DEFAULT_WORDS
 
     k = args.k if args.k is not None else DEFAULT_WORDS[args.encoding]
     readers = [open_pass(p) for p in _pass_paths(args.passes)]
