@@ -147,3 +147,24 @@ def test_projected_kernel_matrix(index):
         np.stack([scoring.chi2_kernel(q, dense) for q in queries]), axis=1)) >= 0.8
     with pytest.raises(ModelError, match="same vocabulary"):
         projected_kernel(queries[:, :10], dense)
+
+
+def test_chi2_feature_map_approximates_the_kernel_terms():
+    from edge.index.fast import feature_map
+
+    x = np.array([0.01, 0.05, 0.2, 0.5, 1.0], np.float32)
+    f = feature_map(x)
+    assert f.shape == (5, 3)
+    exact = 2 * np.outer(x, x) / (x[:, None] + x[None, :])
+    near = np.abs(np.log(x[:, None] / x[None, :])) <= np.log(10.0)  # within a decade
+    np.testing.assert_allclose((f @ f.T)[near], exact[near], rtol=0.1)
+    np.testing.assert_allclose(feature_map(x, "hellinger")[:, 0] ** 2, x, rtol=1e-6)
+
+
+def test_both_feature_maps_serve_queries(index):
+    db, dense, queries = index
+    for feature in ("chi2", "hellinger"):
+        m = ProjectedMatcher(db, dims=16, rerank=30, feature=feature)
+        assert m.recall_at(queries[:20]) >= 0.8
+    with pytest.raises(ConfigError, match="feature"):
+        ProjectedMatcher(db, feature="cosine")

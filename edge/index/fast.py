@@ -6,12 +6,14 @@ of the index's non-zeros, tens of milliseconds at the paper's 90,000 frames.
 :class:`ProjectedMatcher` answers the same question in two steps:
 
 1. **compact scores** for all ``N`` rows: each L2-normalised histogram
-   ``b`` is mapped to ``sqrt(b)`` (the Hellinger map, whose dot products
-   ``sum_i sqrt(a_i b_i)`` bound the chi2 kernel ``sum_i 2 a_i b_i / (a_i + b_i)``
-   from above and rank rows alike) and projected on its first ``dims``
-   principal directions (uncentred, a randomised SVD of at most
-   ``fit_rows`` rows of the index itself, Halko et al. 2011), ``(N, dims)
-   float32``.  A query costs one ``(N, dims) @ (dims,)`` product;
+   ``b`` goes through an explicit feature map whose dot products
+   approximate the chi2 kernel ``sum_i 2 a_i b_i / (a_i + b_i)`` (the
+   homogeneous kernel map of order 1, three values a word, :func:`feature_map`;
+   or the Hellinger map ``sqrt(b)``, whose dot products bound it from above)
+   and is projected on its first ``dims`` principal directions (uncentred,
+   a randomised SVD of at most ``fit_rows`` rows of the index itself, Halko
+   et al. 2011), ``(N, dims) float32``.  A query costs one ``(N, dims) @
+   (dims,)`` product;
 2. **exact re-ranking**: the ``rerank`` rows with the best compact scores get
    their exact chi2 kernel from their sparse histograms (``O(rerank * nnz)``).
 
@@ -26,9 +28,11 @@ among the ``rerank`` candidates; ``recall_at`` measures how often it is.
 restriction, confidence) with routes held as integer codes, which avoids
 comparing ``N`` strings per query.
 
-Memory: ``N * dims * 4`` bytes for the projections (23 MB for 90,000 rows
-at 64 dims, 12 MB at the default 32) besides the sparse rows.  Load: ``O(nnz * dims)`` (blocks of
-dense ``(rows, K) @ (K, dims)`` products).  NumPy only (device side).
+Memory: ``N * dims * 4`` bytes for the projections (12 MB for 90,000 rows
+at the default 32 dims) besides the sparse rows.  Load: ``F`` dense
+``(rows, K) @ (K, dims)`` products per block of rows (``F`` = 3 values a
+word for the chi2 map; about 7 s of one x86 core for 90,000 rows).  NumPy
+only (device side).
 """
 
 from __future__ import annotations
@@ -57,6 +61,33 @@ def _block_dense(indptr, words, values, r0: int, r1: int, dim: int) -> np.ndarra
     rows = np.repeat(np.arange(r1 - r0), np.diff(indptr[r0:r1 + 1]))
     out[rows, words[lo:hi]] = values[lo:hi]
     return out
+
+
+FEATURES = ("chi2", "hellinger")
+#: Sampling period of the chi2 map (VLFeat's default for order 1: 2 pi / (5.86 + 3.65)).
+CHI2_PERIOD = 2.0 * np.pi / (5.86 + 3.65)
+
+
+def feature_map(values: np.ndarray, feature: str = "chi2") -> np.ndarray:
+    """Explicit feature map of positive histogram values ``(n,) -> (n, F) float32``.
+
+    ``"chi2"``: the homogeneous kernel map of order 1 of the additive chi2
+    kernel ``2xy / (x + y)`` (Vedaldi and Zisserman, PAMI 2012; VLFeat
+    ``vl_homkermap``, uniform window): ``sqrt(L k(0) x)``,
+    ``sqrt(2 L k(L) x) cos(L log x)``, ``sqrt(2 L k(L) x) sin(L log x)`` with
+    ``k(l) = sech(pi l)`` and period ``L`` = :data:`CHI2_PERIOD`, so that
+    ``<psi(x), psi(y)>`` approximates ``2xy / (x + y)``.  ``"hellinger"``:
+    ``sqrt(x)`` (an upper bound of the chi2 terms).
+    """
+    x = np.asarray(values, np.float64)
+    if feature == "hellinger":
+        return np.sqrt(x)[:, None].astype(np.float32)
+    lam = CHI2_PERIOD
+    k0, k1 = 1.0, 1.0 / np.cosh(np.pi * lam)
+    c = np.sqrt(2.0 * lam * k1 * x)
+    ang = lam * np.log(np.maximum(x, 1e-30))
+    return np.stack([np.sqrt(lam * k0 * x), c * np.cos(ang), c * np.sin(ang)], axis=1
+                    ).astype(np.float32)
 
 
 def fit_projection(rows: np.ndarray, dims: int, seed: int = 0, power: int = 2) -> np.ndarray:
@@ -89,11 +120,15 @@ class ProjectedMatcher(Matcher):
     rerank : rows re-ranked exactly per query (at least the ``k`` asked for).
     fit_rows : rows of the index used to fit the projection.
     seed : seed of the row sample and of the randomised SVD.
+    feature : ``"chi2"`` (explicit chi2 map, 3 values a word) or ``"hellinger"``
+        (``sqrt``, 1 value a word); see :func:`feature_map`.
     """
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
-                 fit_rows: int = 4000, seed: int = 0) -> None:
+                 fit_rows: int = 4000, seed: int = 0, feature: str = "chi2") -> None:
         name = db.model.get("scoring")
+        if feature not in FEATURES:
+            raise ConfigError(f"unknown feature map {feature!r}; choose one of {', '.join(FEATURES)}")
         if name != "chi2":
             raise ConfigError(
                 f"ProjectedMatcher serves chi2-scored histograms, not {name!r} encodings; "
@@ -121,27 +156,35 @@ class ProjectedMatcher(Matcher):
         norms = np.sqrt(np.bincount(rows, weights=values.astype(np.float64) ** 2, minlength=self.n))
         values = (values / np.where(norms > 0, norms, 1.0)[rows]).astype(np.float32)
         self._indptr, self._words, self._values = indptr, words, values
-        root = np.sqrt(values)
+        self.feature = feature
+        feats = feature_map(values, feature)  # (nnz, F)
+        f = feats.shape[1]
         rng = np.random.default_rng(seed)
         pick = np.sort(rng.choice(self.n, size=min(self.n, int(fit_rows)), replace=False))
         lens = indptr[pick + 1] - indptr[pick]
         at = np.repeat(indptr[pick] - np.cumsum(np.r_[0, lens[:-1]]), lens) + np.arange(lens.sum())
-        sample = np.zeros((pick.size, self.dim), np.float32)
-        sample[np.repeat(np.arange(pick.size), lens), words[at]] = root[at]
-        self.projection = fit_projection(sample, int(dims), seed)  # (K, d)
+        sample = np.zeros((pick.size, self.dim * f), np.float32)
+        cols = (words[at, None] * f + np.arange(f)).ravel()
+        sample[np.repeat(np.arange(pick.size), lens * f), cols] = feats[at].ravel()
+        self.projection = fit_projection(sample, int(dims), seed)  # (F * K, d)
+        del sample
         self.dims = self.projection.shape[1]
-        self._z = np.empty((self.n, self.dims), np.float32)
-        for r0 in range(0, self.n, 2048):
-            r1 = min(self.n, r0 + 2048)
-            self._z[r0:r1] = _block_dense(indptr, words, root, r0, r1, self.dim) @ self.projection
+        self._z = np.zeros((self.n, self.dims), np.float32)
+        for j in range(f):  # one (rows, K) block per feature: bounded temporary memory
+            pj = np.ascontiguousarray(self.projection[j::f])
+            for r0 in range(0, self.n, 2048):
+                r1 = min(self.n, r0 + 2048)
+                self._z[r0:r1] += _block_dense(indptr, words, feats[:, j], r0, r1, self.dim) @ pj
 
     # -- scores ------------------------------------------------------------
     def compact_scores(self, q: np.ndarray) -> np.ndarray:
-        """``(N,) float32`` projected Hellinger scores of the ``(K,)`` query ``q``."""
+        """``(N,) float32`` projected feature-map scores of the ``(K,)`` query ``q``."""
         a = self._query(q)
         nz = np.flatnonzero(a > 0)
-        zq = np.sqrt(a[nz]).astype(np.float32) @ self.projection[nz]
-        return self._z @ zq
+        feats = feature_map(a[nz].astype(np.float32), self.feature)
+        f = feats.shape[1]
+        rows = (nz[:, None] * f + np.arange(f)).ravel()
+        return self._z @ (feats.ravel() @ self.projection[rows])
 
     def exact_scores(self, q: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(len(rows),) float64`` exact chi2 kernel of ``q`` against ``rows``."""

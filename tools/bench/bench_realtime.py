@@ -242,13 +242,13 @@ def method_stages(method: str, work: Path, frames, rng, bg) -> tuple[list[dict],
     return rows, paths
 
 
-def end_to_end(path: Path, matcher, frames, n_frames: int = 12) -> tuple[float, float]:
+def end_to_end(path: Path, matcher, frames, n_frames: int = 15) -> tuple[float, float]:
     """Median CPU / wall ms of ``Localizer.push`` per frame (filter on), after the window fills."""
     from edge.graphs.runtime import load_encoder
     from edge.localize.pipeline import Localizer
 
     loc = Localizer(load_encoder(path, threads=1), matcher, use_filter=True)
-    for i in range(loc.encoder.window + 1):
+    for i in range(loc.encoder.window + 4):
         loc.push(frames[i % len(frames)], i / 15.0)
     cpu, wall = [], []
     for i in range(n_frames):
@@ -267,7 +267,14 @@ def _row(label, cpu, wall, gflop, peak) -> str:
 
 
 def run(work: Path) -> None:
-    """Measure and print everything (module docstring)."""
+    """Measure and print everything (module docstring), BLAS limited to one thread."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        _run(Path(work))
+
+
+def _run(work: Path) -> None:
     from edge.index import Matcher
     from edge.index.fast import ProjectedMatcher
     from edge.localize.filter import GridFilter
@@ -334,7 +341,7 @@ def run(work: Path) -> None:
         else:
             print(_row(f"{method} query exact", *q_exact, g_exact, peak))
             print(_row(f"{method} query fast", *q_fast, g_fast, peak))
-            e2e.append((method, "exact", end_to_end(paths["exact"], exact_m, thumbs, 5),
+            e2e.append((method, "exact", end_to_end(paths["exact"], exact_m, thumbs, 7),
                         desc_g + rows[1]["gflop"] + g_exact))
             e2e.append((method, "fast", end_to_end(paths["fast"], fast_m, thumbs),
                         desc_g + rows[2]["gflop"] + g_fast))
@@ -343,7 +350,7 @@ def run(work: Path) -> None:
           f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU)")
 
     print("\nquery time against index size (CPU ms per query, median; chi2 HA-4000)")
-    print(f"{'frames':>8} {'exact ms':>9} {'fast ms':>8} {'recall':>7} {'same place':>11}")
+    print(f"{'frames':>8} {'exact ms':>9} {'fast ms':>8} {'recall':>7} {'score ratio':>12}")
     for n in SIZES:
         sub = subset(db, np.linspace(0, INDEX_N - 1, n).astype(np.int64)) if n != INDEX_N else db
         em = exact_m if n == INDEX_N else Matcher(sub)
@@ -352,12 +359,12 @@ def run(work: Path) -> None:
         it2 = iter(qq * 10)
         te = timed(lambda em=em, it2=it2: em.query(next(it2)), 5)[0]
         tf = timed(lambda fm=fm, it2=it2: fm.query(next(it2)), 9)[0]
-        same = np.mean([(a.route, round(a.position_m, 2)) == (b.route, round(b.position_m, 2))
-                        for a, b in ((fm.query(q).matches[0], em.query(q).matches[0]) for q in qq)])
-        print(f"{n:>8} {te:>9.2f} {tf:>8.2f} {fm.recall_at(np.array(qq), em):>7.2f} {same:>11.2f}",
-              flush=True)
-    print("(recall: the exact best row is among the re-ranked; same place: fast and exact answer "
-          "the same route and position)")
+        ratio = [float(em.scores(q)[fm.query(q).matches[0].row] / em.scores(q).max()) for q in qq]
+        print(f"{n:>8} {te:>9.2f} {tf:>8.2f} {fm.recall_at(np.array(qq), em):>7.2f} "
+              f"{np.median(ratio):>6.4f} (min {min(ratio):.4f})", flush=True)
+    print("(recall: the exact best row is among the re-ranked; score ratio: exact chi2 of the fast "
+          "answer over the exact best's; this index has 15 statistically identical visits of every "
+          "place, so near-ties abound)")
 
     print("\nend to end (Localizer.push: stream encoder + query over "
           f"{INDEX_N} frames + filter), one thread")
