@@ -52,6 +52,7 @@ PI4_GFLOPS, PI5_GFLOPS = 14.0, 38.0
 METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
 K, CELLS, INDEX_N = 4000, 16, 90_000
 DIMS, RERANK = 32, 100  # ProjectedMatcher
+RERANKS = (100, 1000)  # compared in the table of query time against index size
 SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
 
@@ -350,21 +351,27 @@ def _run(work: Path) -> None:
           f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU)")
 
     print("\nquery time against index size (CPU ms per query, median; chi2 HA-4000)")
-    print(f"{'frames':>8} {'exact ms':>9} {'fast ms':>8} {'recall':>7} {'score ratio':>12}")
+    print(f"{'frames':>8} {'exact ms':>9} " + " ".join(
+        f"{'R=' + str(r) + ' ms':>10} {'recall':>6} {'score ratio (min)':>18}" for r in RERANKS))
     for n in SIZES:
         sub = subset(db, np.linspace(0, INDEX_N - 1, n).astype(np.int64)) if n != INDEX_N else db
         em = exact_m if n == INDEX_N else Matcher(sub)
         fm = fast_m if n == INDEX_N else ProjectedMatcher(sub, dims=DIMS, rerank=RERANK)
         qq = [fresh_draw(sub.row(int(i)), rng) for i in rng.integers(0, n, 15)]
+        exact_scores = [em.scores(q) for q in qq]
         it2 = iter(qq * 10)
-        te = timed(lambda em=em, it2=it2: em.query(next(it2)), 5)[0]
-        tf = timed(lambda fm=fm, it2=it2: fm.query(next(it2)), 9)[0]
-        ratio = [float(em.scores(q)[fm.query(q).matches[0].row] / em.scores(q).max()) for q in qq]
-        print(f"{n:>8} {te:>9.2f} {tf:>8.2f} {fm.recall_at(np.array(qq), em):>7.2f} "
-              f"{np.median(ratio):>6.4f} (min {min(ratio):.4f})", flush=True)
-    print("(recall: the exact best row is among the re-ranked; score ratio: exact chi2 of the fast "
-          "answer over the exact best's; this index has 15 statistically identical visits of every "
-          "place, so near-ties abound)")
+        line = f"{n:>8} {timed(lambda em=em, it2=it2: em.query(next(it2)), 5)[0]:>9.2f}"
+        for r in RERANKS:
+            fm.rerank = min(r, n)
+            tf = timed(lambda fm=fm, it2=it2: fm.query(next(it2)), 9)[0]
+            ratio = [float(s[fm.query(q).matches[0].row] / s.max())
+                     for q, s in zip(qq, exact_scores, strict=True)]
+            rec = fm.recall_at(np.array(qq), em)
+            line += f" {tf:>10.2f} {rec:>6.2f} {np.median(ratio):>10.4f} ({min(ratio):.3f})"
+        fm.rerank = min(RERANK, n)
+        print(line, flush=True)
+    print("(R: rows re-ranked exactly; recall: the exact best row is among them; score ratio: "
+          "exact chi2 of the fast answer over the exact best's, median and min over 15 queries)")
 
     print("\nend to end (Localizer.push: stream encoder + query over "
           f"{INDEX_N} frames + filter), one thread")
