@@ -31,7 +31,8 @@ comparing ``N`` strings per query.
 Memory: ``N * dims * 4`` bytes for the projections (12 MB for 90,000 rows
 at the default 32 dims) besides the sparse rows.  Load: ``F`` dense
 ``(rows, K) @ (K, dims)`` products per block of rows (``F`` = 3 values a
-word for the chi2 map; about 7 s of one x86 core for 90,000 rows).  NumPy
+word for the chi2 map; about 10 s of one x86 core for 90,000 rows, most of
+it the feature map of every stored value).  NumPy
 only (device side).
 """
 
@@ -79,15 +80,20 @@ def feature_map(values: np.ndarray, feature: str = "chi2") -> np.ndarray:
     ``<psi(x), psi(y)>`` approximates ``2xy / (x + y)``.  ``"hellinger"``:
     ``sqrt(x)`` (an upper bound of the chi2 terms).
     """
-    x = np.asarray(values, np.float64)
+    x = np.asarray(values, np.float32)
     if feature == "hellinger":
-        return np.sqrt(x)[:, None].astype(np.float32)
-    lam = CHI2_PERIOD
-    k0, k1 = 1.0, 1.0 / np.cosh(np.pi * lam)
-    c = np.sqrt(2.0 * lam * k1 * x)
-    ang = lam * np.log(np.maximum(x, 1e-30))
-    return np.stack([np.sqrt(lam * k0 * x), c * np.cos(ang), c * np.sin(ang)], axis=1
-                    ).astype(np.float32)
+        return np.sqrt(x)[:, None]
+    lam = np.float32(CHI2_PERIOD)
+    k1 = np.float32(1.0 / np.cosh(np.pi * CHI2_PERIOD))
+    out = np.empty((x.size, 3), np.float32)
+    root = np.sqrt(x)
+    np.multiply(root, np.sqrt(lam), out=out[:, 0])
+    ang = np.log(np.maximum(x, np.float32(1e-30)))
+    ang *= lam
+    c = root * np.sqrt(np.float32(2.0) * lam * k1)
+    np.multiply(c, np.cos(ang), out=out[:, 1])
+    np.multiply(c, np.sin(ang), out=out[:, 2])
+    return out
 
 
 def fit_projection(rows: np.ndarray, dims: int, seed: int = 0, power: int = 2) -> np.ndarray:
