@@ -33,6 +33,12 @@ reach it.  A node that receives fewer than ``b`` samples repeats them (and
 an empty node its parent's centre); the repeats can never win, so their
 leaves stay empty words.
 
+:class:`WordCells` (:func:`word_cells`) keeps a flat vocabulary's words and
+only groups them into cells for a two-stage search (best cell, then best
+word of that cell): the histogram is the exact HA's whenever the exact word
+lies in the descriptor's cell.  Measured (``docs/REALTIME.md``), it is the
+one of the three that keeps the localization error near the exact HA's.
+
 :class:`VocabularyTree` holds the levels and a :class:`~edge.vocab.Vocabulary`
 of the leaves (provenance: method, route, training passes, seed), so
 :func:`edge.vocab.ensure_not_trained_on` and the graph builders work with it
