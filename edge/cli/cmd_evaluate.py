@@ -49,6 +49,10 @@ def register(subparsers) -> None:
     p.add_argument("--backend", choices=("onnx", "reference"), default="onnx",
                    help="descriptors from the device's ONNX graphs (default, faster) or from "
                    "the NumPy reference implementations")
+    p.add_argument("--fast-path", default="sf_gabor", metavar="METHODS",
+                   help="comma-separated methods whose HA/chi2 row is also evaluated through the "
+                   "real-time fast path (word-cells encoder; and with the projected chi2 query), "
+                   "shown beside the exact row (default: sf_gabor; all; none to skip)")
     p.add_argument("--no-route-id", action="store_true",
                    help="skip route identification (saves one encoding per other route)")
     p.add_argument("--tolerance", type=int, default=2,
@@ -73,6 +77,6 @@ def run(args: argparse.Namespace) -> int:
                             methods=args.methods, routes=args.routes, preset=preset,
                             k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs, seed=args.seed,
                             route_id=not args.no_route_id, backend=args.backend,
-                            frame_stride=args.frame_stride)
+                            frame_stride=args.frame_stride, fast_path=args.fast_path)
     print(report)
     return 0

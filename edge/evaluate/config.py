@@ -27,25 +27,43 @@ class Row:
 
     ``method``: descriptor module name (``edge.descriptors``) or ``"random"``;
     ``encoding``: ``"ha"``, ``"vlad"``, ``"none"`` or ``"random"``;
-    ``scoring``: ``"chi2"``, ``"hellinger"``, ``"euclidean"`` or ``"random"``.
+    ``scoring``: ``"chi2"``, ``"hellinger"``, ``"euclidean"`` or ``"random"``;
+    ``fast``: ``""`` for the exact row, or one of :data:`FAST_VARIANTS` for
+    the real-time fast path of an HA / chi2 row (``"cells"``: the histograms
+    of :func:`edge.vocab.tree.word_cells`' two-stage search, as the fast ONNX
+    graph computes them; ``"cells+projected"``: the same histograms scored by
+    :func:`edge.index.fast.projected_kernel` instead of the exact chi2 kernel).
     """
 
     method: str
     encoding: str
     scoring: str
+    fast: str = ""
 
     @property
     def key(self) -> str:
-        """File-system name, e.g. ``sf_gabor-ha``."""
-        return f"{self.method}-{self.encoding}"
+        """File-system name, e.g. ``sf_gabor-ha`` (``sf_gabor-ha-cells``, ``sf_gabor-ha-cells-projected``)."""
+        base = f"{self.method}-{self.encoding}"
+        return f"{base}-{self.fast.replace('+', '-')}" if self.fast else base
 
     @property
     def label(self) -> str:
-        """Table label, e.g. ``SF_GABOR chi2``."""
+        """Table label, e.g. ``SF_GABOR chi2`` (``SF_GABOR chi2 fast``, ``SF_GABOR chi2 fast+projected``)."""
         name = {"dsift": "SIFT"}.get(self.method, self.method.upper())
         metric = {"chi2": "chi2", "hellinger": "Hellinger", "euclidean": "Euclidean", "random": ""}
-        return f"{name} {metric[self.scoring]}".strip()
+        suffix = {"": "", "cells": " fast", "cells+projected": " fast+projected"}[self.fast]
+        return f"{name} {metric[self.scoring]}".strip() + suffix
 
+    @property
+    def exact(self) -> Row:
+        """The exact row this row is a fast variant of (itself when exact)."""
+        return Row(self.method, self.encoding, self.scoring)
+
+
+#: Fast-path variants of an HA / chi2 row (:attr:`Row.fast`), in table order.
+FAST_VARIANTS = ("cells", "cells+projected")
+#: Cells of the fast encoder's two-stage word search (docs/REALTIME.md's choice).
+FAST_CELLS = 16
 
 PATCH_METHODS = ("sf_gabor", "st_gauss", "st_gabor", "dsift", "hog3d")
 
@@ -116,3 +134,29 @@ def select_rows(methods: str | None) -> list[Row]:
     if not chosen:
         raise ConfigError("--methods is empty; name at least one method, e.g. sf_gabor")
     return chosen
+
+
+def add_fast_rows(rows: list[Row], methods: str | None) -> list[Row]:
+    """``rows`` with the fast-path variants after each HA / chi2 row of ``methods``.
+
+    ``methods``: comma-separated descriptor names (``all`` for every HA / chi2
+    row in ``rows``; empty or ``none`` for no fast rows).  A named method
+    without an HA / chi2 row among ``rows`` is skipped (it was not selected).
+    """
+    names = {m.strip().lower().replace("-", "_") for m in (methods or "").split(",") if m.strip()}
+    names = {{"sift": "dsift", "dense_sift": "dsift"}.get(n, n) for n in names} - {"none"}
+    if not names:
+        return list(rows)
+    known = set(PATCH_METHODS)
+    bad = sorted(names - known - {"all"})
+    if bad:
+        raise ConfigError(f"--fast-path {', '.join(bad)}: the fast path serves HA / chi2 rows; "
+                          f"choose from {', '.join(PATCH_METHODS)}, all or none")
+    out: list[Row] = []
+    for r in rows:
+        out.append(r)
+        if (not r.fast and r.encoding == "ha" and r.scoring == "chi2"
+                and ("all" in names or r.method in names)):
+            out.extend(Row(r.method, r.encoding, r.scoring, f) for f in FAST_VARIANTS
+                       if Row(r.method, r.encoding, r.scoring, f) not in rows)
+    return out

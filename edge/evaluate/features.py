@@ -38,9 +38,31 @@ class VocabRef:
     """A trained vocabulary on disk: ``name`` is unique per route and method."""
 
     name: str
-    encoding: str  # "ha" or "vlad"
-    path: str  # .npy of (K, D) float32 words
+    encoding: str  # "ha", "vlad" or "ha_cells" (HA through the fast path's word cells)
+    path: str  # the saved vocabulary (.npz of (K, D) float32 words)
     key: str
+    cells: int = 0  # "ha_cells": cells of edge.vocab.tree.word_cells ...
+    cells_seed: int = 0  # ... and the seed of their k-means
+
+
+def cells_ref(ref: VocabRef, cells: int, seed: int = 0) -> VocabRef:
+    """The fast encoder of the HA vocabulary ``ref``: the same words, searched in ``cells`` cells.
+
+    Its encodings are :meth:`edge.vocab.tree.WordCells.encode` of
+    ``word_cells(vocabulary, cells, seed)``, the histogram the fast ONNX graph
+    (:func:`edge.graphs.tree.build_tree_model`) computes.
+    """
+    return VocabRef(name=f"{ref.name}-cells{cells}", encoding="ha_cells", path=ref.path,
+                    key=cache.key(stage="cells", vocab=ref.key, cells=cells, seed=seed),
+                    cells=cells, cells_seed=seed)
+
+
+@lru_cache(maxsize=64)
+def _word_cells(path: str, cells: int, seed: int):
+    from edge.vocab.model import Vocabulary
+    from edge.vocab.tree import word_cells
+
+    return word_cells(Vocabulary.load(path), cells=cells, seed=seed)
 
 
 #: How descriptors are computed: the device's ONNX graphs (``edge.graphs.desc_<name>``,
@@ -178,7 +200,9 @@ def encode_pass(
     todo = [(v, p) for v, p in zip(targets, paths, strict=True) if not p.is_file()]
     if not todo:
         return paths
-    coded = [(v, p) for v, p in todo if v is not None]
+    coded = [(v, p) for v, p in todo if v is not None and v.encoding != "ha_cells"]
+    celled = [(_word_cells(v.path, v.cells, v.cells_seed), p) for v, p in todo
+              if v is not None and v.encoding == "ha_cells"]
     encoder = MultiEncoder([(v.encoding, load_words(v.path)) for v, _ in coded])
     rows: dict[str, list[np.ndarray]] = {str(p): [] for _, p in todo}
     thumbs = _thumbnails(info)
@@ -186,7 +210,9 @@ def encode_pass(
         if coded:
             for (_, p), enc in zip(coded, encoder(desc), strict=True):
                 rows[str(p)].append(enc)
-        if len(coded) < len(todo):
+        for cells, p in celled:
+            rows[str(p)].append(cells.encode(desc))
+        if len(coded) + len(celled) < len(todo):
             rows[str(next(p for v, p in todo if v is None))].append(
                 np.asarray(desc, dtype=np.float32).reshape(-1))
     for _, p in todo:

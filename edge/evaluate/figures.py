@@ -30,8 +30,9 @@ def _plt():
 
 
 def ok_rows(results: dict) -> list[dict]:
-    """Rows that ran, with the ``all`` setting summarised."""
-    return [r for r in results["rows"] if r.get("status") == "ok" and "all" in r.get("settings", {})]
+    """Rows that ran, with the ``all`` setting summarised (fast-path rows are in the report's own table)."""
+    return [r for r in results["rows"] if r.get("status") == "ok" and "all" in r.get("settings", {})
+            and not r.get("fast")]
 
 
 def ranked(results: dict) -> list[dict]:

@@ -3,7 +3,8 @@
 ``kernel(scoring, queries (Q, E), database (N, E)) -> (Q, N) float32``, larger
 is closer, with the definitions of :mod:`edge.scoring` (exact additive chi2
 on L2-normalised histograms; Hellinger = signed square root, L2, dot;
-negative Euclidean distance).  The database is normalised once, and chi2
+negative Euclidean distance; ``chi2_projected`` = the real-time fast path's
+chi2 scores, :func:`edge.index.fast.projected_kernel`).  The database is normalised once, and chi2
 touches only the words present in each query (METHODS.md: only shared words
 contribute), so a query pass against nine others costs a few matrix products.
 """
@@ -15,8 +16,9 @@ import numpy as np
 from edge.errors import EvaluationError
 from edge.scoring import hellinger_normalise, l2_normalise
 
-#: Scorings accepted by :func:`kernel`; ``random`` is RANDOM's uniform scores.
-KERNEL_SCORINGS = ("chi2", "hellinger", "euclidean", "random")
+#: Scorings accepted by :func:`kernel`; ``random`` is RANDOM's uniform scores,
+#: ``chi2_projected`` the fast path's compact projection with exact re-ranking.
+KERNEL_SCORINGS = ("chi2", "chi2_projected", "hellinger", "euclidean", "random")
 
 
 def chi2_matrix(q: np.ndarray, db: np.ndarray) -> np.ndarray:
@@ -56,6 +58,10 @@ def kernel(scoring: str, q: np.ndarray, db: np.ndarray, seed: int = 0) -> np.nda
         )
     if scoring == "chi2":
         return chi2_matrix(q, db)
+    if scoring == "chi2_projected":
+        from edge.index.fast import projected_kernel
+
+        return projected_kernel(q, db, seed=seed % (2**32))
     if scoring == "hellinger":
         return (hellinger_normalise(q).astype(np.float32)
                 @ hellinger_normalise(db).astype(np.float32).T)

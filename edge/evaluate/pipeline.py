@@ -9,6 +9,12 @@ the rows (:mod:`edge.evaluate.config`) and a preset, runs
 4. matching per (row, query pass)                 -> ``OUT/cache/matches``
 5. pooled summaries                               -> ``OUT/results.json``
 
+Fast-path rows (:attr:`edge.evaluate.config.Row.fast`) reuse their exact
+row's HA vocabularies: stage 3 also encodes each pass through that
+vocabulary's word cells (:func:`edge.evaluate.features.cells_ref`), and
+stage 4 scores those histograms with the exact chi2 kernel (``cells``) or
+with the fast path's projected kernel (``cells+projected``).
+
 and returns the path of ``results.json``.  Every stage skips what is on
 disk already, so adding a method to ``--methods`` costs only that method.
 Rows whose descriptor is not available in this build are kept in the
@@ -24,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from edge.evaluate import cache
-from edge.evaluate.config import Preset, Row
+from edge.evaluate.config import FAST_CELLS, Preset, Row
 from edge.evaluate.dataset import PassInfo
-from edge.evaluate.features import VocabRef, encode_pass, sample_descriptors
+from edge.evaluate.features import VocabRef, cells_ref, encode_pass, sample_descriptors
 from edge.evaluate.matching import MatchJob, run_match
 from edge.evaluate.parallel import run_jobs
 from edge.evaluate.protocol import leave_one_journey_out
@@ -148,13 +154,18 @@ def evaluate(
     # Route identification uses, for every other route, the vocabulary held out of its first pass.
     rid_held = {r: sorted(p.pass_id for p in ps)[0] for r, ps in by_route.items()}
     t0 = time.perf_counter()
+    fast_methods = {r.method for r in live if r.fast}
+    for (m, route, held, enc), ref in list(refs.items()):
+        if enc == "ha" and m in fast_methods:
+            refs[(m, route, held, "ha_cells")] = cells_ref(ref, FAST_CELLS, seed)
     enc_items = []
     for m in coded:
+        encs = encs_of[m] + (["ha_cells"] if m in fast_methods else [])
         for p in passes:
             mine = [refs[(m, p.route, h.pass_id, e)] for h in by_route[p.route]
-                    for e in encs_of[m]]
+                    for e in encs]
             theirs = [refs[(m, r, rid_held[r], e)] for r in by_route if r != p.route
-                      for e in encs_of[m]] if route_id else []
+                      for e in encs] if route_id else []
             enc_items.append((cdir, p, m, mine + theirs, backend, frame_stride))
     enc_items += [(cdir, p, m, None, backend, frame_stride) for m in raw for p in passes]
     enc_paths = run_jobs(encode_job, enc_items, jobs, "encodings", "pass")
@@ -176,7 +187,8 @@ def evaluate(
                     return ""
                 if row.encoding == "none":
                     return enc_of[(row.method, pid, "raw")]
-                return enc_of[(row.method, pid, refs[(row.method, r, h, row.encoding)].name)]
+                enc = "ha_cells" if row.fast else row.encoding
+                return enc_of[(row.method, pid, refs[(row.method, r, h, enc)].name)]
 
             qi = info_of[q]
             db = tuple((t, info_of[t].device, encp(t, route, q), pos_of[t]) for t in train_ids)
@@ -188,7 +200,8 @@ def evaluate(
                     for r in sorted(by_route) if r != route)
             vpath = refs[(row.method, route, q, row.encoding)].path if row.encoding in ("ha", "vlad") else None
             match_items.append((row, route, q, MatchJob(
-                row_key=row.key, scoring=row.scoring, route=route,
+                row_key=row.key, route=route,
+                scoring="chi2_projected" if row.fast == "cells+projected" else row.scoring,
                 query=(q, qi.device, encp(q, route, q), pos_of[q]),
                 query_times=frames_of[q][1], database=db,
                 vocab_path=vpath, others=others, out=str(cdir), seed=seed,

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.evaluate.config import PAPER_TABLE4
+from edge.evaluate.config import FAST_CELLS, PAPER_TABLE4
 from edge.evaluate.protocol import BOOTSTRAP_DRAWS, BOOTSTRAP_RUNS, expected_auc, random_error_cdf
 
 
@@ -83,6 +83,48 @@ def settings_table(results: dict) -> list[str]:
             cells.append("-" if s is None else
                          f"{s['mean_cm']:.0f} cm ({s['auc_min']:.1f}-{s['auc_max']:.1f})")
         lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def fast_table(results: dict, setting: str = "all") -> list[str]:
+    """The real-time fast path beside its exact row: mean error, AUC range, change, with filter.
+
+    Empty when the results have no fast-path rows (``Row.fast``).
+    """
+    rows = [r for r in results["rows"] if r.get("status") == "ok"]
+    fast = {(r["method"], r["encoding"], r["scoring"], r["fast"]): r for r in rows if r.get("fast")}
+    if not fast:
+        return []
+
+    def cols(r, base):
+        s = (r or {}).get("settings", {}).get(setting)
+        if s is None:
+            return ["-", "-"] + ([] if base is None else ["-"])
+        out = [f"{s['mean_cm']:.1f}", f"{s['auc_min']:.2f}-{s['auc_max']:.2f}"]
+        if base is not None:
+            out.append("-" if not base else f"{100 * (s['mean_cm'] - base) / base:+.1f} %")
+        return out
+
+    def filt(r):
+        s = (r or {}).get("settings", {}).get(f"{setting}+filter")
+        return "-" if s is None else f"{s['mean_cm']:.1f}"
+
+    lines = ["| Method | exact mean (cm) | exact AUC | fast encoder mean (cm) | fast encoder AUC "
+             "| change | fast + projected mean (cm) | fast + projected AUC | change "
+             "| + filter: exact / fast / fast + projected (cm) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for r in rows:
+        if r.get("fast"):
+            continue
+        key = (r["method"], r["encoding"], r["scoring"])
+        enc, proj = fast.get((*key, "cells")), fast.get((*key, "cells+projected"))
+        if enc is None and proj is None:
+            continue
+        s = r["settings"].get(setting)
+        base = None if s is None else s["mean_cm"]
+        lines.append(f"| {r['label']} | " + " | ".join(
+            cols(r, None) + cols(enc, base or 0.0) + cols(proj, base or 0.0)
+            + [f"{filt(r)} / {filt(enc)} / {filt(proj)}"]) + " |")
     return lines
 
 
@@ -168,6 +210,25 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         "",
         *settings_table(results),
         "",
+    ]
+    ft = fast_table(results)
+    if ft:
+        lines += [
+            "## Real-time fast path",
+            "",
+            "The exact row beside the fast path of docs/REALTIME.md, same vocabularies, queries "
+            "and protocol (all other passes of the route). Fast encoder: HA through "
+            f"edge.vocab.tree.word_cells(vocabulary, cells={FAST_CELLS}) (best cell, then best "
+            "word of that cell; the histogram of the fast ONNX graph), scored with the exact chi2 "
+            "kernel. Fast + projected: the same histograms scored with "
+            "edge.index.fast.projected_kernel (chi2 feature map projected on 32 directions, exact "
+            "chi2 re-ranking of the 100 best rows). Change: of the mean error, relative to the "
+            "exact row. AUC: bootstrap min-max.",
+            "",
+            *ft,
+            "",
+        ]
+    lines += [
         "## Route identification and per-route errors",
         "",
         "Route not given: the query is encoded with its own route's held-out vocabulary and with "

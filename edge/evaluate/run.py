@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from edge.errors import ConfigError
-from edge.evaluate.config import PRESETS, Preset, select_rows
+from edge.evaluate.config import PRESETS, Preset, add_fast_rows, select_rows
 
 #: Routes evaluated by default on a synthetic world.  The mini world's 6
 #: corridors x 10 passes (about 6,900 frames) with 10 leave-one-journey-out
@@ -48,14 +48,18 @@ def run_passes(
     out: Path, synthetic: str | None = None, world: Path | None = None, rsm: Path | None = None,
     methods: str = "", routes: str = "", preset: str = "mini", k_ha: int | None = None,
     k_vlad: int | None = None, jobs: int = 1, seed: int = 0, route_id: bool = True,
-    backend: str = "onnx", frame_stride: int | None = None,
+    backend: str = "onnx", frame_stride: int | None = None, fast_path: str = "",
 ) -> Path:
-    """Evaluate on passes; writes ``out/results.json``, ``out/report.md``, ``out/figures``."""
+    """Evaluate on passes; writes ``out/results.json``, ``out/report.md``, ``out/figures``.
+
+    ``fast_path``: comma-separated methods whose HA / chi2 row also gets the
+    real-time fast path's rows (:func:`edge.evaluate.config.add_fast_rows`).
+    """
     from edge.evaluate.dataset import list_passes, prepare_world
     from edge.evaluate.pipeline import evaluate
     from edge.evaluate.report import write_report
 
-    rows = select_rows(methods)
+    rows = add_fast_rows(select_rows(methods), fast_path)
     p = make_preset(preset, k_ha, k_vlad)
     out = Path(out)
     start = time.perf_counter()

@@ -87,7 +87,7 @@ def summarise_row(
     return {
         **extra,
         "label": row.label, "method": row.method, "encoding": row.encoding,
-        "scoring": row.scoring, "status": "ok",
+        "scoring": row.scoring, "fast": row.fast, "status": "ok",
         "settings": settings,
         "per_route_mean_cm": {r: float(np.mean(np.concatenate(v))) for r, v in sorted(per_route.items())},
         "pass_mean_std_cm": float(np.std(pass_means)) if pass_means else None,
@@ -110,7 +110,7 @@ def summarise_rows(rows: list[Row], status: dict[str, str | None], matches: dict
     for row in rows:
         if status.get(row.method):
             out.append({"label": row.label, "method": row.method, "encoding": row.encoding,
-                        "scoring": row.scoring, "status": status[row.method]})
+                        "scoring": row.scoring, "fast": row.fast, "status": status[row.method]})
         else:
             r = summarise_row(row, matches.get(row.key, []), seed=seed)
             r["matches"] = matches.get(row.key, [])
