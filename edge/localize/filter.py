@@ -159,6 +159,10 @@ class GridFilter:
         starts = np.flatnonzero(np.r_[True, sorted_cells[1:] != sorted_cells[:-1]])
         self._seg_starts = starts
         self._seg_cells = sorted_cells[starts]
+        self._row_cell = row_cell
+        self._seg_ends = np.r_[starts[1:], sorted_cells.size]
+        self._cell_seg = np.full(self.n_cells, -1, np.int64)
+        self._cell_seg[self._seg_cells] = np.arange(starts.size)
         self._kernels: dict = {}
         self.reset()
 
@@ -265,19 +269,77 @@ class GridFilter:
         self.belief = out / out.sum()
 
     # -- measurement -----------------------------------------------------
-    def cell_likelihoods(self, scores: np.ndarray) -> np.ndarray:
-        """``(C,)`` likelihood per cell from the ``(N,)`` scores of the database rows."""
-        lik = likelihoods(scores, self.config.sharpness)
+    def cell_likelihoods(self, scores: np.ndarray, rows: np.ndarray | None = None,
+                         reference: float | None = None,
+                         spread: float | None = None) -> np.ndarray:
+        """``(C,)`` likelihood per cell from the ``(N,)`` scores of the database rows.
+
+        With ``rows``, only ``scores[rows]`` were scored (a windowed query,
+        :mod:`edge.index.windowed`): their likelihoods are normalised by
+        ``reference`` (the score of a median row of the whole index; ``None``:
+        the scored rows' own median) and ``spread`` (the best row's margin
+        over it; ``None``: the scored rows' best), cells holding only unscored rows get the
+        likelihood of a median row, ``exp(-sharpness)`` (``0`` without a
+        ``reference``), and every cell the floor.
+        """
+        sharp = self.config.sharpness
+        if rows is None:
+            lik = likelihoods(scores, sharp)
+            per_cell = np.zeros(self.n_cells)
+            per_cell[self._seg_cells] = np.maximum.reduceat(lik[self._order], self._seg_starts)
+            return per_cell + self.config.floor
+        rows = np.asarray(rows, np.int64)
+        s = np.asarray(scores, np.float64)[rows]
+        if reference is None:
+            lik = likelihoods(s, sharp)
+            background = 0.0
+        else:
+            spread = s.max() - reference if spread is None else spread
+            ok = np.isfinite(spread) and spread > 0
+            lik = np.exp(sharp * ((s - reference) / spread - 1.0)) if ok else np.ones_like(s)
+            background = math.exp(-sharp) if ok else 1.0
         per_cell = np.zeros(self.n_cells)
-        per_cell[self._seg_cells] = np.maximum.reduceat(lik[self._order], self._seg_starts)
+        per_cell[self._seg_cells] = background
+        cells = self._row_cell[rows]
+        scored = np.zeros(self.n_cells)
+        np.maximum.at(scored, cells, lik)
+        per_cell[cells] = scored[cells]
         return per_cell + self.config.floor
 
+    def window_rows(self, mass: float = 0.99, margin_m: float = 1.0) -> np.ndarray:
+        """Database rows of the cells holding ``mass`` of the belief, widened by ``margin_m``.
+
+        The most probable cells are taken until they hold ``mass`` of the
+        belief; the window is then widened by ``margin_m`` metres on each side
+        along its route (the frame's motion).  Rows come in cell order.
+        """
+        cells = self.belief.sum(axis=1)
+        order = np.argsort(-cells)
+        n = int(np.searchsorted(np.cumsum(cells[order]), mass * cells.sum())) + 1
+        keep = np.zeros(self.n_cells, bool)
+        keep[order[:min(n, self.n_cells)]] = True
+        grown = keep.copy()
+        for shift in range(1, int(math.ceil(margin_m / self.config.cell_m)) + 1):
+            same = self.cell_route[shift:] == self.cell_route[:-shift]
+            grown[shift:] |= keep[:-shift] & same
+            grown[:-shift] |= keep[shift:] & same
+        seg = self._cell_seg[grown]
+        seg = seg[seg >= 0]
+        lo, hi = self._seg_starts[seg], self._seg_ends[seg]
+        lens = hi - lo
+        at = np.arange(int(lens.sum())) + np.repeat(lo - (np.cumsum(lens) - lens), lens)
+        return self._order[at]
+
     def update(self, scores: np.ndarray, dt: float | None = None,
-               step_hz: float | None = None) -> FilterEstimate:
-        """One frame: predict by ``dt`` seconds (skipped on the first frame), then weigh by ``scores``."""
+               step_hz: float | None = None, rows: np.ndarray | None = None,
+               reference: float | None = None, spread: float | None = None) -> FilterEstimate:
+        """One frame: predict by ``dt`` seconds (skipped on the first frame), then weigh by ``scores``.
+
+        ``rows``, ``reference``, ``spread``: a windowed query's (:meth:`cell_likelihoods`).
+        """
         if self.frames > 0 and dt is not None:
             self.predict(dt, step_hz)
-        post = self.belief * self.cell_likelihoods(scores)[:, None]
+        post = self.belief * self.cell_likelihoods(scores, rows, reference, spread)[:, None]
         total = post.sum()
         self.belief = post / total if total > 0 and np.isfinite(total) else self.belief
         self.frames += 1

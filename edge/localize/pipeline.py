@@ -5,7 +5,10 @@ One :class:`Localizer` serves ``edge localize`` (a camera) and ``edge replay``
 
 1. :class:`edge.graphs.stream.StreamEncoder` turns each pushed thumbnail into
    an encoding (a method with a temporal window answers a few frames late);
-2. :class:`edge.index.query.Matcher` scores it against the index;
+2. :class:`edge.index.query.Matcher` scores it against the index (a matcher
+   with a ``plan``, :class:`edge.index.windowed.WindowedMatcher`, is asked
+   which rows to score given the filter, and scores only the filter's window
+   between full searches);
 3. :class:`edge.localize.filter.GridFilter` (unless switched off, which
    reproduces the paper's single-frame protocol: the estimate is the best
    match's position) folds it into the belief along the routes.
@@ -132,6 +135,8 @@ class Localizer:
         self.stream.reset()
         if self.filter is not None:
             self.filter.reset()
+        if hasattr(self.matcher, "plan") and hasattr(self.matcher, "reset"):
+            self.matcher.reset()
         self._times.clear()
         self._pushed = 0
         self._last_t = None
@@ -155,16 +160,24 @@ class Localizer:
 
     def _localize(self, index: int, encoding: np.ndarray) -> Estimate:
         t_mono, arrived, step_hz = self._times.pop(index)
-        res = self.matcher.query(encoding, k=self.k, route=self.route)
+        plan = getattr(self.matcher, "plan", None)  # a windowed matcher (edge.index.windowed)
+        rows = plan(self.filter) if plan is not None and self.filter is not None else None
+        if rows is None:
+            res = self.matcher.query(encoding, k=self.k, route=self.route)
+        else:
+            res = self.matcher.query(encoding, k=self.k, route=self.route, rows=rows)
+        rows = getattr(res, "rows", None)
+        window = {"rows": rows, "reference": getattr(res, "reference", None),
+                  "spread": getattr(res, "spread", None)} if rows is not None else {}
         speed = None
         if self.filter is None:
             route, pos, unc, conv = res.route, res.position_m, None, None
         else:
             dt = None if self._last_t is None else max(0.0, t_mono - self._last_t)
             scores = res.scores
-            if self.route is not None:
+            if self.route is not None and rows is None:
                 scores = np.where(np.isfinite(scores), scores, np.min(scores[np.isfinite(scores)]))
-            fe = self.filter.update(scores, dt=dt, step_hz=step_hz)
+            fe = self.filter.update(scores, dt=dt, step_hz=step_hz, **window)
             route, pos, unc, conv = fe.route, fe.position_m, fe.uncertainty_m, fe.converged
             speed = fe.speed_mps
         self._last_t = t_mono

@@ -1,0 +1,164 @@
+"""Windowed queries (edge.index.windowed): the rows scored score as in a full search, full
+searches keep coming, and the live Localizer finds the wearer again after a jump."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+K, PLACES, PASSES, STEP_M, DRAWS = 300, 200, 3, 0.1, 800
+
+
+@pytest.fixture(scope="module")
+def world():
+    """Two 20 m routes; every place has its own word distribution, changing smoothly along the route."""
+    from edge.index.store import EncodingSet
+
+    rng = np.random.default_rng(0)
+    topics = rng.gamma(0.1, 1.0, size=(24, K)) + 1e-9
+    topics /= topics.sum(axis=1, keepdims=True)
+    dists, rows, routes, pos = {}, [], [], []
+    for r in ("C1", "C2"):
+        raw = rng.gamma(0.2, 1.0, size=(PLACES + 8, 24))
+        smooth = np.exp(-0.5 * (np.arange(-4, 5) / 1.5) ** 2)
+        w = np.stack([np.convolve(raw[:, t], smooth, "valid") for t in range(24)], axis=1)
+        dists[r] = (w / w.sum(axis=1, keepdims=True)) @ topics
+        for _ in range(PASSES):
+            for i in range(PLACES):
+                rows.append(np.bincount(rng.choice(K, DRAWS, p=dists[r][i]), minlength=K))
+                routes.append(r)
+                pos.append(i * STEP_M)
+    x = np.array(rows, np.float32)
+    nz = [np.flatnonzero(v) for v in x]
+    db = EncodingSet(model={"sha256": "e" * 64, "scoring": "chi2", "encoding": "ha"},
+                     kind="sparse", dim=K, frame_ids=np.arange(len(x)),
+                     frame_idx=np.arange(len(x)) % PLACES,
+                     pass_ids=np.array([f"P{i // PLACES}" for i in range(len(x))], object),
+                     routes=np.array(routes, object), positions=np.array(pos),
+                     indptr=np.r_[0, np.cumsum([v.size for v in nz])].astype(np.int64),
+                     words=np.concatenate(nz).astype(np.uint32),
+                     values=np.concatenate([v[i] for v, i in zip(x, nz, strict=True)]))
+    return {"db": db, "dists": dists}
+
+
+def visit(world, route: str, place: int, rng) -> np.ndarray:
+    return np.bincount(rng.choice(K, DRAWS, p=world["dists"][route][place]),
+                       minlength=K).astype(np.float32)
+
+
+class LookupEncoder:
+    """Window-1 encoder whose thumbnail's first two bytes name a prepared encoding."""
+
+    window, dim = 1, K
+
+    def __init__(self, codes):
+        self.codes = codes
+
+    def encode(self, frames):
+        return self.codes[int(frames[0, 0, 0, 0]) * 256 + int(frames[0, 0, 0, 1])]
+
+
+def thumb(i: int) -> np.ndarray:
+    t = np.zeros((117, 208, 3), np.uint8)
+    t[0, 0, 0], t[0, 0, 1] = divmod(i, 256)
+    return t
+
+
+def test_windowed_scores_equal_full_scores_on_the_rows_scored(world):
+    from edge.index.windowed import WindowedMatcher
+
+    m = WindowedMatcher(world["db"], dims=16, rerank=30)
+    rng = np.random.default_rng(1)
+    for place in (10, 120):
+        q = visit(world, "C1", place, rng)
+        full = m.scores(q)
+        cand, _ = m.candidates(q)
+        rows = np.union1d(cand, rng.choice(m.n, 300, replace=False))
+        s, _, ref = m.window_scores(q, rows)
+        np.testing.assert_allclose(s, full[rows], rtol=1e-5, atol=1e-6)
+        best = m.query(q).matches[0].row  # a full search first: it sets the best's margin
+        res = m.query(q, rows=rows)
+        assert res.rows is not None
+        np.testing.assert_allclose(res.scores[rows], full[rows], rtol=1e-5, atol=1e-6)
+        assert np.all(np.isneginf(np.delete(res.scores, rows)))
+        assert res.matches[0].row == best
+        assert np.min(full) <= ref <= np.max(full)
+        # exact chi2 on the re-ranked window rows
+        np.testing.assert_allclose(res.scores[cand], m.exact_scores(q, cand), rtol=1e-6)
+
+
+def test_window_rows_hold_the_belief_and_widen_by_the_margin(world):
+    from edge.localize.filter import GridFilter
+
+    db = world["db"]
+    f = GridFilter(db.routes, db.positions)
+    f.belief[:] = 0
+    cell = f.cell_route.tolist().index(1) + 20  # C2 at 10 m
+    f.belief[cell] = 1.0
+    rows = f.window_rows(mass=0.99, margin_m=1.0)
+    assert set(db.routes[rows]) == {"C2"}
+    # cells of 0.5 m at 9.0 ... 11.0 m: the rows within a quarter cell of them
+    assert db.positions[rows].min() == pytest.approx(8.8)
+    assert db.positions[rows].max() == pytest.approx(11.2)
+    assert rows.size == PASSES * 25
+
+
+def track(world, matcher, places, seed=2):
+    """Replay a walk (route, place) per frame at 10 fps through the live Localizer."""
+    from edge.localize.pipeline import Localizer
+
+    rng = np.random.default_rng(seed)
+    codes = [visit(world, r, p, rng) for r, p in places]
+    loc = Localizer(LookupEncoder(codes), matcher, use_filter=True)
+    out = [e for i in range(len(codes)) for e in loc.push(thumb(i), i / 10.0)]
+    assert len(out) == len(codes)
+    return out
+
+
+def walk(route: str, start: int, n: int) -> list[tuple[str, int]]:
+    return [(route, min(PLACES - 1, start + i)) for i in range(n)]  # 1 m/s at 10 fps
+
+
+def test_full_searches_come_every_full_every_frames(world):
+    from edge.index.windowed import WindowedMatcher
+
+    m = WindowedMatcher(world["db"], dims=16, rerank=30, full_every=8)
+    calls = []
+    orig = m.query
+
+    def spy(q, *a, rows=None, **kw):
+        calls.append(rows is None)
+        return orig(q, *a, rows=rows, **kw)
+
+    m.query = spy
+    out = track(world, m, walk("C1", 20, 120))
+    assert calls[0]  # the first frame searches everything
+    full = np.flatnonzero(calls)
+    assert np.max(np.diff(np.r_[full, len(calls)])) <= 8  # never more than 8 frames apart
+    assert sum(not c for c in calls) > len(calls) // 2  # mostly windowed once locked on
+    err = np.abs(np.array([e.position_m for e in out]) - 2.0 - np.arange(120) * STEP_M)
+    assert np.median(err[30:]) < 0.5
+    assert m.window_searches + m.full_searches == len(calls)
+
+
+def test_localization_recovers_after_a_kidnapping(world):
+    from edge.index.fast import ProjectedMatcher
+    from edge.index.windowed import WindowedMatcher
+
+    places = walk("C1", 10, 60) + walk("C2", 100, 90)  # frame 60: carried to C2, 10 m
+    truth_route = np.array([r for r, _ in places])
+    truth_pos = np.array([p * STEP_M for _, p in places])
+    results = {}
+    for name, m in (("windowed", WindowedMatcher(world["db"], dims=16, rerank=30,
+                                                 full_every=10)),
+                    ("projected", ProjectedMatcher(world["db"], dims=16, rerank=30))):
+        out = track(world, m, places)
+        right = np.array([e.route for e in out]) == truth_route
+        err = np.abs(np.array([e.position_m for e in out]) - truth_pos)
+        results[name] = right & (err < 1.0)
+    for name, ok in results.items():
+        assert ok[30:60].mean() > 0.9, name  # locked on before the jump
+        assert ok[-40:].mean() > 0.9, name  # and again after it
+    # the windowed query is back at most one period of full searches after the full one
+    back = {name: int(np.flatnonzero(ok[60:])[0]) for name, ok in results.items()}
+    assert back["windowed"] <= back["projected"] + 10 + 5, back
