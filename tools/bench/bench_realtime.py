@@ -23,7 +23,13 @@
    leave-one-journey-out, SF_GABOR): word agreement of the cells against
    exact HA, and the localization error (mean, median, AUC; single-frame and
    filtered) with exact flat HA + exhaustive search against cells + projected
-   search, and each half alone.
+   search, and each half alone; and the fast path with the query in the
+   filter's window (:class:`edge.index.windowed.WindowedMatcher`) through the
+   live Localizer;
+6. **end to end while tracking**: the fast path against the fast path with
+   the windowed query, the cells model's real encoding work on the stock
+   frames but queries drawn along a walk of the 90,000-frame index, so the
+   filter locks on as it does on a real walk.
 
 Vocabularies for the speed figures are random (speed does not depend on
 the words); index rows are HA-4000 histograms of 2,275 words drawn at
@@ -261,6 +267,87 @@ def end_to_end(path: Path, matcher, frames, n_frames: int = 15) -> tuple[float, 
     return 1e3 * float(np.median(cpu)), 1e3 * float(np.median(wall))
 
 
+class _Replay:
+    """An encoder that hands out prepared encodings in order, after running ``inner`` (if any).
+
+    With ``inner`` (a real encoder), each frame costs the real encoding work
+    and the query gets an encoding that belongs to the index: a wearer
+    walking a route of it, which a benchmark's stock frames are not.
+    """
+
+    def __init__(self, codes, inner=None, dim: int = K) -> None:
+        self.codes, self.inner = iter(codes), inner
+        self.window = inner.window if inner is not None else 1
+        self.temporal_pad = getattr(inner, "temporal_pad", "replicate")
+        self.dim = inner.dim if inner is not None else dim
+        self.path = getattr(inner, "path", None)
+
+    def encode(self, frames):
+        if self.inner is not None:
+            self.inner.encode(frames)
+        return next(self.codes)
+
+
+def walk_codes(db, rng, n: int, start: int = 100, speed: float = 1.3, fps: float = 15.0):
+    """``(codes, truth_m)``: fresh draws at the places a walker passes on route C1 of ``db``."""
+    places = int(np.max(db.frame_idx)) + 1
+    step = speed / fps / float(db.positions[1] - db.positions[0])
+    where = np.minimum(start + np.arange(n) * step, places - 1).astype(np.int64)
+    passes = int(np.sum(db.routes == db.routes[0])) // places
+    codes = [fresh_draw(db.row(int(p + places * rng.integers(0, passes))), rng) for p in where]
+    return codes, where * float(db.positions[1] - db.positions[0])
+
+
+def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
+                       n_frames: int = 60) -> dict:
+    """CPU / wall ms of ``Localizer.push`` per frame while tracking a walker on ``db``.
+
+    The real encoder of ``path`` runs on the stock ``frames`` (its full cost)
+    but the query gets fresh draws at the walker's places, so the filter
+    locks on as it does on a real walk.  Median and mean CPU ms (the mean
+    includes the periodic full searches), the share of full searches, and the
+    filtered error over the timed frames.
+    """
+    from edge.graphs.runtime import load_encoder
+    from edge.localize.pipeline import Localizer
+
+    enc = load_encoder(path, threads=1)
+    n = n_warm + n_frames + enc.window
+    codes, truth = walk_codes(db, rng, n)
+    loc = Localizer(_Replay(codes, enc), matcher, use_filter=True)
+    est, cpu, wall = [], [], []
+    for i in range(n):
+        if i == n - n_frames:
+            full0 = getattr(matcher, "full_searches", 0)
+        c, w = time.process_time(), time.perf_counter()
+        out = loc.push(frames[i % len(frames)], i / 15.0)
+        if i >= n - n_frames:
+            cpu.append(time.process_time() - c)
+            wall.append(time.perf_counter() - w)
+        est.extend(out)
+    timed_est = est[-n_frames:]
+    err = np.abs(np.array([e.position_m for e in timed_est]) - truth[[e.frame for e in timed_est]])
+    fulls = getattr(matcher, "full_searches", None)
+    return {"cpu_ms": 1e3 * float(np.median(cpu)), "cpu_mean_ms": 1e3 * float(np.mean(cpu)),
+            "wall_ms": 1e3 * float(np.median(wall)),
+            "full_share": None if fulls is None else (fulls - full0) / n_frames,
+            "median_err_m": float(np.median(err)),
+            "converged": float(np.mean([bool(e.converged) for e in timed_est]))}
+
+
+def windowed_filtered(matcher, codes, times) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(filtered, single-frame positions, share of full searches)`` of a pass through
+    :class:`edge.localize.pipeline.Localizer` with a windowed ``matcher``."""
+    from edge.localize.pipeline import Localizer
+
+    loc = Localizer(_Replay(list(codes), dim=matcher.dim), matcher, use_filter=True)
+    thumb = np.zeros((117, 208, 3), np.uint8)
+    f0 = matcher.full_searches
+    out = [e for t in times for e in loc.push(thumb, float(t))]
+    return (np.array([e.position_m for e in out]), np.array([e.match_position_m for e in out]),
+            (matcher.full_searches - f0) / max(1, len(out)))
+
+
 def _row(label, cpu, wall, gflop, peak) -> str:
     share = "-" if gflop is None or cpu <= 0 else f"{100 * gflop / (cpu / 1e3) / peak:5.1f}%"
     g = "-" if gflop is None else f"{gflop:.4f}"
@@ -278,6 +365,7 @@ def run(work: Path) -> None:
 def _run(work: Path) -> None:
     from edge.index import Matcher
     from edge.index.fast import ProjectedMatcher
+    from edge.index.windowed import WindowedMatcher
     from edge.localize.filter import GridFilter
 
     work = Path(work)
@@ -305,6 +393,8 @@ def _run(work: Path) -> None:
     t0 = time.process_time()
     fast_m = ProjectedMatcher(db, dims=DIMS, rerank=RERANK)
     build_fast = time.process_time() - t0
+    win_m = WindowedMatcher.from_matcher(fast_m)
+    tracked = {}
     qs = [fresh_draw(db.row(int(i)), rng) for i in rng.integers(0, len(db), 9)]
     it = iter(qs * 10)
     q_exact = timed(lambda: exact_m.query(next(it)), 5)
@@ -346,6 +436,10 @@ def _run(work: Path) -> None:
                         desc_g + rows[1]["gflop"] + g_exact))
             e2e.append((method, "fast", end_to_end(paths["fast"], fast_m, thumbs),
                         desc_g + rows[2]["gflop"] + g_fast))
+            if method == "sf_gabor":
+                for name, m in (("fast", fast_m), ("fast + windowed query", win_m)):
+                    tracked[name] = tracked_end_to_end(paths["fast"], m, thumbs, db,
+                                                       np.random.default_rng(5))
         print(_row(f"{method} filter", *f_ms, None, peak), flush=True)
     print(f"(index of {INDEX_N} frames: exact inverted file built in {build_exact:.1f} s CPU, "
           f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU)")
@@ -386,6 +480,22 @@ def _run(work: Path) -> None:
                         "gflop": gflop, "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
     print(f"(* estimates by FLOP rate, not measured: ms x {peak:.0f} / {PI4_GFLOPS:.0f} GFLOPS "
           f"(Pi 4 core) or / {PI5_GFLOPS:.0f} (Pi 5 core))", flush=True)
+    if tracked:
+        print("\nend to end while tracking (sf_gabor, the cells model's real encoding work; the "
+              f"query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
+        print(f"{'path':<22} {'cpu ms':>8} {'mean ms':>8} {'wall ms':>8} {'fps':>7} "
+              f"{'full share':>10} {'converged':>9} {'median err m':>12} {'Pi 4 fps*':>10} "
+              f"{'Pi 5 fps*':>10}")
+        for name, r in tracked.items():
+            pi4, pi5 = (1e3 / (r["cpu_ms"] * peak / p) for p in (PI4_GFLOPS, PI5_GFLOPS))
+            share = "-" if r["full_share"] is None else f"{r['full_share']:.2f}"
+            print(f"{name:<22} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['wall_ms']:>8.2f} "
+                  f"{1e3 / r['cpu_ms']:>7.1f} {share:>10} {r['converged']:>9.2f} "
+                  f"{r['median_err_m']:>12.3f} {pi4:>10.1f} {pi5:>10.1f}")
+            results.append({"method": "sf_gabor", "path": name + " (tracking)", **r,
+                            "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
+        print("(median and mean CPU ms of Localizer.push over 60 frames after 45 to lock on; the "
+              "mean includes the full searches; full share: frames searched in full)", flush=True)
 
     acc = accuracy(work / "accuracy")
     (work / "bench_realtime.json").write_text(json.dumps(
@@ -453,6 +563,7 @@ def accuracy(work: Path) -> dict:
     from edge.index import Matcher
     from edge.index.fast import ProjectedMatcher
     from edge.index.store import EncodingSet
+    from edge.index.windowed import WindowedMatcher
 
     work = Path(work)
     t0 = time.perf_counter()
@@ -460,7 +571,8 @@ def accuracy(work: Path) -> dict:
     by_route: dict[str, list[str]] = {}
     for pid, d in sorted(data.items()):
         by_route.setdefault(d["route"].item(), []).append(pid)
-    variants = ("exact", "cells+exact search", "flat+fast search", "fast")
+    variants = ("exact", "cells+exact search", "flat+fast search", "fast", "fast + windowed")
+    full_share = []
     errs = {v: [] for v in variants}
     ferrs = {v: [] for v in variants}
     agree = []
@@ -474,7 +586,7 @@ def accuracy(work: Path) -> dict:
             codes = {name: {p: np.stack([fn(f.astype(np.float32)) for f in data[p]["desc"]])
                             for p in ids} for name, fn in enc.items()}
             pos = np.concatenate([data[t]["pos"] for t in train])
-            for variant in variants:
+            for variant in variants[:-1]:
                 code = "flat" if variant in ("exact", "flat+fast search") else "cells"
                 rows = np.concatenate([codes[code][t] for t in train])
                 nz = [np.flatnonzero(r) for r in rows]
@@ -491,6 +603,12 @@ def accuracy(work: Path) -> dict:
                 errs[variant].append(np.abs(data[q]["pos"] - pos[np.argmax(scores, axis=1)]) * 100)
                 est = filtered_estimates(scores, pos, data[q]["t"])
                 ferrs[variant].append(np.abs(data[q]["pos"] - est) * 100)
+                if variant == "fast":  # the same projection, queried in the filter's window
+                    west, wmatch, share = windowed_filtered(WindowedMatcher.from_matcher(m),
+                                                            codes[code][q], data[q]["t"])
+                    errs["fast + windowed"].append(np.abs(data[q]["pos"] - wmatch) * 100)
+                    ferrs["fast + windowed"].append(np.abs(data[q]["pos"] - west) * 100)
+                    full_share.append(share)
     print(f"\naccuracy: synthetic world {ACC_ROUTES} corridors x {ACC_PASSES} passes (mini), "
           f"SF_GABOR, HA-{K} k-means (20 iterations, {ACC_SAMPLES} descriptors x every frame "
           f"of each training pass), leave-one-journey-out, chi2; {CELLS} cells; "
@@ -508,6 +626,12 @@ def accuracy(work: Path) -> dict:
         out["rows"][v] = {"mean_cm": s.mean_cm, "median_cm": s.median_cm, "auc_min": s.auc_min,
                           "auc_max": s.auc_max, "filtered_mean_cm": fs.mean_cm,
                           "filtered_median_cm": fs.median_cm, "n": s.n}
+    wf = out["rows"]["fast + windowed"]["filtered_mean_cm"] / out["rows"]["fast"]["filtered_mean_cm"]
+    print(f"fast + windowed: filtered mean error {wf:.3f} x the projected query's; "
+          f"{np.mean(full_share):.2f} of its frames searched in full "
+          f"(folds {min(full_share):.2f}-{max(full_share):.2f})")
+    out["windowed_over_fast_filtered"] = wf
+    out["windowed_full_share"] = float(np.mean(full_share))
     ratio = out["rows"]["fast"]["mean_cm"] / out["rows"]["exact"]["mean_cm"]
     print(f"fast / exact mean error: {ratio:.3f} ({time.perf_counter() - t0:.0f} s)")
     out["fast_over_exact"] = ratio
