@@ -138,7 +138,7 @@ def test_full_searches_come_every_full_every_frames(world):
     assert sum(not c for c in calls) > len(calls) // 2  # mostly windowed once locked on
     err = np.abs(np.array([e.position_m for e in out]) - 2.0 - np.arange(120) * STEP_M)
     assert np.median(err[30:]) < 0.5
-    assert m.window_searches + m.full_searches == len(calls)
+    assert m.window_searches + m.full_searches == len(out)  # one search a frame, in the end
 
 
 def test_localization_recovers_after_a_kidnapping(world):

@@ -81,8 +81,8 @@ class WindowedMatcher(ProjectedMatcher):
 
     Parameters (besides :class:`ProjectedMatcher`'s)
     ------------------------------------------------
-    full_every : a full search at least every this many frames (15: once a
-        second at 15 frames per second).
+    full_every : a full search at least every this many frames (8: about
+        twice a second at 15 frames per second).
     mass : share of the belief the window's cells hold.
     margin_m : the window widened by this many metres on each side.
     max_share : above this share of the index, search it all.
@@ -94,7 +94,7 @@ class WindowedMatcher(ProjectedMatcher):
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
-                 full_every: int = 15, mass: float = 0.99, margin_m: float = 1.0,
+                 full_every: int = 8, mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
@@ -108,7 +108,7 @@ class WindowedMatcher(ProjectedMatcher):
         the parameters of :class:`WindowedMatcher` beyond :class:`ProjectedMatcher`'s."""
         obj = cls.__new__(cls)
         obj.__dict__.update({k: v for k, v in vars(matcher).items()})
-        defaults = {"full_every": 15, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
+        defaults = {"full_every": 8, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
                     "reference_rows": 1024, "background": "median", "lost_at": 0.5}
         unknown = sorted(set(window) - set(defaults))
         if unknown:
