@@ -264,7 +264,7 @@ def synthetic_route(tmp_path_factory):
     from edge.synth import generate
 
     out = tmp_path_factory.mktemp("synth")
-    return generate(out, corridors=1, passes=3, seed=1, scale="mini", jobs=1, lengths=[30.0],
+    return generate(out, corridors=1, passes=5, seed=1, scale="mini", jobs=2, lengths=[30.0],
                     show_progress=False)
 
 
@@ -272,13 +272,13 @@ def synthetic_route(tmp_path_factory):
 @pytest.mark.parametrize("method, encoding, k", [("dsift", "ha", 64), ("sf_gabor", "ha", 64),
                                                  ("dsift", "vlad", 16)])
 def test_held_out_pass_localizes_on_a_synthetic_route(synthetic_route, tmp_path, method, encoding, k):
-    """Vocabulary from two passes -> model -> encode all three -> match the held-out one."""
+    """Vocabulary from four passes -> model -> encode all five -> match the held-out one."""
     from edge.errors import ModelError
     from edge.passes import open_pass
     from edge.scoring import score
     from edge.vocab import ensure_not_trained_on, train_vocabulary
 
-    train, query = synthetic_route[:2], synthetic_route[2]
+    train, query = synthetic_route[:4], synthetic_route[4]
     vocab = train_vocabulary(train, method, k, frames_per_pass=20, descriptors_per_frame=100,
                              show_progress=False)
     save_model(build_model(method, encoding, vocab), tmp_path / "m.onnx")
