@@ -39,10 +39,6 @@ def test_describe_prints_counts_and_saves_reference_descriptors(images, tmp_path
 
 
 def test_describe_treats_images_as_a_sequence_for_space_time_methods(images, tmp_path, capsys):
-    import importlib.util
-
-    if importlib.util.find_spec("edge.descriptors.lw_color") is None:
-        pytest.skip("edge/descriptors/lw_color.py is not in this checkout yet")
     assert main(["describe", "--method", "lw_color", *map(str, images), "--save", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert [line.split(": ")[1].split(" ->")[0] for line in lines] == ["1 descriptors x 144"] * 3
@@ -148,11 +144,7 @@ def test_vocab_import_from_mat(tmp_path, capsys):
 
 
 def test_graph_build_none_for_lw_color(tmp_path, capsys):
-    import importlib.util
-
     pytest.importorskip("onnx")
-    if importlib.util.find_spec("edge.graphs.desc_lw_color") is None:
-        pytest.skip("edge/graphs/desc_lw_color.py is not in this checkout yet")
     model = tmp_path / "lw_color.onnx"
     assert main(["graph", "build", "--method", "lw_color", "--encoding", "none", "--out", str(model)]) == 0
     assert "lw_color + none -> (144,) euclidean, window 3" in capsys.readouterr().out

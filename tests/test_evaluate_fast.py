@@ -85,8 +85,7 @@ def test_fast_rows_in_results_and_report(tmp_path):
     from edge.evaluate.pipeline import evaluate, method_status
     from edge.evaluate.report import write_report
 
-    if method_status("sf_gabor") is not None:
-        pytest.skip("SF_GABOR is not available in this build")
+    assert method_status("sf_gabor") is None
     world = _world(tmp_path / "world", routes=("C1", "C2"), passes=3, frames=10)
     passes = list_passes(world)
     rows = add_fast_rows([Row("sf_gabor", "ha", "chi2")], "sf_gabor")

@@ -63,8 +63,7 @@ def test_list_passes_reads_routes_devices_and_lengths(tiny_world):
 
 
 def test_evaluate_end_to_end_and_cached(tiny_world, tmp_path):
-    if method_status("dsift") is not None:
-        pytest.skip("dense SIFT is not available in this build")
+    assert method_status("dsift") is None
     passes = list_passes(tiny_world)
     from edge.descriptors import METHOD_NAMES
 

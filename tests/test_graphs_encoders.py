@@ -137,10 +137,6 @@ def _nordland_thumbs(root, n):
 @pytest.mark.parametrize("method", ["sf_gabor", "dsift"])
 def test_ha_graph_agrees_with_reference_on_real_descriptors(method, shared_data):
     """Descriptor graph + HA versus reference describe + NumPy assignment, on real frames."""
-    import importlib.util
-
-    if importlib.util.find_spec(f"edge.graphs.desc_{method}") is None:
-        pytest.skip(f"edge/graphs/desc_{method}.py is not in this checkout yet")
     from edge.descriptors import get_method
     from edge.graphs.build import build_model
     from edge.graphs.runtime import make_session

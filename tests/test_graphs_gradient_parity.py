@@ -28,11 +28,8 @@ TOLERANCE = {"dsift": 5e-3, "hog3d": 1e-4, "lw_color": 1e-5}
 
 
 def _available(name):
-    try:
-        importlib.import_module(f"edge.graphs.desc_{name}")
-        importlib.import_module(f"edge.descriptors.{name}")
-    except ModuleNotFoundError as exc:
-        pytest.skip(f"{name} graph or reference not present: {exc}")
+    importlib.import_module(f"edge.graphs.desc_{name}")
+    importlib.import_module(f"edge.descriptors.{name}")
 
 
 @pytest.fixture(scope="module", params=METHODS)
