@@ -83,8 +83,7 @@ def test_ray_caster_hits_the_box_analytically(spec, scene, yaw, pitch, expect_su
 
 
 def test_pillar_front_face_is_closer_than_the_wall(spec, scene):
-    if not spec.pillar_depth:
-        pytest.skip("this corridor has no pillars")
+    assert spec.pillar_depth, "the fixture corridor (seed 4) is expected to have pillars"
     a, b = spec.pillars(1)[0]
     r = Renderer(scene, Intrinsics(33, 19, 60.0))
     hit = r.cast((0.0, 1.4, (a + b) / 2, np.pi / 2, 0.0, 0.0))
