@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from edge.errors import ConfigError
-from edge.evaluate.config import Row, add_fast_rows, select_rows
+from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Row, add_fast_rows, select_rows
 from edge.evaluate.kernels import chi2_matrix, kernel
 
 
@@ -41,14 +41,19 @@ def test_fast_encoding_in_encode_pass_matches_word_cells(tmp_path):
     voc = _vocab()
     path = voc.save(tmp_path / "v.npz")
     ref = VocabRef(name="C1-minus-P2-ha24", encoding="ha", path=str(path), key="k")
-    c = cells_ref(ref, 4, seed=0)
+    samples = np.random.default_rng(3).random((500, 16)).astype(np.float32)
+    np.save(tmp_path / "s.npy", samples)
+    c = cells_ref(ref, 4, seed=0, spill=0.5, samples=[tmp_path / "s.npy"])
     assert c.encoding == "ha_cells" and c.path == ref.path and c.key != ref.key
-    assert c.name != ref.name
+    assert c.name != ref.name and c.key != cells_ref(ref, 4, seed=0).key
     from edge.evaluate.features import _word_cells
 
     d = np.random.default_rng(2).random((200, 16)).astype(np.float32)
-    np.testing.assert_array_equal(_word_cells(c.path, 4, 0).encode(d),
-                                  word_cells(voc, cells=4, seed=0).encode(d))
+    got = _word_cells(c.path, c.cells, c.cells_seed, c.spill, c.samples)
+    assert len(got.spill) == 12  # 0.5 x 24 words, chosen on the samples
+    want = word_cells(voc, cells=4, seed=0, spill=0.5, descriptors=samples)
+    np.testing.assert_array_equal(got.spill, want.spill)
+    np.testing.assert_array_equal(got.encode(d), want.encode(d))
 
 
 def test_add_fast_rows_follows_the_exact_row():
@@ -99,7 +104,7 @@ def test_fast_rows_in_results_and_report(tmp_path):
         assert "all+filter" in r["settings"]
     assert enc["fast"] == "cells" and proj["fast"] == "cells+projected" and exact["fast"] == ""
     cache = tmp_path / "out" / "cache"
-    assert list((cache / "encodings" / "sf_gabor").rglob("*-cells16-*.npy"))
+    assert list((cache / "encodings" / "sf_gabor").rglob(f"*-cells{FAST_CELLS}-spill{FAST_SPILL:g}-*.npy"))
     assert {p.name for p in (cache / "matches").iterdir()} == {
         "sf_gabor-ha", "sf_gabor-ha-cells", "sf_gabor-ha-cells-projected"}
     # rerun: every stage, the fast ones included, comes from the cache

@@ -207,7 +207,8 @@ def cells(data):
 
     words, _ = kmeans(data["x"][:2000], 60, seed=0, max_iter=10)
     vocab = Vocabulary(words, "sf_gabor", ["C1_P02"], "C1")
-    return word_cells(vocab, cells=6, seed=0)
+    # spilled from training descriptors (not the ones the tests judge it on)
+    return word_cells(vocab, cells=6, seed=0, spill=0.5, descriptors=data["x"][:2000])
 
 
 def test_cells_search_matches_a_loop_and_mostly_the_exact_word(data, cells):
@@ -216,13 +217,30 @@ def test_cells_search_matches_a_loop_and_mostly_the_exact_word(data, cells):
     x = data["x"][2000:2300]
     wn = normalised_words(cells.vocabulary.words)
     got = cells.assign(x)
+    members = cells.members()
+    assert len(cells.spill) > 0
     for d, w in zip(x, got, strict=True):
         c = int(np.argmax(cells.centres @ d))
-        members = np.flatnonzero(cells.cell == c)
-        assert w == members[int(np.argmax(wn[members] @ d))]
+        assert set(np.flatnonzero(cells.cell == c)) <= set(members[c])
+        assert w == members[c][int(np.argmax(wn[members[c]] @ d))]
     assert 0.6 < cells.agreement(x) <= 1.0
     one = type(cells)(cells.vocabulary, cells.centres[:1], np.zeros(cells.k, np.int64))
     assert one.agreement(x) == 1.0  # one cell holding every word is the exact HA
+
+
+def test_spill_raises_agreement_with_the_exact_word(data, cells):
+    from edge.vocab.tree import word_cells
+
+    x = data["x"][2000:3000]
+    plain = word_cells(cells.vocabulary, cells=6, seed=0, spill=0.0)
+    geometric = word_cells(cells.vocabulary, cells=6, seed=0, spill=0.5)
+    assert len(plain.spill) == 0 and len(geometric.spill) == 30  # 0.5 x 60 words
+    np.testing.assert_array_equal(plain.cell, cells.cell)  # spilling never moves a home
+    assert plain.agreement(x) < geometric.agreement(x)
+    assert plain.agreement(x) < cells.agreement(x)
+    assert plain.mean_words_searched(x) < cells.mean_words_searched(x) < cells.k
+    everything = word_cells(cells.vocabulary, cells=6, seed=0, spill=6.0)
+    assert everything.agreement(x) == 1.0  # every word in every cell is the exact HA
 
 
 def test_cells_graph_equals_numpy(data, cells):
@@ -243,6 +261,16 @@ def test_cells_round_trip_and_refusals(tmp_path, cells):
 
     back = WordCells.load(cells.save(tmp_path / "c.npz"))
     np.testing.assert_array_equal(back.cell, cells.cell)
+    np.testing.assert_array_equal(back.spill, cells.spill)
+    home = np.stack([cells.cell[:1], [0]], axis=1)
+    with pytest.raises(ModelError, match="home cell"):
+        WordCells(cells.vocabulary, cells.centres, cells.cell, home)
+    with pytest.raises(ModelError, match="does not exist"):
+        WordCells(cells.vocabulary, cells.centres, cells.cell, np.array([[99, 0]]))
+    with pytest.raises(ConfigError, match="spill"):
+        word_cells(cells.vocabulary, cells=4, spill=-1)
+    with pytest.raises(ConfigError, match="spill descriptors"):
+        word_cells(cells.vocabulary, cells=4, descriptors=np.ones((5, 3), np.float32))
     assert back.vocabulary.words_sha256() == cells.vocabulary.words_sha256()
     with pytest.raises(ModelError, match="every cell a word"):
         WordCells(cells.vocabulary, np.concatenate([cells.centres, cells.centres[:1]]), cells.cell)

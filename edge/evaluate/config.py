@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from edge.errors import ConfigError
+from edge.vocab.tree import FAST_CELLS, FAST_SPILL  # noqa: F401 (re-exported)
 
 
 @dataclass(frozen=True)
@@ -62,8 +63,8 @@ class Row:
 
 #: Fast-path variants of an HA / chi2 row (:attr:`Row.fast`), in table order.
 FAST_VARIANTS = ("cells", "cells+projected")
-#: Cells of the fast encoder's two-stage word search (docs/REALTIME.md's choice).
-FAST_CELLS = 16
+#: Cells and spill of the fast encoder's two-stage word search (docs/REALTIME.md's choice),
+#: FAST_CELLS and FAST_SPILL of edge.vocab.tree.
 
 PATCH_METHODS = ("sf_gabor", "st_gauss", "st_gabor", "dsift", "hog3d")
 

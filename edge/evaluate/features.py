@@ -42,27 +42,39 @@ class VocabRef:
     path: str  # the saved vocabulary (.npz of (K, D) float32 words)
     key: str
     cells: int = 0  # "ha_cells": cells of edge.vocab.tree.word_cells ...
-    cells_seed: int = 0  # ... and the seed of their k-means
+    cells_seed: int = 0  # ... the seed of their k-means ...
+    spill: float = 0.0  # ... their spill (a share of K) ...
+    samples: tuple[str, ...] = ()  # ... chosen from the vocabulary's training samples (.npy)
 
 
-def cells_ref(ref: VocabRef, cells: int, seed: int = 0) -> VocabRef:
+def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
+              samples=()) -> VocabRef:
     """The fast encoder of the HA vocabulary ``ref``: the same words, searched in ``cells`` cells.
 
     Its encodings are :meth:`edge.vocab.tree.WordCells.encode` of
-    ``word_cells(vocabulary, cells, seed)``, the histogram the fast ONNX graph
-    (:func:`edge.graphs.tree.build_tree_model`) computes.
+    ``word_cells(vocabulary, cells, seed, spill=spill, descriptors=...)``, the
+    histogram the fast ONNX graph (:func:`edge.graphs.tree.build_tree_model`)
+    computes; the spilled words are chosen from ``samples``, the ``.npy``
+    descriptor samples the vocabulary was trained on (from the words alone
+    when there are none).
     """
-    return VocabRef(name=f"{ref.name}-cells{cells}", encoding="ha_cells", path=ref.path,
-                    key=cache.key(stage="cells", vocab=ref.key, cells=cells, seed=seed),
-                    cells=cells, cells_seed=seed)
+    samples = tuple(str(p) for p in samples)
+    return VocabRef(name=f"{ref.name}-cells{cells}" + (f"-spill{spill:g}" if spill else ""),
+                    encoding="ha_cells", path=ref.path,
+                    key=cache.key(stage="cells", vocab=ref.key, cells=cells, seed=seed,
+                                  spill=float(spill), spill_from=bool(samples)),
+                    cells=cells, cells_seed=seed, spill=float(spill), samples=samples)
 
 
 @lru_cache(maxsize=64)
-def _word_cells(path: str, cells: int, seed: int):
+def _word_cells(path: str, cells: int, seed: int, spill: float = 0.0, samples: tuple = ()):
     from edge.vocab.model import Vocabulary
     from edge.vocab.tree import word_cells
 
-    return word_cells(Vocabulary.load(path), cells=cells, seed=seed)
+    descriptors = (np.concatenate([np.load(p) for p in samples]).astype(np.float32)
+                   if samples and spill else None)
+    return word_cells(Vocabulary.load(path), cells=cells, seed=seed, spill=spill,
+                      descriptors=descriptors)
 
 
 #: How descriptors are computed: the device's ONNX graphs (``edge.graphs.desc_<name>``,
@@ -201,7 +213,7 @@ def encode_pass(
     if not todo:
         return paths
     coded = [(v, p) for v, p in todo if v is not None and v.encoding != "ha_cells"]
-    celled = [(_word_cells(v.path, v.cells, v.cells_seed), p) for v, p in todo
+    celled = [(_word_cells(v.path, v.cells, v.cells_seed, v.spill, v.samples), p) for v, p in todo
               if v is not None and v.encoding == "ha_cells"]
     encoder = MultiEncoder([(v.encoding, load_words(v.path)) for v, _ in coded])
     rows: dict[str, list[np.ndarray]] = {str(p): [] for _, p in todo}

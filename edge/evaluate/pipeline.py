@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from edge.evaluate import cache
-from edge.evaluate.config import FAST_CELLS, Preset, Row
+from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
 from edge.evaluate.dataset import PassInfo
 from edge.evaluate.features import VocabRef, cells_ref, encode_pass, sample_descriptors
 from edge.evaluate.matching import MatchJob, run_match
@@ -157,7 +157,9 @@ def evaluate(
     fast_methods = {r.method for r in live if r.fast}
     for (m, route, held, enc), ref in list(refs.items()):
         if enc == "ha" and m in fast_methods:
-            refs[(m, route, held, "ha_cells")] = cells_ref(ref, FAST_CELLS, seed)
+            train_ids = next(t for r, h, t in splits if (r, h) == (route, held))
+            refs[(m, route, held, "ha_cells")] = cells_ref(
+                ref, FAST_CELLS, seed, FAST_SPILL, [sample_paths[(m, t)] for t in train_ids])
     enc_items = []
     for m in coded:
         encs = encs_of[m] + (["ha_cells"] if m in fast_methods else [])

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.evaluate.config import FAST_CELLS, PAPER_TABLE4
+from edge.evaluate.config import FAST_CELLS, FAST_SPILL, PAPER_TABLE4
 from edge.evaluate.protocol import BOOTSTRAP_DRAWS, BOOTSTRAP_RUNS, expected_auc, random_error_cdf
 
 
@@ -218,8 +218,10 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
             "",
             "The exact row beside the fast path of docs/REALTIME.md, same vocabularies, queries "
             "and protocol (all other passes of the route). Fast encoder: HA through "
-            f"edge.vocab.tree.word_cells(vocabulary, cells={FAST_CELLS}) (best cell, then best "
-            "word of that cell; the histogram of the fast ONNX graph), scored with the exact chi2 "
+            f"edge.vocab.tree.word_cells(vocabulary, cells={FAST_CELLS}, spill={FAST_SPILL:g}) "
+            "(best cell, then best word of that cell, whose words include those spilled from "
+            "neighbouring cells, chosen on the vocabulary's training samples; the histogram of "
+            "the fast ONNX graph), scored with the exact chi2 "
             "kernel. Fast + projected: the same histograms scored with "
             "edge.index.fast.projected_kernel (chi2 feature map projected on 32 directions, exact "
             "chi2 re-ranking of the 100 best rows). Change: of the mean error, relative to the "

@@ -128,63 +128,49 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
     """Append the two-stage search over a flat vocabulary's cells to builder ``g``.
 
     ``cells`` is an :class:`edge.vocab.tree.WordCells`.  ``MatMul`` with the
-    ``C`` unit cell centres and ``ArgMax`` give each descriptor's cell; a
-    ``Loop`` over the cells then takes, per cell, the descriptors in it
-    (``Equal``, ``NonZero``, ``Gather``), scores them against that cell's
-    words only (the unit words are stored sorted by cell, ``(D, K)``, and a
-    cell is a ``Slice`` of columns) and writes their words with
-    ``ScatterElements``.  About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean
-    size of the descriptors' cells (about 0.1 GFLOP at 2275 x 136, K = 4000,
-    C = 16 to 64), in ``C`` small products.  Returns the ``(K,) float32`` histogram.
+    ``C`` unit cell centres and ``ArgMax`` give each descriptor's cell; then,
+    unrolled for every cell (no ``Loop``: onnxruntime's per-iteration cost
+    was 15-20 % of the stage), the descriptors routed to it (``Equal``,
+    ``NonZero``, ``Gather``) are scored against that cell's own words only
+    (home and spilled, a ``(D, S_c)`` initialiser each), and the best
+    column's word id is looked up (``ArgMax``, ``Gather``).  The words of
+    all cells, concatenated, vote into the histogram (``ScatterElements``
+    with ``reduction="add"``; zero-norm descriptors vote 0 unless
+    ``count_zero``).  About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean
+    size of the descriptors' cells (0.17 GFLOP at 2275 x 136, K = 4000,
+    C = 32, S = 270).  Returns the ``(K,) float32`` histogram.
     """
-    from onnx import TensorProto, helper, numpy_helper
+    from onnx import TensorProto, helper
 
     words, first, ids = cells.tables()
-    n_cells = first.size - 1
     centres = np.ascontiguousarray(cells.centres.T)  # (D, C)
     s = g.op("MatMul", [descriptors, g.const(centres, "cells_centres")], name="cells_s")
     cell = g.op("ArgMax", [s], axis=1, keepdims=0, name="cells_cell")
-    t_words, t_ids = g.const(words, "cells_words"), g.const(ids, "cells_ids")
-    t_lo, t_hi = g.const(first[:-1, None], "cells_lo"), g.const(first[1:, None], "cells_hi")
-    n = g.op("Shape", [descriptors], end=1, name="cells_n")
-    start = g.op("ConstantOfShape", [n], value=helper.make_tensor("z", TensorProto.INT64, [1], [0]),
-                 name="cells_w0")
-    b = g.fresh("cells_body")  # every name inside the body is unique in the model
-    i, cond, w_in, w_out, cond_out = (f"{b}/{v}" for v in ("i", "cond", "w_in", "w_out", "cond_out"))
-
-    def node(op, ins, out, **attrs):
-        return helper.make_node(op, ins, [f"{b}/{out}"], name=f"{b}/n_{out}", **attrs)
-
-    body = helper.make_graph(
-        [
-            node("Equal", [cell, i], "eq"),
-            node("NonZero", [f"{b}/eq"], "nz"),
-            node("Squeeze", [f"{b}/nz", f"{b}/axis0"], "idx"),
-            node("Gather", [descriptors, f"{b}/idx"], "x", axis=0),
-            node("Gather", [t_lo, i], "lo", axis=0),
-            node("Gather", [t_hi, i], "hi", axis=0),
-            node("Slice", [t_words, f"{b}/lo", f"{b}/hi", f"{b}/axis1"], "w"),  # (D, S_c)
-            node("MatMul", [f"{b}/x", f"{b}/w"], "s"),
-            node("ArgMax", [f"{b}/s"], "local", axis=1, keepdims=0),
-            node("Add", [f"{b}/local", f"{b}/lo"], "col"),
-            node("Gather", [t_ids, f"{b}/col"], "word", axis=0),
-            helper.make_node("ScatterElements", [w_in, f"{b}/idx", f"{b}/word"], [w_out],
-                             name=f"{b}/n_scatter", axis=0),
-            helper.make_node("Identity", [cond], [cond_out], name=f"{b}/n_cond"),
-        ],
-        b,
-        [helper.make_tensor_value_info(i, TensorProto.INT64, []),
-         helper.make_tensor_value_info(cond, TensorProto.BOOL, []),
-         helper.make_tensor_value_info(w_in, TensorProto.INT64, ["N"])],
-        [helper.make_tensor_value_info(cond_out, TensorProto.BOOL, []),
-         helper.make_tensor_value_info(w_out, TensorProto.INT64, ["N"])],
-        [numpy_helper.from_array(np.array([0], np.int64), f"{b}/axis0"),
-         numpy_helper.from_array(np.array([1], np.int64), f"{b}/axis1")],
-    )
-    trips = g.const(np.array(n_cells, np.int64), "cells_trips")
-    true = g.const(np.array(True), "cells_true")
-    word = g.op("Loop", [trips, true, start], body=body, name="cells_word")
-    return _histogram(g, descriptors, word, cells.k, count_zero)
+    axis0 = g.const(np.array([0], np.int64), "cells_axis0")
+    rows, votes_of = [], []
+    for c in range(first.size - 1):
+        lo, hi = int(first[c]), int(first[c + 1])
+        eq = g.op("Equal", [cell, g.const(np.array(c, np.int64), f"cells_c{c}")], name=f"cells_eq{c}")
+        idx = g.op("Squeeze", [g.op("NonZero", [eq], name=f"cells_nz{c}"), axis0], name=f"cells_idx{c}")
+        x = g.op("Gather", [descriptors, idx], axis=0, name=f"cells_x{c}")
+        w = g.const(np.ascontiguousarray(words[:, lo:hi]), f"cells_words{c}")
+        local = g.op("ArgMax", [g.op("MatMul", [x, w], name=f"cells_s{c}")], axis=1, keepdims=0,
+                     name=f"cells_local{c}")
+        votes_of.append(g.op("Gather", [g.const(ids[lo:hi], f"cells_ids{c}"), local], axis=0,
+                             name=f"cells_word{c}"))
+        rows.append(idx)
+    word = g.op("Concat", votes_of, axis=0, name="cells_words")
+    if count_zero:
+        votes = g.op("ConstantOfShape", [g.op("Shape", [word])],
+                     value=helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0]), name="cells_votes")
+    else:
+        sq = g.op("ReduceSumSquare", [descriptors], axes=[1], keepdims=0, name="desc_sq")
+        nz = g.op("Greater", [sq, g.const(np.zeros((), np.float32), "zero")])
+        mask = g.op("Cast", [nz], to=TensorProto.FLOAT, name="desc_mask")
+        votes = g.op("Gather", [mask, g.op("Concat", rows, axis=0, name="cells_rows")], axis=0,
+                     name="cells_votes")
+    zeros = g.const(np.zeros(cells.k, np.float32), "tree_zeros")
+    return g.op("ScatterElements", [zeros, word, votes], axis=0, reduction="add", name="tree_hist")
 
 
 def add_stage(g, descriptors: str, tree, count_zero: bool = False,

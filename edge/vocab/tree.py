@@ -427,21 +427,28 @@ class WordCells:
     The vocabulary and its histograms stay those of the exact HA; only the
     search changes: a descriptor goes to the cell whose unit centre has the
     largest dot product with it, then to the best word *of that cell* by the
-    HA rule (largest dot product with the unit words).  Each word belongs to
-    the cell its unit vector is closest to (the same rule), so the answer
-    equals the exact word unless the exact word lies in another cell.
+    HA rule (largest dot product with the unit words, first word id on
+    ties).  Each word has a home cell, the one its unit vector is closest to
+    (the same rule); a cell may also hold *spilled* words whose home is
+    another cell, words that are often the exact answer for descriptors
+    routed to it (a spill tree's overlap; Liu et al., NIPS 2004).  The
+    answer equals the exact word whenever the exact word is a member of the
+    descriptor's cell.
 
     Attributes
     ----------
     vocabulary : the flat vocabulary (``K`` words).
     centres : ``(C, D) float32`` unit cell centres (k-means of the unit words;
         cells left without words are dropped).
-    cell : ``(K,) int64`` cell of each word.
+    cell : ``(K,) int64`` home cell of each word.
+    spill : ``(M, 2) int64`` extra memberships, rows ``(cell, word)``, none of
+        them a word's home cell and no pair twice (empty: no overlap).
     """
 
     vocabulary: Vocabulary
     centres: np.ndarray
     cell: np.ndarray
+    spill: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         c = np.ascontiguousarray(self.centres, dtype=np.float32)
@@ -451,36 +458,70 @@ class WordCells:
                              f"vocabulary of {self.vocabulary.k} x {self.vocabulary.dim}")
         if cell.min() < 0 or cell.max() >= len(c) or np.bincount(cell, minlength=len(c)).min() == 0:
             raise ModelError("every word needs a cell and every cell a word; rebuild the cells")
+        spill = np.zeros((0, 2), np.int64) if self.spill is None else np.asarray(self.spill, np.int64)
+        spill = spill.reshape(-1, 2) if spill.size == 0 else spill
+        if spill.ndim != 2 or spill.shape[1] != 2:
+            raise ModelError(f"spilled memberships must be (M, 2) rows of (cell, word), got {spill.shape}")
+        if len(spill):
+            sc, sw = spill[:, 0], spill[:, 1]
+            if sc.min() < 0 or sc.max() >= len(c) or sw.min() < 0 or sw.max() >= len(cell):
+                raise ModelError("a spilled membership names a cell or word that does not exist; "
+                                 "rebuild the cells")
+            if np.any(cell[sw] == sc) or len(np.unique(sc * len(cell) + sw)) != len(spill):
+                raise ModelError("spilled memberships repeat a word's home cell or a pair; "
+                                 "rebuild the cells")
         object.__setattr__(self, "centres", c)
         object.__setattr__(self, "cell", cell)
+        object.__setattr__(self, "spill", spill)
 
     kind = property(lambda self: "cells", doc='"cells"')
     k = property(lambda self: self.vocabulary.k, doc="words K")
     dim = property(lambda self: self.vocabulary.dim, doc="descriptor dimension D")
     method = property(lambda self: self.vocabulary.method, doc="descriptor method")
     params = property(lambda self: self.vocabulary.params, doc="descriptor parameters")
-    sizes = property(lambda self: [len(self.centres), int(np.bincount(self.cell).max())],
+    sizes = property(lambda self: [len(self.centres), int(self.cell_sizes().max())],
                      doc="[cells, words in the largest cell]")
+
+    def cell_sizes(self) -> np.ndarray:
+        """``(C,) int64`` words searched in each cell (home and spilled)."""
+        n = len(self.centres)
+        return (np.bincount(self.cell, minlength=n)
+                + np.bincount(self.spill[:, 0], minlength=n)).astype(np.int64)
+
+    def members(self) -> list[np.ndarray]:
+        """Word ids of each cell, ascending: ``C`` arrays of ``int64``."""
+        n = len(self.centres)
+        cell = np.r_[self.cell, self.spill[:, 0]]
+        word = np.r_[np.arange(self.k), self.spill[:, 1]]
+        order = np.lexsort((word, cell))
+        first = np.r_[0, np.cumsum(np.bincount(cell, minlength=n))]
+        w = word[order]
+        return [w[first[c]:first[c + 1]] for c in range(n)]
+
+    def route(self, descriptors) -> np.ndarray:
+        """Cell of each descriptor (largest dot product with the unit centres): ``(N, D) -> (N,) int64``."""
+        return np.argmax(np.asarray(descriptors, dtype=np.float32) @ self.centres.T, axis=1)
 
     def mean_words_searched(self, descriptors) -> float:
         """Mean number of words a descriptor is compared with in its cell."""
-        d = np.asarray(descriptors, dtype=np.float32)
-        cell = np.argmax(d @ self.centres.T, axis=1)
-        return float(np.bincount(self.cell, minlength=len(self.centres))[cell].mean())
+        return float(self.cell_sizes()[self.route(descriptors)].mean())
 
     def provenance(self) -> dict:
         """The flat vocabulary's provenance."""
         return self.vocabulary.provenance()
 
     def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The unit words sorted by cell ``(D, K)``, each cell's first column ``(C + 1,) int64``
-        (cell ``c`` is columns ``first[c]:first[c + 1]``) and the word id of each column ``(K,)``."""
+        """The graph's tables: unit words by cell ``(D, L) float32``, each cell's first
+        column ``(C + 1,) int64`` (cell ``c`` is columns ``first[c]:first[c + 1]``) and the
+        word id of each column ``(L,) int64``; ``L = K + M`` columns (a spilled word has
+        a column in each of its cells), ascending word ids within a cell."""
         from edge.graphs.encoders import normalised_words
 
-        order = np.argsort(self.cell, kind="stable")
+        members = self.members()
+        ids = np.concatenate(members).astype(np.int64)
         wn = normalised_words(self.vocabulary.words)
-        first = np.r_[0, np.cumsum(np.bincount(self.cell, minlength=len(self.centres)))]
-        return np.ascontiguousarray(wn[order].T), first.astype(np.int64), order.astype(np.int64)
+        first = np.r_[0, np.cumsum([m.size for m in members])].astype(np.int64)
+        return np.ascontiguousarray(wn[ids].T), first, ids
 
     def assign(self, descriptors) -> np.ndarray:
         """Word of each descriptor by the two-stage search: ``(N, D) -> (N,) int64``."""
@@ -488,12 +529,13 @@ class WordCells:
 
         d = np.asarray(descriptors, dtype=np.float32)
         wn = normalised_words(self.vocabulary.words)
-        cell = np.argmax(d @ self.centres.T, axis=1)
+        cell = self.route(d)
+        members = self.members()
         out = np.zeros(len(d), np.int64)
         for c in np.unique(cell):
             sel = cell == c
-            members = np.flatnonzero(self.cell == c)
-            out[sel] = members[np.argmax(d[sel] @ wn[members].T, axis=1)]
+            m = members[c]
+            out[sel] = m[np.argmax(d[sel] @ wn[m].T, axis=1)]
         return out
 
     def encode(self, descriptors, count_zero: bool = False) -> np.ndarray:
@@ -504,15 +546,11 @@ class WordCells:
 
     def agreement(self, descriptors) -> float:
         """Share of non-zero descriptors whose two-stage word is their exact HA word."""
-        from edge.graphs.encoders import ha_assign
-
         d = np.asarray(descriptors, dtype=np.float32)
         d = d[np.einsum("ij,ij->i", d, d) > 0]
         if not len(d):
             raise ConfigError("word agreement needs at least one non-zero descriptor")
-        exact = np.concatenate([ha_assign(d[i:i + 4096], self.vocabulary.words)
-                                for i in range(0, len(d), 4096)])
-        return float(np.mean(self.assign(d) == exact))
+        return float(np.mean(self.assign(d) == _exact_words(d, self.vocabulary.words)))
 
     def save(self, path) -> Path:
         """Write ``path`` (``.npz``: words, centres, cell, provenance); return it."""
@@ -522,7 +560,7 @@ class WordCells:
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as fh:
             np.savez(fh, words=self.vocabulary.words, centres=self.centres, cell=self.cell,
-                     provenance=np.array(json.dumps(prov, sort_keys=True)))
+                     spill=self.spill, provenance=np.array(json.dumps(prov, sort_keys=True)))
         tmp.replace(path)
         return path
 
@@ -536,6 +574,7 @@ class WordCells:
             with np.load(path, allow_pickle=False) as data:
                 prov = json.loads(str(data["provenance"]))
                 words, centres, cell = data["words"], data["centres"], data["cell"]
+                spill = data["spill"] if "spill" in data.files else None
         except (OSError, ValueError, KeyError) as exc:
             raise ModelError(f"{path} is not an edge word-cells file: {exc}") from None
         if prov.get("tree_format") != FORMAT or prov.get("kind") != "cells":
@@ -546,12 +585,41 @@ class WordCells:
                            sampling=prov.get("sampling") or {}, extra=prov.get("extra") or {})
         if prov.get("words_sha256") != vocab.words_sha256():
             raise ModelError(f"{path}: words do not match their recorded sha256; the file is damaged")
-        return cls(vocab, centres, cell)
+        return cls(vocab, centres, cell, spill)
 
 
-def word_cells(vocabulary: Vocabulary, cells: int = 64, seed: int = 0,
-               max_iter: int = 20) -> WordCells:
+def _exact_words(descriptors: np.ndarray, words: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Exact HA word of each descriptor, in chunks: ``(N, D) -> (N,) int64``."""
+    from edge.graphs.encoders import ha_assign
+
+    if not len(descriptors):
+        return np.zeros(0, np.int64)
+    return np.concatenate([ha_assign(descriptors[i:i + chunk], words)
+                           for i in range(0, len(descriptors), chunk)])
+
+
+#: Cells and spill of the fast path's encoder (docs/REALTIME.md, "Encoding").
+FAST_CELLS, FAST_SPILL = 32, 1.0
+
+
+def word_cells(vocabulary: Vocabulary, cells: int = FAST_CELLS, seed: int = 0,
+               max_iter: int = 20, spill: float = FAST_SPILL, descriptors=None) -> WordCells:
     """Group ``vocabulary``'s words into ``cells`` cells (k-means of the unit words).
+
+    ``spill`` (a share of ``K``, for example 1.0) adds up to ``spill * K``
+    memberships of words in cells other than their home, chosen
+
+    - from ``descriptors`` ``(N, D)`` (training descriptors of the
+      vocabulary, never the frames it will be judged on) when given: the
+      ``(cell, exact word)`` pairs of descriptors whose exact word is not in
+      their cell, most frequent first (pairs seen once are kept last);
+    - otherwise from the words alone: the pairs with the smallest gap between
+      a word's dot product with its home centre and with the other centre.
+
+    Measured on the synthetic world's SF_GABOR descriptors (HA-4000, held-out
+    pass, docs/REALTIME.md): 32 cells agree with exact HA on 0.79 of the
+    words without spill, on 0.95 with ``spill=1.0`` from descriptors (0.94
+    from the words alone; one fold), searching about 300 words instead of 4000.
 
     Needs scikit-learn.  Cells that end up without words are dropped, so the
     result may have fewer cells than asked.
@@ -562,6 +630,9 @@ def word_cells(vocabulary: Vocabulary, cells: int = 64, seed: int = 0,
 
     if isinstance(cells, bool) or not isinstance(cells, int | np.integer) or cells < 1:
         raise ConfigError(f"cells must be a positive integer, got {cells!r}")
+    if isinstance(spill, bool) or not isinstance(spill, int | float | np.number) \
+            or not np.isfinite(spill) or spill < 0:
+        raise ConfigError(f"spill must be a share of the words >= 0 (for example 1.0), got {spill!r}")
     wn = normalised_words(vocabulary.words)
     n = int(min(cells, vocabulary.k))
     km = KMeans(n_clusters=n, init="k-means++", n_init=1, max_iter=int(max_iter),
@@ -571,4 +642,41 @@ def word_cells(vocabulary: Vocabulary, cells: int = 64, seed: int = 0,
     used = np.flatnonzero(np.bincount(cell, minlength=n) > 0)
     remap = np.full(n, -1, np.int64)
     remap[used] = np.arange(used.size)
-    return WordCells(vocabulary, centres[used], remap[cell])
+    centres, cell = centres[used], remap[cell]
+    budget = int(round(float(spill) * vocabulary.k))
+    pairs = np.zeros((0, 2), np.int64)
+    if budget and len(centres) > 1:
+        if descriptors is not None:
+            pairs = _spill_from_descriptors(descriptors, vocabulary, centres, cell, budget)
+        else:
+            pairs = _spill_from_words(wn, centres, cell, budget)
+    return WordCells(vocabulary, centres, cell, pairs)
+
+
+def _spill_from_descriptors(descriptors, vocabulary: Vocabulary, centres: np.ndarray,
+                            cell: np.ndarray, budget: int) -> np.ndarray:
+    """The ``budget`` most frequent ``(cell, exact word)`` misses of ``descriptors``: ``(M, 2) int64``."""
+    d = np.asarray(descriptors, dtype=np.float32)
+    if d.ndim != 2 or d.shape[1] != vocabulary.dim:
+        raise ConfigError(f"spill descriptors must be (N, {vocabulary.dim}), got {d.shape}")
+    d = d[np.einsum("ij,ij->i", d, d) > 0]
+    if not len(d):
+        raise ConfigError("spill descriptors are all zero; give the vocabulary's training descriptors")
+    routed = np.argmax(d @ centres.T, axis=1)
+    exact = _exact_words(d, vocabulary.words)
+    miss = cell[exact] != routed
+    key = routed[miss] * vocabulary.k + exact[miss]
+    uniq, count = np.unique(key, return_counts=True)
+    take = uniq[np.argsort(-count, kind="stable")[:budget]]
+    return np.stack([take // vocabulary.k, take % vocabulary.k], axis=1).astype(np.int64)
+
+
+def _spill_from_words(wn: np.ndarray, centres: np.ndarray, cell: np.ndarray,
+                      budget: int) -> np.ndarray:
+    """The ``budget`` ``(cell, word)`` pairs of smallest margin to the home centre: ``(M, 2) int64``."""
+    sim = wn @ centres.T  # (K, C)
+    gap = sim[np.arange(len(cell)), cell][:, None] - sim
+    gap[np.arange(len(cell)), cell] = np.inf
+    take = np.argsort(gap, axis=None, kind="stable")[:min(budget, gap.size - len(cell))]
+    word, c = np.unravel_index(take, gap.shape)
+    return np.stack([c, word], axis=1).astype(np.int64)

@@ -10,7 +10,7 @@
    inflate; wall-clock medians beside it), GFLOP per frame, and the share of
    the core's sgemm peak.  Stages: ``desc`` (the descriptor graph),
    ``ha flat`` (exact HA-4000), ``ha cells`` (the same 4000 words searched in
-   16 cells, :func:`edge.vocab.tree.word_cells`), ``query exact`` / ``query
+   32 cells with spill 1.0, :func:`edge.vocab.tree.word_cells`), ``query exact`` / ``query
    fast`` (:class:`edge.index.Matcher` / :class:`edge.index.fast.ProjectedMatcher`
    over 90,000 frames of six routes), ``filter`` (:class:`edge.localize.filter.GridFilter`);
 3. **query time against index size** (1,000 to 90,000 frames);
@@ -56,11 +56,13 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 PI4_GFLOPS, PI5_GFLOPS = 14.0, 38.0
 METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
-K, CELLS, INDEX_N = 4000, 16, 90_000
+K, INDEX_N = 4000, 90_000
 DIMS, RERANK = 32, 100  # ProjectedMatcher
 RERANKS = (100, 1000)  # compared in the table of query time against index size
 SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
+
+from edge.vocab.tree import FAST_CELLS as CELLS, FAST_SPILL as SPILL  # noqa: E402
 
 
 def _bench_graphs():
@@ -211,7 +213,7 @@ def _models(method: str, work: Path, rng):
         return {"exact": path}, None, None
     words = np.abs(rng.standard_normal((K, dim))).astype(np.float32)
     vocab = Vocabulary(words, method, ["bench"], "bench")
-    cells = word_cells(vocab, CELLS, seed=0, max_iter=5)
+    cells = word_cells(vocab, CELLS, seed=0, max_iter=5, spill=SPILL)  # spill from the words
     paths = {"exact": work / f"{method}_ha.onnx", "fast": work / f"{method}_cells.onnx"}
     save_model(build_model(method, "ha", vocab), paths["exact"])
     save_model(build_tree_model(method, cells), paths["fast"])
@@ -535,24 +537,26 @@ def _world_descriptors(work: Path) -> dict:
 
 
 def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
-    """Flat HA-4000 k-means words of a fold (cached) and their cells."""
+    """Flat HA-4000 k-means words of a fold (cached), its cells (spilled on the same
+    training samples) and the cells without spill."""
     from edge.vocab import Vocabulary
     from edge.vocab.train import kmeans
     from edge.vocab.tree import word_cells
 
     f = work / "vocab" / f"{query}.npy"
+    rng = np.random.default_rng(0)
+    smp = np.concatenate([
+        data[t]["desc"].reshape(-1, 136)[rng.integers(0, data[t]["desc"].shape[0] * 2275,
+                                                      data[t]["desc"].shape[0] * ACC_SAMPLES)]
+        for t in train]).astype(np.float32)
+    smp = smp[np.einsum("ij,ij->i", smp, smp) > 0]
     if not f.is_file():
-        rng = np.random.default_rng(0)
-        smp = np.concatenate([
-            data[t]["desc"].reshape(-1, 136)[rng.integers(0, data[t]["desc"].shape[0] * 2275,
-                                                          data[t]["desc"].shape[0] * ACC_SAMPLES)]
-            for t in train]).astype(np.float32)
-        smp = smp[np.einsum("ij,ij->i", smp, smp) > 0]
         words, _ = kmeans(smp, K, seed=0, max_iter=20)
         f.parent.mkdir(parents=True, exist_ok=True)
         np.save(f, words)
     vocab = Vocabulary(np.load(f), "sf_gabor", train, data[query]["route"].item())
-    return vocab, word_cells(vocab, CELLS, seed=0)
+    return (vocab, word_cells(vocab, CELLS, seed=0, spill=SPILL, descriptors=smp),
+            word_cells(vocab, CELLS, seed=0, spill=0.0))
 
 
 def accuracy(work: Path) -> dict:
@@ -571,23 +575,27 @@ def accuracy(work: Path) -> dict:
     by_route: dict[str, list[str]] = {}
     for pid, d in sorted(data.items()):
         by_route.setdefault(d["route"].item(), []).append(pid)
-    variants = ("exact", "cells+exact search", "flat+fast search", "fast", "fast + windowed")
+    variants = ("exact", "cells, no spill", "cells+exact search", "flat+fast search", "fast",
+                "fast + windowed")
     full_share = []
     errs = {v: [] for v in variants}
     ferrs = {v: [] for v in variants}
-    agree = []
+    agree, agree_plain = [], []
     for ids in by_route.values():
         for q in ids:
             train = [t for t in ids if t != q]
-            vocab, cells = _fold_vocab(work, data, q, train)
+            vocab, cells, plain = _fold_vocab(work, data, q, train)
             qd = data[q]["desc"].astype(np.float32)
             agree.append(cells.agreement(qd[::4].reshape(-1, 136)))
-            enc = {"flat": lambda d, w=vocab.words: ha_encode(d, w), "cells": cells.encode}
+            agree_plain.append(plain.agreement(qd[::4].reshape(-1, 136)))
+            enc = {"flat": lambda d, w=vocab.words: ha_encode(d, w), "cells": cells.encode,
+                   "plain": plain.encode}
             codes = {name: {p: np.stack([fn(f.astype(np.float32)) for f in data[p]["desc"]])
                             for p in ids} for name, fn in enc.items()}
             pos = np.concatenate([data[t]["pos"] for t in train])
             for variant in variants[:-1]:
-                code = "flat" if variant in ("exact", "flat+fast search") else "cells"
+                code = ("flat" if variant in ("exact", "flat+fast search")
+                        else "plain" if variant == "cells, no spill" else "cells")
                 rows = np.concatenate([codes[code][t] for t in train])
                 nz = [np.flatnonzero(r) for r in rows]
                 db = EncodingSet(
@@ -597,7 +605,7 @@ def accuracy(work: Path) -> dict:
                     positions=pos, indptr=np.r_[0, np.cumsum([x.size for x in nz])].astype(np.int64),
                     words=np.concatenate(nz).astype(np.uint32),
                     values=np.concatenate([r[x] for r, x in zip(rows, nz, strict=True)]))
-                exhaustive = variant in ("exact", "cells+exact search")
+                exhaustive = variant in ("exact", "cells, no spill", "cells+exact search")
                 m = Matcher(db) if exhaustive else ProjectedMatcher(db, dims=DIMS, rerank=RERANK)
                 scores = np.stack([m.scores(e) for e in codes[code][q]])
                 errs[variant].append(np.abs(data[q]["pos"] - pos[np.argmax(scores, axis=1)]) * 100)
@@ -611,13 +619,15 @@ def accuracy(work: Path) -> dict:
                     full_share.append(share)
     print(f"\naccuracy: synthetic world {ACC_ROUTES} corridors x {ACC_PASSES} passes (mini), "
           f"SF_GABOR, HA-{K} k-means (20 iterations, {ACC_SAMPLES} descriptors x every frame "
-          f"of each training pass), leave-one-journey-out, chi2; {CELLS} cells; "
+          f"of each training pass), leave-one-journey-out, chi2; {CELLS} cells, spill {SPILL:g} "
+          "(chosen on the training samples); "
           f"projection {DIMS} dims, re-rank {RERANK}")
     print(f"word agreement of the cells with exact HA: {np.mean(agree):.3f} "
-          f"(folds {min(agree):.3f}-{max(agree):.3f})")
+          f"(folds {min(agree):.3f}-{max(agree):.3f}); without spill {np.mean(agree_plain):.3f}")
     print(f"{'path':<20} {'queries':>7} {'mean cm':>8} {'median':>7} {'AUC min-max':>13} "
           f"{'filtered mean':>14} {'median':>7}")
-    out = {"word_agreement": float(np.mean(agree)), "rows": {}}
+    out = {"word_agreement": float(np.mean(agree)),
+           "word_agreement_no_spill": float(np.mean(agree_plain)), "rows": {}}
     for v in variants:
         e, fe = np.concatenate(errs[v]), np.concatenate(ferrs[v])
         s, fs = summarise(e, runs=200), summarise(fe, runs=200)
@@ -633,8 +643,14 @@ def accuracy(work: Path) -> dict:
     out["windowed_over_fast_filtered"] = wf
     out["windowed_full_share"] = float(np.mean(full_share))
     ratio = out["rows"]["fast"]["mean_cm"] / out["rows"]["exact"]["mean_cm"]
-    print(f"fast / exact mean error: {ratio:.3f} ({time.perf_counter() - t0:.0f} s)")
+    fratio = out["rows"]["fast"]["filtered_mean_cm"] / out["rows"]["exact"]["filtered_mean_cm"]
+    wratio = (out["rows"]["fast + windowed"]["filtered_mean_cm"]
+              / out["rows"]["exact"]["filtered_mean_cm"])
+    print(f"fast / exact mean error: {ratio:.3f} single-frame, {fratio:.3f} filtered, "
+          f"{wratio:.3f} filtered with the windowed query ({time.perf_counter() - t0:.0f} s)")
     out["fast_over_exact"] = ratio
+    out["fast_over_exact_filtered"] = fratio
+    out["windowed_over_exact_filtered"] = wratio
     return out
 
 if __name__ == "__main__":
