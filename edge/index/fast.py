@@ -128,10 +128,15 @@ class ProjectedMatcher(Matcher):
     seed : seed of the row sample and of the randomised SVD.
     feature : ``"chi2"`` (explicit chi2 map, 3 values a word) or ``"hellinger"``
         (``sqrt``, 1 value a word); see :func:`feature_map`.
+    reference_rows : rows of a fixed sample, spread over the index, whose
+        median score stands for the whole index's median (the likelihoods'
+        reference, :attr:`QueryResult.reference`): a median of 1,024 values
+        instead of ``N`` per query.
     """
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
-                 fit_rows: int = 4000, seed: int = 0, feature: str = "chi2") -> None:
+                 fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
+                 reference_rows: int = 1024) -> None:
         name = db.model.get("scoring")
         if feature not in FEATURES:
             raise ConfigError(f"unknown feature map {feature!r}; choose one of {', '.join(FEATURES)}")
@@ -175,6 +180,8 @@ class ProjectedMatcher(Matcher):
         self.projection = fit_projection(sample, int(dims), seed)  # (F * K, d)
         del sample
         self.dims = self.projection.shape[1]
+        self._ref_rows = np.linspace(0, self.n - 1, int(min(self.n, max(1, reference_rows))))\
+            .astype(np.int64)
         self._z = np.zeros((self.n, self.dims), np.float32)
         for j in range(f):  # one (rows, K) block per feature: bounded temporary memory
             pj = np.ascontiguousarray(self.projection[j::f])
@@ -283,16 +290,26 @@ class ProjectedMatcher(Matcher):
             top = top[np.argsort(-s[top], kind="stable")]
         matches = [self._match(int(i), float(s[i])) for i in top]
         best = matches[0]
+        ref = self.reference(s)
         if mask is None:
-            lik = likelihoods(s, sharpness)
+            lik = likelihoods(s, sharpness, ref)
         else:
             lik = np.zeros(self.n)
-            lik[mask] = likelihoods(s[mask], sharpness)
+            lik[mask] = likelihoods(s[mask], sharpness, ref)
         near = (self._route_code == self.route_names.index(best.route)) & \
             (np.abs(self._positions - best.position_m) <= radius_m)
         total = lik.sum()
         conf = float(lik[near].sum() / total) if total > 0 else 0.0
-        return QueryResult(best.route, best.position_m, best.score, conf, matches, s)
+        return QueryResult(best.route, best.position_m, best.score, conf, matches, s, ref)
+
+    def reference(self, scores: np.ndarray) -> float:
+        """The median of ``scores (N,)`` over the fixed reference sample (its finite values;
+        all finite scores if the sample has none)."""
+        s = scores[self._ref_rows]
+        s = s[np.isfinite(s)]
+        if not s.size:
+            s = scores[np.isfinite(scores)]
+        return float(np.median(s)) if s.size else float("nan")
 
 
 def projected_kernel(queries: np.ndarray, database: np.ndarray, dims: int = 32, rerank: int = 100,

@@ -33,18 +33,20 @@ from edge.errors import ConfigError, ModelError
 from edge.index.store import EncodingSet
 
 
-def likelihoods(scores: np.ndarray, sharpness: float = 8.0) -> np.ndarray:
+def likelihoods(scores: np.ndarray, sharpness: float = 8.0,
+                median: float | None = None) -> np.ndarray:
     """Turn similarity scores ``(N,)`` into likelihoods ``(N,)`` in ``(0, 1]``, best = 1.
 
     Scale-free: ``z = (s - median) / (max - median)`` puts the median row at 0
     and the best at 1, then ``L = exp(sharpness * (z - 1))``.  The scores' own
     scale (chi2 near 1, Hellinger in -1..1, negative distances) does not
     matter; ``sharpness`` sets how much better the best must be to dominate
-    (``exp(-sharpness)`` is the likelihood of a median row).
+    (``exp(-sharpness)`` is the likelihood of a median row).  ``median``: a
+    known (or estimated) median of the scores; ``None`` computes it.
     """
     s = np.asarray(scores, dtype=np.float64)
     top = s.max()
-    med = np.median(s)
+    med = np.median(s) if median is None else float(median)
     spread = top - med
     if not np.isfinite(spread) or spread <= 0:
         return np.ones_like(s)
@@ -82,7 +84,10 @@ class QueryResult:
 
     ``route``/``position_m`` are those of the best match (the paper's
     single-frame estimate); ``matches`` are the top-k, best first;
-    ``confidence`` in 0..1; ``scores`` the ``(N,)`` scores of every row.
+    ``confidence`` in 0..1; ``scores`` the ``(N,)`` scores of every row;
+    ``reference`` the score of a median row when the matcher estimated it
+    (:class:`edge.index.fast.ProjectedMatcher`: from a fixed sample of
+    rows), else ``None``.
     """
 
     route: str
@@ -91,6 +96,7 @@ class QueryResult:
     confidence: float
     matches: list[Match]
     scores: np.ndarray = field(repr=False)
+    reference: float | None = None
 
 
 class Matcher:

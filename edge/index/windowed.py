@@ -72,7 +72,6 @@ class WindowedResult(QueryResult):
     """
 
     rows: np.ndarray | None = None
-    reference: float | None = None
     spread: float | None = None
 
 
@@ -98,7 +97,7 @@ class WindowedMatcher(ProjectedMatcher):
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
-                         feature=feature)
+                         feature=feature, reference_rows=reference_rows)
         self._window_setup(full_every, mass, margin_m, max_share, reference_rows, background,
                            lost_at)
 
@@ -132,7 +131,7 @@ class WindowedMatcher(ProjectedMatcher):
         self.lost_at = float(lost_at)
         self._spread: float | None = None
         m = int(min(self.n, max(1, reference_rows)))
-        self._ref_rows = np.linspace(0, self.n - 1, m).astype(np.int64)
+        self._ref_rows = np.linspace(0, self.n - 1, m).astype(np.int64)  # as ProjectedMatcher's
         self._z_ref = np.ascontiguousarray(self._z[self._ref_rows])
         self._since_full = 0
         self._full_best: tuple[str, float] | None = None  # of the last query, if it was full
@@ -201,12 +200,11 @@ class WindowedMatcher(ProjectedMatcher):
             res = super().query(q, k=k, route=route, radius_m=radius_m, sharpness=sharpness)
             self.full_searches += 1
             self._full_best = (res.route, res.position_m)
-            ok = np.isfinite(res.scores[self._ref_rows])
-            if ok.any():
-                spread = res.score - float(np.median(res.scores[self._ref_rows][ok]))
+            if np.isfinite(res.reference):
+                spread = res.score - res.reference
                 self._spread = spread if spread > 0 else None
             return WindowedResult(res.route, res.position_m, res.score, res.confidence,
-                                  res.matches, res.scores)
+                                  res.matches, res.scores, reference=res.reference)
         rows = np.asarray(rows, np.int64)
         if route is not None:
             if route not in self.route_names:

@@ -280,13 +280,25 @@ class GridFilter:
         the scored rows' own median) and ``spread`` (the best row's margin
         over it; ``None``: the scored rows' best), cells holding only unscored rows get the
         likelihood of a median row, ``exp(-sharpness)`` (``0`` without a
-        ``reference``), and every cell the floor.
+        ``reference``), and every cell the floor.  Without ``rows`` every row
+        was scored; ``reference`` (``None``: the scores' median) and
+        ``spread`` (``None``: best minus reference) normalise them the same way.
+        A cell's likelihood is its best row's (:func:`edge.index.query.likelihoods`
+        is increasing in the score, so only the best score of each cell is mapped).
         """
         sharp = self.config.sharpness
         if rows is None:
-            lik = likelihoods(scores, sharp)
-            per_cell = np.zeros(self.n_cells)
-            per_cell[self._seg_cells] = np.maximum.reduceat(lik[self._order], self._seg_starts)
+            s = np.asarray(scores, np.float64)
+            best = np.full(self.n_cells, -np.inf)
+            best[self._seg_cells] = np.maximum.reduceat(s[self._order], self._seg_starts)
+            ref = float(np.median(s)) if reference is None else float(reference)
+            spread = float(s.max()) - ref if spread is None else float(spread)
+            if np.isfinite(spread) and spread > 0:
+                per_cell = np.exp(sharp * ((best - ref) / spread - 1.0))
+                per_cell[~np.isfinite(best)] = 0.0  # cells without rows, rows not scored
+            else:
+                per_cell = np.zeros(self.n_cells)
+                per_cell[self._seg_cells] = 1.0
             return per_cell + self.config.floor
         rows = np.asarray(rows, np.int64)
         s = np.asarray(scores, np.float64)[rows]
