@@ -168,3 +168,13 @@ def test_both_feature_maps_serve_queries(index):
         assert m.recall_at(queries[:20]) >= 0.8
     with pytest.raises(ConfigError, match="feature"):
         ProjectedMatcher(db, feature="cosine")
+
+
+def test_full_query_reports_the_sampled_median_as_reference(index):
+    db, _, queries = index
+    m = ProjectedMatcher(db, dims=8, rerank=10, reference_rows=64)
+    res = m.query(queries[0])
+    s = m.scores(queries[0])
+    assert res.reference == pytest.approx(float(np.median(s[m._ref_rows])))
+    assert len(m._ref_rows) == min(64, len(db))
+    assert abs(res.reference - float(np.median(s))) < 0.2 * (s.max() - np.median(s))

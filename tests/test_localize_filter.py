@@ -115,3 +115,25 @@ def test_config_rejects_unknown_and_bad_values():
         FilterConfig(v_max=-1.0)
     with pytest.raises(ConfigError, match="cell_m"):
         FilterConfig(cell_m=0.0)
+
+
+def test_cell_likelihood_is_the_best_rows_and_takes_a_known_reference():
+    from edge.index.query import likelihoods
+
+    rng = np.random.default_rng(3)
+    routes = np.repeat(np.array(["A", "B"], object), [300, 200])
+    pos = np.r_[np.sort(rng.uniform(0, 30, 300)), np.sort(rng.uniform(0, 12, 200))]
+    f = GridFilter(routes, pos)
+    s = rng.random(500)
+    s[::7] = -np.inf  # rows a route restriction left unscored
+    lik = likelihoods(s, f.config.sharpness)
+    want = np.zeros(f.n_cells)
+    np.maximum.at(want, f._row_cell, lik)
+    np.testing.assert_allclose(f.cell_likelihoods(s), want + f.config.floor, rtol=1e-12)
+    med = float(np.median(s))
+    np.testing.assert_allclose(f.cell_likelihoods(s, reference=med), want + f.config.floor,
+                               rtol=1e-12)
+    other = f.cell_likelihoods(s, reference=med - 0.1)  # another median, another scale
+    assert not np.allclose(other, want + f.config.floor)
+    flat = f.cell_likelihoods(np.zeros(500))  # no row better than another: no evidence
+    assert np.all(flat[f._row_cell] == 1.0 + f.config.floor)
