@@ -6,6 +6,12 @@ one by one into the same :class:`~edge.localize.pipeline.Localizer` that
 fast as possible or at the recording's own pace (``realtime``), and compares
 every estimate with the pass's ground truth.
 
+``query`` chooses how the index is searched (:mod:`edge.index.choose`):
+``"exact"`` (the default, every row scored exactly: the paper's protocol),
+``"projected"`` or ``"windowed"`` (the fast queries of chi2-scored models);
+the summary names it, and for a windowed query gives the share of frames
+that were searched in full.
+
 Where the pass has IMU samples, each frame's walking cadence
 (:func:`edge.localize.cadence.step_cadence`) goes to the filter as a
 measurement of speed, as it would live.
@@ -48,6 +54,8 @@ class ReplayResult:
     seconds: float
     excluded_self: bool = False
     cadence_share: float = 0.0
+    query: str = "exact"
+    full_search_share: float = 1.0
     summary: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -55,13 +63,15 @@ class ReplayResult:
 
 
 def summarise(r: ReplayResult) -> dict:
-    """mean/median/p90 error (m), share within 1 m, route accuracy, fps, latency (ms)."""
+    """mean/median/p90 error (m), share within 1 m, route accuracy, fps, latency (ms), and the
+    query (``"exact"``, ``"projected"``, ``"windowed"``) with the share of frames searched in full."""
     ok = r.est_route == r.route
     err = np.abs(r.estimate - r.truth)
     good = err[ok]
     n = len(r.truth)
     return {
-        "pass": r.pass_id, "route": r.route, "filter": r.filtered, "frames": n,
+        "pass": r.pass_id, "route": r.route, "filter": r.filtered, "query": r.query,
+        "full_search_share": r.full_search_share, "frames": n,
         "mean_m": float(good.mean()) if good.size else float("nan"),
         "median_m": float(np.median(good)) if good.size else float("nan"),
         "p90_m": float(np.percentile(good, 90)) if good.size else float("nan"),
@@ -88,6 +98,7 @@ def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
     imu_t, imu_acc, _ = reader.imu()
     cadence = [step_cadence(imu_t, imu_acc, float(t)) for t in times] if imu_t.size else [None] * n
     localizer.reset()
+    searches = _search_counts(localizer.matcher)
     estimates = []
     start_wall = clock.monotonic()
     for lo in range(0, n, chunk):
@@ -99,6 +110,7 @@ def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
             estimates += localizer.push(thumb, float(times[i]), step_hz=cadence[i])
     estimates += localizer.flush()
     seconds = clock.monotonic() - start_wall
+    full, windowed = (b - a for a, b in zip(searches, _search_counts(localizer.matcher), strict=True))
     if len(estimates) != n:
         raise EvaluationError(f"replay of {reader.path} gave {len(estimates)} estimates for {n} frames")
     estimates.sort(key=lambda e: e.frame)
@@ -114,20 +126,34 @@ def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
         latency=np.array([e.latency_s for e in estimates]),
         seconds=seconds, excluded_self=excluded_self,
         cadence_share=float(np.mean([c is not None for c in cadence])),
+        query=localizer.query,
+        full_search_share=full / (full + windowed) if full + windowed else 1.0,
     )
+
+
+def _search_counts(matcher) -> tuple[int, int]:
+    """``(full, windowed)`` searches a windowed matcher has made so far; ``(0, 0)`` for others."""
+    return int(getattr(matcher, "full_searches", 0)), int(getattr(matcher, "window_searches", 0))
 
 
 def replay(pass_path: str | Path, index_path: str | Path, model, use_filter: bool = True,
            realtime: bool = False, route: str | None = None, filter_config=None,
-           threads: int = 1) -> ReplayResult:
-    """Replay the pass at ``pass_path`` against the index with encoder ``model`` (path or Encoder)."""
+           threads: int = 1, query: str = "exact") -> ReplayResult:
+    """Replay the pass at ``pass_path`` against the index with encoder ``model`` (path or Encoder).
+
+    ``query``: ``"exact"``, ``"projected"`` or ``"windowed"`` (:mod:`edge.index.choose`).
+    """
     from edge.graphs.runtime import load_encoder
     from edge.index.build import read_pass_for_index
+    from edge.index.choose import check_query
     from edge.index.store import open_index
     from edge.localize.pipeline import Localizer
     from edge.vocab.model import ensure_not_trained_on
 
     encoder = load_encoder(model, threads=threads) if isinstance(model, str | Path) else model
+    meta = getattr(encoder, "meta", {}) or {}
+    check_query(query, meta.get("scoring"), meta.get("encoding"), meta.get("method"),
+                use_filter=use_filter, model=getattr(encoder, "path", None))
     reader, _ = read_pass_for_index(pass_path)
     with reader:
         pass_id = str(reader.meta.get("pass_id") or Path(pass_path).stem)
@@ -135,16 +161,16 @@ def replay(pass_path: str | Path, index_path: str | Path, model, use_filter: boo
         with open_index(index_path) as ix:
             in_index = ix.pass_row(pass_id) is not None
         loc = Localizer.from_index(index_path, encoder, route=route, use_filter=use_filter,
-                                   filter_config=filter_config,
+                                   filter_config=filter_config, query=query,
                                    exclude_passes=[pass_id] if in_index else [])
         return replay_reader(reader, loc, realtime=realtime, excluded_self=in_index)
 
 
 def format_table(results: list[ReplayResult]) -> str:
     """The summary of several replays as an aligned text table."""
-    cols = [("filter", "{}", 6), ("frames", "{:d}", 6), ("mean_m", "{:.2f}", 7),
-            ("median_m", "{:.2f}", 8), ("p90_m", "{:.2f}", 6), ("within_1m", "{:.1%}", 9),
-            ("route_accuracy", "{:.1%}", 14), ("fps", "{:.1f}", 6),
+    cols = [("filter", "{}", 6), ("query", "{}", 9), ("frames", "{:d}", 6),
+            ("mean_m", "{:.2f}", 7), ("median_m", "{:.2f}", 8), ("p90_m", "{:.2f}", 6),
+            ("within_1m", "{:.1%}", 9), ("route_accuracy", "{:.1%}", 14), ("fps", "{:.1f}", 6),
             ("latency_ms_median", "{:.1f}", 17)]
     head = "  ".join(f"{c:>{w}}" for c, _, w in cols)
     lines = [head, "-" * len(head)]

@@ -17,7 +17,19 @@ The model describes itself (method, parameters, window, scoring, the
 vocabulary's provenance, in its metadata) and gets a manifest OUT.json with
 the sha256 of the .onnx bytes, which the device checks before loading.
 
-Example: edge graph build --method sf_gabor --encoding ha --vocab C1_sf_gabor.npz --out sf_gabor_ha.onnx
+With --cells (word cells of the vocabulary, 'edge vocab cells') the HA stage
+is the fast two-stage search: each descriptor goes to its best cell, then to
+the best word of that cell (home and spilled words); the histogram is over
+the same K words as the exact HA, and the model's encoding is "ha_tree"
+(chi2 scoring, indexed and queried like an HA model).  --cells takes
+--encoding ha only.  The cells file holds the vocabulary's words and
+provenance, so --vocab may be left out; given, it must be the vocabulary the
+cells were made from.  The model fills windows at a pass's ends as its method
+does (--temporal-pad other than that is refused).
+
+Examples:
+  edge graph build --method sf_gabor --encoding ha --vocab C1_sf_gabor.npz --out sf_gabor_ha.onnx
+  edge graph build --method sf_gabor --encoding ha --cells C1_cells.npz --out sf_gabor_fast.onnx
 """
 
 
@@ -34,6 +46,8 @@ def register(subparsers) -> None:
     b.add_argument("--encoding", required=True, choices=("ha", "vlad", "none"),
                    help="ha (hard assignment), vlad, or none (lw_color)")
     b.add_argument("--vocab", type=Path, metavar="FILE", help="vocabulary .npz (edge vocab train/import)")
+    b.add_argument("--cells", type=Path, metavar="FILE",
+                   help="word cells .npz (edge vocab cells): the fast HA search; --encoding ha only")
     b.add_argument("--count-zero", action="store_true",
                    help="count zero-norm descriptors of flat patches, as the reference does")
     b.add_argument("--temporal-pad", choices=("replicate", "symmetric"),
@@ -57,13 +71,24 @@ def run_build(args) -> int:
 
     vocab = Vocabulary.load(args.vocab) if args.vocab else None
     params = parse_params(args.param) if args.param else None
-    model = build_model(args.method, args.encoding, vocab, params=params, count_zero=args.count_zero,
-                        temporal_pad=args.temporal_pad)
+    if args.cells is not None:
+        from edge.graphs.cells import build_cells_model
+        from edge.vocab.tree import WordCells
+
+        model = build_cells_model(args.method, args.encoding, WordCells.load(args.cells), vocab,
+                                  params=params, count_zero=args.count_zero,
+                                  temporal_pad=args.temporal_pad, cells_name=str(args.cells),
+                                  vocab_name=str(args.vocab))
+    else:
+        model = build_model(args.method, args.encoding, vocab, params=params,
+                            count_zero=args.count_zero, temporal_pad=args.temporal_pad)
     manifest = save_model(model, args.out)
     meta = manifest["metadata"]
-    print(f"{args.out}: {meta['edge.method']} + {meta['edge.encoding']} -> ({meta['edge.dim']},) "
-          f"{meta['edge.scoring']}, window {meta['edge.window']}, {manifest['size']} bytes, "
-          f"sha256 {manifest['sha256'][:16]}...")
+    tree = json.loads(meta["edge.tree"]) if "edge.tree" in meta else None
+    cells = f" ({tree['sizes'][0]} cells)" if tree and tree.get("kind") == "cells" else ""
+    print(f"{args.out}: {meta['edge.method']} + {meta['edge.encoding']}{cells} -> "
+          f"({meta['edge.dim']},) {meta['edge.scoring']}, window {meta['edge.window']}, "
+          f"{manifest['size']} bytes, sha256 {manifest['sha256'][:16]}...")
     return 0
 
 

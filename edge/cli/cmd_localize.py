@@ -7,6 +7,9 @@ import os
 import sys
 from pathlib import Path
 
+#: the names of edge.index.choose.QUERIES (kept here: command modules import nothing heavy)
+QUERY_CHOICES = ("exact", "projected", "windowed")
+
 HELP = """\
 Localize every frame of --camera against the index: one JSON line per frame
 on standard output ({"frame", "t_mono", "route", "position_m",
@@ -20,6 +23,19 @@ at most every --announce-interval seconds.
 --camera accepts /dev/videoN (V4L2), a video file, a folder of images, a
 recorded .pass, or synthetic:ROUTE[:PNN][:seed=N] (a walk of the synthetic
 world).  Under systemd the socket defaults to $RUNTIME_DIRECTORY/localize.sock.
+
+--query chooses how the index is searched each frame:
+  exact      every row scored exactly (any model; the default: what the
+             paper measures, and the answer the fast queries approximate)
+  projected  compact projections of every row, exact chi2 of the 100 best
+             (chi2-scored models only: --encoding ha, or the fast --cells model)
+  windowed   the projected query on the temporal filter's window only, with a
+             full search every 8 frames and whenever the filter is lost (needs
+             the filter: not with --no-filter); the wearable's service uses it
+projected and windowed fit a projection of the index at start (about a second
+of one core per 10,000 frames on a workstation, several times that on a Pi).
+The fast path end to end: 'edge vocab cells', 'edge graph build --cells',
+'edge index add', then --query windowed.
 """
 
 
@@ -32,6 +48,9 @@ def register(subparsers) -> None:
     p.add_argument("--model", required=True, type=Path, metavar="MODEL", help="the index's encoder graph")
     p.add_argument("--route", help="search only this route (default: which route am I on?)")
     p.add_argument("--no-filter", action="store_true", help="single-frame estimates (the paper's protocol)")
+    p.add_argument("--query", choices=QUERY_CHOICES, default="exact",
+                   help="how the index is searched: exact (default), projected or windowed "
+                        "(chi2 models only; see above)")
     p.add_argument("--socket", type=Path, metavar="PATH",
                    help="publish JSON lines on this UNIX socket (default under systemd: "
                         "$RUNTIME_DIRECTORY/localize.sock)")
@@ -59,7 +78,8 @@ def run(args) -> int:
 
     source = open_source(args.camera, fps=args.fps, pace=args.realtime)
     localizer = Localizer.from_index(args.index, args.model, route=args.route,
-                                     use_filter=not args.no_filter, threads=args.threads)
+                                     use_filter=not args.no_filter, threads=args.threads,
+                                     query=args.query)
     socket_path = args.socket
     if socket_path is None and os.environ.get("RUNTIME_DIRECTORY"):
         socket_path = Path(os.environ["RUNTIME_DIRECTORY"].split(":")[0]) / "localize.sock"
@@ -80,5 +100,14 @@ def run(args) -> int:
             server.close()
         if announcer is not None:
             announcer.close()
-    print(f"edge localize: {n} frames localized", file=sys.stderr)
+    print(f"edge localize: {n} frames localized, query {localizer.query}"
+          + _searches(localizer.matcher), file=sys.stderr)
     return 0
+
+
+def _searches(matcher) -> str:
+    """`` (F of N searched in full)`` for a windowed matcher, else ``""``."""
+    full, window = getattr(matcher, "full_searches", None), getattr(matcher, "window_searches", None)
+    if full is None or window is None:
+        return ""
+    return f" ({full} of {full + window} searched in full)"

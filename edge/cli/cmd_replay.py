@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from edge.cli.cmd_localize import QUERY_CHOICES
+
 HELP = """\
 Replay PASS frame by frame through exactly the pipeline 'edge localize' runs
 (stream encoder -> index query -> temporal filter), as fast as possible or
@@ -16,6 +18,12 @@ per second.  --no-filter reproduces the paper's single-frame protocol (the
 estimate is the best match's position).  The model's vocabulary must not
 have been trained on PASS (leave-one-journey-out); if the index holds PASS
 itself, its frames are left out of the search.
+
+--query chooses how the index is searched: exact (the default: every row
+scored exactly, the paper's protocol), projected or windowed (the fast
+queries of chi2-scored models, as 'edge localize --query'; windowed needs the
+filter).  The summary names the query and, for windowed, the share of frames
+searched in full.
 """
 
 
@@ -28,6 +36,9 @@ def register(subparsers) -> None:
     p.add_argument("--realtime", action="store_true", help="replay at the recording's frame rate")
     p.add_argument("--no-filter", action="store_true", help="single-frame estimates (the paper's protocol)")
     p.add_argument("--route", help="search only this route (default: all routes in the index)")
+    p.add_argument("--query", choices=QUERY_CHOICES, default="exact",
+                   help="how the index is searched: exact (default, the paper's protocol), "
+                        "projected or windowed (chi2 models only)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="write estimated vs true position to PNG")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
@@ -38,11 +49,15 @@ def run(args) -> int:
     from edge.replay import format_table, plot_replays, replay
 
     result = replay(args.pass_path, args.index, args.model, use_filter=not args.no_filter,
-                    realtime=args.realtime, route=args.route, threads=args.threads)
+                    realtime=args.realtime, route=args.route, threads=args.threads,
+                    query=args.query)
     if args.json:
         print(json.dumps(result.summary))
     else:
-        print(f"replay of {result.pass_id} (route {result.route}), {result.summary['frames']} frames"
+        s = result.summary
+        searched = f", {s['full_search_share']:.0%} searched in full" if s["query"] == "windowed" else ""
+        print(f"replay of {result.pass_id} (route {result.route}), {s['frames']} frames, "
+              f"query {s['query']}{searched}"
               + (" (its own frames left out of the index)" if result.excluded_self else ""))
         print(format_table([result]))
     if args.plot:

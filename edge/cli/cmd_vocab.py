@@ -15,6 +15,27 @@ The vocabulary records the ids of the passes that trained it, so a query
 pass can never be matched with a vocabulary that saw it.
 """
 
+CELLS_HELP = """\
+Group a flat HA vocabulary's words into cells for the fast encoder (k-means
+of the unit words): a descriptor then goes to its best cell and is compared
+with that cell's words only, about 300 words instead of 4000 at the defaults
+(32 cells, spill 1.0).  A cell also holds spilled words of neighbouring cells
+(up to SPILL x K memberships), the ones most often the exact answer for
+descriptors routed to it.
+
+With --passes the spill is chosen from descriptors of those passes, sampled
+as the vocabulary was trained (its recorded frames per pass, descriptors per
+frame, engine and seed: by default the very descriptors that trained it);
+they must be the vocabulary's own training passes, and any other pass is
+refused (the model would otherwise be tuned on passes it is judged on).
+Without --passes the spill is chosen from the words alone.  Prints the cells,
+the spilled memberships and, with --passes, the mean words searched per
+descriptor and the agreement with the exact HA on those descriptors.
+
+Then: edge graph build --method M --encoding ha --cells OUT --out fast.onnx
+Example: edge vocab cells --vocab C1_ha4000.npz --passes passes/C1 --exclude C1_P10 --out C1_cells.npz
+"""
+
 
 def register(subparsers) -> None:
     from edge.cli.cmd_describe import add_method_args
@@ -59,6 +80,26 @@ def register(subparsers) -> None:
     i.add_argument("--out", type=Path, required=True, metavar="FILE", help="output .npz")
     i.set_defaults(func=run_import)
 
+    c = sub.add_parser("cells", help="word cells of an HA vocabulary for the fast encoder",
+                       description=CELLS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    c.add_argument("--vocab", type=Path, required=True, metavar="FILE",
+                   help="flat HA vocabulary .npz (edge vocab train/import)")
+    c.add_argument("--passes", nargs="+", type=Path, default=[], metavar="PASS",
+                   help="the vocabulary's training passes (pass directories or folders of passes)")
+    c.add_argument("--exclude", action="append", default=[], metavar="PASS_ID",
+                   help="leave out this pass id of the folders given (repeatable)")
+    c.add_argument("--cells", type=int, default=32, metavar="N", help="cells (default 32)")
+    c.add_argument("--spill", type=float, default=1.0, metavar="S",
+                   help="spilled memberships as a share of the words, >= 0 (default 1.0)")
+    c.add_argument("--seed", type=int, default=0, help="seed of the cells' k-means (default 0)")
+    c.add_argument("--iterations", type=int, default=20, help="k-means iterations (default 20)")
+    c.add_argument("--frames-per-pass", type=int, metavar="N",
+                   help="frames drawn per pass (default: the vocabulary's own sampling)")
+    c.add_argument("--descriptors-per-frame", type=int, metavar="N",
+                   help="descriptors drawn per frame (default: the vocabulary's own sampling)")
+    c.add_argument("--out", type=Path, required=True, metavar="FILE", help="output .npz")
+    c.set_defaults(func=run_cells)
+
     n = sub.add_parser("info", help="print a vocabulary's provenance",
                        description="Print the words' shape and the provenance of a vocabulary.")
     n.add_argument("vocab", type=Path, metavar="FILE")
@@ -80,18 +121,11 @@ def _pass_paths(items: list[Path]) -> list[Path]:
 
 def run_train(args) -> int:
     from edge.cli.cmd_describe import parse_params
-    from edge.errors import ConfigError
     from edge.graphs.encoders import DEFAULT_WORDS
-    from edge.passes import open_pass
     from edge.vocab import train_vocabulary
 
     k = args.k if args.k is not None else DEFAULT_WORDS[args.encoding]
-    readers = [open_pass(p) for p in _pass_paths(args.passes)]
-    excluded = set(args.exclude)
-    unknown = excluded - {str(r.meta.get("pass_id")) for r in readers}
-    if unknown:
-        raise ConfigError(f"--exclude {', '.join(sorted(unknown))}: no such pass among the given ones")
-    readers = [r for r in readers if str(r.meta.get("pass_id")) not in excluded]
+    readers = _readers_except(args.passes, args.exclude)
     vocab = train_vocabulary(readers, args.method, k, seed=args.seed,
                              frames_per_pass=args.frames_per_pass,
                              descriptors_per_frame=args.descriptors_per_frame,
@@ -101,6 +135,46 @@ def run_train(args) -> int:
     vocab.save(args.out)
     print(f"{args.out}: {vocab.k} words x {vocab.dim} ({vocab.method}), route {vocab.route}, "
           f"trained on {', '.join(vocab.trained_on)} ({vocab.sampling['n_samples']} descriptors)")
+    return 0
+
+
+def _readers_except(items: list[Path], exclude: list[str]) -> list:
+    """Open the passes of ``items`` but those whose id is in ``exclude`` (all must exist)."""
+    from edge.errors import ConfigError
+    from edge.passes import open_pass
+
+    readers = [open_pass(p) for p in _pass_paths(items)]
+    excluded = set(exclude)
+    unknown = excluded - {str(r.meta.get("pass_id")) for r in readers}
+    if unknown:
+        raise ConfigError(f"--exclude {', '.join(sorted(unknown))}: no such pass among the given ones")
+    return [r for r in readers if str(r.meta.get("pass_id")) not in excluded]
+
+
+def run_cells(args) -> int:
+    from edge.errors import ConfigError
+    from edge.vocab import Vocabulary
+    from edge.vocab.cells import make_cells
+
+    vocab = Vocabulary.load(args.vocab)
+    if args.exclude and not args.passes:
+        raise ConfigError("--exclude leaves passes out of --passes; give --passes too")
+    readers = _readers_except(args.passes, args.exclude) if args.passes else []
+    if args.passes and not readers:
+        raise ConfigError("every pass given to --passes is excluded; nothing to sample")
+    report = make_cells(vocab, readers, cells=args.cells, spill=args.spill, seed=args.seed,
+                        max_iter=args.iterations, frames_per_pass=args.frames_per_pass,
+                        descriptors_per_frame=args.descriptors_per_frame)
+    report.cells.save(args.out)
+    print(f"{args.out}: {report.n_cells} cells of {vocab.k} words x {vocab.dim} ({vocab.method}), "
+          f"{report.spilled} spilled memberships, {report.mean_cell_size():.1f} words a cell")
+    if report.descriptors:
+        print(f"spill chosen from {report.descriptors} descriptors of {', '.join(report.passes)}: "
+              f"{report.mean_words:.1f} words searched per descriptor on average, "
+              f"agreement with exact HA {report.agreement:.3f}")
+    else:
+        print("spill chosen from the words alone (no --passes: no descriptors to measure "
+              "the words searched or the agreement with exact HA)")
     return 0
 
 

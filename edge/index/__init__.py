@@ -2,6 +2,8 @@
 
 - :func:`open_index` / :class:`Index` (``store``): the SQLite file;
 - :class:`Matcher` / :class:`QueryResult` (``query``): in-memory queries;
+- :func:`make_matcher` (``choose``): the ``exact``, ``projected``
+  (:mod:`edge.index.fast`) or ``windowed`` (:mod:`edge.index.windowed`) query by name;
 - :func:`index_passes` (``build``): encode passes through an ONNX graph into the index.
 
 See ``docs/INDEX.md`` for the file's tables.
@@ -9,12 +11,13 @@ See ``docs/INDEX.md`` for the file's tables.
 
 from __future__ import annotations
 
+from edge.index.choose import QUERIES, check_query, make_matcher
 from edge.index.query import Match, Matcher, QueryResult, likelihoods
 from edge.index.store import EncodingSet, Index, open_index
 
 __all__ = [
-    "EncodingSet", "Index", "Match", "Matcher", "QueryResult", "likelihoods", "open_index",
-    "index_passes",
+    "EncodingSet", "Index", "Match", "Matcher", "QUERIES", "QueryResult", "check_query",
+    "likelihoods", "make_matcher", "open_index", "index_passes",
 ]
 
 

@@ -107,13 +107,27 @@ class Localizer:
     @classmethod
     def from_index(cls, index_path: str | Path, model, route: str | None = None,
                    use_filter: bool = True, filter_config: FilterConfig | None = None,
-                   exclude_passes: tuple | list = (), threads: int = 1, k: int = 5) -> Localizer:
-        """Load the encoder ``model`` (a path, or a loaded encoder with ``.path``) and the index."""
+                   exclude_passes: tuple | list = (), threads: int = 1, k: int = 5,
+                   query: str = "exact", query_options: dict | None = None) -> Localizer:
+        """Load the encoder ``model`` (a path, or a loaded encoder with ``.path``) and the index.
+
+        ``query`` names the matcher (:func:`edge.index.choose.make_matcher`):
+        ``"exact"`` (:class:`Matcher`, every row scored exactly), ``"projected"``
+        (:class:`edge.index.fast.ProjectedMatcher`) or ``"windowed"``
+        (:class:`edge.index.windowed.WindowedMatcher`, needs ``use_filter``); the
+        last two serve chi2-scored models only.  ``query_options`` go to their
+        constructors.  A query that cannot serve the model is refused before the
+        index is read.
+        """
         from edge.graphs.runtime import load_encoder
         from edge.index.build import model_sha256
+        from edge.index.choose import check_query, make_matcher
         from edge.index.store import open_index
 
         encoder = load_encoder(model, threads=threads) if isinstance(model, str | Path) else model
+        meta = getattr(encoder, "meta", {}) or {}
+        check_query(query, meta.get("scoring"), meta.get("encoding"), meta.get("method"),
+                    use_filter=use_filter, model=getattr(encoder, "path", None))
         sha = model_sha256(encoder.path)
         with open_index(index_path) as ix:
             if ix.model(sha, missing_ok=True) is None:
@@ -127,8 +141,16 @@ class Localizer:
                 )
             db = ix.load_encodings(sha, routes=[route] if route else None,
                                    exclude_passes=list(exclude_passes))
-        return cls(encoder, Matcher(db, copy=False), use_filter=use_filter, filter_config=filter_config,
+        matcher = make_matcher(db, query, use_filter=use_filter, copy=False, **(query_options or {}))
+        return cls(encoder, matcher, use_filter=use_filter, filter_config=filter_config,
                    route=route, k=k)
+
+    @property
+    def query(self) -> str:
+        """The query this localizer runs: ``"exact"``, ``"projected"`` or ``"windowed"``."""
+        from edge.index.choose import query_name
+
+        return query_name(self.matcher)
 
     def reset(self) -> None:
         """Start a new stream: forget buffered frames and the filter's belief."""
