@@ -190,7 +190,7 @@ class Localizer:
             res = self.matcher.query(encoding, k=self.k, route=self.route, rows=rows)
         rows = getattr(res, "rows", None)
         window = {"rows": rows, "reference": getattr(res, "reference", None),
-                  "spread": getattr(res, "spread", None)} if rows is not None else {}
+                  "spread": getattr(res, "spread", None)}
         speed = None
         if self.filter is None:
             route, pos, unc, conv = res.route, res.position_m, None, None
