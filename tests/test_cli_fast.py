@@ -233,8 +233,12 @@ def test_graph_build_cells_refusals(site, capsys, tmp_path):
     assert code == 1 and err.startswith("edge: error: word cells") and "not found" in err
 
     code, _, err = run(capsys, *base, "--encoding", "ha", "--cells", site["cells"],
-                       "--temporal-pad", "symmetric")
-    assert code == 1 and "--temporal-pad symmetric is not available with --cells" in err
+                       "--temporal-pad", "symmetric")  # allowed: the model records its padding
+    assert code == 0, err
+    from edge.graphs.runtime import load_encoder
+
+    assert load_encoder(out).meta["temporal_pad"] == "symmetric"
+    out.unlink()
 
     code, _, err = run(capsys, "graph", "build", "--method", "dsift", "--encoding", "ha",
                        "--cells", site["cells"], "--out", out)

@@ -43,11 +43,11 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
     vocabulary : optional :class:`edge.vocab.Vocabulary`; must hold the cells' words.
     params : descriptor parameters; must be the vocabulary's if given.
     count_zero : count zero-norm descriptors.
-    temporal_pad : must be the method's own padding if given
-        (:func:`edge.graphs.build.temporal_pad_for`), which the model uses.
+    temporal_pad : ``"replicate"`` or ``"symmetric"``; default the method's own
+        (:func:`edge.graphs.build.temporal_pad_for`).
     cells_name, vocab_name : how to name the files in messages.
     """
-    from edge.graphs.build import canonical_method, temporal_pad_for
+    from edge.graphs.build import canonical_method
     from edge.graphs.tree import build_tree_model
 
     if encoding != "ha":
@@ -63,10 +63,4 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
             f"descriptor parameters {params} differ from those of the cells' vocabulary "
             f"{cells.params}; build with the vocabulary's parameters (drop --param) or retrain it"
         )
-    own = temporal_pad_for(method)
-    if temporal_pad is not None and temporal_pad_for(method, temporal_pad) != own:
-        raise ConfigError(
-            f"the cells model fills windows at a pass's ends as {method} does ({own}); "
-            f"--temporal-pad {temporal_pad} is not available with --cells, drop it"
-        )
-    return build_tree_model(method, cells, count_zero=count_zero)
+    return build_tree_model(method, cells, count_zero=count_zero, temporal_pad=temporal_pad)

@@ -230,15 +230,15 @@ def tree_model(tree, count_zero: bool = False, strategy: str = "gather", opset: 
 
 
 def build_tree_model(method: str, tree, count_zero: bool = False, strategy: str = "gather",
-                     descriptor=None):
+                     descriptor=None, temporal_pad: str | None = None):
     """One model ``frames (WINDOW, 117, 208, 3) uint8 -> encoding (b ** L,) float32``.
 
     ``tree`` is an :class:`edge.vocab.tree.WordCells` or
     :class:`~edge.vocab.tree.VocabularyTree` of ``method``; the
     descriptor graph is built with the tree's parameters (or ``descriptor``,
     a ``ModelProto`` with the same input and output).  The metadata are those
-    of :func:`edge.graphs.build.build_model` with ``edge.encoding`` =
-    ``"ha_tree"`` and ``edge.tree``.
+    of :func:`edge.graphs.build.build_model` (``temporal_pad`` as there) with
+    ``edge.encoding`` = ``"ha_tree"`` and ``edge.tree``.
     """
     import onnx
     from onnx import compose
@@ -252,7 +252,8 @@ def build_tree_model(method: str, tree, count_zero: bool = False, strategy: str 
     desc = descriptor if descriptor is not None else descriptor_graph(method, **tree.params)
     # The flat model gives the checks and the metadata; its HA stage is then replaced
     # by the tree's.
-    flat = build_model(method, "ha", tree.vocabulary, count_zero=count_zero, descriptor=desc)
+    flat = build_model(method, "ha", tree.vocabulary, count_zero=count_zero, descriptor=desc,
+                       temporal_pad=temporal_pad)
     opset = next((o.version for o in desc.opset_import if o.domain in ("", "ai.onnx")), 17)
     enc = tree_model(tree, count_zero, strategy, opset=opset, prefix="enc/")
     enc.ir_version = desc.ir_version

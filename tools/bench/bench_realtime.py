@@ -331,6 +331,7 @@ def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
     err = np.abs(np.array([e.position_m for e in timed_est]) - truth[[e.frame for e in timed_est]])
     fulls = getattr(matcher, "full_searches", None)
     return {"cpu_ms": 1e3 * float(np.median(cpu)), "cpu_mean_ms": 1e3 * float(np.mean(cpu)),
+            "cpu_p95_ms": 1e3 * float(np.percentile(cpu, 95)),
             "wall_ms": 1e3 * float(np.median(wall)),
             "full_share": None if fulls is None else (fulls - full0) / n_frames,
             "median_err_m": float(np.median(err)),
@@ -485,19 +486,21 @@ def _run(work: Path) -> None:
     if tracked:
         print("\nend to end while tracking (sf_gabor, the cells model's real encoding work; the "
               f"query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
-        print(f"{'path':<22} {'cpu ms':>8} {'mean ms':>8} {'wall ms':>8} {'fps':>7} "
+        print(f"{'path':<22} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
               f"{'full share':>10} {'converged':>9} {'median err m':>12} {'Pi 4 fps*':>10} "
               f"{'Pi 5 fps*':>10}")
         for name, r in tracked.items():
             pi4, pi5 = (1e3 / (r["cpu_ms"] * peak / p) for p in (PI4_GFLOPS, PI5_GFLOPS))
             share = "-" if r["full_share"] is None else f"{r['full_share']:.2f}"
-            print(f"{name:<22} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['wall_ms']:>8.2f} "
+            print(f"{name:<22} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['cpu_p95_ms']:>8.2f} "
+                  f"{r['wall_ms']:>8.2f} "
                   f"{1e3 / r['cpu_ms']:>7.1f} {share:>10} {r['converged']:>9.2f} "
                   f"{r['median_err_m']:>12.3f} {pi4:>10.1f} {pi5:>10.1f}")
             results.append({"method": "sf_gabor", "path": name + " (tracking)", **r,
                             "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
-        print("(median and mean CPU ms of Localizer.push over 60 frames after 45 to lock on; the "
-              "mean includes the full searches; full share: frames searched in full)", flush=True)
+        print("(median, mean and 95th percentile CPU ms of Localizer.push over 60 frames after "
+              "45 to lock on; the mean and the percentile include the full searches; full share: "
+              "frames searched in full)", flush=True)
 
     acc = accuracy(work / "accuracy")
     (work / "bench_realtime.json").write_text(json.dumps(
