@@ -5,8 +5,12 @@ corridor walked 10 times, every 10th camera frame: about 130 frames a
 pass), trains an SF_GABOR vocabulary on every pass but the held-out one,
 builds the HA encoder graph, indexes those same passes, and replays the
 held-out pass through the live pipeline twice: as the paper does (every
-frame alone) and with the temporal filter.  It prints the summary table and
-writes a PNG of estimated against true position.
+frame alone) and with the temporal filter.  Then it builds the wearable's
+fast path from the same vocabulary (word cells with spill chosen on the
+same training passes, the cells model, its own index) and replays the pass
+a third time as the device runs it (``--query windowed``, docs/REALTIME.md).
+It prints the summary table and writes PNGs of estimated against true
+position.
 
 Why K = 1000 words: the mini world's vocabulary is fitted on 9 passes x
 ~140 frames x 100 sampled descriptors = ~117,000 SF_GABOR descriptors, so
@@ -143,16 +147,22 @@ def run(args) -> int:
     done(t0, f"{frames} frames, {n_new} passes encoded now, {len(results) - n_new} reused ")
     (work / "held_out.txt").write_text(str(held.resolve()) + "\n")
 
+    fast_model, fast_index = _fast_path(work, vocab, train + others)
+
     t0 = step(f"replay of {held.stem} (as fast as possible, one onnxruntime thread)")
     single = replay(held, index, model, use_filter=False)
     filtered = replay(held, index, model, use_filter=True)
+    fast = replay(held, fast_index, fast_model, use_filter=True, query="windowed")
     done(t0)
     print()
     print(f"Held-out pass {held.stem} ({single.summary['frames']} frames, "
           f"{float(single.truth[-1]):.1f} m) against {len(train)} indexed passes of {args.route}"
           + (f" and {len(others)} of other corridors (all searched)" if others else "") + ":")
-    print(format_table([single, filtered]))
+    print(format_table([single, filtered, fast]))
+    print(f"(query windowed: the wearable's fast path, {fast.summary['frames']} frames; "
+          "docs/REALTIME.md)")
     summary = {"single_frame": single.summary, "filtered": filtered.summary,
+               "fast_windowed": fast.summary,
                "k": args.k, "held_out": held.stem, "indexed": ids + [p.stem for p in others]}
     (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     errs = np.abs(filtered.estimate - filtered.truth)
@@ -183,10 +193,47 @@ def run(args) -> int:
                        title=f"{held.stem}: single-frame (paper) vs temporal filter, "
                              f"SF_GABOR HA-{args.k}, chi2",
                        true_positions=true if true is not None and len(true) == len(single.t) else None)
-    print(f"plot: {png}")
+    fast_png = plot_replays([fast], work / "replay_fast.png",
+                            title=f"{held.stem}: the wearable's fast path (word cells, windowed "
+                                  f"query), SF_GABOR HA-{args.k}, chi2",
+                            true_positions=true if true is not None and len(true) == len(fast.t)
+                            else None)
+    print(f"plots: {png}, {fast_png}")
     print(f"summary: {work / 'summary.json'}")
     print(f"total {time.perf_counter() - start:.0f} s")
     return 0
+
+
+def _fast_path(work: Path, vocab, passes) -> tuple[Path, Path]:
+    """The fast path of ``vocab`` in ``work``: word cells (spill chosen on the vocabulary's
+    own training passes), the cells model and an index of ``passes``; reused when current."""
+    from edge.graphs.build import save_model
+    from edge.graphs.tree import build_tree_model
+    from edge.index.build import index_passes
+    from edge.vocab.cells import make_cells
+    from edge.vocab.tree import FAST_CELLS, FAST_SPILL, WordCells
+
+    cells_path, model = work / "cells.npz", work / "model_fast.onnx"
+    index = work / "site_fast.sqlite"
+    t0 = step(f"fast path: {FAST_CELLS} word cells with spill {FAST_SPILL:g}, cells model "
+              f"-> {model}, index -> {index}")
+    cells = WordCells.load(cells_path) if cells_path.exists() else None
+    if cells is None or cells.vocabulary.words_sha256() != vocab.words_sha256() \
+            or not model.exists():
+        train_ids = set(vocab.trained_on or [])
+        report = make_cells(vocab, [p for p in passes if p.stem in train_ids], show_progress=False)
+        cells = report.cells
+        cells.save(cells_path)
+        save_model(build_tree_model("sf_gabor", cells), model)
+        index.unlink(missing_ok=True)  # encodings of an older fast model
+        what = (f"cells made: {len(cells.spill)} spilled words, {report.mean_words:.0f} of "
+                f"{vocab.k} words searched per descriptor, agreement with exact HA "
+                f"{report.agreement:.3f} on the training samples; ")
+    else:
+        what = "cells and model reused; "
+    results = index_passes(index, passes, model)
+    done(t0, what + f"{sum(r.frames for r in results)} frames indexed ")
+    return model, index
 
 
 def _forget_if_world_changed(work: Path) -> None:
@@ -197,7 +244,8 @@ def _forget_if_world_changed(work: Path) -> None:
     if stamp.exists() and json.loads(stamp.read_text()) == params:
         return
     for stale in [*work.glob("vocab_*.npz"), work / "model.onnx", work / "model.onnx.json",
-                  work / "site.sqlite"]:
+                  work / "site.sqlite", work / "cells.npz", work / "model_fast.onnx",
+                  work / "model_fast.onnx.json", work / "site_fast.sqlite"]:
         stale.unlink(missing_ok=True)
     stamp.write_text(json.dumps(params) + "\n")
 
