@@ -35,8 +35,9 @@ leaves stay empty words.
 
 :class:`WordCells` (:func:`word_cells`) keeps a flat vocabulary's words and
 only groups them into cells for a two-stage search (best cell, then best
-word of that cell): the histogram is the exact HA's whenever the exact word
-lies in the descriptor's cell.  Measured (``docs/REALTIME.md``), it is the
+word of that cell, whose words include *spilled* words of neighbouring
+cells): the histogram is the exact HA's whenever the exact word is one of
+the descriptor's cell's words.  Measured (``docs/REALTIME.md``), it is the
 one of the three that keeps the localization error near the exact HA's.
 
 :class:`VocabularyTree` holds the levels and a :class:`~edge.vocab.Vocabulary`
