@@ -116,6 +116,21 @@ def fit_projection(rows: np.ndarray, dims: int, seed: int = 0, power: int = 2) -
     return np.ascontiguousarray(vt[:dims].T, dtype=np.float32)
 
 
+def calibration_line(compact: np.ndarray, exact: np.ndarray) -> tuple[float, float]:
+    """Least-squares ``(slope, intercept)`` of ``exact`` on ``compact`` scores (both ``(R,)``);
+    ``(1, 0)`` when fewer than two candidates or all compact scores equal."""
+    x = np.asarray(compact, np.float64)
+    y = np.asarray(exact, np.float64)
+    if x.size < 2:
+        return 1.0, 0.0
+    dx = x - x.mean()
+    var = float(dx @ dx)
+    if not var > 0:
+        return 1.0, 0.0
+    slope = float(dx @ (y - y.mean())) / var
+    return slope, float(y.mean() - slope * x.mean())
+
+
 class ProjectedMatcher(Matcher):
     """chi2 queries by compact projections and exact re-ranking (module docstring).
 
@@ -248,11 +263,7 @@ class ProjectedMatcher(Matcher):
     def _scores(self, q: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         top, c = self.candidates(q, mask)
         exact = self._exact(self._query(q).astype(np.float32), top)
-        x = c[top].astype(np.float64)
-        if top.size >= 2 and np.ptp(x) > 0:
-            slope, icpt = np.polyfit(x, exact, 1)
-        else:
-            slope, icpt = 1.0, 0.0
+        slope, icpt = calibration_line(c[top], exact)
         s = np.multiply(c, max(float(slope), 0.0), dtype=np.float64)
         s += icpt
         if mask is not None:

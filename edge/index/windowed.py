@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from edge.errors import ConfigError
-from edge.index.fast import ProjectedMatcher, feature_map
+from edge.index.fast import ProjectedMatcher, calibration_line, feature_map
 from edge.index.query import QueryResult, likelihoods
 from edge.index.store import EncodingSet
 
@@ -179,12 +179,8 @@ class WindowedMatcher(ProjectedMatcher):
         top = np.argpartition(c, rows.size - r)[rows.size - r:] if r < rows.size \
             else np.arange(rows.size)
         exact = self._exact(a.astype(np.float32), rows[top])
-        x = c[top].astype(np.float64)
-        if top.size >= 2 and np.ptp(x) > 0:
-            slope, icpt = np.polyfit(x, exact, 1)
-        else:
-            slope, icpt = 1.0, 0.0
-        slope = max(float(slope), 0.0)
+        slope, icpt = calibration_line(c[top], exact)
+        slope = max(slope, 0.0)
         low = exact.min() if exact.size else -np.inf
         s = np.minimum(np.multiply(c, slope, dtype=np.float64) + icpt, low)
         s[top] = exact

@@ -338,6 +338,24 @@ def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
             "converged": float(np.mean([bool(e.converged) for e in timed_est]))}
 
 
+TRACK_ROUNDS = 3  # walks (seeds 5, 6, 7) per path: this machine's CPU time varies 10-20 % run to run
+
+
+def tracked_rounds(path: Path, matcher, frames, db, rounds: int = TRACK_ROUNDS) -> dict:
+    """:func:`tracked_end_to_end` on ``rounds`` walks: the median of their medians, the mean of
+    their means, the largest 95th percentile, the walks' own figures under ``"walks"``."""
+    walks = [tracked_end_to_end(path, matcher, frames, db, np.random.default_rng(5 + i))
+             for i in range(rounds)]
+    shares = [w["full_share"] for w in walks if w["full_share"] is not None]
+    return {"cpu_ms": float(np.median([w["cpu_ms"] for w in walks])),
+            "cpu_mean_ms": float(np.mean([w["cpu_mean_ms"] for w in walks])),
+            "cpu_p95_ms": float(max(w["cpu_p95_ms"] for w in walks)),
+            "wall_ms": float(np.median([w["wall_ms"] for w in walks])),
+            "full_share": float(np.mean(shares)) if shares else None,
+            "median_err_m": float(np.median([w["median_err_m"] for w in walks])),
+            "converged": float(np.mean([w["converged"] for w in walks])), "walks": walks}
+
+
 def windowed_filtered(matcher, codes, times) -> tuple[np.ndarray, np.ndarray, float]:
     """``(filtered, single-frame positions, share of full searches)`` of a pass through
     :class:`edge.localize.pipeline.Localizer` with a windowed ``matcher``."""
@@ -440,9 +458,9 @@ def _run(work: Path) -> None:
             e2e.append((method, "fast", end_to_end(paths["fast"], fast_m, thumbs),
                         desc_g + rows[2]["gflop"] + g_fast))
             if method == "sf_gabor":
-                for name, m in (("fast", fast_m), ("fast + windowed query", win_m)):
-                    tracked[name] = tracked_end_to_end(paths["fast"], m, thumbs, db,
-                                                       np.random.default_rng(5))
+                for name, m in (("fast, every frame in full", fast_m),
+                                ("fast + windowed query", win_m)):
+                    tracked[name] = tracked_rounds(paths["fast"], m, thumbs, db)
         print(_row(f"{method} filter", *f_ms, None, peak), flush=True)
     print(f"(index of {INDEX_N} frames: exact inverted file built in {build_exact:.1f} s CPU, "
           f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU)")
@@ -486,21 +504,22 @@ def _run(work: Path) -> None:
     if tracked:
         print("\nend to end while tracking (sf_gabor, the cells model's real encoding work; the "
               f"query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
-        print(f"{'path':<22} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
+        print(f"{'path':<26} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
               f"{'full share':>10} {'converged':>9} {'median err m':>12} {'Pi 4 fps*':>10} "
               f"{'Pi 5 fps*':>10}")
         for name, r in tracked.items():
             pi4, pi5 = (1e3 / (r["cpu_ms"] * peak / p) for p in (PI4_GFLOPS, PI5_GFLOPS))
             share = "-" if r["full_share"] is None else f"{r['full_share']:.2f}"
-            print(f"{name:<22} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['cpu_p95_ms']:>8.2f} "
+            print(f"{name:<26} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['cpu_p95_ms']:>8.2f} "
                   f"{r['wall_ms']:>8.2f} "
                   f"{1e3 / r['cpu_ms']:>7.1f} {share:>10} {r['converged']:>9.2f} "
                   f"{r['median_err_m']:>12.3f} {pi4:>10.1f} {pi5:>10.1f}")
             results.append({"method": "sf_gabor", "path": name + " (tracking)", **r,
                             "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
-        print("(median, mean and 95th percentile CPU ms of Localizer.push over 60 frames after "
-              "45 to lock on; the mean and the percentile include the full searches; full share: "
-              "frames searched in full)", flush=True)
+        print(f"(CPU ms of Localizer.push over 60 frames after 45 to lock on, {TRACK_ROUNDS} "
+              "walks: median of their medians, mean of their means, largest 95th percentile; the "
+              "mean and the percentile include the full searches; full share: frames searched "
+              "in full)", flush=True)
 
     acc = accuracy(work / "accuracy")
     (work / "bench_realtime.json").write_text(json.dumps(
