@@ -135,8 +135,8 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
         raise ConfigError("encoding 'none' takes no vocabulary; drop --vocab")
     if encoding != "none":
         if vocabulary is None:
-            raise ConfigError(f"encoding {encoding!r} needs a vocabulary (--vocab FILE; for "
-                              "the fast HA model, --cells FILE from 'edge vocab cells')")
+            raise ConfigError(f"encoding {encoding!r} needs a vocabulary (--vocab FILE); the "
+                              "fast HA model takes --cells FILE from 'edge vocab cells' instead")
         if canonical_method(vocabulary.method) != method:
             raise ModelError(
                 f"the vocabulary was trained on {vocabulary.method} descriptors, not {method}; "
