@@ -382,3 +382,25 @@ def test_cli_defaults_are_the_librarys():
     assert (args.cells, args.spill, args.passes) == (FAST_CELLS, FAST_SPILL, [])
     assert p.parse_args(["replay", "x.pass", "--index", "i", "--model", "m"]).query == "exact"
     assert p.parse_args(["localize", "--camera", "c", "--index", "i", "--model", "m"]).query == "exact"
+
+
+def test_fast_queries_keep_their_projection_beside_the_index(site):
+    from edge.index.build import model_sha256
+    from edge.localize.pipeline import Localizer, projection_cache_path
+
+    sha = model_sha256(site["models"]["fast"])
+    path = projection_cache_path(site["index"], sha)
+    assert path.parent == site["index"].parent and sha[:12] in path.name
+    path.unlink(missing_ok=True)
+    first = Localizer.from_index(site["index"], site["models"]["fast"], query="projected")
+    assert first.matcher.cache_status == "saved" and path.is_file()
+    second = Localizer.from_index(site["index"], site["models"]["fast"], query="windowed")
+    assert second.matcher.cache_status == "loaded"  # the windowed query shares the projection
+    np.testing.assert_array_equal(second.matcher._z, first.matcher._z)
+    one_route = Localizer.from_index(site["index"], site["models"]["fast"], query="projected",
+                                     route="C1")
+    assert one_route.matcher.cache_status == "saved"
+    assert projection_cache_path(site["index"], sha, "C1").is_file()
+    off = Localizer.from_index(site["index"], site["models"]["fast"], query="projected",
+                               query_options={"cache": None})
+    assert off.matcher.cache_status == "off"

@@ -178,3 +178,33 @@ def test_full_query_reports_the_sampled_median_as_reference(index):
     assert res.reference == pytest.approx(float(np.median(s[m._ref_rows])))
     assert len(m._ref_rows) == min(64, len(db))
     assert abs(res.reference - float(np.median(s))) < 0.2 * (s.max() - np.median(s))
+
+
+def test_projection_cache_round_trip_and_invalidation(index, tmp_path, capsys):
+    db, _, queries = index
+    cache = tmp_path / "site.sqlite.proj.npz"
+    first = ProjectedMatcher(db, dims=16, rerank=10, cache=cache)
+    assert first.cache_status == "saved" and cache.is_file()
+    again = ProjectedMatcher(db, dims=16, rerank=10, cache=cache)
+    assert again.cache_status == "loaded"
+    np.testing.assert_array_equal(again._z, first._z)
+    for q in queries[:3]:
+        np.testing.assert_array_equal(again.scores(q), first.scores(q))
+    # other parameters or other rows: fitted again, and the file now holds those
+    assert ProjectedMatcher(db, dims=8, rerank=10, cache=cache).cache_status == "saved"
+    from edge.index.store import EncodingSet
+
+    fewer = EncodingSet(model=db.model, kind="sparse", dim=db.dim, frame_ids=db.frame_ids[:-1],
+                        frame_idx=db.frame_idx[:-1], pass_ids=db.pass_ids[:-1],
+                        routes=db.routes[:-1], positions=db.positions[:-1],
+                        indptr=db.indptr[:-1], words=db.words[:db.indptr[-2]],
+                        values=db.values[:db.indptr[-2]])
+    assert ProjectedMatcher(fewer, dims=8, rerank=10, cache=cache).cache_status == "saved"
+    cache.write_bytes(b"not an npz")  # damaged: fitted again, never an error
+    assert ProjectedMatcher(db, dims=8, rerank=10, cache=cache).cache_status == "saved"
+    (tmp_path / "a-file").write_text("")  # a directory that cannot be made, even by root
+    m = ProjectedMatcher(db, dims=8, rerank=10, cache=tmp_path / "a-file" / "p.npz")
+    assert m.cache_status == "unwritable"
+    assert "cannot keep the query's projection" in capsys.readouterr().err
+    assert m.query(queries[0]).matches
+    assert not list(tmp_path.glob("*.tmp*"))

@@ -31,12 +31,20 @@ comparing ``N`` strings per query.
 Memory: ``N * dims * 4`` bytes for the projections (12 MB for 90,000 rows
 at the default 32 dims) besides the sparse rows.  Load: ``F`` dense
 ``(rows, K) @ (K, dims)`` products per block of rows (``F`` = 3 values a
-word for the chi2 map; about 10 s of one x86 core for 90,000 rows, most of
-it the feature map of every stored value).  NumPy
-only (device side).
+word for the chi2 map; about 13 s of one x86 core for 90,000 rows, most of
+it the feature map of every stored value).  With ``cache=PATH`` the
+projection and the projected rows are kept in ``PATH`` (``.npz``) under a
+fingerprint of the rows and the parameters, so the next start with the same
+index loads them instead (:func:`projection_fingerprint`).  NumPy only
+(device side).
 """
 
 from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -47,13 +55,29 @@ from edge.index.store import EncodingSet
 
 
 def _csr(db: EncodingSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``indptr (N+1,) int64, words (nnz,) int64, values (nnz,) float32`` of the rows."""
+    """``indptr (N+1,) int64, words (nnz,) integer, values (nnz,) float32`` of the rows
+    (the stored arrays themselves where their types allow: no copies of a large index)."""
     if db.kind == "sparse":
-        return (np.asarray(db.indptr, np.int64), np.asarray(db.words, np.int64),
-                np.asarray(db.values, np.float32))
+        words = np.asarray(db.words)
+        if words.dtype.kind not in "iu":
+            words = words.astype(np.int64)
+        return (np.asarray(db.indptr, np.int64), words, np.asarray(db.values, np.float32))
     nz = db.dense != 0
     indptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int64)
     return indptr, np.nonzero(nz)[1].astype(np.int64), db.dense[nz].astype(np.float32)
+
+
+def _normalised_rows(indptr: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values (nnz,)`` of the sparse rows scaled to unit L2 norm per row, float32
+    (norms summed in float64; rows of norm 0 stay 0)."""
+    lens = np.diff(indptr)
+    if not values.size:
+        return np.asarray(values, np.float32)
+    starts = np.minimum(indptr[:-1], values.size - 1)
+    sq = np.add.reduceat(np.square(values, dtype=np.float64), starts)
+    sq[lens == 0] = 0.0
+    inv = np.divide(1.0, np.sqrt(sq), out=np.zeros_like(sq), where=sq > 0).astype(np.float32)
+    return np.multiply(values, np.repeat(inv, lens), dtype=np.float32)
 
 
 def _block_dense(indptr, words, values, r0: int, r1: int, dim: int) -> np.ndarray:
@@ -116,6 +140,86 @@ def fit_projection(rows: np.ndarray, dims: int, seed: int = 0, power: int = 2) -
     return np.ascontiguousarray(vt[:dims].T, dtype=np.float32)
 
 
+#: Version of the cache file's layout (:func:`projection_fingerprint` includes it).
+CACHE_FORMAT = "edge-projection/1"
+
+
+def projection_fingerprint(db: EncodingSet, **params) -> str:
+    """sha256 over the rows of ``db`` (model, sparse layout and values, as stored) and
+    the projection's ``params``: a cache file is used only for exactly these rows."""
+    h = hashlib.sha256()
+    h.update(repr((CACHE_FORMAT, db.model.get("sha256"), db.kind, db.dim, len(db),
+                   sorted(params.items()))).encode())
+    arrays = (db.indptr, db.words, db.values) if db.kind == "sparse" else (db.dense,)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(repr((a.dtype.str, a.shape)).encode())
+        h.update(memoryview(a).cast("B"))
+    return h.hexdigest()
+
+
+def _load_projection(path: Path, key: str, n: int):
+    """``(projection, z)`` from ``path`` if it holds ``key``'s; ``None`` otherwise."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key:
+                return None
+            proj, rows = z["projection"].astype(np.float32), z["z"].astype(np.float32)
+    except (OSError, ValueError, KeyError, EOFError):
+        return None  # damaged or foreign: fit again and overwrite it
+    if rows.shape[0] != n or rows.shape[1] != proj.shape[1]:
+        return None
+    return np.ascontiguousarray(proj), np.ascontiguousarray(rows)
+
+
+def _save_projection(path: Path, key: str, projection: np.ndarray, z: np.ndarray) -> str:
+    """Write the cache atomically; ``"saved"``, or ``"unwritable"`` (with a warning on
+    standard error) when the directory cannot take it: the matcher works either way."""
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            np.savez(fh, key=np.array(key), projection=projection, z=z)
+            fh.flush()
+            os.fsync(fh.fileno())
+        tmp.replace(path)
+        return "saved"
+    except OSError as exc:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        print(f"edge: warning: cannot keep the query's projection in {path} ({exc.strerror}); "
+              "it will be fitted again at the next start", file=sys.stderr)
+        return "unwritable"
+
+
+def _fit(indptr, words, values, dim: int, dims: int, fit_rows: int, seed: int,
+         feature: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(projection (F * K, d), z (N, d))`` of the normalised sparse rows (module docstring)."""
+    n = indptr.size - 1
+    feats = feature_map(values, feature)  # (nnz, F)
+    f = feats.shape[1]
+    rng = np.random.default_rng(seed)
+    pick = np.sort(rng.choice(n, size=min(n, int(fit_rows)), replace=False))
+    lens = indptr[pick + 1] - indptr[pick]
+    at = np.repeat(indptr[pick] - np.cumsum(np.r_[0, lens[:-1]]), lens) + np.arange(lens.sum())
+    sample = np.zeros((pick.size, dim * f), np.float32)
+    cols = (words[at, None] * f + np.arange(f)).ravel()
+    sample[np.repeat(np.arange(pick.size), lens * f), cols] = feats[at].ravel()
+    projection = fit_projection(sample, int(dims), seed)  # (F * K, d)
+    del sample
+    z = np.zeros((n, projection.shape[1]), np.float32)
+    for j in range(f):  # one (rows, K) block per feature: bounded temporary memory
+        pj = np.ascontiguousarray(projection[j::f])
+        for r0 in range(0, n, 2048):
+            r1 = min(n, r0 + 2048)
+            z[r0:r1] += _block_dense(indptr, words, feats[:, j], r0, r1, dim) @ pj
+    return projection, z
+
+
 def calibration_line(compact: np.ndarray, exact: np.ndarray) -> tuple[float, float]:
     """Least-squares ``(slope, intercept)`` of ``exact`` on ``compact`` scores (both ``(R,)``);
     ``(1, 0)`` when fewer than two candidates or all compact scores equal."""
@@ -147,11 +251,15 @@ class ProjectedMatcher(Matcher):
         median score stands for the whole index's median (the likelihoods'
         reference, :attr:`QueryResult.reference`): a median of 1,024 values
         instead of ``N`` per query.
+    cache : ``.npz`` file keeping the fitted projection and projected rows
+        between runs (module docstring); ``None``: fit every time.
+        :attr:`cache_status` says ``"loaded"``, ``"saved"``, ``"unwritable"``
+        or ``"off"``.
     """
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
-                 reference_rows: int = 1024) -> None:
+                 reference_rows: int = 1024, cache: str | Path | None = None) -> None:
         name = db.model.get("scoring")
         if feature not in FEATURES:
             raise ConfigError(f"unknown feature map {feature!r}; choose one of {', '.join(FEATURES)}")
@@ -178,31 +286,27 @@ class ProjectedMatcher(Matcher):
         indptr, words, values = _csr(db)
         if values.size and values.min() < 0:
             raise ModelError("chi2 scoring needs non-negative histograms; use hellinger for VLAD")
-        rows = np.repeat(np.arange(self.n), np.diff(indptr))
-        norms = np.sqrt(np.bincount(rows, weights=values.astype(np.float64) ** 2, minlength=self.n))
-        values = (values / np.where(norms > 0, norms, 1.0)[rows]).astype(np.float32)
+        values = _normalised_rows(indptr, values)
         self._indptr, self._words, self._values = indptr, words, values
         self.feature = feature
-        feats = feature_map(values, feature)  # (nnz, F)
-        f = feats.shape[1]
-        rng = np.random.default_rng(seed)
-        pick = np.sort(rng.choice(self.n, size=min(self.n, int(fit_rows)), replace=False))
-        lens = indptr[pick + 1] - indptr[pick]
-        at = np.repeat(indptr[pick] - np.cumsum(np.r_[0, lens[:-1]]), lens) + np.arange(lens.sum())
-        sample = np.zeros((pick.size, self.dim * f), np.float32)
-        cols = (words[at, None] * f + np.arange(f)).ravel()
-        sample[np.repeat(np.arange(pick.size), lens * f), cols] = feats[at].ravel()
-        self.projection = fit_projection(sample, int(dims), seed)  # (F * K, d)
-        del sample
-        self.dims = self.projection.shape[1]
         self._ref_rows = np.linspace(0, self.n - 1, int(min(self.n, max(1, reference_rows))))\
             .astype(np.int64)
-        self._z = np.zeros((self.n, self.dims), np.float32)
-        for j in range(f):  # one (rows, K) block per feature: bounded temporary memory
-            pj = np.ascontiguousarray(self.projection[j::f])
-            for r0 in range(0, self.n, 2048):
-                r1 = min(self.n, r0 + 2048)
-                self._z[r0:r1] += _block_dense(indptr, words, feats[:, j], r0, r1, self.dim) @ pj
+        key = None
+        self.cache_status = "off"
+        if cache is not None:
+            key = projection_fingerprint(db, dims=int(dims), fit_rows=int(fit_rows),
+                                         seed=int(seed), feature=feature)
+            loaded = _load_projection(Path(cache), key, self.n)
+            if loaded is not None:
+                self.projection, self._z = loaded
+                self.dims = self.projection.shape[1]
+                self.cache_status = "loaded"
+                return
+        self.projection, self._z = _fit(indptr, words, values, self.dim, int(dims),
+                                        int(fit_rows), int(seed), feature)
+        self.dims = self.projection.shape[1]
+        if cache is not None:
+            self.cache_status = _save_projection(Path(cache), key, self.projection, self._z)
 
     # -- scores ------------------------------------------------------------
     def compact_scores(self, q: np.ndarray) -> np.ndarray:

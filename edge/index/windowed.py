@@ -89,15 +89,17 @@ class WindowedMatcher(ProjectedMatcher):
     background : ``"median"`` or ``"floor"``: what unscored rows are worth to the filter.
     lost_at : a window whose best margin is below this share of the last full
         search's is searched in full instead.
+    cache : as :class:`ProjectedMatcher`'s (the projection is the same).
     """
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
                  full_every: int = 8, mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
-                 background: str = "median", lost_at: float = 0.5) -> None:
+                 background: str = "median", lost_at: float = 0.5,
+                 cache=None) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
-                         feature=feature, reference_rows=reference_rows)
+                         feature=feature, reference_rows=reference_rows, cache=cache)
         self._window_setup(full_every, mass, margin_m, max_share, reference_rows, background,
                            lost_at)
 

@@ -75,6 +75,15 @@ class Estimate:
         return json.dumps(d, separators=(",", ":"))
 
 
+def projection_cache_path(index_path: str | Path, model_sha256: str,
+                          route: str | None = None) -> Path:
+    """Where the fast queries keep the projection of ``index_path``'s rows of one model:
+    ``<index>.<sha12>[.<route>].projection.npz`` beside the index."""
+    index_path = Path(index_path)
+    part = f".{route}" if route else ""
+    return index_path.with_name(f"{index_path.name}.{model_sha256[:12]}{part}.projection.npz")
+
+
 class Localizer:
     """Localize a stream of thumbnails against an index.
 
@@ -117,7 +126,9 @@ class Localizer:
         (:class:`edge.index.windowed.WindowedMatcher`, needs ``use_filter``); the
         last two serve chi2-scored models only.  ``query_options`` go to their
         constructors.  A query that cannot serve the model is refused before the
-        index is read.
+        index is read.  The fast queries keep their fitted projection beside the
+        index (:func:`projection_cache_path`) unless ``query_options`` name another
+        ``cache`` (``None``: fit at every start).
         """
         from edge.graphs.runtime import load_encoder
         from edge.index.build import model_sha256
@@ -141,7 +152,10 @@ class Localizer:
                 )
             db = ix.load_encodings(sha, routes=[route] if route else None,
                                    exclude_passes=list(exclude_passes))
-        matcher = make_matcher(db, query, use_filter=use_filter, copy=False, **(query_options or {}))
+        options = dict(query_options or {})
+        if query != "exact":
+            options.setdefault("cache", projection_cache_path(index_path, sha, route))
+        matcher = make_matcher(db, query, use_filter=use_filter, copy=False, **options)
         return cls(encoder, matcher, use_filter=use_filter, filter_config=filter_config,
                    route=route, k=k)
 

@@ -412,8 +412,15 @@ def _run(work: Path) -> None:
     exact_m = Matcher(db)
     build_exact = time.process_time() - t0
     t0 = time.process_time()
-    fast_m = ProjectedMatcher(db, dims=DIMS, rerank=RERANK)
+    cache = work / "projection.npz"
+    cache.unlink(missing_ok=True)
+    fast_m = ProjectedMatcher(db, dims=DIMS, rerank=RERANK, cache=cache)
     build_fast = time.process_time() - t0
+    t0 = time.process_time()
+    reload = ProjectedMatcher(db, dims=DIMS, rerank=RERANK, cache=cache)
+    load_fast = time.process_time() - t0
+    assert reload.cache_status == "loaded", reload.cache_status
+    del reload
     win_m = WindowedMatcher.from_matcher(fast_m)
     tracked = {}
     qs = [fresh_draw(db.row(int(i)), rng) for i in rng.integers(0, len(db), 9)]
@@ -463,7 +470,8 @@ def _run(work: Path) -> None:
                     tracked[name] = tracked_rounds(paths["fast"], m, thumbs, db)
         print(_row(f"{method} filter", *f_ms, None, peak), flush=True)
     print(f"(index of {INDEX_N} frames: exact inverted file built in {build_exact:.1f} s CPU, "
-          f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU)")
+          f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU, "
+          f"{load_fast:.1f} s CPU from its cache file)")
 
     print("\nquery time against index size (CPU ms per query, median; chi2 HA-4000)")
     print(f"{'frames':>8} {'exact ms':>9} " + " ".join(
