@@ -6,7 +6,7 @@ STAMP   = $(VENV)/.edge-installed
 WORK   ?= work
 JOBS   ?= 2
 
-.PHONY: setup test test-all replay bench evaluate evaluate-full lint clean
+.PHONY: setup test test-all replay bench evaluate evaluate-full lint clean scale
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,10 @@ replay: $(STAMP)
 ## Speed and memory figures of every stage on this machine.
 bench: $(STAMP)
 	$(BIN)/python tools/bench.py --work $(WORK)/bench
+
+## The fast path against a paper-sized index of real frames (about half an hour the first time).
+scale: $(STAMP)
+	$(BIN)/python tools/scale_check.py --work $(WORK)/scale
 
 ## The paper's comparison on the mini synthetic world (report + figures in $(WORK)/evaluate).
 evaluate: $(STAMP)
