@@ -62,7 +62,8 @@ RERANKS = (100, 1000)  # compared in the table of query time against index size
 SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
 
-from edge.vocab.tree import FAST_CELLS as CELLS, FAST_SPILL as SPILL  # noqa: E402
+from edge.vocab.tree import FAST_CELLS as CELLS  # noqa: E402
+from edge.vocab.tree import FAST_SPILL as SPILL
 
 
 def _bench_graphs():
