@@ -63,7 +63,7 @@ SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
 
 from edge.vocab.tree import FAST_CELLS as CELLS  # noqa: E402
-from edge.vocab.tree import FAST_SPILL as SPILL
+from edge.vocab.tree import FAST_SPILL as SPILL  # noqa: E402
 
 
 def _bench_graphs():
