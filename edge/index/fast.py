@@ -31,7 +31,7 @@ comparing ``N`` strings per query.
 Memory: ``N * dims * 4`` bytes for the projections (12 MB for 90,000 rows
 at the default 32 dims) besides the sparse rows.  Load: ``F`` dense
 ``(rows, K) @ (K, dims)`` products per block of rows (``F`` = 3 values a
-word for the chi2 map; about 13 s of one x86 core for 90,000 rows, most of
+word for the chi2 map; about 7 s of one x86 core for 90,000 rows, most of
 it the feature map of every stored value).  With ``cache=PATH`` the
 projection and the projected rows are kept in ``PATH`` (``.npz``) under a
 fingerprint of the rows and the parameters, so the next start with the same
