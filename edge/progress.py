@@ -3,6 +3,8 @@
 ``progress(iterable, total=..., desc=...)`` uses tqdm where it is installed
 (a workstation extra) and otherwise prints a plain line every few seconds, so
 the device's runtime never needs tqdm.  Set ``EDGE_PROGRESS=0`` to silence it.
+:func:`step` and :func:`done` head and close the stages of a long tool
+(``make replay``, ``make scale``) on standard output.
 """
 
 from __future__ import annotations
@@ -49,3 +51,14 @@ def progress(
             rate = count / max(now - start, 1e-9)
             of = f"/{total}" if total else ""
             print(f"{desc}: {count}{of} {unit}s ({rate:.1f}/s)", file=sys.stderr, flush=True)
+
+
+def step(text: str) -> float:
+    """Print a stage heading ``== text``; return its start time (``time.perf_counter``)."""
+    print(f"\n== {text}", flush=True)
+    return time.perf_counter()
+
+
+def done(t0: float, what: str = "") -> None:
+    """Close the stage started at ``t0``: ``what`` and the seconds it took."""
+    print(f"   {what}({time.perf_counter() - t0:.1f} s)", flush=True)

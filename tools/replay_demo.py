@@ -47,13 +47,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
-def step(text: str) -> float:
-    print(f"\n== {text}", flush=True)
-    return time.perf_counter()
-
-
-def done(t0: float, what: str = "") -> None:
-    print(f"   {what}({time.perf_counter() - t0:.1f} s)", flush=True)
+from edge.progress import done, step  # noqa: E402 (after the path set-up above)
 
 
 def main(argv: list[str] | None = None) -> int:
