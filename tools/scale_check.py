@@ -85,9 +85,7 @@ def run(args) -> int:
 
     start = time.perf_counter()
     work = args.work
-    world, model, index = _build(args, work)
-    held_ids = [h.strip() for h in args.held_out.split(",") if h.strip()]
-    held = [p for p in sorted((world / "passes").rglob("*.pass")) if p.stem in held_ids]
+    held, model, index = _build(args, work)
 
     with threadpool_limits(limits=1):
         t0 = step(f"loading the index {index}")
@@ -113,8 +111,9 @@ def run(args) -> int:
     return 0
 
 
-def _build(args, work: Path) -> tuple[Path, Path, Path]:
-    """World, vocabulary, cells, cells model and index of every pass but the held-out ones."""
+def _build(args, work: Path) -> tuple[list[Path], Path, Path]:
+    """World, vocabulary, cells, cells model and index of every pass but the held-out ones;
+    returns ``(held-out pass directories, cells model, index)``."""
     from edge.graphs.build import save_model
     from edge.graphs.tree import build_tree_model
     from edge.index.build import index_passes
@@ -134,6 +133,7 @@ def _build(args, work: Path) -> tuple[Path, Path, Path]:
 
         raise ConfigError(f"--held-out {', '.join(sorted(missing))}: no such pass in {world}")
     database = [p for p in paths if p.stem not in held_ids]
+    held = sorted(p for p in paths if p.stem in held_ids)
     train = [p for p in database if p.parent.name == "C1"]
     done(t0, f"{len(paths)} passes; database {len(database)} passes, vocabulary trained on "
              f"{len(train)} of C1 ")
@@ -169,7 +169,7 @@ def _build(args, work: Path) -> tuple[Path, Path, Path]:
     t0 = step(f"index: {len(database)} passes -> {index}")
     results = index_passes(index, database, model)
     done(t0, f"{sum(r.frames for r in results)} frames ")
-    return world, model, index
+    return held, model, index
 
 
 def _replay_pass(path: Path, encoder, matchers: dict, recall_every: int) -> dict:
