@@ -208,3 +208,15 @@ def test_projection_cache_round_trip_and_invalidation(index, tmp_path, capsys):
     assert "cannot keep the query's projection" in capsys.readouterr().err
     assert m.query(queries[0]).matches
     assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_every_matcher_refuses_an_unknown_route_naming_the_index_routes(index):
+    from edge.index.windowed import WindowedMatcher
+
+    db, _, queries = index
+    fast = ProjectedMatcher(db, dims=8, rerank=10)
+    for m in (Matcher(db), fast, WindowedMatcher.from_matcher(fast)):
+        with pytest.raises(ConfigError, match=r"route 'C9' is not in the index \(routes: C1, C2\)"):
+            m.query(queries[0], route="C9")
+    with pytest.raises(ConfigError, match="route 'C9'"):
+        WindowedMatcher.from_matcher(fast).query(queries[0], route="C9", rows=np.arange(5))

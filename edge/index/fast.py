@@ -390,10 +390,7 @@ class ProjectedMatcher(Matcher):
         """As :meth:`edge.index.Matcher.query`, with the fast scores."""
         mask = None
         if route is not None:
-            if route not in self.route_names:
-                raise ConfigError(
-                    f"route {route!r} is not in the index (routes: {', '.join(self.route_names)})"
-                )
+            self._check_route(route)
             mask = self._route_code == self.route_names.index(route)
         s, cand = self._scores(q, mask)
         k = max(1, min(int(k), self.n))

@@ -221,10 +221,7 @@ class Matcher:
         s = self.scores(q)
         mask = None
         if route is not None:
-            if route not in self.route_names:
-                raise ConfigError(
-                    f"route {route!r} is not in the index (routes: {', '.join(self.route_names)})"
-                )
+            self._check_route(route)
             mask = self.db.routes == route
             s = np.where(mask, s, -np.inf)
         k = max(1, min(int(k), self.n))
@@ -238,6 +235,13 @@ class Matcher:
         near = (self.db.routes == best.route) & (np.abs(self.db.positions - best.position_m) <= radius_m)
         conf = float(lik[near].sum() / lik.sum()) if lik.sum() > 0 else 0.0
         return QueryResult(best.route, best.position_m, best.score, conf, matches, s)
+
+    def _check_route(self, route: str) -> None:
+        """ConfigError naming the index's routes unless ``route`` is one of them."""
+        if route not in self.route_names:
+            raise ConfigError(
+                f"route {route!r} is not in the index (routes: {', '.join(self.route_names)})"
+            )
 
     def _match(self, i: int, s: float) -> Match:
         db = self.db

@@ -205,10 +205,7 @@ class WindowedMatcher(ProjectedMatcher):
                                   res.matches, res.scores, reference=res.reference)
         rows = np.asarray(rows, np.int64)
         if route is not None:
-            if route not in self.route_names:
-                raise ConfigError(
-                    f"route {route!r} is not in the index (routes: {', '.join(self.route_names)})"
-                )
+            self._check_route(route)
             rows = rows[self._route_code[rows] == self.route_names.index(route)]
         if rows.size == 0 or (self.background == "median" and self._spread is None):
             return self.query(q, k=k, route=route, radius_m=radius_m, sharpness=sharpness)

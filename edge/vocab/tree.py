@@ -570,7 +570,7 @@ class WordCells:
         """Read cells written by :meth:`save`; ModelError if they are not."""
         path = Path(path)
         if not path.is_file():
-            raise ModelError(f"word cells {path} not found; make them with word_cells(vocabulary)")
+            raise ModelError(f"word cells {path} not found; make them with 'edge vocab cells --vocab VOCAB.npz --out {path}'")
         try:
             with np.load(path, allow_pickle=False) as data:
                 prov = json.loads(str(data["provenance"]))
