@@ -63,13 +63,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="measure the projected search's recall on every N-th frame (default 5)")
     args = parser.parse_args(argv)
 
-    from edge.errors import EdgeError
+    from edge.cli.boundary import guarded
 
-    try:
-        return run(args)
-    except EdgeError as exc:
-        print(f"edge: error: {exc}", file=sys.stderr)
-        return 1
+    return guarded(lambda: run(args), debug=os.environ.get("EDGE_DEBUG") == "1")
 
 
 def run(args) -> int:

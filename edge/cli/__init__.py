@@ -6,9 +6,9 @@ defines ``register(subparsers)``; it adds its parser and sets
 cheap to import: heavy libraries (NumPy, OpenCV, onnxruntime) are imported
 inside the functions that use them.
 
-Errors of the :class:`edge.errors.EdgeError` family end as
-``edge: error: <message>`` with exit status 1; ``--debug`` (or
-``EDGE_DEBUG=1``) re-raises them with a traceback instead.
+Every failure a user can cause or meet ends as ``edge: error: <message>``
+with exit status 1 (:mod:`edge.cli.boundary`); ``--debug`` (or
+``EDGE_DEBUG=1``) re-raises it with a traceback instead.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import pkgutil
 import sys
 
 from edge import __version__
-from edge.errors import EdgeError
+from edge.cli.boundary import guarded
 
 
 def command_modules() -> list[str]:
@@ -49,19 +49,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``edge`` with ``argv`` (default: ``sys.argv[1:]``); return the exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv or os.environ.get("EDGE_DEBUG") == "1"
+    return guarded(lambda: _run(argv), debug=debug)
+
+
+def _run(argv: list[str]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if args.command is None else 1
-    debug = args.debug or os.environ.get("EDGE_DEBUG") == "1"
-    try:
-        return int(args.func(args) or 0)
-    except EdgeError as exc:
-        if debug:
-            raise
-        print(f"edge: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("edge: interrupted", file=sys.stderr)
-        return 130
+    return int(args.func(args) or 0)
