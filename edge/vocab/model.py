@@ -106,13 +106,12 @@ class Vocabulary:
 
     def save(self, path) -> Path:
         """Write the vocabulary to ``path`` (an ``.npz`` file, written as named); return it."""
+        from edge.atomic import atomic_open
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps(self.provenance(), sort_keys=True)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
+        with atomic_open(path, "wb") as fh:
             np.savez(fh, words=self.words, provenance=np.array(text))
-        tmp.replace(path)
         return path
 
     @classmethod
