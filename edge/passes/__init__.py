@@ -12,7 +12,8 @@ Storage: a directory ``<name>.pass/`` (``docs/PASS_FORMAT.md``).
 (N, 117, 208, 3)
 """
 
+from edge.passes.fingerprint import pass_fingerprint
 from edge.passes.reader import PassReader, find_passes, open_pass
 from edge.passes.writer import PassWriter
 
-__all__ = ["PassReader", "PassWriter", "find_passes", "open_pass"]
+__all__ = ["PassReader", "PassWriter", "find_passes", "open_pass", "pass_fingerprint"]

@@ -98,6 +98,10 @@ class PassReader:
         """``(N,) float64`` frame times, epoch seconds (UTC)."""
         return self._tw.copy()
 
+    def frame_crcs(self) -> np.ndarray:
+        """``(N, 2) int64``: each frame's JPEG CRC-32 and thumbnail CRC-32 (from the index rows)."""
+        return self._idx[:, [2, 5]].copy()
+
     # -- pixels ---------------------------------------------------------------
     def jpeg(self, i: int) -> bytes:
         """Frame ``i``'s JPEG bytes exactly as recorded."""
