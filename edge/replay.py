@@ -230,6 +230,11 @@ def plot_replays(results: list[ReplayResult], out: str | Path, title: str | None
     ax2.grid(alpha=0.3)
     ax2.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    from edge.atomic import atomic_path
+
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, dpi=110)
+    finally:
+        plt.close(fig)
     return out

@@ -47,7 +47,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
-from edge.progress import done, step  # noqa: E402 (after the path set-up above)
+from edge.atomic import write_text  # noqa: E402 (after the path set-up above)
+from edge.progress import done, step  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -135,7 +136,7 @@ def run(args) -> int:
     n_new = sum(r.status == "indexed" for r in results)
     frames = sum(r.frames for r in results)
     done(t0, f"{frames} frames, {n_new} passes encoded now, {len(results) - n_new} reused ")
-    (work / "held_out.txt").write_text(str(held.resolve()) + "\n")
+    write_text(work / "held_out.txt", str(held.resolve()) + "\n")
 
     fast_model, fast_index = _fast_path(work, vocab, train + others)
 
@@ -154,7 +155,7 @@ def run(args) -> int:
     summary = {"single_frame": single.summary, "filtered": filtered.summary,
                "fast_windowed": fast.summary,
                "k": args.k, "held_out": held.stem, "indexed": ids + [p.stem for p in others]}
-    (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text(work / "summary.json", json.dumps(summary, indent=2) + "\n")
     errs = np.abs(filtered.estimate - filtered.truth)
     print(f"\nfiltered: converged on {filtered.summary['converged']:.0%} of frames; "
           f"error after convergence median {np.median(errs[filtered.converged]):.2f} m"
@@ -178,7 +179,7 @@ def run(args) -> int:
             "single_median_m": float(np.median(np.abs(single.estimate - true))),
             "filtered_median_m": float(np.median(np.abs(filtered.estimate - true))),
             "wheel_gt_error_median_m": float(np.median(np.abs(gt)))}
-        (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_text(work / "summary.json", json.dumps(summary, indent=2) + "\n")
     png = plot_replays([single, filtered], work / "replay.png",
                        title=f"{held.stem}: single-frame (paper) vs temporal filter, "
                              f"SF_GABOR HA-{args.k}, chi2",
@@ -237,7 +238,7 @@ def _forget_if_world_changed(work: Path) -> None:
                   work / "site.sqlite", work / "cells.npz", work / "model_fast.onnx",
                   work / "model_fast.onnx.json", work / "site_fast.sqlite"]:
         stale.unlink(missing_ok=True)
-    stamp.write_text(json.dumps(params) + "\n")
+    write_text(stamp, json.dumps(params) + "\n")
 
 
 if __name__ == "__main__":

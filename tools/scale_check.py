@@ -48,7 +48,8 @@ if str(ROOT) not in sys.path:
 QUERIES = ("exact", "projected", "windowed")
 
 
-from edge.progress import done, step  # noqa: E402 (after the path set-up above)
+from edge.atomic import atomic_path, write_text  # noqa: E402 (after the path set-up above)
+from edge.progress import done, step  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,7 +101,7 @@ def run(args) -> int:
         for path in held:
             report["passes"][path.stem] = _replay_pass(path, encoder, matchers, args.recall_every)
     _print(report)
-    (work / "scale.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_text(work / "scale.json", json.dumps(report, indent=2) + "\n")
     _figures(report, work)
     print(f"\nresults: {work / 'scale.json'}, {work / 'scale_errors.png'}; "
           f"total {time.perf_counter() - start:.0f} s")
@@ -288,7 +289,8 @@ def _figures(report: dict, work: Path) -> None:
     fig.suptitle(f"fast path against {report['database_frames']} frames: error CDF by query "
                  "(frames on a wrong route never count)")
     fig.tight_layout()
-    fig.savefig(work / "scale_errors.png", dpi=110)
+    with atomic_path(work / "scale_errors.png") as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     for pid, p in report["passes"].items():
         fig, ax = plt.subplots(figsize=(10, 4.5))
@@ -302,7 +304,8 @@ def _figures(report: dict, work: Path) -> None:
         ax.legend(loc="upper left", fontsize=8)
         ax.grid(alpha=0.3)
         fig.tight_layout()
-        fig.savefig(work / f"scale_{pid}.png", dpi=110)
+        with atomic_path(work / f"scale_{pid}.png") as tmp:
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
 
 

@@ -60,9 +60,6 @@ def calibrate(wheel: WheelEncoder, distance_m: float, wait: Callable[[], None], 
 
 def write(cal: Calibration, path: Path) -> Path:
     """Write ``cal`` to ``path`` atomically (``path.tmp`` then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(cal.to_toml())
-    tmp.replace(path)
-    return path
+    from edge.atomic import write_text
+
+    return write_text(path, cal.to_toml())

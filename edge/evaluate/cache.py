@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
+
+from edge.atomic import atomic_open, write_text
 
 
 def key(**parts) -> str:
@@ -24,17 +25,10 @@ def key(**parts) -> str:
     return hashlib.sha1(blob).hexdigest()[:12]
 
 
-def _tmp(path: Path) -> Path:
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
-
-
 def save_npz(path: Path, **arrays) -> Path:
     """Write ``arrays`` to ``path`` (``.npz``) atomically; returns ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp(path)
-    with open(tmp, "wb") as f:
+    with atomic_open(path, "wb") as f:
         np.savez(f, **arrays)
-    os.replace(tmp, path)
     return path
 
 
@@ -46,8 +40,4 @@ def load_npz(path: Path) -> dict[str, np.ndarray]:
 
 def save_json(path: Path, data) -> Path:
     """Write ``data`` as indented JSON to ``path`` atomically; returns ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp(path)
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=False) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text(path, json.dumps(data, indent=1, sort_keys=False) + "\n")

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from edge.atomic import atomic_path
 from edge.evaluate import cache
 from edge.evaluate.dataset import PassInfo
 
@@ -175,10 +176,8 @@ def sample_descriptors(
     for desc, c in zip(_describe_all(method, thumbs, unique, backend), counts, strict=True):
         rows.append(desc[rng.integers(0, len(desc), size=c * per_frame)])
     data = np.concatenate(rows).astype(np.float32)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.npy")
-    np.save(tmp, data)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        np.save(tmp, data)
     return path
 
 
@@ -228,8 +227,6 @@ def encode_pass(
             rows[str(next(p for v, p in todo if v is None))].append(
                 np.asarray(desc, dtype=np.float32).reshape(-1))
     for _, p in todo:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(f".{p.name}.tmp.npy")
-        np.save(tmp, np.stack(rows[str(p)]))
-        tmp.replace(p)
+        with atomic_path(p) as tmp:
+            np.save(tmp, np.stack(rows[str(p)]))
     return paths

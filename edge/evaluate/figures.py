@@ -16,8 +16,18 @@ from pathlib import Path
 
 import numpy as np
 
+from edge.atomic import atomic_path
 from edge.evaluate.cache import load_npz
 from edge.evaluate.protocol import BIN_CENTRES_CM
+
+
+def _save(fig, path) -> None:
+    """Write ``fig`` to ``path`` (PNG, 120 dpi) atomically and close it."""
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=120)
+    finally:
+        _plt().close(fig)
 
 
 def _plt():
@@ -74,8 +84,7 @@ def plot_cdfs(results: dict, path: Path, setting: str = "all") -> Path:
     inset.set_title("first 5 m", fontsize=7)
     inset.tick_params(labelsize=6)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -98,8 +107,7 @@ def plot_settings(results: dict, path: Path, label: str) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -130,8 +138,7 @@ def plot_kernel(results: dict, path: Path, label: str) -> Path | None:
     ax.set_title(f"{label} kernel: query {query} against the other passes of its route")
     fig.colorbar(im, ax=ax, fraction=0.03)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -169,6 +176,5 @@ def plot_trajectories(results: dict, path: Path) -> Path | None:
         ax.legend(fontsize=7, loc="upper left")
     axes[-1].set_xlabel("query frame")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return path

@@ -87,9 +87,12 @@ def _positions(out: Path, info: PassInfo, stride: int = 1) -> tuple[str, str]:
     times = path.with_name(f"{info.pass_id}-{k}.times.npy")
     if not (path.is_file() and times.is_file()):
         p = open_pass(info.path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.save(times, np.asarray(p.times(), dtype=np.float64)[::stride])
-        np.save(path, np.asarray(p.positions(), dtype=np.float64)[::stride])
+        from edge.atomic import atomic_path
+
+        with p:
+            for target, values in ((times, p.times()), (path, p.positions())):
+                with atomic_path(target) as tmp:
+                    np.save(tmp, np.asarray(values, dtype=np.float64)[::stride])
     return str(path), str(times)
 
 

@@ -281,6 +281,6 @@ def write_report(results_path: Path, out: Path, source: str = "", preset_name: s
     rel = {k: str(Path(v).relative_to(out)) for k, v in figs.items()}
     text = render_markdown(results, source=source, preset_name=preset_name, figures=rel,
                            notes=notes)
-    path = Path(out) / "report.md"
-    path.write_text(text)
-    return path
+    from edge.atomic import write_text
+
+    return write_text(Path(out) / "report.md", text)

@@ -113,6 +113,6 @@ def write_sequence_report(results_path: Path, out: Path) -> Path:
         else:
             lines.append(f"| {r['label']} | {r['recall@1']:.3f} | {r['recall@5']:.3f} | "
                          f"{r['pr_auc']:.3f} |")
-    path = Path(out) / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    from edge.atomic import write_text
+
+    return write_text(Path(out) / "report.md", "\n".join(lines) + "\n")

@@ -37,9 +37,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
+from edge.atomic import write_bytes
 from edge.errors import ModelError
 
 MANIFEST_FORMAT = "edge-model-manifest/1"
@@ -345,12 +345,8 @@ def write_artifact(model, path) -> dict:
         "external_data": "none",
         "metadata": scan["metadata"],
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    for target, payload in ((path, data), (manifest_path(path), json.dumps(manifest, indent=2, sort_keys=True).encode())):
-        tmp = target.with_name(target.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            fh.write(payload)
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(target)
+    # the model first, then its manifest: a model whose manifest is stale fails its
+    # sha256 check on loading, so an interrupted save is an error, never a wrong model
+    write_bytes(path, data)
+    write_bytes(manifest_path(path), json.dumps(manifest, indent=2, sort_keys=True).encode())
     return manifest

@@ -42,8 +42,8 @@ index loads them instead (:func:`projection_fingerprint`).  NumPy only
 from __future__ import annotations
 
 import hashlib
-import os
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -167,7 +167,7 @@ def _load_projection(path: Path, key: str, n: int):
             if str(z["key"]) != key:
                 return None
             proj, rows = z["projection"].astype(np.float32), z["z"].astype(np.float32)
-    except (OSError, ValueError, KeyError, EOFError):
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return None  # damaged or foreign: fit again and overwrite it
     if rows.shape[0] != n or rows.shape[1] != proj.shape[1]:
         return None
@@ -177,20 +177,13 @@ def _load_projection(path: Path, key: str, n: int):
 def _save_projection(path: Path, key: str, projection: np.ndarray, z: np.ndarray) -> str:
     """Write the cache atomically; ``"saved"``, or ``"unwritable"`` (with a warning on
     standard error) when the directory cannot take it: the matcher works either way."""
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    from edge.atomic import atomic_open
+
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
+        with atomic_open(path, "wb") as fh:
             np.savez(fh, key=np.array(key), projection=projection, z=z)
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(path)
         return "saved"
     except OSError as exc:
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
         print(f"edge: warning: cannot keep the query's projection in {path} ({exc.strerror}); "
               "it will be fitted again at the next start", file=sys.stderr)
         return "unwritable"

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from edge import __version__
+from edge.atomic import atomic_path, write_text
 from edge.errors import ConfigError
 
 #: Named scales: image size and the stride of kept camera frames.
@@ -188,7 +189,8 @@ def record_pass(job: PassJob) -> tuple[str, int]:
         with PassWriter(path, meta, durable=False, commit_frames=50, commit_interval=5.0) as writer:
             with wheel:
                 record(camera, wheel, writer, clock)
-            np.save(path / TRUE_POSITIONS, np.asarray(camera.true_positions, np.float64))
+            with atomic_path(path / TRUE_POSITIONS) as tmp:
+                np.save(tmp, np.asarray(camera.true_positions, np.float64))
             writer.update_meta(true_positions_file=TRUE_POSITIONS)
     return str(path), len(camera.true_positions)
 
@@ -297,7 +299,7 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
     if show_progress:
         results = progress(results, total=len(todo), desc="edge synth", unit="pass")
     frames = sum(n for _, n in results)
-    site_file.write_text(json.dumps({
+    write_text(site_file, json.dumps({
         "site": site, "generator": "edge.synth", "software_version": f"edge {__version__}",
         "params": params, "routes": routes,
         "passes": [str(p.relative_to(out)) for p in paths],

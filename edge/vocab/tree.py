@@ -338,14 +338,13 @@ class VocabularyTree:
 
     def save(self, path) -> Path:
         """Write ``path`` (``.npz``: ``level0``.., ``provenance`` JSON); return it."""
+        from edge.atomic import atomic_open
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         prov = {**self.provenance(), "tree_format": FORMAT}
         arrays = {f"level{i}": lv for i, lv in enumerate(self.levels)}
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
+        with atomic_open(path, "wb") as fh:
             np.savez(fh, provenance=np.array(json.dumps(prov, sort_keys=True)), **arrays)
-        tmp.replace(path)
         return path
 
     @classmethod
@@ -555,14 +554,13 @@ class WordCells:
 
     def save(self, path) -> Path:
         """Write ``path`` (``.npz``: words, centres, cell, provenance); return it."""
+        from edge.atomic import atomic_open
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         prov = {**self.provenance(), "tree_format": FORMAT, "kind": "cells"}
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
+        with atomic_open(path, "wb") as fh:
             np.savez(fh, words=self.vocabulary.words, centres=self.centres, cell=self.cell,
                      spill=self.spill, provenance=np.array(json.dumps(prov, sort_keys=True)))
-        tmp.replace(path)
         return path
 
     @classmethod

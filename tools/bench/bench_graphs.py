@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from edge.atomic import write_text
+
 METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
 HA_K, VLAD_K = 4000, 256
 _ELEMENTWISE = {"Add", "Sub", "Mul", "Div", "Relu", "Max", "Min", "Sqrt", "Pow", "Abs", "Neg",
@@ -246,4 +248,4 @@ def run(work: Path) -> None:
         extra = (f"; edge reference {ours['ref_ms']:.1f} ms, graph {ours['desc_ms']:.1f} ms"
                  if ours else "")
         print(f"dense SIFT, VLFeat vl_dsift (Gaussian window, smoothing 1.2): {ms:.1f} ms/frame{extra}")
-    (work / "bench_graphs.json").write_text(json.dumps(rows, indent=2))
+    write_text(work / "bench_graphs.json", json.dumps(rows, indent=2))

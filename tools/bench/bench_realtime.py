@@ -62,6 +62,7 @@ RERANKS = (100, 1000)  # compared in the table of query time against index size
 SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
 
+from edge.atomic import atomic_path, write_text  # noqa: E402
 from edge.vocab.tree import FAST_CELLS as CELLS  # noqa: E402
 from edge.vocab.tree import FAST_SPILL as SPILL  # noqa: E402
 
@@ -531,7 +532,7 @@ def _run(work: Path) -> None:
               "in full)", flush=True)
 
     acc = accuracy(work / "accuracy")
-    (work / "bench_realtime.json").write_text(json.dumps(
+    write_text(work / "bench_realtime.json", json.dumps(
         {"sgemm_gflops": peak, "end_to_end": results, "accuracy": acc}, indent=2))
 
 
@@ -559,9 +560,9 @@ def _world_descriptors(work: Path) -> dict:
             if not f.is_file():
                 session = session or make_session(descriptor_graph("sf_gabor").SerializeToString())
                 d = np.stack([session.run(None, {"frames": t[None]})[0] for t in p.thumbnails()])
-                f.parent.mkdir(parents=True, exist_ok=True)
-                np.savez(f, desc=d.astype(np.float16), pos=p.positions(), t=p.times(),
-                         route=str(p.meta["route"]))
+                with atomic_path(f) as tmp:
+                    np.savez(tmp, desc=d.astype(np.float16), pos=p.positions(), t=p.times(),
+                             route=str(p.meta["route"]))
         with np.load(f) as z:
             out[pid] = {k: z[k] for k in z.files}
     return out
@@ -583,8 +584,8 @@ def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
     smp = smp[np.einsum("ij,ij->i", smp, smp) > 0]
     if not f.is_file():
         words, _ = kmeans(smp, K, seed=0, max_iter=20)
-        f.parent.mkdir(parents=True, exist_ok=True)
-        np.save(f, words)
+        with atomic_path(f) as tmp:
+            np.save(tmp, words)
     vocab = Vocabulary(np.load(f), "sf_gabor", train, data[query]["route"].item())
     return (vocab, word_cells(vocab, CELLS, seed=0, spill=SPILL, descriptors=smp),
             word_cells(vocab, CELLS, seed=0, spill=0.0))
