@@ -14,7 +14,7 @@ THUMB_W = 208
 THUMB_H = 117
 THUMB_SHAPE = (THUMB_H, THUMB_W, 3)
 
-#: ITU-R 601 luma weights for R, G, B (METHODS.md, "Frames").
+#: ITU-R 601 luma weights for R, G, B (docs/METHOD.md, "Frames").
 LUMA_WEIGHTS = (0.2989, 0.5870, 0.1140)
 
 

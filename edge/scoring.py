@@ -7,7 +7,7 @@ is ``(N, K)``; each function returns ``(N,)`` float64 scores.
   histograms and ranks by the (homogeneous-kernel-map approximation of the)
   additive chi2 kernel ``k(a, b) = sum_i 2 a_i b_i / (a_i + b_i)``.  Here it is
   computed exactly; only words present in both histograms contribute, which
-  makes sparse histograms cheap (METHODS.md, "Vocabularies and encodings").
+  makes sparse histograms cheap (docs/METHOD.md, "Vocabularies and encodings").
 - Hellinger, for VLAD: signed square root, L2 normalisation, dot product.
 - Euclidean, for LW_COLOR: the negative Euclidean distance.
 """

@@ -5,7 +5,7 @@ frame); instead
 
 - :func:`sample_descriptors` describes a seeded random choice of frames of one
   pass and keeps a random subset of each frame's descriptors, the training
-  material of the vocabularies (METHODS.md: frames and descriptors drawn with
+  material of the vocabularies (docs/METHOD.md: frames and descriptors drawn with
   replacement);
 - :func:`encode_pass` describes every frame of one pass once and encodes it
   under every vocabulary it is given (:class:`edge.evaluate.encode.MultiEncoder`,

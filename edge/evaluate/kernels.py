@@ -5,7 +5,7 @@ is closer, with the definitions of :mod:`edge.scoring` (exact additive chi2
 on L2-normalised histograms; Hellinger = signed square root, L2, dot;
 negative Euclidean distance; ``chi2_projected`` = the real-time fast path's
 chi2 scores, :func:`edge.index.fast.projected_kernel`).  The database is normalised once, and chi2
-touches only the words present in each query (METHODS.md: only shared words
+touches only the words present in each query (docs/METHOD.md: only shared words
 contribute), so a query pass against nine others costs a few matrix products.
 """
 

@@ -6,7 +6,7 @@ trained without it are scored against every frame of every other pass of the
 route (encoded with the same vocabulary).  Three databases are read off that
 one kernel (the paper's single- and cross-device cases, Fig. 9):
 
-- ``all``: every other pass of the route (METHODS.md's protocol);
+- ``all``: every other pass of the route (docs/METHOD.md's protocol);
 - ``same``: only the other passes recorded with the query's device profile;
 - ``cross``: only the passes of the other device profile(s).
 

@@ -1,7 +1,7 @@
 """The paper's evaluation protocol on plain arrays: splits, errors, bootstrap CDF, AUC.
 
 Everything here is pure NumPy and knows nothing about passes or descriptors,
-so it can be checked by hand (METHODS.md, "Localization and evaluation
+so it can be checked by hand (docs/METHOD.md, "Localization and evaluation
 protocol"; Rivera-Rubio et al. 2015, Sec. 5 and Table 4):
 
 - leave-one-journey-out: for every query pass of a route, the vocabulary and

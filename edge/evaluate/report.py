@@ -182,7 +182,7 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         *table4(results, "all"),
         "",
         "The paper's columns are its Table 4 (RSM dataset, single device). Std here is over all "
-        "queries, as METHODS.md defines it. The paper's sigma (38.8 cm for SF_GABOR chi2) cannot "
+        "queries, as docs/METHOD.md defines it. The paper's sigma (38.8 cm for SF_GABOR chi2) cannot "
         "be that: its own CDFs put most errors under 1 m with a tail beyond 2.5 m, which gives a "
         "per-query spread larger than the mean; it is more likely a spread over runs or passes, "
         "so the std of per-pass mean errors is listed in the route table below.",

@@ -1,6 +1,6 @@
 """Stage 2: one vocabulary per (route, held-out pass, method, encoding).
 
-The leave-one-journey-out protocol (METHODS.md) trains each route's
+The leave-one-journey-out protocol (docs/METHOD.md) trains each route's
 vocabulary without the query journey: for a route of P passes that is P
 vocabularies per method and encoding, each trained by k-means on the
 descriptor samples (:func:`edge.evaluate.features.sample_descriptors`) of

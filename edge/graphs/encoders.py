@@ -9,7 +9,7 @@ joins them to a descriptor graph so that one graph maps frames to an encoding.
 :func:`ha_encode` and :func:`vlad_encode` are the NumPy references the graphs
 are tested against.
 
-HA (METHODS.md, "Vocabularies and encodings"; paper section 3.2)
+HA (docs/METHOD.md, "Vocabularies and encodings"; paper section 3.2)
     Each descriptor goes to the word with the largest dot product between the
     L2-normalised descriptor and the L2-normalised words; the encoding is the
     histogram of raw counts, ``(K,)``.  Scaling a descriptor does not change

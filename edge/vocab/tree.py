@@ -25,7 +25,7 @@ residual ``x - sum of the centres chosen so far``.  Its leaves are the sums,
 Nothing per descriptor has to be gathered but one ``(D,)`` centre per
 level, so in a graph every level is one small dense ``MatMul``.
 
-Choice of child in a tree, as the flat HA (METHODS.md, "Vocabularies and encodings"):
+Choice of child in a tree, as the flat HA (docs/METHOD.md, "Vocabularies and encodings"):
 the largest dot product between the descriptor and the L2-normalised
 centres (first index on ties).  Training routes each sample by the same
 rule, so a node's children are trained on exactly the descriptors that
