@@ -21,8 +21,8 @@ def _vocab(k=24, d=16, seed=0):
 
 
 def test_word_cells_with_one_cell_is_exact_ha():
+    from edge.encodings import ha_encode
     from edge.evaluate.encode import MultiEncoder
-    from edge.graphs.encoders import ha_encode
     from edge.vocab.tree import word_cells
 
     voc = _vocab()

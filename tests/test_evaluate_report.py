@@ -99,8 +99,8 @@ def test_expected_random_auc_weights_routes_by_frames():
 
 
 def test_multi_encoder_equals_the_device_encoders():
+    from edge.encodings import ha_encode, vlad_encode
     from edge.evaluate.encode import MultiEncoder
-    from edge.graphs.encoders import ha_encode, vlad_encode
 
     rng = np.random.default_rng(8)
     d = np.abs(rng.standard_normal((300, 12))).astype(np.float32)

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from edge.encodings import ha_assign
 from edge.errors import ConfigError, ModelError
-from edge.graphs.encoders import ha_assign
 from edge.vocab.tree import (
     VocabularyTree,
     check_levels,
@@ -212,7 +212,7 @@ def cells(data):
 
 
 def test_cells_search_matches_a_loop_and_mostly_the_exact_word(data, cells):
-    from edge.graphs.encoders import normalised_words
+    from edge.encodings import normalised_words
 
     x = data["x"][2000:2300]
     wn = normalised_words(cells.vocabulary.words)

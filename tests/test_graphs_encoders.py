@@ -5,15 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from edge.graphs.encoders import (
-    ha_assign,
-    ha_encode,
-    ha_model,
-    normalised_words,
-    vlad_assign,
-    vlad_encode,
-    vlad_model,
-)
+from edge.encodings import ha_assign, ha_encode, normalised_words, vlad_assign, vlad_encode
+from edge.graphs.encoders import ha_model, vlad_model
 
 ort = pytest.importorskip("onnxruntime")
 

@@ -121,7 +121,7 @@ def _pass_paths(items: list[Path]) -> list[Path]:
 
 def run_train(args) -> int:
     from edge.cli.cmd_describe import parse_params
-    from edge.graphs.encoders import DEFAULT_WORDS
+    from edge.encodings import DEFAULT_WORDS
     from edge.vocab import train_vocabulary
 
     k = args.k if args.k is not None else DEFAULT_WORDS[args.encoding]

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from edge.graphs.encoders import normalised_words
+from edge.encodings import normalised_words
 
 
 class MultiEncoder:

@@ -36,8 +36,9 @@ import importlib
 import json
 from pathlib import Path
 
+from edge.encodings import ENCODINGS, SCORING
 from edge.errors import ConfigError, ModelError
-from edge.graphs.encoders import ENCODINGS, SCORING, encoder_model
+from edge.graphs.encoders import encoder_model
 
 FORMAT = "edge-encoder/1"
 _ALIASES = {"sift": "dsift", "dense_sift": "dsift"}

@@ -170,7 +170,7 @@ def word_agreement(descriptors, levels) -> float:
     The exact word is the flat HA over all ``K`` leaves
     (:func:`edge.graphs.encoders.ha_assign` with :func:`leaves` as words).
     """
-    from edge.graphs.encoders import ha_assign
+    from edge.encodings import ha_assign
 
     levels = check_levels(levels)
     d = np.asarray(descriptors, dtype=np.float32)
@@ -515,7 +515,7 @@ class WordCells:
         column ``(C + 1,) int64`` (cell ``c`` is columns ``first[c]:first[c + 1]``) and the
         word id of each column ``(L,) int64``; ``L = K + M`` columns (a spilled word has
         a column in each of its cells), ascending word ids within a cell."""
-        from edge.graphs.encoders import normalised_words
+        from edge.encodings import normalised_words
 
         members = self.members()
         ids = np.concatenate(members).astype(np.int64)
@@ -525,7 +525,7 @@ class WordCells:
 
     def assign(self, descriptors) -> np.ndarray:
         """Word of each descriptor by the two-stage search: ``(N, D) -> (N,) int64``."""
-        from edge.graphs.encoders import normalised_words
+        from edge.encodings import normalised_words
 
         d = np.asarray(descriptors, dtype=np.float32)
         wn = normalised_words(self.vocabulary.words)
@@ -589,7 +589,7 @@ class WordCells:
 
 def _exact_words(descriptors: np.ndarray, words: np.ndarray, chunk: int = 4096) -> np.ndarray:
     """Exact HA word of each descriptor, in chunks: ``(N, D) -> (N,) int64``."""
-    from edge.graphs.encoders import ha_assign
+    from edge.encodings import ha_assign
 
     if not len(descriptors):
         return np.zeros(0, np.int64)
@@ -625,7 +625,7 @@ def word_cells(vocabulary: Vocabulary, cells: int = FAST_CELLS, seed: int = 0,
     """
     from sklearn.cluster import KMeans
 
-    from edge.graphs.encoders import normalised_words
+    from edge.encodings import normalised_words
 
     if isinstance(cells, bool) or not isinstance(cells, int | np.integer) or cells < 1:
         raise ConfigError(f"cells must be a positive integer, got {cells!r}")

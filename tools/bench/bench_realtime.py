@@ -593,9 +593,9 @@ def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
 
 def accuracy(work: Path) -> dict:
     """Leave-one-journey-out errors of exact and fast paths on the small world; prints a table."""
+    from edge.encodings import ha_encode
     from edge.evaluate.protocol import summarise
     from edge.evaluate.tracking import filtered_estimates
-    from edge.graphs.encoders import ha_encode
     from edge.index import Matcher
     from edge.index.fast import ProjectedMatcher
     from edge.index.store import EncodingSet
