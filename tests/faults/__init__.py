@@ -1,0 +1,1 @@
+"""Fault injection: crashes, corruption, a full disk, read-only storage, for every command."""
