@@ -1,12 +1,18 @@
 """Encodings as SQLite blobs, and the sparse/dense choice per encoding type.
 
-Hard-assignment histograms (``ha``, and ``ha_tree`` of :mod:`edge.graphs.tree`) are sparse: a frame of ~2000 descriptors
+Hard-assignment histograms (``ha``, and ``ha_tree`` of :mod:`edge.graphs.cells`) are sparse: a frame of ~2000 descriptors
 touches at most ~2000 of K words, so they are stored as ascending word ids
 (``uint32``) and their values (``float32``).  Everything else (VLAD, LW_COLOR,
 raw encodings) is stored dense as ``float32``.  All blobs are little-endian.
+
+:class:`PassChecksum` is the checksum of a pass's rows that the index keeps
+per (pass, model) and checks on every load.
 """
 
 from __future__ import annotations
+
+import hashlib
+import struct
 
 import numpy as np
 
@@ -63,3 +69,63 @@ def unpack_dense(blob: bytes, dim: int) -> np.ndarray:
             f"the index is damaged, rebuild it with 'edge index add'"
         )
     return v.astype(np.float32)
+
+
+# -- checksums ---------------------------------------------------------------
+_KINDS = {"sparse": 1, "dense": 2}
+_ROW = struct.Struct("<BBqqdddqqq")
+
+
+def _generic(value) -> bytes:
+    """A value of any SQLite type as tagged bytes (rows a damaged file may hold)."""
+    if value is None:
+        return b"N"
+    if isinstance(value, int):
+        return b"i" + int(value).to_bytes(9, "little", signed=True)
+    if isinstance(value, float):
+        return b"f" + struct.pack("<d", value)
+    if isinstance(value, str):
+        data = value.encode("utf-8", "surrogatepass")
+        return b"s" + len(data).to_bytes(8, "little") + data
+    data = bytes(value)
+    return b"b" + len(data).to_bytes(8, "little") + data
+
+
+class PassChecksum:
+    """SHA-256 of one pass's frames and encodings by one model, in frame order.
+
+    Each row (a frame and its encoding) contributes its frame number, monotonic
+    and wall time, ground-truth position, storage kind, ``nnz`` and the three
+    blobs with their lengths; ``count`` is the number of rows added.  The same
+    values give the same digest whether they come from the encoder (at write
+    time) or from the file (on load and in ``edge index verify``).
+    """
+
+    def __init__(self) -> None:
+        self._hash = hashlib.sha256(b"edge-index-pass-rows-v1")
+        self.count = 0
+
+    def add(self, idx, t_mono, t_wall, position_m, kind, nnz, words, counts, vector) -> None:
+        h = self._hash
+        self.count += 1
+        kind_code = _KINDS.get(kind) if isinstance(kind, str) else None
+        if (kind_code is not None and type(idx) is int and type(nnz) is int
+                and type(t_mono) is float and type(position_m) is float
+                and (t_wall is None or type(t_wall) is float)
+                and all(b is None or type(b) is bytes for b in (words, counts, vector))):
+            flags = (t_wall is None) | (words is None) << 1 | (counts is None) << 2 \
+                | (vector is None) << 3
+            h.update(b"R")
+            h.update(_ROW.pack(kind_code, flags, idx, nnz, t_mono,
+                               0.0 if t_wall is None else t_wall, position_m,
+                               len(words or b""), len(counts or b""), len(vector or b"")))
+            for blob in (words, counts, vector):
+                if blob:
+                    h.update(blob)
+            return
+        h.update(b"G")
+        for value in (idx, t_mono, t_wall, position_m, kind, nnz, words, counts, vector):
+            h.update(_generic(value))
+
+    def hexdigest(self) -> str:
+        return self._hash.hexdigest()

@@ -6,6 +6,16 @@ tools); :func:`migrate` walks a file from its version to
 :data:`SCHEMA_VERSION` one step at a time, each step in a transaction.
 The tables are described for users in ``docs/INDEX.md``.
 
+Version 2 adds what makes the file self-verifying:
+
+- ``passes.fingerprint``: the pass's content fingerprint
+  (:func:`edge.passes.pass_fingerprint`), ``NULL`` for passes migrated from
+  version 1 until they are added again or verified against their directory;
+- ``indexed_passes.checksum``: SHA-256 of the pass's frames and encodings by
+  that model, in frame order (:class:`edge.index.codec.PassChecksum`);
+  ``indexed_passes.n_frames`` is the number of encoding rows written;
+- ``meta.catalog_sha256``: SHA-256 of the small tables (:func:`catalog_digest`).
+
 Blobs (all little-endian):
 
 - sparse encodings (HA histograms): ``words`` = ascending word ids as
@@ -15,13 +25,16 @@ Blobs (all little-endian):
 
 from __future__ import annotations
 
+import hashlib
+import json
 import sqlite3
+import time
 from collections.abc import Callable
 
 from edge.errors import IndexStoreError
 
 #: The schema this version of edge writes and reads.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 #: ``meta.format`` value that marks a file as an edge index.
 FORMAT = "edge-index"
@@ -103,9 +116,91 @@ def _create_v1(conn: sqlite3.Connection) -> None:
     for statement in SCHEMA_V1.split(";"):
         if statement.strip():
             conn.execute(statement)
+    # The file's identity lands in the same transaction as its tables: a file
+    # is either empty (and created again) or a complete edge index.
+    from edge import __version__
+
+    conn.executemany(
+        "INSERT OR REPLACE INTO meta(key, value) VALUES (?, ?)",
+        [("format", FORMAT), ("created_by", f"edge {__version__}"),
+         ("created_wall", str(time.time()))],
+    )
 
 
-MIGRATIONS: dict[int, Migration] = {0: _create_v1}
+#: Tables covered by ``meta.catalog_sha256``, with the columns left out.
+#: ``routes.spoken_name`` is what announcements say and yours to edit by hand.
+CATALOG_TABLES: dict[str, tuple[str, ...]] = {
+    "meta": (), "routes": ("spoken_name",), "models": (), "passes": (), "indexed_passes": (),
+}
+CATALOG_KEY = "catalog_sha256"
+
+
+def catalog_digest(conn: sqlite3.Connection) -> str:
+    """SHA-256 (hex) of every row of the small tables (:data:`CATALOG_TABLES`).
+
+    Rows are taken in primary-key order, columns by name; the digest itself
+    (``meta.catalog_sha256``) and the excluded columns are left out.  Values
+    are hashed as JSON (floats by their exact ``repr``).
+    """
+    digest = hashlib.sha256(b"edge-index-catalog-v1")
+    for table, excluded in CATALOG_TABLES.items():
+        info = conn.execute(f"PRAGMA table_info({table})").fetchall()
+        cols = sorted(r[1] for r in info if r[1] not in excluded)
+        pk = [r[1] for r in sorted(info, key=lambda r: r[5]) if r[5]] or cols
+        where = f" WHERE key != '{CATALOG_KEY}'" if table == "meta" else ""
+        rows = conn.execute(
+            f"SELECT {', '.join(cols)} FROM {table}{where} ORDER BY {', '.join(pk)}").fetchall()
+        digest.update(json.dumps([table, cols, rows], default=_json_bytes,
+                                 separators=(",", ":")).encode("utf-8", "surrogatepass"))
+    return digest.hexdigest()
+
+
+def _json_bytes(value):
+    if isinstance(value, bytes):
+        return {"blob": value.hex()}
+    raise TypeError(type(value).__name__)
+
+
+def stored_catalog_digest(conn: sqlite3.Connection) -> str | None:
+    row = conn.execute("SELECT value FROM meta WHERE key = ?", (CATALOG_KEY,)).fetchone()
+    return None if row is None else row[0]
+
+
+def store_catalog_digest(conn: sqlite3.Connection) -> None:
+    """Record :func:`catalog_digest` in ``meta`` (inside the caller's transaction)."""
+    conn.execute("INSERT OR REPLACE INTO meta(key, value) VALUES (?, ?)",
+                 (CATALOG_KEY, catalog_digest(conn)))
+
+
+def _v1_to_v2(conn: sqlite3.Connection) -> None:
+    """Add fingerprints and checksums; checksums are computed from the stored rows."""
+    from edge.index import codec
+
+    conn.execute("ALTER TABLE passes ADD COLUMN fingerprint TEXT")
+    conn.execute("ALTER TABLE indexed_passes ADD COLUMN checksum TEXT")
+    markers = conn.execute(
+        "SELECT ip.pass_id, ip.model_sha256, ip.n_frames, p.n_frames FROM indexed_passes ip "
+        "LEFT JOIN passes p ON p.pass_id = ip.pass_id ORDER BY ip.pass_id, ip.model_sha256"
+    ).fetchall()
+    for pass_id, sha, n_marker, n_pass in markers:
+        check = codec.PassChecksum()
+        for row in conn.execute(
+                "SELECT f.idx, f.t_mono, f.t_wall, f.position_m, e.kind, e.nnz, e.words, "
+                "e.counts, e.vector FROM frames f JOIN encodings e ON e.frame_id = f.id "
+                "WHERE f.pass_id = ? AND e.model_sha256 = ? ORDER BY f.idx", (pass_id, sha)):
+            check.add(*row)
+        if not (n_marker == n_pass == check.count):
+            raise IndexStoreError(
+                f"cannot migrate the index to schema version 2: pass {pass_id} is marked "
+                f"indexed by model {str(sha)[:12]} with {n_marker} frames, its passes row says "
+                f"{n_pass} and {check.count} encodings are stored; the file is damaged, "
+                f"rebuild it with 'edge index add' or restore a backup"
+            )
+        conn.execute("UPDATE indexed_passes SET checksum = ? WHERE pass_id = ? AND model_sha256 = ?",
+                     (check.hexdigest(), pass_id, sha))
+
+
+MIGRATIONS: dict[int, Migration] = {0: _create_v1, 1: _v1_to_v2}
 
 
 def user_version(conn: sqlite3.Connection) -> int:
@@ -149,6 +244,8 @@ def migrate(
                 "INSERT OR REPLACE INTO meta(key, value) VALUES ('schema_version', ?)",
                 (str(version + 1),),
             )
+            if version + 1 >= 2:
+                store_catalog_digest(conn)
             conn.execute("COMMIT")
         except Exception:
             conn.execute("ROLLBACK")

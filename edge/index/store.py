@@ -1,8 +1,25 @@
 """The site index: one SQLite file of routes, passes, frames, models and encodings.
 
-Written with sqlite-utils; readable with any SQLite tool (``docs/INDEX.md``
-describes every table).  Opening a file checks that it is an edge index,
-runs ``PRAGMA quick_check`` and migrates it to the current schema.
+Written with the standard :mod:`sqlite3` module, every change in one explicit
+``BEGIN IMMEDIATE ... COMMIT`` (rollback journal, ``synchronous = FULL``);
+readable with any SQLite tool (``docs/INDEX.md`` describes every table).
+Opening a file checks that it is an edge index, runs ``PRAGMA quick_check``
+and migrates it to the current schema.
+
+Crash atomicity: :meth:`Index.index_pass` (what ``edge index add`` runs)
+writes a pass's ``passes`` row, frames, encodings and its ``indexed_passes``
+marker in one transaction, so a killed run leaves either all of a pass or
+none of it.  A ``passes`` row without any marker (left by an older edge, or
+by :meth:`Index.add_pass` without :meth:`Index.add_encodings`) is an
+unfinished pass: the next :meth:`Index.index_pass` of it deletes its rows
+and writes it again, in the same transaction.
+
+Self-verification: each marker keeps the count and the checksum
+(:class:`edge.index.codec.PassChecksum`) of the pass's rows by that model,
+and ``meta.catalog_sha256`` covers the small tables
+(:func:`edge.index.schema.catalog_digest`).  :meth:`Index.load_encodings`
+checks both for what it loads; :func:`verify_index` (``edge index verify``)
+checks everything.
 
 Example::
 
@@ -15,10 +32,13 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import re
 import sqlite3
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,15 +107,32 @@ def spoken_route_name(route: str) -> str:
     return f"corridor {int(m.group(1))}" if m else route.replace("_", " ")
 
 
+@dataclass(frozen=True)
+class _PassRows:
+    """A pass's ``passes`` row and frame rows, checked and ready to insert."""
+
+    pass_id: str
+    route: str
+    site: str | None
+    profile: str | None
+    frames: list[tuple]  # (idx, t_mono, t_wall or None, position_m)
+    row: dict
+    length_m: float
+
+
+def _damage_message(path, problems: list[str]) -> str:
+    more = f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""
+    return (f"index {path} is damaged: {problems[0]}{more}; run 'edge index verify --index "
+            f"{path}' for the details, then rebuild it with 'edge index add' or restore a backup")
+
+
 class Index:
     """An open site index; use :func:`open_index` to get one.  A context manager."""
 
     def __init__(self, path: Path, conn: sqlite3.Connection) -> None:
-        import sqlite_utils
-
         self.path = path
         self.conn = conn
-        self.db = sqlite_utils.Database(conn)
+        self._depth = 0
 
     # -- lifecycle -------------------------------------------------------
     def close(self) -> None:
@@ -107,48 +144,91 @@ class Index:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    # -- transactions ----------------------------------------------------
+    @contextlib.contextmanager
+    def transaction(self) -> Iterator[None]:
+        """One write transaction, ``BEGIN IMMEDIATE ... COMMIT``; nested uses join the outer one.
+
+        Before the first change the catalog is checked against
+        ``meta.catalog_sha256`` (a damaged file is refused rather than
+        certified anew); before ``COMMIT`` its new digest is stored.  An
+        exception rolls everything back.
+        """
+        if self._depth:
+            self._depth += 1
+            try:
+                yield
+            finally:
+                self._depth -= 1
+            return
+        self.conn.execute("BEGIN IMMEDIATE")
+        self._depth = 1
+        try:
+            problem = self.catalog_problem()
+            if problem:
+                raise IndexStoreError(_damage_message(self.path, [problem]))
+            yield
+            schema.store_catalog_digest(self.conn)
+            self.conn.execute("COMMIT")
+        except BaseException:
+            with contextlib.suppress(sqlite3.Error):
+                self.conn.execute("ROLLBACK")
+            raise
+        finally:
+            self._depth = 0
+
+    def catalog_problem(self) -> str | None:
+        """What is wrong with ``meta.catalog_sha256``, or ``None`` when it matches."""
+        stored = schema.stored_catalog_digest(self.conn)
+        if stored is None:
+            return f"meta.{schema.CATALOG_KEY} is missing"
+        if stored != schema.catalog_digest(self.conn):
+            return ("the tables meta, routes, models, passes and indexed_passes do not match "
+                    f"their checksum meta.{schema.CATALOG_KEY} (a row was damaged or edited "
+                    "by hand; only routes.spoken_name may be edited)")
+        return None
+
     # -- writing ---------------------------------------------------------
     def add_route(self, route: str, site: str | None = None, spoken_name: str | None = None,
                   length_m: float | None = None) -> None:
         """Add ``route`` or update its site, spoken name and length (the longest seen)."""
-        row = self.route(route)
-        if row is not None:
-            length_m = max(filter(None, [length_m, row["length_m"]]), default=None)
-            site = site or row["site"]
-            spoken_name = spoken_name or row["spoken_name"]
-        self.db["routes"].upsert(
-            {"route": route, "site": site, "spoken_name": spoken_name or spoken_route_name(route),
-             "length_m": length_m},
-            pk="route",
-        )
+        with self.transaction():
+            row = self.route(route)
+            if row is not None:
+                length_m = max((x for x in (length_m, row["length_m"]) if x is not None),
+                               default=None)
+                site = site or row["site"]
+                spoken_name = spoken_name or row["spoken_name"]
+            self.conn.execute(
+                "INSERT INTO routes(route, site, spoken_name, length_m) VALUES (?, ?, ?, ?) "
+                "ON CONFLICT(route) DO UPDATE SET site = excluded.site, "
+                "spoken_name = excluded.spoken_name, length_m = excluded.length_m",
+                (route, site, spoken_name or spoken_route_name(route), length_m))
 
     def add_model(self, sha256: str, method: str, encoding: str, scoring: str, dim: int,
                   window: int = 1, vocab_k: int | None = None, vocab_route: str | None = None,
                   vocab_trained_on: list[str] | None = None, vocab_sha256: str | None = None,
                   meta: dict | None = None) -> None:
         """Record which graph (by the sha256 of its ``.onnx``) made encodings, and how."""
-        existing = self.model(sha256, missing_ok=True)
-        if existing is not None:
-            if (existing["dim"], existing["encoding"]) != (int(dim), encoding):
-                raise IndexStoreError(
-                    f"index {self.path}: model {sha256[:12]} is already recorded with "
-                    f"encoding {existing['encoding']} of dimension {existing['dim']}, "
-                    f"not {encoding} of {dim}"
-                )
-            return
-        self.db["models"].insert({
-            "sha256": sha256, "method": method, "encoding": encoding, "scoring": scoring,
-            "dim": int(dim), "window": int(window), "vocab_k": vocab_k, "vocab_route": vocab_route,
-            "vocab_trained_on": json.dumps(list(vocab_trained_on or [])),
-            "vocab_sha256": vocab_sha256, "meta_json": json.dumps(meta or {}, sort_keys=True),
-        })
+        with self.transaction():
+            existing = self.model(sha256, missing_ok=True)
+            if existing is not None:
+                if (existing["dim"], existing["encoding"]) != (int(dim), encoding):
+                    raise IndexStoreError(
+                        f"index {self.path}: model {sha256[:12]} is already recorded with "
+                        f"encoding {existing['encoding']} of dimension {existing['dim']}, "
+                        f"not {encoding} of {dim}"
+                    )
+                return
+            self.conn.execute(
+                "INSERT INTO models(sha256, method, encoding, scoring, dim, window, vocab_k, "
+                "vocab_route, vocab_trained_on, vocab_sha256, meta_json) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (sha256, method, encoding, scoring, int(dim), int(window), vocab_k, vocab_route,
+                 json.dumps(list(vocab_trained_on or [])), vocab_sha256,
+                 json.dumps(meta or {}, sort_keys=True)))
 
-    def add_pass(self, meta: dict, t_mono: np.ndarray, t_wall: np.ndarray | None,
-                 positions: np.ndarray, path: str | None = None) -> str:
-        """Add a pass and its frames (``(N,)`` times in seconds, positions in metres).
-
-        Idempotent: adding the same pass again with the same frame count does nothing.
-        """
+    def _prepare_pass(self, meta: dict, t_mono, t_wall, positions, path: str | None) -> _PassRows:
         for key in ("pass_id", "route"):
             if not meta.get(key):
                 raise IndexStoreError(f"pass metadata has no {key!r}; cannot index it ({path})")
@@ -163,76 +243,224 @@ class Index:
             )
         if n == 0:
             raise IndexStoreError(f"pass {pass_id} has no frames; record it again")
-        old = self.pass_row(pass_id)
-        if old is not None:
-            if old["n_frames"] != n:
-                raise IndexStoreError(
-                    f"index {self.path} already holds pass {pass_id} with {old['n_frames']} "
-                    f"frames, this one has {n}; remove the old index or rename the pass"
-                )
-            return pass_id
+        if not (np.isfinite(t_mono).all() and np.isfinite(positions).all()):
+            raise IndexStoreError(
+                f"pass {pass_id} ({path}): its frame times or ground-truth positions contain "
+                f"NaN or infinity; recover or re-import the pass")
+        tw = [None] * n if t_wall is None else [
+            float(x) if math.isfinite(x) else None for x in np.asarray(t_wall, dtype=np.float64)]
+        frames = [(i, float(t_mono[i]), tw[i], float(positions[i])) for i in range(n)]
         profile = meta.get("device_profile")
-        tw = None if t_wall is None else np.asarray(t_wall, dtype=np.float64)
-        self.add_route(route, site=meta.get("site"), length_m=float(positions.max()))
-        self.db["passes"].insert({
+        row = {
             "pass_id": pass_id, "route": route, "path": path, "device_profile": profile,
             "n_frames": n, "length_m": float(positions[-1]),
             "t_mono_start": float(t_mono[0]), "t_mono_end": float(t_mono[-1]),
-            "t_wall_start": None if tw is None else float(tw[0]),
-            "t_wall_end": None if tw is None else float(tw[-1]),
+            "t_wall_start": tw[0], "t_wall_end": tw[-1],
             "meta_json": json.dumps(meta, sort_keys=True, default=str),
-        })
-        self.db["frames"].insert_all(
-            ({"pass_id": pass_id, "idx": i, "t_mono": float(t_mono[i]),
-              "t_wall": None if tw is None else float(tw[i]),
-              "position_m": float(positions[i]), "device_profile": profile} for i in range(n)),
-            batch_size=2000,
-        )
-        return pass_id
+        }
+        return _PassRows(pass_id, route, meta.get("site"), profile, frames, row,
+                         float(positions.max()))
+
+    def _insert_pass(self, rows: _PassRows, fingerprint: str | None) -> None:
+        self.add_route(rows.route, site=rows.site, length_m=rows.length_m)
+        r = dict(rows.row, fingerprint=fingerprint)
+        self.conn.execute(
+            f"INSERT INTO passes({', '.join(r)}) VALUES ({', '.join('?' * len(r))})",
+            tuple(r.values()))
+        self.conn.executemany(
+            "INSERT INTO frames(pass_id, idx, t_mono, t_wall, position_m, device_profile) "
+            "VALUES (?, ?, ?, ?, ?, ?)",
+            [(rows.pass_id, i, tm, tw, pos, rows.profile) for i, tm, tw, pos in rows.frames])
+
+    def _delete_pass(self, pass_id: str) -> None:
+        """Remove every row of ``pass_id`` (all models' encodings); inside a transaction."""
+        old = self.pass_row(pass_id)
+        self.conn.execute("DELETE FROM encodings WHERE frame_id IN "
+                          "(SELECT id FROM frames WHERE pass_id = ?)", (pass_id,))
+        self.conn.execute("DELETE FROM indexed_passes WHERE pass_id = ?", (pass_id,))
+        self.conn.execute("DELETE FROM frames WHERE pass_id = ?", (pass_id,))
+        self.conn.execute("DELETE FROM passes WHERE pass_id = ?", (pass_id,))
+        if old is not None:
+            # the longest ground truth of the passes that remain, as a fresh build has it
+            self.conn.execute(
+                "UPDATE routes SET length_m = (SELECT max(f.position_m) FROM frames f "
+                "JOIN passes p ON p.pass_id = f.pass_id WHERE p.route = ?) WHERE route = ?",
+                (old["route"], old["route"]))
+
+    def add_pass(self, meta: dict, t_mono: np.ndarray, t_wall: np.ndarray | None,
+                 positions: np.ndarray, path: str | None = None,
+                 fingerprint: str | None = None) -> str:
+        """Add a pass and its frames (``(N,)`` times in seconds, positions in metres).
+
+        One transaction.  The pass counts as unfinished until :meth:`add_encodings`
+        marks it indexed (:meth:`index_pass` does both at once).  Idempotent:
+        adding the same pass again with the same frame count does nothing.
+        """
+        rows = self._prepare_pass(meta, t_mono, t_wall, positions, path)
+        with self.transaction():
+            old = self.pass_row(rows.pass_id)
+            if old is not None:
+                if old["n_frames"] != len(rows.frames):
+                    raise IndexStoreError(
+                        f"index {self.path} already holds pass {rows.pass_id} with "
+                        f"{old['n_frames']} frames, this one has {len(rows.frames)}; remove the "
+                        f"old index or rename the pass"
+                    )
+                if fingerprint and old["fingerprint"] and fingerprint != old["fingerprint"]:
+                    raise self._different_pass(old, path, fingerprint)
+                return rows.pass_id
+            self._insert_pass(rows, fingerprint)
+        return rows.pass_id
+
+    def _pack(self, pass_id: str, model: dict, n_frames: int, encodings) -> list[tuple]:
+        enc = np.asarray(encodings, dtype=np.float32)
+        if enc.shape != (n_frames, model["dim"]):
+            raise IndexStoreError(
+                f"pass {pass_id}: encodings of shape {enc.shape}, expected "
+                f"({n_frames}, {model['dim']}) for model {model['sha256'][:12]}"
+            )
+        if not np.isfinite(enc).all():
+            raise IndexStoreError(f"pass {pass_id}: encodings contain NaN or infinity")
+        if codec.kind_for(model["encoding"]) == "sparse":
+            return [("sparse", nnz, w, c, None)
+                    for w, c, nnz in (codec.pack_sparse(v) for v in enc)]
+        return [("dense", int(v.size), None, None, codec.pack_dense(v)) for v in enc]
+
+    def _write_encodings(self, pass_id: str, model: dict, packed: list[tuple],
+                         seconds: float | None) -> None:
+        """Replace the pass's encodings by this model and mark it indexed; inside a transaction."""
+        sha = model["sha256"]
+        frames = self.conn.execute(
+            "SELECT id, idx, t_mono, t_wall, position_m FROM frames WHERE pass_id = ? "
+            "ORDER BY idx", (pass_id,)).fetchall()
+        if len(frames) != len(packed):
+            raise IndexStoreError(
+                f"index {self.path}: pass {pass_id} has {len(frames)} frames rows, "
+                f"{len(packed)} encodings were given; the index is damaged, run "
+                f"'edge index verify --index {self.path}'")
+        self.conn.execute(
+            "DELETE FROM encodings WHERE model_sha256 = ? AND frame_id IN "
+            "(SELECT id FROM frames WHERE pass_id = ?)", (sha, pass_id))
+        check = codec.PassChecksum()
+        rows = []
+        for (fid, idx, tm, tw, pos), (kind, nnz, w, c, v) in zip(frames, packed, strict=True):
+            check.add(idx, tm, tw, pos, kind, nnz, w, c, v)
+            rows.append((fid, sha, kind, nnz, w, c, v))
+        self.conn.executemany(
+            "INSERT INTO encodings(frame_id, model_sha256, kind, nnz, words, counts, vector) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?)", rows)
+        self.conn.execute(
+            "INSERT OR REPLACE INTO indexed_passes(pass_id, model_sha256, n_frames, seconds, "
+            "t_wall_done, checksum) VALUES (?, ?, ?, ?, ?, ?)",
+            (pass_id, sha, check.count, seconds, time.time(), check.hexdigest()))
 
     def add_encodings(self, pass_id: str, model_sha256: str, encodings: np.ndarray,
                       seconds: float | None = None) -> None:
         """Store ``(N, E)`` encodings of every frame of ``pass_id``; mark the pass indexed.
 
-        Partial encodings of an interrupted earlier run are replaced.
+        One transaction; earlier encodings of the pass by this model are replaced.
         """
         model = self.model(model_sha256)
         row = self.pass_row(pass_id)
         if row is None:
             raise IndexStoreError(f"index {self.path} has no pass {pass_id}; add_pass first")
-        enc = np.asarray(encodings, dtype=np.float32)
-        if enc.shape != (row["n_frames"], model["dim"]):
-            raise IndexStoreError(
-                f"pass {pass_id}: encodings of shape {enc.shape}, expected "
-                f"({row['n_frames']}, {model['dim']}) for model {model_sha256[:12]}"
-            )
-        if not np.isfinite(enc).all():
-            raise IndexStoreError(f"pass {pass_id}: encodings contain NaN or infinity")
-        ids = [r[0] for r in self.conn.execute(
-            "SELECT id FROM frames WHERE pass_id = ? ORDER BY idx", (pass_id,))]
-        kind = codec.kind_for(model["encoding"])
-        self.conn.execute(
-            "DELETE FROM encodings WHERE model_sha256 = ? AND frame_id IN "
-            "(SELECT id FROM frames WHERE pass_id = ?)", (model_sha256, pass_id))
-        self.conn.commit()
+        packed = self._pack(pass_id, model, row["n_frames"], encodings)
+        with self.transaction():
+            self._write_encodings(pass_id, model, packed, seconds)
 
-        def rows():
-            for fid, v in zip(ids, enc, strict=True):
-                if kind == "sparse":
-                    w, c, nnz = codec.pack_sparse(v)
-                    yield {"frame_id": fid, "model_sha256": model_sha256, "kind": kind,
-                           "nnz": nnz, "words": w, "counts": c, "vector": None}
-                else:
-                    yield {"frame_id": fid, "model_sha256": model_sha256, "kind": kind,
-                           "nnz": v.size, "words": None, "counts": None,
-                           "vector": codec.pack_dense(v)}
+    def _same_content(self, old: dict, rows: _PassRows) -> bool:
+        """Whether the stored pass ``old`` has the frames, route and profile of ``rows``."""
+        if (old["route"], old["device_profile"], old["n_frames"]) != \
+                (rows.route, rows.profile, len(rows.frames)):
+            return False
+        stored = self.conn.execute(
+            "SELECT idx, t_mono, t_wall, position_m FROM frames WHERE pass_id = ? ORDER BY idx",
+            (rows.pass_id,)).fetchall()
+        try:
+            created = json.loads(old["meta_json"]).get("created_wall")
+        except (TypeError, ValueError, AttributeError):
+            return False
+        new_created = json.loads(rows.row["meta_json"]).get("created_wall")
+        return stored == rows.frames and created == new_created
 
-        self.db["encodings"].insert_all(rows(), batch_size=500)
-        self.db["indexed_passes"].upsert(
-            {"pass_id": pass_id, "model_sha256": model_sha256, "n_frames": len(ids),
-             "seconds": seconds, "t_wall_done": time.time()},
-            pk=("pass_id", "model_sha256"),
+    def pass_state(self, rows: _PassRows, fingerprint: str | None) -> tuple[str, dict | None]:
+        """``("new" | "unfinished" | "same" | "different", stored passes row)`` for a pass."""
+        old = self.pass_row(rows.pass_id)
+        if old is None:
+            return "new", None
+        if not self.conn.execute("SELECT 1 FROM indexed_passes WHERE pass_id = ?",
+                                 (rows.pass_id,)).fetchone():
+            return "unfinished", old
+        if fingerprint and old["fingerprint"]:
+            same = fingerprint == old["fingerprint"]
+        else:
+            same = self._same_content(old, rows)
+        return ("same" if same else "different"), old
+
+    def _different_pass(self, old: dict, path, fingerprint: str | None) -> IndexStoreError:
+        stored = old["fingerprint"]
+        how = (f"fingerprint {fingerprint[:12]}, the indexed one {stored[:12]}"
+               if fingerprint and stored else "its frames differ")
+        return IndexStoreError(
+            f"index {self.path} already holds pass {old['pass_id']} indexed from "
+            f"{old['path'] or 'an unknown directory'}; {path} has the same pass_id but "
+            f"different content ({how}); rename the new pass (give it another pass_id) or "
+            f"replace the indexed one with 'edge index add --replace {path} ...'"
         )
+
+    def check_pass(self, meta: dict, t_mono, t_wall, positions, model_sha256: str,
+                   path: str | None = None, fingerprint: str | None = None,
+                   replace: bool = False) -> str:
+        """What :meth:`index_pass` would do, without writing: ``"indexed"``, ``"replaced"``
+        or ``"skipped"``; raises when it would refuse the pass (a different pass under a
+        known pass_id without ``replace``)."""
+        rows = self._prepare_pass(meta, t_mono, t_wall, positions, path)
+        state, old = self.pass_state(rows, fingerprint)
+        if state == "different":
+            if not replace:
+                raise self._different_pass(old, path, fingerprint)
+            return "replaced"
+        if state == "same" and self.is_indexed(rows.pass_id, model_sha256):
+            return "skipped"
+        return "indexed"
+
+    def index_pass(self, meta: dict, t_mono, t_wall, positions, model_sha256: str, encodings,
+                   path: str | None = None, fingerprint: str | None = None,
+                   seconds: float | None = None, replace: bool = False) -> str:
+        """Add a pass with its frames and ``(N, E)`` encodings in ONE transaction.
+
+        Returns ``"indexed"``, ``"replaced"`` (``replace`` and a different pass
+        was there under this pass_id: its rows, all models' encodings, are
+        gone) or ``"skipped"`` (the same pass is already indexed by this model).
+        An unfinished pass of the same pass_id (a ``passes`` row without any
+        ``indexed_passes`` marker) is deleted and written again.  Without
+        ``replace`` a different pass under a known pass_id is refused
+        (:class:`~edge.errors.IndexStoreError` naming both directories).
+        Same or different is decided by ``fingerprint``; when the stored
+        pass has none (migrated from schema version 1) by its frames.
+        """
+        rows = self._prepare_pass(meta, t_mono, t_wall, positions, path)
+        model = self.model(model_sha256)
+        packed = self._pack(rows.pass_id, model, len(rows.frames), encodings)
+        with self.transaction():
+            state, old = self.pass_state(rows, fingerprint)
+            status = "indexed"
+            if state == "same":
+                if self.is_indexed(rows.pass_id, model_sha256):
+                    return "skipped"
+                if fingerprint and old["fingerprint"] is None:
+                    self.conn.execute("UPDATE passes SET fingerprint = ? WHERE pass_id = ?",
+                                      (fingerprint, rows.pass_id))
+            else:
+                if state == "different":
+                    if not replace:
+                        raise self._different_pass(old, path, fingerprint)
+                    status = "replaced"
+                if state in ("different", "unfinished"):
+                    self._delete_pass(rows.pass_id)
+                self._insert_pass(rows, fingerprint)
+            self._write_encodings(rows.pass_id, model, packed, seconds)
+        return status
 
     # -- reading ---------------------------------------------------------
     def _rows(self, sql: str, params=()) -> list[dict]:
@@ -294,14 +522,47 @@ class Index:
             "SELECT pass_id FROM indexed_passes WHERE model_sha256 = ? ORDER BY pass_id",
             (model_sha256,))]
 
+    def unfinished_passes(self) -> list[str]:
+        """Passes with frames but no ``indexed_passes`` marker (an interrupted older run)."""
+        return [r[0] for r in self.conn.execute(
+            "SELECT pass_id FROM passes WHERE pass_id NOT IN (SELECT pass_id FROM indexed_passes) "
+            "ORDER BY pass_id")]
+
     def load_encodings(self, model_sha256: str, routes: list[str] | None = None,
                        exclude_passes: list[str] | tuple = ()) -> EncodingSet:
         """Every encoding by ``model_sha256`` of completely indexed passes, in memory.
 
         ``routes`` restricts to those routes; ``exclude_passes`` leaves passes out
-        (the pass being replayed, for instance).
+        (the pass being replayed, for instance).  What is loaded is checked:
+        the catalog's checksum, and per pass the number of rows and their
+        checksum against the ones stored when the pass was indexed; a damaged
+        index raises :class:`~edge.errors.IndexStoreError` naming the file.
         """
+        try:
+            return self._load_encodings(model_sha256, routes, exclude_passes)
+        except sqlite3.DatabaseError as exc:
+            raise IndexStoreError(_damage_message(self.path, [f"SQLite: {exc}"])) from exc
+
+    def _load_encodings(self, model_sha256, routes, exclude_passes) -> EncodingSet:
+        problem = self.catalog_problem()
+        if problem:
+            raise IndexStoreError(_damage_message(self.path, [problem]))
         model = self.model(model_sha256)
+        dim = int(model["dim"])
+        kind = codec.kind_for(model["encoding"])
+        excluded = {str(p) for p in exclude_passes}
+        expected: dict[str, tuple[int, str]] = {}
+        problems: list[str] = []
+        for pass_id, n, checksum, route in self.conn.execute(
+                "SELECT ip.pass_id, ip.n_frames, ip.checksum, p.route FROM indexed_passes ip "
+                "LEFT JOIN passes p ON p.pass_id = ip.pass_id WHERE ip.model_sha256 = ?",
+                (model_sha256,)):
+            if route is None:
+                problems.append(f"pass {pass_id} is marked indexed but has no passes row")
+            elif (not routes or route in routes) and pass_id not in excluded:
+                expected[pass_id] = (n, checksum)
+        if problems:
+            raise IndexStoreError(_damage_message(self.path, problems))
         where = ["e.model_sha256 = ?"]
         params: list = [model_sha256]
         if routes:
@@ -311,32 +572,54 @@ class Index:
             where.append(f"p.pass_id NOT IN ({','.join('?' * len(exclude_passes))})")
             params += list(exclude_passes)
         sql = (
-            "SELECT f.id, f.idx, f.pass_id, p.route, f.position_m, e.words, e.counts, e.vector "
+            "SELECT f.id, f.idx, f.pass_id, p.route, f.position_m, f.t_mono, f.t_wall, e.kind, "
+            "e.nnz, e.words, e.counts, e.vector "
             "FROM encodings e JOIN frames f ON f.id = e.frame_id "
             "JOIN passes p ON p.pass_id = f.pass_id "
             "JOIN indexed_passes ip ON ip.pass_id = p.pass_id AND ip.model_sha256 = e.model_sha256 "
             f"WHERE {' AND '.join(where)} ORDER BY p.route, p.pass_id, f.idx"
         )
-        dim = int(model["dim"])
-        kind = codec.kind_for(model["encoding"])
-        meta_rows, words, values = [], [], []
-        dense = None
-        if kind == "dense":
-            count = self.conn.execute(f"SELECT count(*) FROM ({sql})", params).fetchone()[0]
-            dense = np.empty((count, dim), dtype=np.float32)
-        cur = self.conn.execute(sql, params)
-        for i, r in enumerate(cur):
-            meta_rows.append(r[:5])
+        total = sum(n for n, _ in expected.values() if isinstance(n, int) and n > 0)
+        meta_rows, words, values, bad = [], [], [], []
+        dense = np.empty((total, dim), dtype=np.float32) if kind == "dense" else None
+        checks: dict[str, codec.PassChecksum] = {}
+        for r in self.conn.execute(sql, params):
+            fid, idx, pass_id, route, pos, t_mono, t_wall, ekind, nnz, w, c, v = r
+            check = checks.get(pass_id)
+            if check is None:
+                check = checks[pass_id] = codec.PassChecksum()
+            check.add(idx, t_mono, t_wall, pos, ekind, nnz, w, c, v)
+            i = len(meta_rows)
+            meta_rows.append((fid, idx, pass_id, route, pos))
             if kind == "dense":
-                v = np.frombuffer(r[7], dtype=codec.VALUE_DTYPE)
-                if v.size != dim or i >= len(dense):
-                    raise IndexStoreError(
-                        f"index {self.path}: frame {r[0]} has a dense encoding of {v.size} "
-                        f"values, model {model_sha256[:12]} makes {dim}; rebuild the index")
-                dense[i] = v
+                if type(v) is bytes and len(v) == 4 * dim and i < total:
+                    dense[i] = np.frombuffer(v, dtype=codec.VALUE_DTYPE)
+                else:
+                    bad.append(f"frame {fid} has a dense encoding of "
+                               f"{len(v) // 4 if type(v) is bytes else 0} values, model "
+                               f"{model_sha256[:12]} makes {dim}")
+            elif type(w) is bytes and type(c) is bytes and len(w) == len(c):
+                words.append(w)
+                values.append(c)
             else:
-                words.append(r[5])
-                values.append(r[6])
+                words.append(b"")
+                values.append(b"")
+                bad.append(f"frame {fid} has an inconsistent sparse encoding")
+        for pass_id in sorted(checks.keys() - expected.keys()):
+            problems.append(f"{checks[pass_id].count} rows of pass {pass_id} were loaded, "
+                            f"which is not marked indexed by model {model_sha256[:12]}")
+        for pass_id, (n, checksum) in sorted(expected.items()):
+            got = checks.get(pass_id)
+            count = got.count if got else 0
+            if count != n:
+                problems.append(f"pass {pass_id} has {count} encodings by model "
+                                f"{model_sha256[:12]}, {n} were written")
+            elif got is not None and got.hexdigest() != checksum:
+                problems.append(f"the {n} encoding rows of pass {pass_id} by model "
+                                f"{model_sha256[:12]} do not match their checksum")
+        problems += bad[:1]
+        if problems:
+            raise IndexStoreError(_damage_message(self.path, problems))
         if not meta_rows:
             raise IndexStoreError(
                 f"index {self.path} has no complete passes encoded by model {model_sha256[:12]}"
@@ -365,13 +648,313 @@ class Index:
                 )
         return out
 
+    # -- checking --------------------------------------------------------
+    def count_problems(self) -> tuple[list[str], list[str]]:
+        """The cheap checks of ``edge index info``: ``(problems, notes)``.
+
+        Problems: the catalog does not match its checksum; a pass's frames rows
+        (counted through the table and through its index) differ from
+        ``passes.n_frames``; a model's encoding rows per pass differ from what
+        its ``indexed_passes`` marker says were written; rows belong to no pass.
+        Notes: unfinished passes and partial encodings left by interrupted runs
+        (``edge index add`` redoes them).
+        """
+        problems, notes = [], []
+        problem = self.catalog_problem()
+        if problem:
+            problems.append(problem)
+        passes = {r["pass_id"]: r["n_frames"] for r in self.passes()}
+        by_table = dict(self.conn.execute(
+            "SELECT pass_id, count(*) FROM frames NOT INDEXED GROUP BY pass_id"))
+        by_index = dict(self.conn.execute(
+            "SELECT pass_id, count(*) FROM frames INDEXED BY frames_by_pass GROUP BY pass_id"))
+        for pass_id in sorted(passes.keys() | by_table.keys() | by_index.keys(), key=str):
+            n = passes.get(pass_id)
+            got = (by_table.get(pass_id, 0), by_index.get(pass_id, 0))
+            if n is None:
+                problems.append(f"{got[0]} frames rows belong to pass {pass_id!r}, which has "
+                                f"no passes row")
+            elif got != (n, n):
+                problems.append(f"pass {pass_id} has {got[0]} frames rows ({got[1]} through "
+                                f"the index frames_by_pass), its passes row says {n}")
+        unfinished = self.unfinished_passes()
+        for pass_id in unfinished:
+            notes.append(f"pass {pass_id} is unfinished (an interrupted run): run "
+                         f"'edge index add' on it again")
+        markers: dict[tuple, int] = {}
+        for pass_id, sha, n in self.conn.execute(
+                "SELECT pass_id, model_sha256, n_frames FROM indexed_passes"):
+            markers[(pass_id, sha)] = n
+            if passes.get(pass_id) != n:
+                problems.append(f"pass {pass_id} is marked indexed by model {str(sha)[:12]} "
+                                f"with {n} frames, its passes row says {passes.get(pass_id)}")
+        for m in self.models():
+            sha = m["sha256"]
+            per_pass = dict(self.conn.execute(
+                "SELECT f.pass_id, count(*) FROM encodings e JOIN frames f ON f.id = e.frame_id "
+                "WHERE e.model_sha256 = ? GROUP BY f.pass_id", (sha,)))
+            total = self.conn.execute("SELECT count(*) FROM encodings WHERE model_sha256 = ?",
+                                      (sha,)).fetchone()[0]
+            for pass_id in sorted(per_pass.keys() | {p for p, s in markers if s == sha}, key=str):
+                n, got = markers.get((pass_id, sha)), per_pass.get(pass_id, 0)
+                if n is None:
+                    if pass_id in passes:
+                        notes.append(f"pass {pass_id} has {got} partial encodings by model "
+                                     f"{sha[:12]} (an interrupted run): run 'edge index add' "
+                                     f"with that model on it again")
+                    else:
+                        problems.append(f"{got} encodings by model {sha[:12]} belong to pass "
+                                        f"{pass_id!r}, which has no passes row")
+                elif got != n:
+                    problems.append(f"pass {pass_id} has {got} encodings by model {sha[:12]}, "
+                                    f"{n} were written")
+            if total != sum(per_pass.values()):
+                problems.append(f"model {sha[:12]} has {total} encoding rows, "
+                                f"{sum(per_pass.values())} of them belong to frames")
+        return problems, notes
+
+    def verify(self, pass_dirs=(), fill_fingerprints: bool = True) -> tuple[list[str], list[str]]:
+        """Every cross-check of ``edge index verify`` but ``integrity_check``: ``(problems, notes)``.
+
+        Beyond :meth:`count_problems`: frame numbers 0..N-1 per pass; rows
+        pointing to missing frames, models or passes; every marker's count and
+        checksum recomputed from the rows; every encoding row against its
+        model's kind and dimension; and the fingerprint of each pass directory
+        in ``pass_dirs`` (or at the pass's stored path) against the stored one.
+        A pass without a stored fingerprint (migrated from schema version 1)
+        whose directory has the same frames gets it filled in, when nothing
+        else is wrong and ``fill_fingerprints``.
+        """
+        problems, notes = self.count_problems()
+        add = problems.append
+        meta = self.meta()
+        if meta.get("format") != schema.FORMAT:
+            add(f"meta.format is {meta.get('format')!r}, not {schema.FORMAT!r}")
+        if meta.get("schema_version") != str(schema.user_version(self.conn)):
+            add(f"meta.schema_version is {meta.get('schema_version')!r} but the file's "
+                f"user_version is {schema.user_version(self.conn)}")
+        passes = {r["pass_id"]: r for r in self.passes()}
+        models = {m["sha256"]: m for m in self.models()}
+        routes = {r["route"] for r in self.routes()}
+        for pass_id, r in passes.items():
+            if r["route"] not in routes:
+                add(f"pass {pass_id}: its route {r['route']!r} has no routes row")
+        for pass_id, n, lo, hi, distinct in self.conn.execute(
+                "SELECT pass_id, count(*), min(idx), max(idx), count(DISTINCT idx) "
+                "FROM frames NOT INDEXED GROUP BY pass_id"):
+            if pass_id in passes and (lo, hi, distinct) != (0, n - 1, n):
+                add(f"pass {pass_id}: its {n} frames are numbered {lo}..{hi} with {distinct} "
+                    f"distinct numbers, not 0..{n - 1}")
+        markers = {(r[0], r[1]): (r[2], r[3]) for r in self.conn.execute(
+            "SELECT pass_id, model_sha256, n_frames, checksum FROM indexed_passes")}
+        for (pass_id, sha), (_, checksum) in sorted(markers.items(), key=str):
+            if pass_id not in passes:
+                add(f"pass {pass_id!r} is marked indexed by model {str(sha)[:12]} but has no "
+                    f"passes row")
+            if sha not in models:
+                add(f"pass {pass_id} is marked indexed by model {str(sha)[:12]}, which has no "
+                    f"models row")
+            if not checksum:
+                add(f"pass {pass_id}: its marker for model {str(sha)[:12]} has no checksum")
+        orphans = self.conn.execute(
+            "SELECT count(*) FROM encodings NOT INDEXED WHERE frame_id NOT IN "
+            "(SELECT id FROM frames)").fetchone()[0]
+        if orphans:
+            add(f"{orphans} encoding rows belong to no frame")
+        for sha, n in self.conn.execute(
+                "SELECT model_sha256, count(*) FROM encodings NOT INDEXED WHERE model_sha256 "
+                "NOT IN (SELECT sha256 FROM models) GROUP BY model_sha256"):
+            add(f"{n} encoding rows belong to model {str(sha)[:12]}, which has no models row")
+        n_rows = 0
+        for sha, model in models.items():
+            try:
+                dim, kind = int(model["dim"]), codec.kind_for(str(model["encoding"]))
+            except (TypeError, ValueError):
+                add(f"model {str(sha)[:12]}: dimension {model['dim']!r} or encoding "
+                    f"{model['encoding']!r} is not valid")
+                continue
+            checks: dict[str, codec.PassChecksum] = {}
+            bad: dict[str, list] = {}
+            for pass_id, idx, t_mono, t_wall, pos, ekind, nnz, w, c, v in self.conn.execute(
+                    "SELECT f.pass_id, f.idx, f.t_mono, f.t_wall, f.position_m, e.kind, e.nnz, "
+                    "e.words, e.counts, e.vector FROM encodings e JOIN frames f "
+                    "ON f.id = e.frame_id WHERE e.model_sha256 = ? ORDER BY f.pass_id, f.idx",
+                    (sha,)):
+                n_rows += 1
+                check = checks.get(pass_id)
+                if check is None:
+                    check = checks[pass_id] = codec.PassChecksum()
+                check.add(idx, t_mono, t_wall, pos, ekind, nnz, w, c, v)
+                why = _row_problem(kind, dim, ekind, nnz, w, c, v)
+                if why:
+                    bad.setdefault(pass_id, []).append((idx, why))
+            for pass_id, check in sorted(checks.items(), key=str):
+                marker = markers.get((pass_id, sha))
+                if marker is None:
+                    continue  # partial encodings: a note of count_problems
+                if check.count == marker[0] and check.hexdigest() != marker[1]:
+                    add(f"pass {pass_id}: its {check.count} encoding rows by model {sha[:12]} "
+                        f"do not match their checksum")
+            for pass_id, rows in sorted(bad.items(), key=str):
+                add(f"pass {pass_id}: {len(rows)} encoding row(s) by model {sha[:12]} do not "
+                    f"fit the model ({kind}, E={dim}); frame {rows[0][0]}: {rows[0][1]}")
+        notes.append(f"{len(passes)} passes, {sum(r['n_frames'] for r in passes.values())} "
+                     f"frames, {n_rows} encodings of {len(models)} model(s) checked")
+        fill = self._check_fingerprints(passes, pass_dirs, problems, notes)
+        if fill and not problems and fill_fingerprints:
+            with self.transaction():
+                self.conn.executemany("UPDATE passes SET fingerprint = ? WHERE pass_id = ?",
+                                      [(fp, pid) for pid, fp in fill])
+            notes.append(f"fingerprints of {len(fill)} pass(es) migrated from schema version 1 "
+                         f"filled in from their directories")
+        return problems, notes
+
+    def _check_fingerprints(self, passes: dict, pass_dirs, problems: list, notes: list) -> list:
+        from edge.errors import EdgeError
+        from edge.passes import open_pass, pass_fingerprint
+
+        given = {}
+        for d in pass_dirs:
+            try:
+                with open_pass(d) as reader:
+                    given[str(reader.meta.get("pass_id") or Path(d).stem)] = Path(d)
+            except (EdgeError, OSError, sqlite3.Error) as exc:
+                problems.append(f"pass directory {d} cannot be read ({exc})")
+        fill, checked, unchecked = [], 0, []
+        for pass_id, row in passes.items():
+            d = given.pop(pass_id, None)
+            if d is None and row["path"] and Path(row["path"]).is_dir():
+                d = Path(row["path"])
+            if d is None:
+                unchecked.append(pass_id)
+                continue
+            try:
+                with open_pass(d) as reader:
+                    fp = pass_fingerprint(reader)
+                    same = None
+                    if not row["fingerprint"]:
+                        meta = dict(reader.meta, pass_id=pass_id)
+                        rows = self._prepare_pass(meta, reader.times(), reader.wall_times(),
+                                                  reader.positions(), str(d))
+                        same = self._same_content(row, rows)
+            except (EdgeError, OSError, sqlite3.Error) as exc:
+                problems.append(f"pass {pass_id}: its directory {d} cannot be read ({exc})")
+                continue
+            checked += 1
+            if row["fingerprint"] and fp != row["fingerprint"]:
+                problems.append(
+                    f"pass {pass_id}: its directory {d} has fingerprint {fp[:12]}, the index "
+                    f"holds {row['fingerprint'][:12]} (the pass changed or was recorded again "
+                    f"since it was indexed); index it again with 'edge index add --replace {d}'")
+            elif same is False:
+                problems.append(
+                    f"pass {pass_id}: its directory {d} holds other frames than the index "
+                    f"(the pass changed or was recorded again since it was indexed); index it "
+                    f"again with 'edge index add --replace {d}'")
+            elif same:
+                fill.append((pass_id, fp))
+        notes.append(f"{checked} pass fingerprint(s) checked against their directories"
+                     + (f"; not checked (directory not found, give it with --passes): "
+                        f"{', '.join(sorted(unchecked))}" if unchecked else ""))
+        for pass_id, d in sorted(given.items()):
+            notes.append(f"{d}: pass {pass_id} is not in the index")
+        return fill
+
+
+def _row_problem(kind, dim, ekind, nnz, words, counts, vector) -> str | None:
+    """Why an encoding row does not fit its model's storage kind and dimension, or ``None``."""
+    if ekind != kind:
+        return f"stored as {ekind!r}, the model's encoding is stored {kind!r}"
+    if kind == "dense":
+        if type(vector) is not bytes or len(vector) != 4 * dim or words is not None \
+                or counts is not None:
+            size = len(vector) if isinstance(vector, bytes | str) else None
+            return f"a vector of {size} bytes, expected {4 * dim}"
+        if nnz != dim:
+            return f"nnz {nnz!r}, expected {dim}"
+        return None
+    if type(words) is not bytes or type(counts) is not bytes or vector is not None:
+        return "words or counts are missing or not blobs"
+    if not (type(nnz) is int and len(words) == len(counts) == 4 * nnz):
+        return f"{len(words)} bytes of words and {len(counts)} of counts for nnz {nnz!r}"
+    w = np.frombuffer(words, dtype=codec.WORD_DTYPE)
+    if w.size and (int(w[-1]) >= dim or (w.size > 1 and not (np.diff(w.astype(np.int64)) > 0).all())):
+        return f"word ids not ascending below {dim}"
+    return None
+
+
+def integrity_problems(conn: sqlite3.Connection, limit: int = 10) -> list[str]:
+    """``PRAGMA integrity_check`` as problem lines (at most ``limit``, then a count)."""
+    lines = [ln for r in conn.execute("PRAGMA integrity_check").fetchall()
+             for ln in str(r[0]).splitlines() if ln.strip() and "***" not in ln]
+    if lines == ["ok"]:
+        return []
+    out = [f"integrity_check: {ln}" for ln in lines[:limit]]
+    if len(lines) > limit:
+        out.append(f"integrity_check: ... and {len(lines) - limit} more")
+    return out
+
+
+def _connect(path: Path) -> sqlite3.Connection:
+    """A connection in autocommit mode: every transaction of the index is explicit."""
+    conn = sqlite3.connect(str(path), isolation_level=None)
+    conn.execute("PRAGMA synchronous = FULL")
+    return conn
+
+
+def verify_index(path: str | Path, pass_dirs=()) -> tuple[list[str], list[str]]:
+    """Check the index file ``path`` completely: ``(problems, notes)``; sound when no problems.
+
+    ``PRAGMA integrity_check`` first (every page and index of the file), then
+    :meth:`Index.verify`.  A damaged or unreadable file gives problems, not
+    exceptions.  A file of an older schema is migrated first when it is sound.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise IndexStoreError(f"index file {path} does not exist (or is not a file)")
+    problems: list[str] = []
+    try:
+        conn = _connect(path)
+    except sqlite3.Error as exc:
+        return [f"not a readable SQLite database ({exc})"], []
+    try:
+        try:
+            problems += integrity_problems(conn)
+            version = schema.user_version(conn)
+        except sqlite3.DatabaseError as exc:
+            return [f"not a readable SQLite database ({exc})"], []
+        if version != schema.SCHEMA_VERSION:
+            if problems or version == 0 or version > schema.SCHEMA_VERSION:
+                problems.append(f"schema version {version}; this edge checks version "
+                                f"{schema.SCHEMA_VERSION} files (older sound ones are migrated)")
+                return problems, []
+            conn.close()
+            conn = None
+            try:
+                ix = open_index(path)
+            except IndexStoreError as exc:
+                return [str(exc)], []
+        else:
+            ix = Index(path, conn)
+            conn = None
+        with ix:
+            try:
+                more, notes = ix.verify(pass_dirs, fill_fingerprints=not problems)
+            except (sqlite3.Error, IndexStoreError, ValueError, TypeError) as exc:
+                more, notes = [f"the checks stopped: {type(exc).__name__}: {exc}"], []
+        return problems + more, notes
+    finally:
+        if conn is not None:
+            conn.close()
+
 
 def open_index(path: str | Path, create: bool = False) -> Index:
     """Open (or with ``create=True`` create) the index file ``path``.
 
     Raises :class:`~edge.errors.IndexStoreError` naming the file when it is
-    missing, not SQLite, damaged (``PRAGMA quick_check``), not an edge index,
-    or of a newer schema.
+    missing, not SQLite, damaged (``PRAGMA quick_check``; ``integrity_check``
+    before a migration, which computes checksums from the stored rows), not
+    an edge index, or of a newer schema.
     """
     path = Path(path)
     if not path.exists() and not create:
@@ -383,50 +966,52 @@ def open_index(path: str | Path, create: bool = False) -> Index:
         raise IndexStoreError(f"index path {path} is a directory; give a .sqlite file name")
     if create:
         path.parent.mkdir(parents=True, exist_ok=True)
+    conn = None
     try:
-        conn = sqlite3.connect(str(path))
+        conn = _connect(path)
         check = conn.execute("PRAGMA quick_check").fetchall()
         if check != [("ok",)]:
             lines = [ln for r in check for ln in str(r[0]).splitlines() if "***" not in ln]
             detail = "; ".join(lines[:2]) + (f"; ... {len(lines) - 2} more" if len(lines) > 2 else "")
-            conn.close()
             raise IndexStoreError(
                 f"index file {path} is damaged (quick_check: {detail}); rebuild it with "
                 f"'edge index add' or restore a backup"
             )
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         version = schema.user_version(conn)
+        if version == 0 and tables:
+            raise IndexStoreError(
+                f"{path} is an SQLite file but not an edge index (tables: "
+                f"{', '.join(sorted(tables))}); choose another --index file"
+            )
+        if version == 0 and not create:
+            raise IndexStoreError(f"index file {path} is empty; build it with 'edge index add'")
+        conn.execute("PRAGMA foreign_keys = ON")
+        if version == 0:
+            # dense encodings are blobs of 1-140 kB: larger pages mean shorter overflow chains
+            conn.execute("PRAGMA page_size = 16384")
+            conn.execute("VACUUM")
+        elif version < schema.SCHEMA_VERSION:
+            damage = integrity_problems(conn, limit=2)
+            if damage:
+                raise IndexStoreError(
+                    f"index file {path} is damaged ({'; '.join(damage)}); it cannot be migrated "
+                    f"to schema version {schema.SCHEMA_VERSION}: rebuild it with 'edge index "
+                    f"add' or restore a backup")
+        schema.migrate(conn, str(path))
+        fmt = conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()
+        if fmt is None or fmt[0] != schema.FORMAT:
+            raise IndexStoreError(
+                f"{path} is not an edge index (no meta.format = {schema.FORMAT!r})")
     except sqlite3.DatabaseError as exc:
+        if conn is not None:
+            conn.close()
         raise IndexStoreError(
             f"index file {path} is not a readable SQLite database ({exc}); "
             f"rebuild it with 'edge index add' or restore a backup"
         ) from exc
-    if version == 0 and tables:
-        conn.close()
-        raise IndexStoreError(
-            f"{path} is an SQLite file but not an edge index (tables: "
-            f"{', '.join(sorted(tables))}); choose another --index file"
-        )
-    if version == 0 and not create:
-        conn.close()
-        raise IndexStoreError(f"index file {path} is empty; build it with 'edge index add'")
-    conn.execute("PRAGMA foreign_keys = ON")
-    if version == 0:
-        # dense encodings are blobs of 1-140 kB: larger pages mean shorter overflow chains
-        conn.execute("PRAGMA page_size = 16384")
-        conn.execute("VACUUM")
-    schema.migrate(conn, str(path))
-    if version == 0:
-        from edge import __version__
-
-        conn.executemany(
-            "INSERT OR REPLACE INTO meta(key, value) VALUES (?, ?)",
-            [("format", schema.FORMAT), ("created_by", f"edge {__version__}"),
-             ("created_wall", str(time.time()))],
-        )
-        conn.commit()
-    fmt = conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()
-    if fmt is None or fmt[0] != schema.FORMAT:
-        conn.close()
-        raise IndexStoreError(f"{path} is not an edge index (no meta.format = {schema.FORMAT!r})")
+    except BaseException:
+        if conn is not None:
+            conn.close()
+        raise
     return Index(path, conn)
