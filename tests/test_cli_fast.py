@@ -69,9 +69,8 @@ def site(tmp_path_factory):
 
 def test_vocab_cells_spill_from_the_training_descriptors(site, capsys):
     from edge.vocab import Vocabulary
-    from edge.vocab.cells import training_descriptors
+    from edge.vocab.cells import WordCells, training_descriptors, word_cells
     from edge.vocab.train import kmeans
-    from edge.vocab.tree import WordCells, word_cells
 
     out_path = site["root"] / "cells_again.npz"
     code, out, err = run(capsys, "vocab", "cells", "--vocab", site["vocab"], "--passes",
@@ -105,7 +104,7 @@ def test_vocab_cells_spill_from_the_training_descriptors(site, capsys):
 
 
 def test_vocab_cells_spill_from_the_words_alone(site, capsys):
-    from edge.vocab.tree import WordCells
+    from edge.vocab.cells import WordCells
 
     out_path = site["root"] / "cells_words.npz"
     code, out, err = run(capsys, "vocab", "cells", "--vocab", site["vocab"], "--cells", "6",
@@ -160,8 +159,8 @@ def test_graph_build_cells_model_encodes_with_the_cells(site, capsys, tmp_path):
     from edge.graphs.artifact import read_manifest
     from edge.graphs.runtime import load_encoder
     from edge.passes import open_pass
+    from edge.vocab.cells import WordCells
     from edge.vocab.train import describer
-    from edge.vocab.tree import WordCells
 
     alone = tmp_path / "fast_alone.onnx"
     code, out, err = run(capsys, "graph", "build", "--method", "sf_gabor", "--encoding", "ha",
@@ -343,7 +342,7 @@ def test_cli_defaults_are_the_librarys():
     from edge.cli import build_parser
     from edge.cli.cmd_localize import QUERY_CHOICES
     from edge.index.choose import QUERIES
-    from edge.vocab.tree import FAST_CELLS, FAST_SPILL
+    from edge.vocab.cells import FAST_CELLS, FAST_SPILL
 
     assert QUERY_CHOICES == QUERIES
     p = build_parser()

@@ -23,7 +23,7 @@ def _vocab(k=24, d=16, seed=0):
 def test_word_cells_with_one_cell_is_exact_ha():
     from edge.encodings import ha_encode
     from edge.evaluate.encode import MultiEncoder
-    from edge.vocab.tree import word_cells
+    from edge.vocab.cells import word_cells
 
     voc = _vocab()
     d = np.random.default_rng(1).random((300, 16)).astype(np.float32)
@@ -36,7 +36,7 @@ def test_word_cells_with_one_cell_is_exact_ha():
 
 def test_fast_encoding_in_encode_pass_matches_word_cells(tmp_path):
     from edge.evaluate.features import VocabRef, cells_ref
-    from edge.vocab.tree import word_cells
+    from edge.vocab.cells import word_cells
 
     voc = _vocab()
     path = voc.save(tmp_path / "v.npz")

@@ -11,14 +11,14 @@ from toy_passes import strip, write_pass
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     from edge.graphs.build import build_model, save_model
+    from edge.graphs.cells import build_cells_model
     from edge.graphs.runtime import load_encoder
-    from edge.graphs.tree import build_tree_model
     from edge.index import index_passes, open_index
     from edge.index.build import model_sha256
     from edge.passes import open_pass
     from edge.vocab import Vocabulary
+    from edge.vocab.cells import word_cells
     from edge.vocab.train import describer, kmeans
-    from edge.vocab.tree import word_cells
 
     root = tmp_path_factory.mktemp("fastsite")
     texture = strip(14.0, 3)
@@ -30,7 +30,7 @@ def site(tmp_path_factory):
     vocab = Vocabulary(words, "sf_gabor", ["C1_P01", "C1_P02"], "C1")
     models = {"exact": root / "exact.onnx", "fast": root / "fast.onnx"}
     save_model(build_model("sf_gabor", "ha", vocab), models["exact"])
-    save_model(build_tree_model("sf_gabor", word_cells(vocab, cells=6)), models["fast"])
+    save_model(build_cells_model("sf_gabor", "ha", word_cells(vocab, cells=6)), models["fast"])
     index = root / "site.sqlite"
     dbs = {}
     for name, path in models.items():

@@ -199,10 +199,9 @@ def _fast_path(work: Path, vocab, passes) -> tuple[Path, Path]:
     """The fast path of ``vocab`` in ``work``: word cells (spill chosen on the vocabulary's
     own training passes), the cells model and an index of ``passes``; reused when current."""
     from edge.graphs.build import save_model
-    from edge.graphs.tree import build_tree_model
+    from edge.graphs.cells import build_cells_model
     from edge.index.build import index_passes
-    from edge.vocab.cells import make_cells
-    from edge.vocab.tree import FAST_CELLS, FAST_SPILL, WordCells
+    from edge.vocab.cells import FAST_CELLS, FAST_SPILL, WordCells, make_cells
 
     cells_path, model = work / "cells.npz", work / "model_fast.onnx"
     index = work / "site_fast.sqlite"
@@ -215,7 +214,7 @@ def _fast_path(work: Path, vocab, passes) -> tuple[Path, Path]:
         report = make_cells(vocab, [p for p in passes if p.stem in train_ids], show_progress=False)
         cells = report.cells
         cells.save(cells_path)
-        save_model(build_tree_model("sf_gabor", cells), model)
+        save_model(build_cells_model("sf_gabor", "ha", cells), model)
         index.unlink(missing_ok=True)  # encodings of an older fast model
         what = (f"cells made: {len(cells.spill)} spilled words, {report.mean_words:.0f} of "
                 f"{vocab.k} words searched per descriptor, agreement with exact HA "

@@ -112,12 +112,11 @@ def _build(args, work: Path) -> tuple[list[Path], Path, Path]:
     """World, vocabulary, cells, cells model and index of every pass but the held-out ones;
     returns ``(held-out pass directories, cells model, index)``."""
     from edge.graphs.build import save_model
-    from edge.graphs.tree import build_tree_model
+    from edge.graphs.cells import build_cells_model
     from edge.index.build import index_passes
     from edge.synth import generate
     from edge.vocab import Vocabulary, train_vocabulary
-    from edge.vocab.cells import make_cells
-    from edge.vocab.tree import WordCells
+    from edge.vocab.cells import WordCells, make_cells
 
     work.mkdir(parents=True, exist_ok=True)
     world = work / "world"
@@ -155,7 +154,7 @@ def _build(args, work: Path) -> tuple[list[Path], Path, Path]:
             or not model.exists():
         report = make_cells(vocab, train, show_progress=False)
         report.cells.save(cells_path)
-        save_model(build_tree_model("sf_gabor", report.cells), model)
+        save_model(build_cells_model("sf_gabor", "ha", report.cells), model)
         for stale in work.glob("site.sqlite*"):
             stale.unlink()  # encodings (and projections) of an older model
         done(t0, f"{len(report.cells.spill)} spilled words, agreement {report.agreement:.3f} on "

@@ -73,7 +73,7 @@ def run_build(args) -> int:
     params = parse_params(args.param) if args.param else None
     if args.cells is not None:
         from edge.graphs.cells import build_cells_model
-        from edge.vocab.tree import WordCells
+        from edge.vocab.cells import WordCells
 
         model = build_cells_model(args.method, args.encoding, WordCells.load(args.cells), vocab,
                                   params=params, count_zero=args.count_zero,

@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from edge.errors import ConfigError
-from edge.vocab.tree import FAST_CELLS, FAST_SPILL  # noqa: F401 (re-exported)
+from edge.vocab.cells import FAST_CELLS, FAST_SPILL  # noqa: F401 (re-exported)
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class Row:
     ``scoring``: ``"chi2"``, ``"hellinger"``, ``"euclidean"`` or ``"random"``;
     ``fast``: ``""`` for the exact row, or one of :data:`FAST_VARIANTS` for
     the real-time fast path of an HA / chi2 row (``"cells"``: the histograms
-    of :func:`edge.vocab.tree.word_cells`' two-stage search, as the fast ONNX
+    of :func:`edge.vocab.cells.word_cells`' two-stage search, as the fast ONNX
     graph computes them; ``"cells+projected"``: the same histograms scored by
     :func:`edge.index.fast.projected_kernel` instead of the exact chi2 kernel).
     """
@@ -64,7 +64,7 @@ class Row:
 #: Fast-path variants of an HA / chi2 row (:attr:`Row.fast`), in table order.
 FAST_VARIANTS = ("cells", "cells+projected")
 #: Cells and spill of the fast encoder's two-stage word search (docs/REALTIME.md's choice),
-#: FAST_CELLS and FAST_SPILL of edge.vocab.tree.
+#: FAST_CELLS and FAST_SPILL of edge.vocab.cells.
 
 PATCH_METHODS = ("sf_gabor", "st_gauss", "st_gabor", "dsift", "hog3d")
 

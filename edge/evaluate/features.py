@@ -42,7 +42,7 @@ class VocabRef:
     encoding: str  # "ha", "vlad" or "ha_cells" (HA through the fast path's word cells)
     path: str  # the saved vocabulary (.npz of (K, D) float32 words)
     key: str
-    cells: int = 0  # "ha_cells": cells of edge.vocab.tree.word_cells ...
+    cells: int = 0  # "ha_cells": cells of edge.vocab.cells.word_cells ...
     cells_seed: int = 0  # ... the seed of their k-means ...
     spill: float = 0.0  # ... their spill (a share of K) ...
     samples: tuple[str, ...] = ()  # ... chosen from the vocabulary's training samples (.npy)
@@ -52,9 +52,9 @@ def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
               samples=()) -> VocabRef:
     """The fast encoder of the HA vocabulary ``ref``: the same words, searched in ``cells`` cells.
 
-    Its encodings are :meth:`edge.vocab.tree.WordCells.encode` of
+    Its encodings are :meth:`edge.vocab.cells.WordCells.encode` of
     ``word_cells(vocabulary, cells, seed, spill=spill, descriptors=...)``, the
-    histogram the fast ONNX graph (:func:`edge.graphs.tree.build_tree_model`)
+    histogram the fast ONNX graph (:func:`edge.graphs.cells.build_cells_model`)
     computes; the spilled words are chosen from ``samples``, the ``.npy``
     descriptor samples the vocabulary was trained on (from the words alone
     when there are none).
@@ -69,8 +69,8 @@ def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
 
 @lru_cache(maxsize=64)
 def _word_cells(path: str, cells: int, seed: int, spill: float = 0.0, samples: tuple = ()):
+    from edge.vocab.cells import word_cells
     from edge.vocab.model import Vocabulary
-    from edge.vocab.tree import word_cells
 
     descriptors = (np.concatenate([np.load(p) for p in samples]).astype(np.float32)
                    if samples and spill else None)

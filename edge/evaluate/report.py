@@ -218,7 +218,7 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
             "",
             "The exact row beside the fast path of docs/REALTIME.md, same vocabularies, queries "
             "and protocol (all other passes of the route). Fast encoder: HA through "
-            f"edge.vocab.tree.word_cells(vocabulary, cells={FAST_CELLS}, spill={FAST_SPILL:g}) "
+            f"edge.vocab.cells.word_cells(vocabulary, cells={FAST_CELLS}, spill={FAST_SPILL:g}) "
             "(best cell, then best word of that cell, whose words include those spilled from "
             "neighbouring cells, chosen on the vocabulary's training samples; the histogram of "
             "the fast ONNX graph), scored with the exact chi2 "

@@ -1,24 +1,90 @@
-"""The fast encoder model from word cells (``edge graph build --cells``).
+"""The fast HA encoder over word cells, as an ONNX graph (``edge graph build --cells``).
+
+The two-stage search of :class:`edge.vocab.cells.WordCells` (best cell,
+then best word of that cell) as a graph stage (:func:`add_cells_ha`), as a
+stand-alone model ``descriptors (N, D) float32 -> encoding (K,) float32``
+(:func:`cells_model`), and joined to a method's descriptor graph
+(:func:`build_cells_model`: ``frames (WINDOW, 117, 208, 3) uint8 ->
+encoding (K,) float32``, metadata ``edge.encoding`` = :data:`ENCODING`,
+``edge.scoring`` = ``"chi2"`` and ``edge.tree`` = ``{"kind": "cells",
+"sizes": [C, largest cell]}``), so :func:`edge.graphs.runtime.load_encoder`,
+the index and the live pipeline take it as they take an HA model.
 
 :func:`build_cells_model` checks what a user gives (``edge graph build
---method M --encoding ha --cells CELLS.npz [--vocab V.npz]``) and builds
-the model with :func:`edge.graphs.tree.build_tree_model`: the descriptor
-graph followed by the two-stage HA search over the cells of
-:func:`edge.vocab.tree.word_cells` (``frames (WINDOW, 117, 208, 3) uint8
--> encoding (K,) float32``, metadata ``edge.encoding = "ha_tree"``, chi2
-scoring).  The cells file holds the vocabulary's words and provenance, so
-the vocabulary itself is optional; given, it must be the one the cells were
-made from (same words).
+--method M --encoding ha --cells CELLS.npz [--vocab V.npz]``).  The cells
+file holds the vocabulary's words and provenance, so the vocabulary itself
+is optional; given, it must be the one the cells were made from (same
+words).
+
+Measured rejected alternatives (a vocabulary tree and residual levels) are
+in docs/REALTIME.md, "Measured and rejected".
 """
 
 from __future__ import annotations
 
+import json
+
+import numpy as np
+
 from edge.errors import ConfigError, ModelError
+
+#: Encoding name of the cells model's histograms (stored in models and the index).
+ENCODING = "ha_tree"
+SCORING = "chi2"
+
+
+def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
+    """Append the two-stage search over a flat vocabulary's cells to builder ``g``.
+
+    ``cells`` is an :class:`edge.vocab.cells.WordCells`.  ``MatMul`` with the
+    ``C`` unit cell centres and ``ArgMax`` give each descriptor's cell; then,
+    unrolled for every cell (no ``Loop``: onnxruntime's per-iteration cost
+    was 15-20 % of the stage), the descriptors routed to it (``Equal``,
+    ``NonZero``, ``Gather``) are scored against that cell's own words only
+    (home and spilled, a ``(D, S_c)`` initialiser each), and the best
+    column's word id is looked up (``ArgMax``, ``Gather``).  The words of
+    all cells, concatenated, vote into the histogram (``ScatterElements``
+    with ``reduction="add"``; zero-norm descriptors vote 0 unless
+    ``count_zero``).  About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean
+    size of the descriptors' cells (0.17 GFLOP at 2275 x 136, K = 4000,
+    C = 32, S = 270).  Returns the ``(K,) float32`` histogram.
+    """
+    from onnx import TensorProto, helper
+
+    words, first, ids = cells.tables()
+    centres = np.ascontiguousarray(cells.centres.T)  # (D, C)
+    s = g.op("MatMul", [descriptors, g.const(centres, "cells_centres")], name="cells_s")
+    cell = g.op("ArgMax", [s], axis=1, keepdims=0, name="cells_cell")
+    axis0 = g.const(np.array([0], np.int64), "cells_axis0")
+    rows, votes_of = [], []
+    for c in range(first.size - 1):
+        lo, hi = int(first[c]), int(first[c + 1])
+        eq = g.op("Equal", [cell, g.const(np.array(c, np.int64), f"cells_c{c}")], name=f"cells_eq{c}")
+        idx = g.op("Squeeze", [g.op("NonZero", [eq], name=f"cells_nz{c}"), axis0], name=f"cells_idx{c}")
+        x = g.op("Gather", [descriptors, idx], axis=0, name=f"cells_x{c}")
+        w = g.const(np.ascontiguousarray(words[:, lo:hi]), f"cells_words{c}")
+        local = g.op("ArgMax", [g.op("MatMul", [x, w], name=f"cells_s{c}")], axis=1, keepdims=0,
+                     name=f"cells_local{c}")
+        votes_of.append(g.op("Gather", [g.const(ids[lo:hi], f"cells_ids{c}"), local], axis=0,
+                             name=f"cells_word{c}"))
+        rows.append(idx)
+    word = g.op("Concat", votes_of, axis=0, name="cells_words")
+    if count_zero:
+        votes = g.op("ConstantOfShape", [g.op("Shape", [word])],
+                     value=helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0]), name="cells_votes")
+    else:
+        sq = g.op("ReduceSumSquare", [descriptors], axes=[1], keepdims=0, name="desc_sq")
+        nz = g.op("Greater", [sq, g.const(np.zeros((), np.float32), "zero")])
+        mask = g.op("Cast", [nz], to=TensorProto.FLOAT, name="desc_mask")
+        votes = g.op("Gather", [mask, g.op("Concat", rows, axis=0, name="cells_rows")], axis=0,
+                     name="cells_votes")
+    zeros = g.const(np.zeros(cells.k, np.float32), "cells_zeros")
+    return g.op("ScatterElements", [zeros, word, votes], axis=0, reduction="add", name="cells_hist")
 
 
 def check_cells_match(cells, vocabulary, cells_name: str = "the word cells",
                       vocab_name: str = "the vocabulary") -> None:
-    """Refuse ``cells`` (:class:`~edge.vocab.tree.WordCells`) not made from ``vocabulary``'s words."""
+    """Refuse ``cells`` (:class:`~edge.vocab.cells.WordCells`) not made from ``vocabulary``'s words."""
     a, b = cells.vocabulary.words_sha256(), vocabulary.words_sha256()
     if a != b:
         raise ModelError(
@@ -39,7 +105,7 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
     ----------
     method : descriptor method; must be the cells' vocabulary's.
     encoding : must be ``"ha"`` (the cells are a hard-assignment search).
-    cells : an :class:`edge.vocab.tree.WordCells`.
+    cells : an :class:`edge.vocab.cells.WordCells`.
     vocabulary : optional :class:`edge.vocab.Vocabulary`; must hold the cells' words.
     params : descriptor parameters; must be the vocabulary's if given.
     count_zero : count zero-norm descriptors.
@@ -48,7 +114,6 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
     cells_name, vocab_name : how to name the files in messages.
     """
     from edge.graphs.build import canonical_method
-    from edge.graphs.tree import build_tree_model
 
     if encoding != "ha":
         raise ConfigError(
@@ -63,4 +128,61 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
             f"descriptor parameters {params} differ from those of the cells' vocabulary "
             f"{cells.params}; build with the vocabulary's parameters (drop --param) or retrain it"
         )
-    return build_tree_model(method, cells, count_zero=count_zero, temporal_pad=temporal_pad)
+    if canonical_method(cells.method) != method:
+        raise ModelError(f"the word cells' vocabulary was trained on {cells.method} descriptors, "
+                         f"not {method}; make cells of a {method} vocabulary")
+    return _join(method, cells, count_zero, temporal_pad)
+
+
+def cells_model(cells, count_zero: bool = False, opset: int = 17, prefix: str = ""):
+    """Stand-alone stage: ``descriptors (N, D) float32 -> encoding (K,) float32``.
+
+    ``prefix`` starts every internal name (not the input and output), so the
+    stage can be merged into a descriptor graph.
+    """
+    from onnx import TensorProto
+
+    from edge.graphs.builder import GraphBuilder
+
+    class _Builder(GraphBuilder):
+        def fresh(self, hint: str) -> str:
+            return prefix + super().fresh(hint)
+
+    g = _Builder("encoder_ha_cells", opset=max(int(opset), 16))
+    x = g.input("descriptors", TensorProto.FLOAT, ["N", cells.dim])
+    y = add_cells_ha(g, x, cells, count_zero)
+    g.output(y, "encoding", TensorProto.FLOAT, [cells.k])
+    return g.model(doc="edge word-cells HA encoder")
+
+
+def _join(method: str, cells, count_zero: bool, temporal_pad: str | None, descriptor=None):
+    """The descriptor graph of ``method`` (cells' parameters) followed by the cells stage."""
+    import onnx
+    from onnx import compose
+
+    from edge.graphs.build import build_model, descriptor_graph
+
+    desc = descriptor if descriptor is not None else descriptor_graph(method, **cells.params)
+    # The flat model gives the checks and the metadata; its HA stage is then replaced
+    # by the cells'.
+    flat = build_model(method, "ha", cells.vocabulary, count_zero=count_zero, descriptor=desc,
+                       temporal_pad=temporal_pad)
+    opset = next((o.version for o in desc.opset_import if o.domain in ("", "ai.onnx")), 17)
+    enc = cells_model(cells, count_zero, opset=opset, prefix="enc/")
+    enc.ir_version = desc.ir_version
+    model = compose.merge_models(desc, enc, io_map=[("descriptors", "descriptors")])
+    meta = {p.key: p.value for p in flat.metadata_props}
+    meta["edge.encoding"] = ENCODING
+    meta["edge.scoring"] = SCORING
+    meta["edge.tree"] = json.dumps({"kind": cells.kind, "sizes": cells.sizes,
+                                    "strategy": "gather"}, sort_keys=True)
+    del model.metadata_props[:]
+    for key, value in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    model.graph.name = f"edge_{method}_{ENCODING}"
+    model.producer_name = "edge"
+    model.doc_string = (f"edge {method} descriptors with word-cells HA "
+                        f"({' x '.join(map(str, cells.sizes))} words, chi2 scoring)")
+    onnx.checker.check_model(model)
+    return model

@@ -8,7 +8,7 @@
 - :func:`import_mat`: the reference code's ``VWords`` from a ``.mat`` file
   (SciPy), :mod:`edge.vocab.matlab`.
 - The fast path's word cells (a flat vocabulary's words grouped for a
-  two-stage search, with spilled words): :func:`edge.vocab.tree.word_cells`,
+  two-stage search, with spilled words): :func:`edge.vocab.cells.word_cells`,
   and from a vocabulary's own training passes :mod:`edge.vocab.cells`
   (``edge vocab cells``).
 """

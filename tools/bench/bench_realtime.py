@@ -10,7 +10,7 @@
    inflate; wall-clock medians beside it), GFLOP per frame, and the share of
    the core's sgemm peak.  Stages: ``desc`` (the descriptor graph),
    ``ha flat`` (exact HA-4000), ``ha cells`` (the same 4000 words searched in
-   32 cells with spill 1.0, :func:`edge.vocab.tree.word_cells`), ``query exact`` / ``query
+   32 cells with spill 1.0, :func:`edge.vocab.cells.word_cells`), ``query exact`` / ``query
    fast`` (:class:`edge.index.Matcher` / :class:`edge.index.fast.ProjectedMatcher`
    over 90,000 frames of six routes), ``filter`` (:class:`edge.localize.filter.GridFilter`);
 3. **query time against index size** (1,000 to 90,000 frames);
@@ -63,8 +63,8 @@ SIZES = (1_000, 10_000, 30_000, 90_000)
 ROUTES = 6
 
 from edge.atomic import atomic_path, write_text  # noqa: E402
-from edge.vocab.tree import FAST_CELLS as CELLS  # noqa: E402
-from edge.vocab.tree import FAST_SPILL as SPILL  # noqa: E402
+from edge.vocab.cells import FAST_CELLS as CELLS  # noqa: E402
+from edge.vocab.cells import FAST_SPILL as SPILL  # noqa: E402
 
 
 def _bench_graphs():
@@ -204,9 +204,9 @@ def _models(method: str, work: Path, rng):
     """Exact and fast (cells) models of ``method`` saved in ``work``; ``(paths, words, cells)``."""
     from edge.descriptors import get_method
     from edge.graphs.build import build_model, save_model
-    from edge.graphs.tree import build_tree_model
+    from edge.graphs.cells import build_cells_model
     from edge.vocab import Vocabulary
-    from edge.vocab.tree import word_cells
+    from edge.vocab.cells import word_cells
 
     dim = get_method(method).DIM
     if method == "lw_color":
@@ -218,16 +218,16 @@ def _models(method: str, work: Path, rng):
     cells = word_cells(vocab, CELLS, seed=0, max_iter=5, spill=SPILL)  # spill from the words
     paths = {"exact": work / f"{method}_ha.onnx", "fast": work / f"{method}_cells.onnx"}
     save_model(build_model(method, "ha", vocab), paths["exact"])
-    save_model(build_tree_model(method, cells), paths["fast"])
+    save_model(build_cells_model(method, "ha", cells), paths["fast"])
     return paths, words, cells
 
 
 def method_stages(method: str, work: Path, frames, rng, bg) -> tuple[list[dict], dict]:
     """Stage rows of ``method`` and its model paths."""
     from edge.graphs.build import descriptor_graph
+    from edge.graphs.cells import cells_model
     from edge.graphs.encoders import ha_model
     from edge.graphs.runtime import make_session
-    from edge.graphs.tree import tree_model
 
     desc = descriptor_graph(method)
     window = desc.graph.input[0].type.tensor_type.shape.dim[0].dim_value
@@ -245,7 +245,7 @@ def method_stages(method: str, work: Path, frames, rng, bg) -> tuple[list[dict],
         rows.append({"method": method, "stage": "ha flat",
                      "gflop": sum(bg.count_flops(ha_model(words), {"N": n}).values()) / 1e9,
                      **dict(zip(("cpu", "wall"), timed(lambda: flat.run(None, x), 5), strict=True))})
-        fast = make_session(tree_model(cells).SerializeToString(), threads=1)
+        fast = make_session(cells_model(cells).SerializeToString(), threads=1)
         searched = cells.mean_words_searched(d)
         rows.append({"method": method, "stage": "ha cells",
                      "gflop": 2.0 * n * dim * (len(cells.centres) + searched) / 1e9,
@@ -572,8 +572,8 @@ def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
     """Flat HA-4000 k-means words of a fold (cached), its cells (spilled on the same
     training samples) and the cells without spill."""
     from edge.vocab import Vocabulary
+    from edge.vocab.cells import word_cells
     from edge.vocab.train import kmeans
-    from edge.vocab.tree import word_cells
 
     f = work / "vocab" / f"{query}.npy"
     rng = np.random.default_rng(0)
