@@ -10,14 +10,49 @@ Encode every frame of each PASS through the ONNX encoder MODEL and store the
 frames (times, ground-truth positions, device profile), the model's identity
 (sha256, method, encoding, vocabulary provenance) and the encodings in the
 index FILE (created if missing).  A PASS may also be a folder: every *.pass
-under it is added.  Resumable: passes already indexed with this model are
-skipped, so an interrupted run can simply be started again.
+under it is added.
+
+Crash-safe and resumable: each pass is encoded in memory, then its frames,
+encodings and completion marker are written in one SQLite transaction, so a
+run that is killed or loses power leaves every pass either complete or
+absent.  Run the same command again: passes already indexed with this model
+are skipped, the rest are added, and the index ends as a clean run leaves it.
+
+A pass is known by its pass_id and its content fingerprint (identity, frame
+times and CRCs, ground truth).  The same pass again is skipped ("already
+indexed").  A different pass with a pass_id the index already holds is
+refused, naming both directories: give the new pass another pass_id, or
+pass --replace to replace the indexed pass (its frames and every model's
+encodings of it) by the new one, atomically.
 """
 
 INFO_HELP = """\
 Print what an index holds: schema version, models, routes and passes, and
 how many frames each model has encoded.  The tables are plain SQLite
-(docs/INDEX.md): sqlite3 FILE '.tables' shows them too.
+(docs/INDEX.md): sqlite3 FILE '.tables' shows them too.  The counts are
+checked first (frames against passes.n_frames, encodings against what was
+written, the catalog against its checksum); a file where they disagree is
+reported as damaged (exit status 1) instead of summarised.  'edge index
+verify' checks everything.
+"""
+
+VERIFY_HELP = """\
+Check an index file completely: SQLite's PRAGMA integrity_check (every page
+and index), then edge's own cross-checks: the catalog (meta, routes, models,
+passes, indexed_passes) against meta.catalog_sha256; each pass's frames rows
+against passes.n_frames and numbered 0..N-1; rows that belong to no pass,
+frame or model; for each indexed pass and model, the number of encodings and
+their checksum recomputed from the rows and compared with the ones stored
+when it was indexed; every encoding against its model's storage kind and
+dimension; and each pass's content fingerprint, recomputed from its
+directory (given with --passes, or where it was indexed from when that still
+exists), against the stored one.  Passes migrated from schema version 1 have
+no fingerprint yet: when their directory holds the same frames and nothing
+else is wrong, verify fills it in.
+
+Exit status 0 when the file is sound; otherwise 1, one 'edge: error:' line
+per problem and a last line 'edge: error: index FILE has N problem(s)'.
+Reading a whole index takes about as long as loading it for localization.
 """
 
 
@@ -31,11 +66,22 @@ def register(subparsers) -> None:
     a.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
     a.add_argument("--model", required=True, type=Path, metavar="MODEL", help="encoder graph (.onnx with its manifest)")
     a.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
+    a.add_argument("--replace", action="store_true",
+                   help="a PASS whose pass_id is indexed with different content replaces the "
+                        "indexed pass (all models' encodings of it) instead of being refused")
     a.set_defaults(func=run_add)
     i = sub.add_parser("info", help="summarise an index", description=INFO_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     i.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
     i.set_defaults(func=run_info)
+    v = sub.add_parser("verify", help="check an index completely (integrity, counts, checksums, "
+                       "fingerprints)", description=VERIFY_HELP,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    v.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
+    v.add_argument("--passes", nargs="+", type=Path, metavar="DIR", default=[],
+                   help="pass directories or folders of passes to check the fingerprints against "
+                        "(default: where each pass was indexed from, when it still exists)")
+    v.set_defaults(func=run_verify)
 
 
 def expand_passes(paths: list[Path]) -> list[Path]:
@@ -58,13 +104,46 @@ def run_add(args) -> int:
     from edge.index.build import index_passes
 
     passes = expand_passes(args.passes)
-    results = index_passes(args.index, passes, args.model, threads=args.threads)
+    results = index_passes(args.index, passes, args.model, threads=args.threads,
+                           replace=args.replace)
     for r in results:
-        how = f"{r.seconds:.1f} s, {r.frames / r.seconds:.1f} frames/s" if r.status == "indexed" \
-            and r.seconds > 0 else "already indexed"
+        if r.status == "skipped":
+            how = "already indexed"
+        else:
+            how = f"{r.seconds:.1f} s, {r.frames / r.seconds:.1f} frames/s" if r.seconds > 0 \
+                else "0 s"
+            if r.status == "replaced":
+                how += "; the earlier pass of this pass_id and all its encodings were removed"
         print(f"{r.pass_id}  route {r.route}  {r.frames} frames  {r.status} ({how})")
-    done = sum(r.status == "indexed" for r in results)
-    print(f"{args.index}: {done} pass(es) indexed, {len(results) - done} skipped")
+    done = sum(r.status != "skipped" for r in results)
+    replaced = sum(r.status == "replaced" for r in results)
+    print(f"{args.index}: {done} pass(es) indexed"
+          + (f" ({replaced} replaced)" if replaced else "")
+          + f", {len(results) - done} skipped")
+    return 0
+
+
+def _report(index, problems: list[str]) -> None:
+    """Print each problem as an error line; raise the summary (exit status 1)."""
+    import sys
+
+    from edge.errors import IndexStoreError
+
+    for p in problems:
+        print(f"edge: error: index {index}: {p}", file=sys.stderr)
+    raise IndexStoreError(f"index {index} has {len(problems)} problem(s)")
+
+
+def run_verify(args) -> int:
+    from edge.index.store import verify_index
+
+    dirs = expand_passes(args.passes) if args.passes else []
+    problems, notes = verify_index(args.index, dirs)
+    for n in notes:
+        print(f"{args.index}: {n}")
+    if problems:
+        _report(args.index, problems)
+    print(f"{args.index}: sound (integrity_check ok, counts, checksums and fingerprints match)")
     return 0
 
 
@@ -72,6 +151,9 @@ def run_info(args) -> int:
     from edge.index.store import open_index
 
     with open_index(args.index) as ix:
+        problems, notes = ix.count_problems()
+        if problems:
+            _report(args.index, problems)
         meta = ix.meta()
         print(f"{args.index}: edge index, schema version {meta.get('schema_version')}, "
               f"created by {meta.get('created_by')}")
@@ -87,4 +169,6 @@ def run_info(args) -> int:
             print(f"route {r['route']} ('{r['spoken_name']}', {r['length_m'] or 0:.1f} m): "
                   f"{len(passes)} passes, {frames} frames: "
                   + ", ".join(p["pass_id"] for p in passes))
+        for n in notes:
+            print(f"note: {n}")
     return 0

@@ -5,8 +5,15 @@
 each pass adds its frames (times, ground-truth positions, device profile)
 and one encoding per frame (:func:`edge.graphs.stream.encode_pass`, the same
 window handling as the live :class:`~edge.graphs.stream.StreamEncoder`).
-Resumable: a pass already indexed with this model is skipped; a pass whose
-encoding was interrupted is encoded again.
+
+Crash-atomic and resumable: a pass is encoded in memory first, then its
+``passes`` row, frames, encodings and ``indexed_passes`` marker are written
+in one transaction (:meth:`~edge.index.store.Index.index_pass`); after a
+kill at any moment, running again gives the index a clean run gives.  A
+pass already indexed with this model is skipped when its content
+fingerprint (:func:`edge.passes.pass_fingerprint`) is the stored one; a
+different pass under a known pass_id is refused, or with ``replace=True``
+replaces the indexed one.
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ class PassResult:
     pass_id: str
     route: str
     frames: int
-    status: str  # "indexed" or "skipped"
+    status: str  # "indexed", "replaced" or "skipped"
     seconds: float
 
 
@@ -77,7 +84,8 @@ def read_pass_for_index(path: str | Path):
 
 
 def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_path: str | Path,
-                 threads: int = 1, show_progress: bool = True, encoder=None) -> list[PassResult]:
+                 threads: int = 1, show_progress: bool = True, encoder=None,
+                 replace: bool = False) -> list[PassResult]:
     """Encode ``pass_paths`` with the model at ``model_path`` into the index file.
 
     Parameters
@@ -87,11 +95,14 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
     model_path : an ``.onnx`` encoder graph with its manifest.
     threads : onnxruntime intra-op threads.
     encoder : an already loaded encoder of ``model_path`` (saves loading it twice).
+    replace : a pass whose pass_id is indexed but whose content differs replaces
+        the indexed one (all models' encodings of it) instead of being refused.
 
     Returns one :class:`PassResult` per pass, in order.
     """
     from edge.graphs.runtime import load_encoder
     from edge.graphs.stream import encode_pass
+    from edge.passes import pass_fingerprint
     from edge.progress import progress
 
     encoder = encoder or load_encoder(model_path, threads=threads)
@@ -108,14 +119,20 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
                 meta["pass_id"] = pass_id
                 if not meta.get("route"):
                     raise PassError(f"pass {path} has no route in its metadata; cannot index it")
-                if ix.is_indexed(pass_id, sha):
+                fingerprint = pass_fingerprint(reader)
+                frames = (meta, reader.times(), reader.wall_times(), positions)
+                where = str(Path(path).resolve())
+                # refuse or skip before spending the encoding time
+                plan = ix.check_pass(*frames, sha, path=where, fingerprint=fingerprint,
+                                     replace=replace)
+                if plan == "skipped":
                     results.append(PassResult(pass_id, meta["route"], len(reader), "skipped", 0.0))
                     continue
-                ix.add_pass(meta, reader.times(), reader.wall_times(), positions,
-                            path=str(Path(path).resolve()))
                 t0 = time.monotonic()
                 enc = encode_pass(encoder, reader, show_progress=show_progress)
                 seconds = time.monotonic() - t0
-                ix.add_encodings(pass_id, sha, enc, seconds=seconds)
-                results.append(PassResult(pass_id, meta["route"], len(reader), "indexed", seconds))
+                status = ix.index_pass(*frames, sha, enc, path=where, fingerprint=fingerprint,
+                                       seconds=seconds, replace=replace)
+                results.append(PassResult(pass_id, meta["route"], len(reader), status,
+                                          seconds if status != "skipped" else 0.0))
     return results
