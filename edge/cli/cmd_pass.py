@@ -7,10 +7,29 @@ import json
 from pathlib import Path
 
 RECOVER_HELP = """\
-Finalise a pass whose recording was interrupted (process killed, power cut):
-every committed frame is kept, the uncommitted tail of the data files is cut
-off, ground truth is derived from the wheel log and the pass is marked
-complete (meta recovered = true).  Running it again changes nothing.
+Finalise a pass whose recording was interrupted (process killed, power cut),
+or repair a complete pass that does not validate.
+
+Every committed frame whose index row and bytes are intact is kept; the
+uncommitted tail of the data files is cut off; ground truth is derived from
+the wheel log and the pass is marked complete (meta recovered = true, or
+repaired = true for a complete pass).  A damaged write-ahead log
+(pass.sqlite-wal) or database is salvaged page by page instead of being
+dropped.  Frames whose bytes are missing or fail their CRC are lost and
+listed (meta lost_frames); the others are renumbered in order.
+
+Nothing is changed before the new pass.sqlite is built and verified; every
+file that changes is first copied beside it as NAME.orig (.orig.1, ... if
+that exists), and the cut-off tail of a data file as NAME.tail.orig
+(`cat frames.mjpeg.tail.orig >> frames.mjpeg` puts it back).  Delete the
+copies once you are satisfied.  Running it again on a sound pass changes
+nothing.
+
+Exit status: 0  every committed frame is intact (recovered, or already complete);
+             3  recovered or repaired only in part: damage was found, and the
+                report names what was lost (frames, bytes) and what was kept;
+             1  nothing usable could be recovered (edge: error: ...); no file
+                was changed.
 """
 
 EXPORT_HELP = """\
@@ -33,12 +52,15 @@ def register(subparsers) -> None:
     i.set_defaults(func=run_info)
 
     v = sub.add_parser("validate", help="check integrity; exit 1 on any problem",
-                       description="Check a pass: SQLite quick_check, complete, monotonic "
-                       "timestamps, every frame decodes, thumbnails and ground truth present.")
+                       description="Check a pass: SQLite integrity_check, complete, frame "
+                       "count, monotonic timestamps, every frame's CRC and decoding, "
+                       "thumbnails, and ground truth present (and equal to the wheel log's "
+                       "when it came from the wheel).")
     v.add_argument("path", type=Path, metavar="PASS")
     v.set_defaults(func=run_validate)
 
-    r = sub.add_parser("recover", help="finalise an interrupted pass (idempotent)",
+    r = sub.add_parser("recover", help="finalise an interrupted or repair a damaged pass "
+                       "(exit 3: in part)",
                        description=RECOVER_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("path", type=Path, metavar="PASS")
     r.set_defaults(func=run_recover)
@@ -117,14 +139,27 @@ def run_validate(args) -> int:
 
 
 def run_recover(args) -> int:
-    from edge.passes.recover import recover_pass
+    import sys
+
+    from edge.passes.recover import frame_ranges, recover_pass
 
     report = recover_pass(args.path)
     print(f"{args.path}: {report['status']}: {report['frames']} frames, "
           f"ground truth from {report['gt_source']}, "
           f"{report['truncated_bytes']} uncommitted bytes cut, "
-          f"{report['dropped_frames']} unwritten frames dropped")
-    return 0
+          f"{report['dropped_frames']} frames lost")
+    for line in report["notes"]:
+        print(f"  note: {line}")
+    if report["lost_frames"]:
+        print(f"  lost frames (original indices): {frame_ranges(report['lost_frames'])}")
+    if report["kept_files"]:
+        print(f"  originals kept in {args.path}: {', '.join(report['kept_files'])}")
+    for line in report["damage"]:
+        print(f"edge: damage: {line}", file=sys.stderr)
+    if report["exit_status"]:
+        print(f"edge: warning: {args.path} was recovered only in part "
+              f"(exit status {report['exit_status']})", file=sys.stderr)
+    return report["exit_status"]
 
 
 def run_export(args) -> int:

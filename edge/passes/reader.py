@@ -74,7 +74,8 @@ class PassReader:
             os.close(fd)
             raise PassError(
                 f"{path} is truncated: {size} bytes, but its committed frames need {need}; "
-                "the pass is damaged (run `edge pass recover` to keep the intact frames)"
+                "the pass is damaged; `edge pass recover` rebuilds it from its intact frames "
+                "(keeping the original files as .orig)"
             )
         return fd
 
@@ -111,7 +112,7 @@ class PassReader:
         if len(data) != length or zlib.crc32(data) != crc:
             raise PassError(
                 f"{self.path / FRAMES_NAME}: frame {i} is corrupt (CRC mismatch); "
-                "the pass is damaged"
+                "the pass is damaged (`edge pass recover` rebuilds it from its intact frames)"
             )
         return data
 

@@ -1,163 +1,615 @@
-"""Finishing an interrupted pass, and checking a pass's integrity.
+"""Finishing an interrupted pass and repairing a damaged one, without losing data.
 
-:func:`recover_pass` finalises a pass whose writer was killed or lost power:
-SQLite replays its write-ahead log (keeping every committed batch), the
-uncommitted tails of ``frames.mjpeg`` and ``thumbs.bin`` are cut off, ground
-truth is computed and the pass is marked complete with ``recovered`` = true.
-Running it again on a complete pass changes nothing (idempotent).
+:func:`recover_pass` (``edge pass recover``) never changes a file before it
+has a verified replacement, and keeps what it replaces:
 
-:func:`validate_pass` lists every integrity problem it finds.
+1. It takes the writer lock and reads the pass without changing it: the
+   database and its write-ahead log are copied and opened as copies (so
+   SQLite's WAL replay and checkpoint happen on the copy), or, when the WAL
+   or the database is damaged, their rows are *salvaged* page by page
+   (:mod:`edge.passes.wal`, :mod:`edge.passes.salvage`) instead of letting
+   SQLite drop everything after the first bad WAL frame.
+2. It keeps the longest run of index rows ``0..P-1`` (times strictly
+   increasing), and of those every frame whose JPEG and thumbnail bytes
+   match their CRC-32s; a frame whose bytes are missing or corrupt is lost,
+   the others are renumbered ``0..K-1`` in order.  Ground truth is computed
+   from the wheel log at the kept frames' times (or, for given positions,
+   the kept frames' positions are kept).
+3. It builds a new ``pass.sqlite`` beside the old one and verifies it
+   (``integrity_check``, indices ``0..K-1``, every kept frame's CRCs, meta
+   and format version, ground truth).  Only then it copies each file it will
+   change to ``<name>.orig`` (``.orig.1``, ... if that exists; for the data
+   files only the tail it cuts off, as ``<name>.tail.orig``), and replaces
+   the originals.  A journal (``recover.journal``) lists the copies while
+   files are being replaced, so an interrupted recovery is rolled back by
+   the next one.
+
+The report says what was kept and what was not; ``exit_status`` is 0 when
+every committed frame is intact, 3 when the pass could be recovered only in
+part (or damage was found and repaired).  When nothing usable can be
+produced it raises :class:`~edge.errors.PassError` and changes nothing.
+
+:func:`validate_pass` (``edge pass validate``) lists every problem it finds
+(:mod:`edge.passes.validate`).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import sqlite3
+import tempfile
 import zlib
+from pathlib import Path
 
 import numpy as np
 
+from edge.atomic import atomic_path, write_text
 from edge.errors import PassError
-from edge.passes import codec
-from edge.passes.schema import DB_NAME, FORMAT_VERSION, FRAMES_NAME, THUMBS_NAME
-from edge.passes.store import WriterLock, connect, finalise, fsync_dir, pass_dir, read_meta
+from edge.passes.salvage import Rows, db_page_size, db_pages, frame_row, salvage_rows
+from edge.passes.schema import DB_NAME, FORMAT_VERSION, FRAMES_NAME, SCHEMA, THUMBS_NAME
+from edge.passes.store import WriterLock, finalise, fsync_dir, pass_dir, write_meta
+from edge.passes.validate import validate_pass  # noqa: F401  (public here since edge 0.1)
+from edge.passes.wal import parse_wal, read_shm_header
+
+#: Exit status of ``edge pass recover`` when the pass was recovered only in part.
+EXIT_PARTIAL = 3
+JOURNAL_NAME = "recover.journal"
+WAL_SUFFIX, SHM_SUFFIX = "-wal", "-shm"
 
 
 def recover_pass(path) -> dict:
-    """Finalise the interrupted pass at ``path``; return a report.
+    """Finalise an interrupted pass, or repair a damaged one, at ``path``; return a report.
 
-    Report keys: ``status`` (``"recovered"`` or ``"already complete"``),
-    ``frames``, ``dropped_frames`` (index rows whose bytes never reached the
-    disk, possible only for passes written with ``durable=False``),
-    ``truncated_bytes`` (uncommitted tail cut off), ``gt_source``.
+    Report keys:
+
+    - ``status``: ``"recovered"`` (an interrupted pass, now complete, nothing
+      lost), ``"recovered in part"`` (an interrupted pass with damage),
+      ``"repaired"`` (a complete pass that did not validate, rebuilt from
+      its intact frames) or ``"already complete"`` (a sound complete pass;
+      nothing lost, nothing to do);
+    - ``exit_status``: 0, or :data:`EXIT_PARTIAL` (3) when anything
+      committed was or may have been lost, or damage was found;
+    - ``frames`` kept, ``dropped_frames`` (lost), ``lost_frames`` (their
+      original indices, where known), ``truncated_bytes`` (cut off the data
+      files), ``kept_files`` (the ``.orig`` copies made), ``damage`` (what
+      was found wrong), ``notes`` (what else was done), ``gt_source``.
 
     Raises :class:`~edge.errors.PassError` if a writer is still running on
-    the pass, or if the database itself is unreadable.
+    the pass, or if no usable pass can be produced (then no file is changed).
     """
     directory = pass_dir(path)
-    db = directory / DB_NAME
     lock = WriterLock(directory)
     lock.acquire()
     try:
-        conn = connect(db, readonly=False)
+        notes = []
+        if (directory / JOURNAL_NAME).exists():
+            _roll_back(directory)
+            notes.append(f"an interrupted earlier recovery was rolled back ({JOURNAL_NAME})")
+        for stale in directory.glob(".recover-*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        work = Path(tempfile.mkdtemp(prefix=".recover-", dir=directory))
         try:
-            meta = read_meta(conn, db)
-            if meta.get("format_version") != FORMAT_VERSION:
-                raise PassError(f"{db}: pass format version {meta.get('format_version')!r} "
-                                f"is not {FORMAT_VERSION}; use a matching edge release")
-            n = conn.execute("SELECT count(*) FROM frames").fetchone()[0]
-            if meta.get("complete"):
-                if conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal":
-                    try:  # finalised while a reader was open: make it one file now
-                        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-                        conn.execute("PRAGMA journal_mode=DELETE")
-                    except sqlite3.OperationalError:
-                        pass
-                return {"status": "already complete", "frames": n, "dropped_frames": 0,
-                        "truncated_bytes": 0, "gt_source": meta.get("gt_source")}
-            dropped, truncated = _trim(conn, directory)
-            conn.execute("INSERT INTO events (t_mono, kind, detail) VALUES (NULL, 'recovered', ?)",
-                         (f"dropped_frames={dropped} truncated_bytes={truncated}",))
-            fields = finalise(conn, None, {"recovered": True})
+            report = _Recovery(directory, work).run()
         finally:
-            conn.close()
-        fsync_dir(directory)
+            shutil.rmtree(work, ignore_errors=True)
+        report["notes"] = notes + report["notes"]
+        return report
     finally:
         lock.release()
-    return {"status": "recovered", "frames": fields["frames"], "dropped_frames": dropped,
-            "truncated_bytes": truncated, "gt_source": fields["gt_source"]}
 
 
-def _trim(conn, directory) -> tuple[int, int]:
-    """Drop index rows past the data files' ends; cut the files to the committed length."""
-    sizes = {name: os.path.getsize(directory / name) if (directory / name).exists() else 0
-             for name in (FRAMES_NAME, THUMBS_NAME)}
-    rows = conn.execute(
-        "SELECT idx FROM frames WHERE offset + length > ? OR thumb_offset + thumb_length > ? "
-        "ORDER BY idx LIMIT 1", (sizes[FRAMES_NAME], sizes[THUMBS_NAME])).fetchone()
-    dropped = 0
-    if rows is not None:
-        first_bad = rows[0]
-        dropped = conn.execute("SELECT count(*) FROM frames WHERE idx >= ?", (first_bad,)).fetchone()[0]
-        conn.execute("DELETE FROM frames WHERE idx >= ?", (first_bad,))
-    ends = conn.execute("SELECT coalesce(max(offset + length), 0), "
-                        "coalesce(max(thumb_offset + thumb_length), 0) FROM frames").fetchone()
-    truncated = 0
-    for name, end in zip((FRAMES_NAME, THUMBS_NAME), ends, strict=True):
-        path = directory / name
-        with open(path, "ab") as fh:
-            size = fh.seek(0, os.SEEK_END)
-            if size > end:
-                fh.truncate(end)
-                truncated += size - end
-            fh.flush()
-            os.fsync(fh.fileno())
-    return dropped, truncated
+# -- the recovery ---------------------------------------------------------------
 
 
-def validate_pass(path, progress_desc: str | None = None) -> list[str]:
-    """Check the pass at ``path``; return the problems found (empty when it is sound).
+class _Recovery:
+    def __init__(self, directory: Path, work: Path) -> None:
+        self.dir = directory
+        self.work = work
+        self.db = directory / DB_NAME
+        self.wal = directory / (DB_NAME + WAL_SUFFIX)
+        self.shm = directory / (DB_NAME + SHM_SUFFIX)
+        self.damage: list[str] = []   # what was found wrong (exit status 3)
+        self.notes: list[str] = []    # what was done that is not damage
 
-    Checks: SQLite ``PRAGMA quick_check``; the pass is complete; frame
-    ``t_mono`` strictly increasing and ``t_wall`` finite; wheel times not
-    decreasing; every frame's JPEG matches its CRC and decodes; every
-    thumbnail is present, matches its CRC and has shape ``(117, 208, 3)``;
-    one finite ground-truth position per frame.
-    """
-    from edge.passes.reader import PassReader
-    from edge.progress import progress
+    # ---- reading ---------------------------------------------------------
+    def read_rows(self) -> Rows:
+        db_bytes = self.db.read_bytes()
+        wal_bytes = self.wal.read_bytes() if self.wal.exists() else b""
+        shm_bytes = self.shm.read_bytes() if self.shm.exists() else b""
+        page_size = db_page_size(db_bytes)
+        if page_size is None:
+            self.damage.append(f"{self.db}: the database header is damaged or not SQLite's")
+        wal = parse_wal(wal_bytes, page_size) if wal_bytes else None
+        wal_damaged = False
+        if wal is not None:
+            n = len(wal.frames)
+            if not wal.header_ok and (n or wal.size > 32):
+                self.damage.append(f"{self.wal}: header damaged ({wal.header_problem}); "
+                                   f"its {n} frame(s) were read with the salts they carry")
+                wal_damaged = True
+            if wal.damaged:
+                self.damage.append(
+                    f"{self.wal}: {len(wal.damaged)} of its {n} frame(s) fail their checksum "
+                    f"(first: frame {wal.damaged[0]}); the intact frames after them were kept")
+                wal_damaged = True
+            torn = [k for k in wal.damaged_after_commit if wal.frames[k].commit]
+            if torn:
+                self.damage.append(
+                    f"{self.wal}: frame {torn[0]} after the last intact commit is damaged and "
+                    "marks a commit; that batch is lost")
+                wal_damaged = True
+            shm = read_shm_header(shm_bytes) if shm_bytes else None
+            if shm is not None and shm.salts == wal.salts and shm.max_frame > wal.last_commit + 1:
+                self.damage.append(
+                    f"{self.wal}: its index ({self.shm.name}) names {shm.max_frame} committed "
+                    f"frames but only {wal.last_commit + 1} are intact: the log was truncated "
+                    "or damaged and the commits past it are lost")
+                wal_damaged = True
+            if wal.partial_bytes and not wal_damaged:
+                self.notes.append(f"{self.wal}: the last {wal.partial_bytes} bytes are a "
+                                  "frame that was never completed (uncommitted)")
+        if not wal_damaged and page_size is not None:
+            rows = self._rows_by_sqlite(db_bytes, wal_bytes)
+            if rows is not None:
+                return rows
+        size = page_size or (wal.page_size if wal is not None else 4096)
+        reserved = db_bytes[20] if page_size is not None else 0
+        versions = db_pages(db_bytes, size)
+        if wal is not None:
+            end = wal.last_commit
+            versions += [(f.index, f.pgno, wal.page(wal_bytes, f)) for f in wal.frames
+                         if f.intact and f.index <= end]
+        self.notes.append("rows were salvaged page by page from the database"
+                          + (" and its WAL" if wal is not None else ""))
+        return salvage_rows(versions, size, reserved)
 
-    problems: list[str] = []
-    reader = PassReader(path)
-    try:
-        check = reader._conn.execute("PRAGMA quick_check").fetchall()
-        if [r[0] for r in check] != ["ok"]:
-            problems.append(f"{reader.path / DB_NAME}: quick_check: "
-                            + "; ".join(r[0] for r in check[:5]))
-        if not reader.complete:
-            problems.append(f"{reader.path} is incomplete (interrupted recording); "
-                            "run `edge pass recover` on it")
-        t, tw = reader.times(), reader.wall_times()
-        if t.size > 1 and np.any(np.diff(t) <= 0):
-            i = int(np.argmax(np.diff(t) <= 0)) + 1
-            problems.append(f"frame {i}: t_mono {float(t[i])!r} is not after frame {i - 1}'s "
-                            f"{float(t[i - 1])!r}")
-        if not np.isfinite(tw).all():
-            problems.append("some frames have a non-finite t_wall")
-        wt, _ = reader.wheel()
-        if wt.size > 1 and np.any(np.diff(wt) < 0):
-            problems.append(f"wheel sample {int(np.argmax(np.diff(wt) < 0)) + 1}: time goes backwards")
-        size = (reader.meta.get("width"), reader.meta.get("height"))
-        bad_frames, bad_thumbs = [], []
-        items = range(len(reader))
-        if progress_desc:
-            items = progress(items, total=len(reader), desc=progress_desc, unit="frame")
-        for i in items:
-            try:
-                jpeg = reader.jpeg(i)
-                got = codec.jpeg_size(jpeg)
-                if got is None or (None not in size and got != size):
-                    raise PassError("size")
-                if codec.decode_jpeg(jpeg, codec.reduction_for(*got)) is None:
-                    raise PassError("decode")
-            except PassError:
-                bad_frames.append(i)
-            off, length, crc = (int(v) for v in reader._idx[i, 3:])
-            data = os.pread(reader._thumbs, length, off)
-            if zlib.crc32(data) != crc or codec.decode_thumbnail(data, reader.thumb_codec) is None:
-                bad_thumbs.append(i)
-        if bad_frames:
-            problems.append(f"{len(bad_frames)} frame(s) corrupt or not decodable in "
-                            f"{reader.path / FRAMES_NAME}, first: frame {bad_frames[0]}")
-        if bad_thumbs:
-            problems.append(f"{len(bad_thumbs)} thumbnail(s) missing or corrupt in "
-                            f"{reader.path / THUMBS_NAME}, first: frame {bad_thumbs[0]}")
+    def _rows_by_sqlite(self, db_bytes: bytes, wal_bytes: bytes) -> Rows | None:
+        """Rows read by SQLite from a copy (which replays the WAL copy), or ``None`` if damaged."""
+        image = self.work / "image.sqlite"
+        image.write_bytes(db_bytes)
+        if wal_bytes:
+            (self.work / ("image.sqlite" + WAL_SUFFIX)).write_bytes(wal_bytes)
         try:
-            pos = reader.positions()
-            if not np.isfinite(pos).all():
-                problems.append("ground truth holds non-finite positions")
-        except PassError as exc:
-            problems.append(str(exc))
-    finally:
-        reader.close()
-    return problems
+            conn = sqlite3.connect(image, isolation_level=None)
+            try:
+                check = [r[0] for r in conn.execute("PRAGMA integrity_check").fetchall()]
+                if check != ["ok"]:
+                    self.damage.append(f"{self.db}: integrity_check: " + "; ".join(check[:3]))
+                    return None
+                rows = Rows()
+                for key, value in conn.execute("SELECT key, value FROM meta"):
+                    try:
+                        rows.meta[key] = json.loads(value)
+                    except (TypeError, ValueError):
+                        rows.bad_meta.append(key)
+                for r in conn.execute("SELECT * FROM frames ORDER BY idx"):
+                    row = frame_row(tuple(r[1:]))
+                    if row is not None and isinstance(r[0], int):
+                        rows.frames[r[0]] = row
+                rows.wheel = {r[0]: (r[1], r[2]) for r in
+                              conn.execute("SELECT id, t_mono, ticks FROM wheel ORDER BY id")}
+                rows.imu = {r[0]: tuple(r[1:]) for r in
+                            conn.execute("SELECT * FROM imu ORDER BY id")}
+                rows.events = {r[0]: tuple(r[1:]) for r in
+                               conn.execute("SELECT id, t_mono, kind, detail FROM events ORDER BY id")}
+                rows.ground_truth = {r[0]: r[1] for r in
+                                     conn.execute("SELECT idx, position FROM ground_truth")}
+                return rows
+            finally:
+                conn.close()
+        except sqlite3.DatabaseError as exc:
+            self.damage.append(f"{self.db}: SQLite cannot read it ({exc})")
+            return None
+
+    # ---- deciding ----------------------------------------------------------
+    def run(self) -> dict:
+        rows = self.read_rows()
+        meta = dict(rows.meta)
+        if rows.bad_meta:
+            self.damage.append(f"{self.db}: meta values of {', '.join(sorted(rows.bad_meta))} "
+                               "are not JSON; they were dropped")
+        version = meta.get("format_version")
+        if version is None:
+            if not rows.frames:
+                raise PassError(
+                    f"{self.db}: neither the pass's metadata nor any frame row can be read "
+                    "from the database or its WAL; nothing usable can be recovered "
+                    "(no file was changed)")
+            self.damage.append(
+                f"{self.db}: the meta rows (format_version, route, metres_per_tick, ...) are "
+                f"unreadable although {len(rows.frames)} frame row(s) survive; a minimal "
+                "meta was rebuilt from the frames (no ground truth without metres_per_tick)")
+            meta = self._rebuild_meta(rows)
+        elif version != FORMAT_VERSION:
+            raise PassError(f"{self.db}: pass format version {version!r} is not "
+                            f"{FORMAT_VERSION}; use a matching edge release (no file was changed)")
+        complete = meta.get("complete") is True
+        kept, lost = self._select_frames(rows, complete)
+        wheel = self._select_wheel(rows)
+        if wheel and kept:  # frames past the end of a cut wheel log would get a wrong position
+            t_end = wheel[-1][1]
+            late = [k for k in kept if rows.frames[k][0] > t_end]
+            if late:
+                self.damage.append(f"{len(late)} frame(s) after the last readable wheel sample "
+                                   f"(from frame {late[0]}) were dropped: their ground truth "
+                                   "would be wrong")
+                kept = [k for k in kept if rows.frames[k][0] <= t_end]
+                lost = sorted(set(lost) | set(late))
+        wheel_rows = wheel if wheel is not None else [(i, *v) for i, v in sorted(rows.wheel.items())]
+        if rows.frames and not kept:
+            raise PassError(
+                f"{self.dir}: none of its {len(rows.frames)} frame row(s) has intact bytes "
+                f"in {FRAMES_NAME} and {THUMBS_NAME} ({'; '.join(self.damage) or 'all lost'}); "
+                "nothing usable can be recovered (no file was changed)")
+        gt_positions = None
+        if complete and meta.get("gt_source") == "given":
+            if all(k in rows.ground_truth for k in kept):
+                gt_positions = np.array([rows.ground_truth[k] for k in kept], dtype=np.float64)
+            else:
+                self.damage.append("the given ground-truth positions of some kept frames are "
+                                   "unreadable; the pass has no ground truth now")
+        if complete and meta.get("gt_source") == "wheel":
+            self._check_stored_gt(rows, kept, wheel_rows, meta)
+        has_wal = self.wal.exists() and self.wal.stat().st_size > 0
+        if complete and not self.damage and not lost and not has_wal:
+            return self._report("already complete", kept, lost, 0, [], meta.get("gt_source"))
+        return self._rebuild(rows, meta, complete, kept, lost, wheel_rows, gt_positions)
+
+    def _rebuild_meta(self, rows: Rows) -> dict:
+        from edge.passes import codec
+
+        meta = {"format_version": FORMAT_VERSION, "complete": False, "position_unit": "m",
+                "pass_id": self.dir.stem, "meta_lost": True}
+        first = rows.frames.get(0)
+        if first is not None:
+            with open(self.dir / THUMBS_NAME, "rb") as fh:
+                fh.seek(first[5])
+                head = fh.read(8)
+            meta["thumb_codec"] = "png" if head.startswith(b"\x89PNG") else "raw"
+            meta["thumb_shape"] = [117, 208, 3]
+            with open(self.dir / FRAMES_NAME, "rb") as fh:
+                fh.seek(first[2])
+                size = codec.jpeg_size(fh.read(first[3]))
+            if size is not None:
+                meta["width"], meta["height"] = size
+        return meta
+
+    def _select_frames(self, rows: Rows, complete: bool) -> tuple[list[int], list[int]]:
+        """(kept original indices, lost original indices), checking each frame's bytes."""
+        frames = rows.frames
+        p = 0
+        while p in frames and (p == 0 or frames[p][0] > frames[p - 1][0]):
+            p += 1
+        lost = []
+        beyond = [k for k in frames if k >= p]
+        if beyond:
+            top = max(beyond)
+            lost = list(range(p, top + 1))
+            why = ("missing" if p not in frames else
+                   f"its time {frames[p][0]!r} is not after frame {p - 1}'s")
+            self.damage.append(
+                f"frame rows {p}..{top} were dropped: row {p} is {why}, so only rows "
+                f"0..{p - 1} are a verified run")
+        sizes = {}
+        fds = {}
+        for name in (FRAMES_NAME, THUMBS_NAME):
+            try:
+                fds[name] = os.open(self.dir / name, os.O_RDONLY)
+                sizes[name] = os.fstat(fds[name]).st_size
+            except FileNotFoundError:
+                sizes[name] = -1
+                if p:
+                    self.damage.append(f"{self.dir / name} is missing")
+        kept, missing, corrupt = [], [], []
+        try:
+            for k in range(p):
+                _t, _tw, off, length, crc, toff, tlen, tcrc = frames[k]
+                ok = True
+                for name, o, n, c in ((FRAMES_NAME, off, length, crc), (THUMBS_NAME, toff, tlen, tcrc)):
+                    if sizes[name] < o + n:
+                        ok = False
+                        missing.append(k)
+                        break
+                    if zlib.crc32(os.pread(fds[name], n, o)) != c:
+                        ok = False
+                        corrupt.append(k)
+                        break
+                if ok:
+                    kept.append(k)
+        finally:
+            for fd in fds.values():
+                os.close(fd)
+        if missing:
+            self.damage.append(
+                f"{len(missing)} frame(s) have no bytes in the data files (first: frame "
+                f"{missing[0]}); {'truncated or missing files' if complete else 'never written'}")
+        if corrupt:
+            self.damage.append(f"{len(corrupt)} frame(s) fail their CRC-32 (first: frame "
+                               f"{corrupt[0]}): their bytes are corrupt")
+        return kept, sorted(set(lost) | set(missing) | set(corrupt))
+
+    def _select_wheel(self, rows: Rows) -> list | None:
+        """The wheel rows as ``[(id, t, ticks)]`` when some were lost (cut at the loss), else ``None``."""
+        ids = sorted(rows.wheel)
+        good = []
+        for n, i in enumerate(ids, start=1):
+            t, ticks = rows.wheel[i]
+            if i != n or (good and t < good[-1][1]):
+                break
+            good.append((i, t, ticks))
+        if len(good) == len(ids):
+            return None
+        self.damage.append(f"wheel rows after id {len(good)} were dropped "
+                           f"({len(ids) - len(good)} row(s) after a missing or out-of-order one)")
+        return good
+
+    def _check_stored_gt(self, rows, kept, wheel_rows, meta) -> None:
+        from edge.passes.groundtruth import positions_from_wheel
+
+        mpt = meta.get("metres_per_tick")
+        if not (wheel_rows and mpt and kept):
+            return
+        w = np.array([(t, k) for _i, t, k in wheel_rows], dtype=np.float64)
+        t = np.array([rows.frames[k][0] for k in kept])
+        expected = positions_from_wheel(t, w[:, 0], w[:, 1], mpt)
+        stored = np.array([rows.ground_truth.get(k, np.nan) for k in kept], dtype=np.float64)
+        bad = ~np.isclose(stored, expected, rtol=1e-9, atol=1e-12)
+        if bad.any():
+            i = int(np.argmax(bad))
+            self.damage.append(f"stored ground truth of frame {kept[i]} ({stored[i]!r}) is not "
+                               f"the wheel log's {float(expected[i])!r}; recomputed from the wheel log")
+
+    # ---- building and replacing ------------------------------------------
+    def _rebuild(self, rows, meta, complete, kept, lost, wheel_rows, gt_positions) -> dict:
+        ends = [0, 0]
+        for k in kept:
+            f = rows.frames[k]
+            ends[0] = max(ends[0], f[2] + f[3])
+            ends[1] = max(ends[1], f[5] + f[6])
+        cuts = {}
+        if not complete:  # an interrupted pass: cut the data files' uncommitted tails
+            for name, end in zip((FRAMES_NAME, THUMBS_NAME), ends, strict=True):
+                path = self.dir / name
+                if path.exists() and path.stat().st_size > end:
+                    cuts[name] = (end, path.stat().st_size)
+        self._tail_estimate(rows, meta, kept, cuts)
+        truncated = sum(size - end for end, size in cuts.values())
+        if complete and not self.damage and not lost:
+            status = "already complete"
+        elif complete:
+            status = "repaired"
+        else:
+            status = "recovered in part" if self.damage or lost else "recovered"
+        kept_files: list[str] = []
+        journal = self.dir / JOURNAL_NAME
+        journal_written = False
+        try:
+            with atomic_path(self.db) as tmp:
+                gt = self._write_db(tmp, rows, meta, complete, status, kept, lost, wheel_rows,
+                                    gt_positions, truncated)
+                self._verify(tmp, kept, ends)
+                entries = self._keep_originals(cuts, kept_files)
+                write_text(journal, json.dumps(entries, indent=1))
+                journal_written = True
+                for p in (self.wal, self.shm):
+                    if p.exists():
+                        p.unlink()
+                for name, (end, _size) in cuts.items():
+                    with open(self.dir / name, "r+b") as fh:
+                        fh.truncate(end)
+                        os.fsync(fh.fileno())
+        except BaseException:
+            if journal_written:
+                _roll_back(self.dir)
+            raise
+        fsync_dir(self.dir)
+        journal.unlink()
+        fsync_dir(self.dir)
+        return self._report(status, kept, lost, truncated, kept_files, gt)
+
+    def _tail_estimate(self, rows, meta, kept, cuts) -> None:
+        """Say how many frames' bytes lie past the last kept frame, and flag lost commits."""
+        if THUMBS_NAME not in cuts:
+            return
+        end, size = cuts[THUMBS_NAME]
+        with open(self.dir / THUMBS_NAME, "rb") as fh:
+            fh.seek(end)
+            tail = fh.read(size - end)
+        n = count_thumbnails(tail, meta.get("thumb_codec", "raw"))
+        beyond_rows = n - sum(1 for f in rows.frames.values() if f[5] >= end)
+        batch = meta.get("commit_frames")
+        if isinstance(batch, int) and beyond_rows > batch:
+            self.damage.append(
+                f"the data files hold {n} whole frame(s) past the last kept one, more than "
+                f"one uncommitted batch ({batch}): index rows of committed frames were lost; "
+                f"their bytes are kept in {THUMBS_NAME}.tail.orig and {FRAMES_NAME}.tail.orig")
+        elif n:
+            self.notes.append(f"{n} frame(s) past the last committed one were never committed")
+
+    def _write_db(self, tmp, rows, meta, complete, status, kept, lost, wheel_rows,
+                  gt_positions, truncated) -> None:
+        conn = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            conn.executescript(SCHEMA)
+            conn.execute("BEGIN")
+            write_meta(conn, meta)
+            conn.executemany("INSERT INTO frames VALUES (?,?,?,?,?,?,?,?,?)",
+                             [(n, *rows.frames[k]) for n, k in enumerate(kept)])
+            conn.executemany("INSERT INTO wheel (id, t_mono, ticks) VALUES (?,?,?)",
+                             wheel_rows)
+            conn.executemany("INSERT INTO imu VALUES (?,?,?,?,?,?,?,?)",
+                             [(i, *v) for i, v in sorted(rows.imu.items())])
+            conn.executemany("INSERT INTO events (id, t_mono, kind, detail) VALUES (?,?,?,?)",
+                             [(i, *v) for i, v in sorted(rows.events.items())])
+            if complete and status == "already complete":
+                conn.executemany("INSERT INTO ground_truth VALUES (?, ?)",
+                                 [(n, rows.ground_truth[k]) for n, k in enumerate(kept)
+                                  if k in rows.ground_truth])
+            detail = (f"dropped_frames={len(lost)} truncated_bytes={truncated}"
+                      + (f" lost_frames={frame_ranges(lost)}" if lost else ""))
+            if status != "already complete":
+                conn.execute("INSERT INTO events (t_mono, kind, detail) VALUES (NULL, ?, ?)",
+                             ("repaired" if complete else "recovered", detail))
+            conn.execute("COMMIT")
+            if status != "already complete":
+                extra = {"repaired": True} if complete else {"recovered": True}
+                if lost:
+                    extra["lost_frames"] = lost
+                if complete and meta.get("gt_source") == "given" and gt_positions is None:
+                    conn.execute("DELETE FROM ground_truth")
+                meta = {**meta, **finalise(conn, gt_positions, extra)}
+            conn.execute("PRAGMA journal_mode=DELETE")
+        finally:
+            conn.close()
+        return meta.get("gt_source")
+
+    def _verify(self, tmp, kept, ends) -> None:
+        """Check the new database before anything is replaced; raise PassError if unsound."""
+        conn = sqlite3.connect(f"{Path(tmp).resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            problems = []
+            check = [r[0] for r in conn.execute("PRAGMA integrity_check").fetchall()]
+            if check != ["ok"]:
+                problems.append("integrity_check: " + "; ".join(check[:3]))
+            meta = {k: json.loads(v) for k, v in conn.execute("SELECT key, value FROM meta")}
+            if meta.get("format_version") != FORMAT_VERSION or meta.get("complete") is not True:
+                problems.append("meta lacks format_version/complete")
+            got = conn.execute("SELECT * FROM frames ORDER BY idx").fetchall()
+            if [r[0] for r in got] != list(range(len(kept))) or meta.get("frames") != len(kept):
+                problems.append("frame indices are not 0..K-1")
+            with open(self.dir / FRAMES_NAME, "rb") if kept else _nothing() as fj, \
+                    open(self.dir / THUMBS_NAME, "rb") if kept else _nothing() as ft:
+                for r in got:
+                    for fh, off, length, crc, end in ((fj, r[3], r[4], r[5], ends[0]),
+                                                      (ft, r[6], r[7], r[8], ends[1])):
+                        fh.seek(off)
+                        if zlib.crc32(fh.read(length)) != crc or off + length > end:
+                            problems.append(f"frame {r[0]}: bytes do not match their CRC")
+                            break
+            gt = conn.execute("SELECT count(*) FROM ground_truth").fetchone()[0]
+            if meta.get("gt_source") in ("wheel", "given") and gt != len(kept):
+                problems.append(f"ground truth has {gt} rows for {len(kept)} frames")
+            if problems:
+                raise PassError(f"{self.dir}: the recovered database did not verify "
+                                f"({'; '.join(problems[:3])}); no file was changed")
+        finally:
+            conn.close()
+
+    def _keep_originals(self, cuts: dict, kept_files: list) -> dict:
+        """Copy what will change to ``.orig`` files (fsynced); return the journal's entries."""
+        entries = {"copies": [], "tails": []}
+        for live in (self.db, self.wal, self.shm):
+            if live.exists():
+                orig = _unique(live.with_name(live.name + ".orig"))
+                _copy_synced(live, orig)
+                entries["copies"].append([live.name, orig.name])
+                kept_files.append(orig.name)
+        for name, (end, size) in cuts.items():
+            orig = _unique(self.dir / f"{name}.tail.orig")
+            with open(self.dir / name, "rb") as src, open(orig, "wb") as dst:
+                src.seek(end)
+                shutil.copyfileobj(src, dst)
+                dst.flush()
+                os.fsync(dst.fileno())
+            entries["tails"].append([name, end, size, orig.name])
+            kept_files.append(orig.name)
+        fsync_dir(self.dir)
+        return entries
+
+    def _report(self, status, kept, lost, truncated, kept_files, gt) -> dict:
+        partial = bool(self.damage or lost)
+        return {"status": status, "exit_status": EXIT_PARTIAL if partial else 0,
+                "frames": len(kept), "dropped_frames": len(lost), "lost_frames": lost,
+                "truncated_bytes": truncated, "kept_files": kept_files,
+                "damage": list(self.damage), "notes": list(self.notes), "gt_source": gt}
+
+
+# -- helpers ----------------------------------------------------------------------
+
+
+class _nothing:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+def frame_ranges(indices: list[int]) -> str:
+    """``[3, 4, 5, 9]`` -> ``"3-5,9"``."""
+    out, start = [], None
+    for i, k in enumerate(indices):
+        if start is None:
+            start = k
+        if i + 1 == len(indices) or indices[i + 1] != k + 1:
+            out.append(str(start) if start == k else f"{start}-{k}")
+            start = None
+    return ",".join(out)
+
+
+def _unique(path: Path) -> Path:
+    """``path`` if it does not exist, else ``path.1``, ``path.2``, ..."""
+    if not path.exists():
+        return path
+    n = 1
+    while path.with_name(f"{path.name}.{n}").exists():
+        n += 1
+    return path.with_name(f"{path.name}.{n}")
+
+
+def _copy_synced(src: Path, dst: Path) -> None:
+    with open(src, "rb") as fi, open(dst, "xb") as fo:
+        shutil.copyfileobj(fi, fo)
+        fo.flush()
+        os.fsync(fo.fileno())
+
+
+def _roll_back(directory: Path) -> None:
+    """Undo a recovery interrupted while it replaced files (from ``recover.journal``)."""
+    journal = directory / JOURNAL_NAME
+    try:
+        entries = json.loads(journal.read_text())
+        copies, tails = entries["copies"], entries["tails"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise PassError(f"{journal}: an interrupted recovery left a journal that cannot be "
+                        f"read ({exc}); restore the files from their .orig copies by hand, "
+                        "then delete it") from None
+    for live, orig in copies:  # pass.sqlite first, then its -wal and -shm
+        with atomic_path(directory / live) as tmp:
+            shutil.copyfile(directory / orig, tmp)
+    for name, end, size, orig in tails:
+        path = directory / name
+        if path.stat().st_size != size:
+            with open(path, "r+b") as fh, open(directory / orig, "rb") as src:
+                fh.truncate(end)
+                fh.seek(end)
+                shutil.copyfileobj(src, fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+    fsync_dir(directory)
+    journal.unlink()
+
+
+def count_thumbnails(data: bytes, thumb_codec: str) -> int:
+    """How many whole thumbnails ``data`` (a run of ``thumbs.bin``) holds."""
+    from edge.passes.codec import THUMB_BYTES
+
+    if thumb_codec == "raw":
+        return len(data) // THUMB_BYTES
+    n, i = 0, 0
+    while data.startswith(b"\x89PNG\r\n\x1a\n", i):
+        i += 8
+        while i + 8 <= len(data):
+            length = int.from_bytes(data[i:i + 4], "big")
+            kind = data[i + 4:i + 8]
+            i += 12 + length
+            if kind == b"IEND":
+                break
+        else:
+            return n
+        if i > len(data):
+            return n
+        n += 1
+    return n

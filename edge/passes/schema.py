@@ -74,8 +74,9 @@ CREATE TABLE IF NOT EXISTS ground_truth (
 
 #: Keys the writer owns; users may not set them.
 RESERVED_META = frozenset(
-    {"format_version", "complete", "recovered", "frames", "thumb_shape", "gt_source",
-     "thumb_codec", "jpeg_quality", "created_wall"}
+    {"format_version", "complete", "recovered", "repaired", "lost_frames", "meta_lost",
+     "frames", "thumb_shape", "gt_source", "thumb_codec", "jpeg_quality", "created_wall",
+     "commit_frames"}
 )
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")

@@ -114,6 +114,7 @@ class PassWriter:
             "thumb_codec": thumb_codec,
             "thumb_shape": [117, 208, 3],
             "jpeg_quality": jpeg_quality,
+            "commit_frames": commit_frames,
             "created_wall": time.time(),
         }
         self._conn.execute("BEGIN")
