@@ -5,13 +5,20 @@ worker processes (one BLAS/OpenCV thread each, so the cores are not
 oversubscribed) or in this process when ``jobs == 1``; results come back in
 the order of ``items``.  ``func`` must be a module-level function and the
 items picklable.
+
+The workers are started with ``spawn`` (a fresh interpreter each), never
+``fork``: by the time the jobs run, this process has usually started the
+native thread pools of OpenCV, onnxruntime and BLAS, and a forked child
+inherits their locks in whatever state the other threads left them -- a
+worker then waits forever in ``cv2.setNumThreads``.  A spawned worker
+imports what the job needs itself, with one thread per library set before
+those imports.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import sys
 from collections.abc import Callable, Sequence
 from typing import TypeVar
 
@@ -21,8 +28,17 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
+#: Thread-count variables of the native libraries, set to 1 in every worker before it imports them.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                    "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+#: The start method of the workers (see the module docstring: never fork).
+START_METHOD = "spawn"
+
+
 def _one_thread() -> None:
-    os.environ["OMP_NUM_THREADS"] = "1"
+    for name in THREAD_VARIABLES:
+        os.environ[name] = "1"
     try:
         from threadpoolctl import threadpool_limits
 
@@ -51,8 +67,7 @@ def run_jobs(
         return []
     if jobs <= 1 or len(items) == 1:
         return [func(it) for it in progress(items, total=len(items), desc=desc, unit=unit)]
-    method = "fork" if sys.platform.startswith("linux") else "spawn"
-    ctx = mp.get_context(method)
+    ctx = mp.get_context(START_METHOD)
     results: list = [None] * len(items)
     with ctx.Pool(min(jobs, len(items)), initializer=_one_thread) as pool:
         done = pool.imap(_call, [(func, it) for it in items], chunksize=1)
