@@ -35,7 +35,7 @@ def test_word_cells_with_one_cell_is_exact_ha():
 
 
 def test_fast_encoding_in_encode_pass_matches_word_cells(tmp_path):
-    from edge.evaluate.features import VocabRef, cells_ref
+    from edge.evaluate.vocabularies import VocabRef, cells_ref
     from edge.vocab.cells import word_cells
 
     voc = _vocab()

@@ -23,7 +23,6 @@ ends of a pass the window is padded exactly as on the device
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -32,39 +31,7 @@ import numpy as np
 from edge.atomic import atomic_path
 from edge.evaluate import cache
 from edge.evaluate.dataset import PassInfo
-
-
-@dataclass(frozen=True)
-class VocabRef:
-    """A trained vocabulary on disk: ``name`` is unique per route and method."""
-
-    name: str
-    encoding: str  # "ha", "vlad" or "ha_cells" (HA through the fast path's word cells)
-    path: str  # the saved vocabulary (.npz of (K, D) float32 words)
-    key: str
-    cells: int = 0  # "ha_cells": cells of edge.vocab.cells.word_cells ...
-    cells_seed: int = 0  # ... the seed of their k-means ...
-    spill: float = 0.0  # ... their spill (a share of K) ...
-    samples: tuple[str, ...] = ()  # ... chosen from the vocabulary's training samples (.npy)
-
-
-def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
-              samples=()) -> VocabRef:
-    """The fast encoder of the HA vocabulary ``ref``: the same words, searched in ``cells`` cells.
-
-    Its encodings are :meth:`edge.vocab.cells.WordCells.encode` of
-    ``word_cells(vocabulary, cells, seed, spill=spill, descriptors=...)``, the
-    histogram the fast ONNX graph (:func:`edge.graphs.cells.build_cells_model`)
-    computes; the spilled words are chosen from ``samples``, the ``.npy``
-    descriptor samples the vocabulary was trained on (from the words alone
-    when there are none).
-    """
-    samples = tuple(str(p) for p in samples)
-    return VocabRef(name=f"{ref.name}-cells{cells}" + (f"-spill{spill:g}" if spill else ""),
-                    encoding="ha_cells", path=ref.path,
-                    key=cache.key(stage="cells", vocab=ref.key, cells=cells, seed=seed,
-                                  spill=float(spill), spill_from=bool(samples)),
-                    cells=cells, cells_seed=seed, spill=float(spill), samples=samples)
+from edge.evaluate.vocabularies import VocabRef, load_words
 
 
 @lru_cache(maxsize=64)
@@ -204,7 +171,6 @@ def encode_pass(
     Returns the ``.npy`` paths in the order of ``vocabs`` (one path when raw).
     """
     from edge.evaluate.encode import MultiEncoder
-    from edge.evaluate.vocabularies import load_words
 
     targets = [None] if vocabs is None else list(vocabs)
     paths = [encoding_path(out, info, method, v, backend, stride) for v in targets]

@@ -11,7 +11,7 @@ the rows (:mod:`edge.evaluate.config`) and a preset, runs
 
 Fast-path rows (:attr:`edge.evaluate.config.Row.fast`) reuse their exact
 row's HA vocabularies: stage 3 also encodes each pass through that
-vocabulary's word cells (:func:`edge.evaluate.features.cells_ref`), and
+vocabulary's word cells (:func:`edge.evaluate.vocabularies.cells_ref`), and
 stage 4 scores those histograms with the exact chi2 kernel (``cells``) or
 with the fast path's projected kernel (``cells+projected``).
 
@@ -32,12 +32,12 @@ import numpy as np
 from edge.evaluate import cache
 from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
 from edge.evaluate.dataset import PassInfo
-from edge.evaluate.features import VocabRef, cells_ref, encode_pass, sample_descriptors
+from edge.evaluate.features import encode_pass, sample_descriptors
 from edge.evaluate.matching import MatchJob, run_match
 from edge.evaluate.parallel import run_jobs
 from edge.evaluate.protocol import leave_one_journey_out
 from edge.evaluate.summary import summarise_rows
-from edge.evaluate.vocabularies import train, vocab_ref
+from edge.evaluate.vocabularies import VocabRef, cells_ref, train, vocab_ref
 
 
 def method_status(method: str, backend: str = "onnx") -> str | None:

@@ -16,13 +16,46 @@ training (:func:`check_not_trained_on`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from edge.errors import EvaluationError
 from edge.evaluate import cache
-from edge.evaluate.features import VocabRef
+
+
+@dataclass(frozen=True)
+class VocabRef:
+    """A trained vocabulary on disk: ``name`` is unique per route and method."""
+
+    name: str
+    encoding: str  # "ha", "vlad" or "ha_cells" (HA through the fast path's word cells)
+    path: str  # the saved vocabulary (.npz of (K, D) float32 words)
+    key: str
+    cells: int = 0  # "ha_cells": cells of edge.vocab.cells.word_cells ...
+    cells_seed: int = 0  # ... the seed of their k-means ...
+    spill: float = 0.0  # ... their spill (a share of K) ...
+    samples: tuple[str, ...] = ()  # ... chosen from the vocabulary's training samples (.npy)
+
+
+def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
+              samples=()) -> VocabRef:
+    """The fast encoder of the HA vocabulary ``ref``: the same words, searched in ``cells`` cells.
+
+    Its encodings are :meth:`edge.vocab.cells.WordCells.encode` of
+    ``word_cells(vocabulary, cells, seed, spill=spill, descriptors=...)``, the
+    histogram the fast ONNX graph (:func:`edge.graphs.cells.build_cells_model`)
+    computes; the spilled words are chosen from ``samples``, the ``.npy``
+    descriptor samples the vocabulary was trained on (from the words alone
+    when there are none).
+    """
+    samples = tuple(str(p) for p in samples)
+    return VocabRef(name=f"{ref.name}-cells{cells}" + (f"-spill{spill:g}" if spill else ""),
+                    encoding="ha_cells", path=ref.path,
+                    key=cache.key(stage="cells", vocab=ref.key, cells=cells, seed=seed,
+                                  spill=float(spill), spill_from=bool(samples)),
+                    cells=cells, cells_seed=seed, spill=float(spill), samples=samples)
 
 
 def vocab_ref(
