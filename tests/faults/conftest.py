@@ -24,3 +24,30 @@ def ref_root(tmp_path_factory):
 @pytest.fixture(scope="session")
 def is_root() -> bool:
     return os.geteuid() == 0
+
+
+@pytest.fixture
+def small_fs(tmp_path):
+    """A factory of small tmpfs mounts (root only): ``small_fs(size="2m")`` -> its directory.
+
+    Unmounted at teardown.  Skips with the reason when not root or when mount fails.
+    """
+    import subprocess
+
+    mounted = []
+
+    def make(size: str = "2m"):
+        if os.geteuid() != 0:
+            pytest.skip("a small filesystem needs root (mount -t tmpfs); run the suite as root")
+        d = tmp_path / f"fs{len(mounted)}"
+        d.mkdir()
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)],
+                           capture_output=True, text=True, timeout=30)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs at {d}: {r.stderr.strip()}")
+        mounted.append(d)
+        return d
+
+    yield make
+    for d in reversed(mounted):
+        subprocess.run(["umount", "-l", str(d)], capture_output=True, timeout=30)

@@ -11,7 +11,7 @@ the outcome one verdict:
 ``identical``
     exit status 0 and the same answer as on the undamaged input;
 ``traceback``, ``internal error``, ``hang``, ``silent wrong``,
-``lost frames``, ``debris``, ``bad exit``, ``unclear error``
+``lost frames``, ``debris``, ``bad exit``, ``unclear error``, ``no resume``
     defects: a Python traceback; ``edge: internal error`` (status 70); no
     answer within the timeout; status 0 with another answer; a frame that
     was committed (readable by its bytes, CRC and time) before the command
@@ -19,7 +19,8 @@ the outcome one verdict:
     ``edge pass recover`` keeps; a stray ``.<name>.<pid>-<token>.tmp``
     temporary or an output file that differs from the clean run's (a
     truncated one); an exit status no one documents (2, a signal); a failure
-    without its ``edge: error:`` line.
+    without its ``edge: error:`` line; a command that, rerun after a crash,
+    fails instead of resuming (``no resume``).
 
 The frame check reads passes on its own (``sqlite3`` and the data files, as
 docs/PASS_FORMAT.md describes them), not through ``edge.passes``.
@@ -57,9 +58,10 @@ LOST_FRAMES = "lost frames"
 DEBRIS = "debris"
 BAD_EXIT = "bad exit"
 UNCLEAR = "unclear error"
+NO_RESUME = "no resume"
 
 GOOD = (CLEAN_ERROR, IDENTICAL)
-DEFECTS = (TRACEBACK, INTERNAL, HANG, SILENT_WRONG, LOST_FRAMES, DEBRIS, BAD_EXIT, UNCLEAR)
+DEFECTS = (TRACEBACK, INTERNAL, HANG, SILENT_WRONG, LOST_FRAMES, DEBRIS, BAD_EXIT, UNCLEAR, NO_RESUME)
 VERDICTS = GOOD + DEFECTS
 
 #: The default timeout of one command (seconds); hangs fail fast.
@@ -169,21 +171,27 @@ def classify(out: Outcome, answer, reference, documented=()) -> tuple[str, str]:
     return SILENT_WRONG, f"exit 0 with another answer: {_difference(answer, ref_answer)}"
 
 
-def _difference(a, b) -> str:
+def _difference(a, b, where: str = "") -> str:
+    """Where ``a`` first differs from ``b``, briefly."""
     if isinstance(a, dict) and isinstance(b, dict):
-        keys = sorted({*a, *b}, key=str)
-        diff = [k for k in keys if a.get(k) != b.get(k)]
-        return "differs in " + ", ".join(map(str, diff[:6])) + (f" ({str(a.get(diff[0]))[:80]!r} "
-                                                               f"vs {str(b.get(diff[0]))[:80]!r})"
-                                                               if diff else "")
+        for k in sorted({*a, *b}, key=str):
+            if a.get(k) != b.get(k):
+                return _difference(a.get(k), b.get(k), f"{where}.{k}")
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        if len(a) != len(b):
+            return f"{where or 'answer'}: {len(a)} items vs {len(b)} in the clean run"
+        for i, (x, y) in enumerate(zip(a, b)):
+            if x != y:
+                return _difference(x, y, f"{where}[{i}]")
     sa, sb = str(a), str(b)
     i = next((k for k in range(min(len(sa), len(sb))) if sa[k] != sb[k]), min(len(sa), len(sb)))
-    return f"at char {i}: {sa[max(0, i - 30):i + 50]!r} vs {sb[max(0, i - 30):i + 50]!r}"
+    return (f"{where or 'answer'}: {sa[max(0, i - 30):i + 60]!r} vs clean "
+            f"{sb[max(0, i - 30):i + 60]!r}")
 
 
 def worst(*verdicts: tuple[str, str]) -> tuple[str, str]:
     """The most serious of several (verdict, detail) pairs."""
-    order = [HANG, TRACEBACK, INTERNAL, BAD_EXIT, LOST_FRAMES, DEBRIS, SILENT_WRONG, UNCLEAR,
+    order = [HANG, TRACEBACK, INTERNAL, BAD_EXIT, LOST_FRAMES, NO_RESUME, DEBRIS, SILENT_WRONG, UNCLEAR,
              CLEAN_ERROR, IDENTICAL]
     return min(verdicts, key=lambda v: order.index(v[0]))
 
@@ -390,8 +398,9 @@ def tree_digest(root: Path) -> dict[str, str]:
 
 # --------------------------------------------------------------------------- indexes
 
-#: Columns that hold timings or wall-clock times, left out of index dumps.
-VOLATILE_INDEX = {("meta", "created_wall"), ("indexed_passes", "seconds"),
+#: Columns that hold timings or wall-clock times (and the catalog checksum, which covers
+#: them), left out of index dumps.
+VOLATILE_INDEX = {("meta", "created_wall"), ("meta", "catalog_sha256"), ("indexed_passes", "seconds"),
                   ("indexed_passes", "t_wall_done")}
 
 

@@ -115,7 +115,7 @@ def _norm(text: str, base: Path) -> str:
     return text.replace(str(base), "<W>")
 
 
-def raw_pass_state(pass_dir: Path) -> dict | str:
+def raw_pass_state(pass_dir: Path, ignore=()) -> dict | str:
     """A pass's content read without edge: meta (no wall-clock keys but created_wall), frames, ground truth."""
     import shutil
     import sqlite3
@@ -131,7 +131,7 @@ def raw_pass_state(pass_dir: Path) -> dict | str:
             conn = sqlite3.connect(Path(tmp) / "pass.sqlite")
             try:
                 meta = {k: v for k, v in conn.execute("SELECT key, value FROM meta")
-                        if not (k.endswith("_wall") and k != "created_wall")}
+                        if not (k.endswith("_wall") and k != "created_wall") and k not in ignore}
                 gt = conn.execute("SELECT idx, position FROM ground_truth ORDER BY idx").fetchall()
                 wheel = conn.execute("SELECT count(*) FROM wheel").fetchone()[0]
             finally:
@@ -265,3 +265,54 @@ def _failed_outputs(cmd, paths, ref_paths, ref_case, case_dir, index_before) -> 
         if not isinstance(after, dict) or after.get("integrity") != ["ok"]:
             return h.DEBRIS, f"failed and left the index unreadable: {str(after)[:200]}"
     return h.IDENTICAL, ""
+
+
+# --------------------------------------------------------------------------- writers
+
+@dataclasses.dataclass(frozen=True)
+class Writer:
+    """A command that writes an output: ``{dest}`` is where (on the faulty filesystem)."""
+    argv: tuple[str, ...]
+    output: str  # the output's path relative to {dest}
+    kind: str  # file (compare bytes), tree (files compared by bytes), passes, index, record
+    inputs: tuple[str, ...] = ()  # world keys read
+    existing: tuple[str, ...] = ()  # world keys staged onto the faulty filesystem first (opened for writing)
+    timeout: float = 60.0
+
+
+WRITERS: dict[str, Writer] = {
+    "record": Writer(("record", "-c", "{dest}/record.toml", "--seconds", "30"), "rec", "record"),
+    "index add": Writer(("index", "add", "--index", "{dest}/index.sqlite", "--model", "{model}",
+                         "{passes}"), "index.sqlite", "index", ("model", "passes")),
+    "index add (existing index)": Writer(("index", "add", "--index", "{dest}/index.sqlite", "--model",
+                                          "{model}", "{passes}"), "index.sqlite", "index",
+                                         ("model", "passes"), existing=("index",)),
+    "synth": Writer(("synth", "--out", "{dest}/site", "--corridors", "1", "--passes", "3", "--lengths",
+                     "4", "--jobs", "1", "--seed", "0"), "site", "passes"),
+    "import": Writer(("import", "sequence", "{images}", "--route", "C1", "--pass-id", "C1_P09",
+                      "--out", "{dest}/imp"), "imp", "passes", ("images",)),
+    "pass export": Writer(("pass", "export", "{pass}", "--out", "{dest}/exp"), "exp", "tree", ("pass",)),
+    "pass recover": Writer(("pass", "recover", "{dest}/rec/interrupted.pass"), "rec/interrupted.pass",
+                           "recover", existing=("wal pass",)),
+    "vocab train": Writer(("vocab", "train", "--method", "sf_gabor", "--k", "32", "--frames-per-pass", "5",
+                           "--descriptors-per-frame", "50", "--iterations", "5", "--exclude", "C1_P03",
+                           "--out", "{dest}/v.npz", "{passes}"), "v.npz", "file", ("passes",)),
+    "graph build": Writer(("graph", "build", "--method", "sf_gabor", "--encoding", "ha", "--vocab",
+                           "{vocab}", "--out", "{dest}/m.onnx"), "m.onnx", "file", ("vocab",)),
+    "describe": Writer(("describe", "--method", "sf_gabor", "--save", "{dest}/desc", "{images}/f0.jpg",
+                        "{images}/f1.jpg", "{images}/f2.jpg", "{images}/f3.jpg"), "desc", "tree",
+                       ("images",)),
+}
+
+#: The canonical name of a writer's row in the matrix.
+WRITER_ROW = {"index add (existing index)": "index add"}
+
+
+def writer_argv(w: Writer, inputs: dict[str, Path], dest: Path) -> list[str]:
+    paths = {**{k: str(v) for k, v in inputs.items()}, "dest": str(dest)}
+    out = []
+    for a in w.argv:
+        for key, p in paths.items():
+            a = a.replace("{" + key + "}", p)
+        out.append(a)
+    return out
