@@ -34,23 +34,34 @@ from edge.index.store import EncodingSet
 
 
 def likelihoods(scores: np.ndarray, sharpness: float = 8.0,
-                median: float | None = None) -> np.ndarray:
+                median: float | None = None, spread: float | None = None) -> np.ndarray:
     """Turn similarity scores ``(N,)`` into likelihoods ``(N,)`` in ``(0, 1]``, best = 1.
 
-    Scale-free: ``z = (s - median) / (max - median)`` puts the median row at 0
-    and the best at 1, then ``L = exp(sharpness * (z - 1))``.  The scores' own
-    scale (chi2 near 1, Hellinger in -1..1, negative distances) does not
-    matter; ``sharpness`` sets how much better the best must be to dominate
-    (``exp(-sharpness)`` is the likelihood of a median row).  ``median``: a
-    known (or estimated) median of the scores; ``None`` computes it.
+    Scale-free: ``z = (s - median) / spread`` with ``spread = max - median``
+    puts the median row at 0 and the best at 1, then
+    ``L = exp(sharpness * (z - 1))``.  The scores' own scale (chi2 near 1,
+    Hellinger in -1..1, negative distances) does not matter; ``sharpness``
+    sets how much better the best must be to dominate (``exp(-sharpness)``
+    is the likelihood of a median row).  ``median``: a known (or estimated)
+    median of the scores, ``None`` computes it; ``spread``: a known margin
+    of the best over the median (a windowed query scores only some rows),
+    ``None`` takes these scores' best.  When the spread is not a finite
+    positive number nothing stands out, and every likelihood is 1.
+
+    This is the one likelihood of ``edge``: the matchers' confidence and the
+    temporal filter's observation model (:mod:`edge.localize.filter`) use it.
     """
     s = np.asarray(scores, dtype=np.float64)
-    top = s.max()
     med = np.median(s) if median is None else float(median)
-    spread = top - med
-    if not np.isfinite(spread) or spread <= 0:
+    spread = s.max() - med if spread is None else float(spread)
+    if not likelihood_spread_ok(spread):
         return np.ones_like(s)
     return np.exp(sharpness * ((s - med) / spread - 1.0))
+
+
+def likelihood_spread_ok(spread: float | None) -> bool:
+    """Whether ``spread`` (best minus median score) can scale likelihoods: finite and > 0."""
+    return spread is not None and bool(np.isfinite(spread)) and spread > 0
 
 
 def _hellinger_in_place(x: np.ndarray, block: int = 256) -> None:

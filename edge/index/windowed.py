@@ -226,7 +226,7 @@ class WindowedMatcher(ProjectedMatcher):
         matches = [self._match(int(rows[i]), float(s[i])) for i in top]
         best = matches[0]
         if self.background == "median":
-            lik = np.exp(sharpness * ((s - ref) / spread - 1.0))
+            lik = likelihoods(s, sharpness, ref, spread)
             rest = (self.n - rows.size) * np.exp(-sharpness)
         else:
             lik, rest, ref, spread = likelihoods(s, sharpness), 0.0, None, None

@@ -51,7 +51,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from edge.errors import ConfigError
-from edge.index.query import likelihoods
+from edge.index.query import likelihood_spread_ok, likelihoods
 
 
 @dataclass(frozen=True)
@@ -293,8 +293,8 @@ class GridFilter:
             best[self._seg_cells] = np.maximum.reduceat(s[self._order], self._seg_starts)
             ref = float(np.median(s)) if reference is None else float(reference)
             spread = float(s.max()) - ref if spread is None else float(spread)
-            if np.isfinite(spread) and spread > 0:
-                per_cell = np.exp(sharp * ((best - ref) / spread - 1.0))
+            if likelihood_spread_ok(spread):
+                per_cell = likelihoods(best, sharp, ref, spread)
                 per_cell[~np.isfinite(best)] = 0.0  # cells without rows, rows not scored
             else:
                 per_cell = np.zeros(self.n_cells)
@@ -307,9 +307,8 @@ class GridFilter:
             background = 0.0
         else:
             spread = s.max() - reference if spread is None else spread
-            ok = np.isfinite(spread) and spread > 0
-            lik = np.exp(sharp * ((s - reference) / spread - 1.0)) if ok else np.ones_like(s)
-            background = math.exp(-sharp) if ok else 1.0
+            lik = likelihoods(s, sharp, reference, spread)
+            background = math.exp(-sharp) if likelihood_spread_ok(spread) else 1.0
         per_cell = np.zeros(self.n_cells)
         per_cell[self._seg_cells] = background
         cells = self._row_cell[rows]
