@@ -25,7 +25,9 @@ example::
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +36,82 @@ from edge.errors import ConfigError
 
 MODES = ("warn", "refuse", "off")
 PIN_KEYS = ("pin_a", "pin_b", "button_pin", "led_pin")
+
+#: The highest BCM GPIO number of a Raspberry Pi's SoC (GPIO0..GPIO53).
+MAX_BCM = 53
+#: gpiozero pin names: a BCM number (``17``, ``GPIO17``, ``BCM17``), a header pin
+#: (``BOARD11``, ``J8:11``, ``P1:11``) or a wiringPi number (``WPI0``).
+_PIN = re.compile(r"^(?:(?P<prefix>GPIO|BCM|BOARD|WPI)?(?P<number>\d+)|(?P<header>[A-Z][A-Z0-9]*):(?P<hpin>\d+))$",
+                  re.IGNORECASE)
+
+#: A route or pass name: a safe single path component.
+NAME_MAX = 64
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+
+
+def check_name(what: str, value, advice: str = "", max_length: int = NAME_MAX) -> str:
+    """``value`` if it is a safe name for a route or pass (one path component), else ConfigError.
+
+    Allowed: letters, digits, ``_``, ``-`` and ``.`` (not first), no ``..``,
+    1 to ``max_length`` characters.  ``what`` names the setting (``--route``,
+    ``[output] route``) in the message; ``advice`` is appended to it.
+    """
+    text = value if isinstance(value, str) else None
+    problem = None
+    if text is None:
+        problem = "expected a string"
+    elif not text:
+        problem = "it is empty"
+    elif len(text) > max_length:
+        problem = f"it is {len(text)} characters long (at most {max_length})"
+    elif "/" in text or "\\" in text:
+        problem = "it contains a path separator"
+    elif ".." in text:
+        problem = "it contains '..'"
+    elif not _NAME.match(text):
+        problem = "use letters, digits, '_', '-' and '.' (not first) only"
+    if problem:
+        shown = f"{what} {value!r}" if what.startswith("--") else f"{what} = {value!r}"
+        raise ConfigError(f"{shown} is not a valid name: {problem}; a name becomes a "
+                          f"file name, e.g. C1 or corridor-2{'; ' + advice if advice else ''}")
+    return text
+
+
+def canonical_pin(value: str) -> str:
+    """A comparable form of a pin name: ``17``, ``"BCM17"`` and ``"GPIO17"`` are all ``"GPIO17"``."""
+    m = _PIN.match(str(value).strip())
+    if not m:
+        return str(value).strip().upper()
+    if m.group("number") is not None and (m.group("prefix") or "GPIO").upper() in ("GPIO", "BCM"):
+        return f"GPIO{int(m.group('number'))}"
+    if m.group("number") is not None:
+        return f"{m.group('prefix').upper()}{int(m.group('number'))}"
+    return f"{m.group('header').upper()}:{int(m.group('hpin'))}"
+
+
+def check_pin(where: str, value) -> str:
+    """A pin setting as gpiozero takes it (``"GPIO17"``), or ConfigError naming ``where``."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        if not 0 <= value <= MAX_BCM:
+            raise ConfigError(f"{where} = {value!r}: a BCM GPIO number is 0 to {MAX_BCM} "
+                              "(GPIO17 is 17)")
+        return f"GPIO{value}"
+    if not isinstance(value, str):
+        raise ConfigError(f"{where} = {value!r}: expected a pin, a BCM number such as 17 or a "
+                          "gpiozero name such as \"GPIO17\"")
+    if value == "":
+        return value
+    m = _PIN.match(value.strip())
+    if not m:
+        raise ConfigError(f"{where} = {value!r}: not a pin name; give a BCM number such as 17 or "
+                          "a gpiozero name such as \"GPIO17\", \"BOARD11\" or \"J8:11\"")
+    if m.group("number") is not None and (m.group("prefix") or "GPIO").upper() in ("GPIO", "BCM"):
+        if int(m.group("number")) > MAX_BCM:
+            raise ConfigError(f"{where} = {value!r}: a BCM GPIO number is 0 to {MAX_BCM}")
+    if m.group("number") is not None and (m.group("prefix") or "").upper() == "BOARD":
+        if not 1 <= int(m.group("number")) <= 40:
+            raise ConfigError(f"{where} = {value!r}: a header pin is 1 to 40")
+    return value.strip()
 
 
 @dataclass
@@ -182,10 +260,17 @@ def _coerce(section: str, key: str, value, default):
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where} = {value!r}: expected a number")
-        return float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer too large for a float
+            number = math.inf
+        if not math.isfinite(number):
+            raise ConfigError(f"{where} = {value!r}: expected a finite number "
+                              "(not inf or nan; is the exponent a typo?)")
+        return number
     if isinstance(default, str):
-        if key in PIN_KEYS and isinstance(value, int) and not isinstance(value, bool):
-            return f"GPIO{value}"  # BCM numbers may be given bare
+        if key in PIN_KEYS:
+            return check_pin(where, value)  # BCM numbers may be given bare
         if not isinstance(value, str):
             raise ConfigError(f"{where} = {value!r}: expected a string")
         choices = CHOICES.get((section, key))
@@ -241,6 +326,76 @@ def _check(cfg: RecordConfig, source: str) -> None:
                           "use {route}, {time} and {n}") from None
     if cfg.camera.backend == "file" and not cfg.camera.path:
         raise ConfigError(f"{source}: [camera] backend = 'file' needs path = '<video file or image folder>'")
+    for section, key, low, high in _RANGES:
+        value = getattr(getattr(cfg, section), key)
+        if not low <= value <= high:
+            shown = f"{value:g}" if isinstance(value, float) else repr(value)
+            raise ConfigError(f"{source}: [{section}] {key} = {shown}: expected {_span(low, high)}")
+    check_name(f"{source}: [output] route", cfg.output.route,
+               "set [output] route or --route to the corridor's name")
+    example = cfg.output.name.format(route=cfg.output.route, time="20260101T120000", n=1)
+    check_name(f"{source}: [output] name (with route {cfg.output.route!r})", example,
+               "the name may hold {route}, {time} and {n} and safe characters around them",
+               max_length=2 * NAME_MAX)
+    _check_pins(cfg, source)
+
+
+def _span(low, high) -> str:
+    if high == math.inf:
+        return f">= {low:g}" if isinstance(low, float) else f"an integer >= {low}"
+    return f"{low:g} to {high:g}" if isinstance(low, float) else f"an integer from {low} to {high}"
+
+
+#: Ranges of the numbers that ``positive`` above does not cover: (section, key, low, high).
+_RANGES = (
+    ("output", "jpeg_quality", 1, 100),
+    ("camera", "width", 1, 16384),
+    ("camera", "height", 1, 16384),
+    ("camera", "fps", 0.001, 1000.0),
+    ("camera", "index", 0, 63),
+    ("camera", "buffers", 1, 64),
+    ("camera", "frames", 0, math.inf),
+    ("camera", "restarts", 0, 1000),
+    ("camera", "queue_frames", 1, 100000),
+    ("wheel", "glitch_us", 0.0, 1e6),
+    ("wheel", "baudrate", 1, 10_000_000),
+    ("imu", "bus", 0, 255),
+    ("imu", "address", 0, 0x7F),
+    ("imu", "rate_hz", 0.001, 10000.0),
+    ("checks", "disk_min_mb", 0.0, math.inf),
+    ("checks", "fps_floor", 0.0, math.inf),
+    ("checks", "fps_window_s", 0.001, math.inf),
+    ("checks", "wheel_idle_s", 0.001, math.inf),
+    ("checks", "stall_s", 0.001, math.inf),
+    ("control", "max_seconds", 0.0, math.inf),
+    ("synthetic", "corridor", 1, 99),
+    ("synthetic", "length_m", 3.0, 500.0),
+    ("synthetic", "seed", 0, 2**31 - 1),
+    ("synthetic", "width", 16, 4096),
+    ("synthetic", "height", 9, 4096),
+    ("synthetic", "stride", 1, 1000),
+    ("synthetic", "wheel_scale_error", -0.05, 0.05),
+)
+
+
+def _check_pins(cfg: RecordConfig, source: str) -> None:
+    """No pin is used twice: the wheel's two channels, the button and the LED are distinct."""
+    used: dict[str, str] = {}
+    pins = []
+    if cfg.wheel.backend == "gpio":
+        for key in ("pin_a", "pin_b"):
+            if not getattr(cfg.wheel, key):
+                raise ConfigError(f"{source}: [wheel] {key} is empty; backend = 'gpio' needs both "
+                                  "encoder channels, e.g. pin_a = 17, pin_b = 18")
+            pins.append((f"[wheel] {key}", getattr(cfg.wheel, key)))
+    pins += [(f"[control] {key}", getattr(cfg.control, key)) for key in ("button_pin", "led_pin")
+             if getattr(cfg.control, key)]
+    for where, pin in pins:
+        canon = canonical_pin(pin)
+        if canon in used:
+            raise ConfigError(f"{source}: {where} = {pin!r} is the same pin as {used[canon]}; "
+                              "each signal needs its own pin (e.g. pin_a = 17, pin_b = 18)")
+        used[canon] = f"{where} = {pin!r}"
 
 
 def load(path: str | os.PathLike | None) -> RecordConfig:
@@ -248,11 +403,17 @@ def load(path: str | os.PathLike | None) -> RecordConfig:
     if path is None:
         return RecordConfig()
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"configuration file {path} is a directory; give the TOML file "
+                          "(e.g. -c /etc/edge/record.toml)")
     try:
         with path.open("rb") as f:
             data = tomllib.load(f)
     except FileNotFoundError:
         raise ConfigError(f"configuration file {path} does not exist") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"configuration file {path} is not a text file (byte {exc.start} is "
+                          "not UTF-8); give the TOML configuration, not a binary file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"configuration file {path} is not valid TOML: {exc}") from None
     return from_dict(data, str(path))

@@ -35,20 +35,26 @@ class Control:
         self._last_press: float | None = None
         self._saved = {}
         self.button = self.led = None
+        what = ""
         try:
             if button_pin:
                 from gpiozero import Button
 
+                what = f"the push button, [control] button_pin = {button_pin!r},"
                 self.button = Button(button_pin, pull_up=True, bounce_time=None, pin_factory=pin_factory)
                 self.button.when_pressed = self._pressed
             if led_pin:
                 from gpiozero import LED
 
+                what = f"the status LED, [control] led_pin = {led_pin!r},"
                 self.led = LED(led_pin, pin_factory=pin_factory)
-        except Exception as exc:
+        except Exception as exc:  # gpiozero's PinInvalidPin, GPIOPinInUse, BadPinFactory, ...
+            from edge.hardware.wheel_gpio import describe_gpio_error
+
             self.close()
-            raise HardwareError(f"button {button_pin!r} / LED {led_pin!r} could not be set up: {exc}; "
-                                "check [control] in the configuration and group gpio") from exc
+            raise HardwareError(f"{what} could not be set up: {describe_gpio_error(exc)}; check "
+                                "[control] in the configuration (a BCM number such as 27, a pin "
+                                "no other device uses), the wiring and group gpio") from exc
 
     @property
     def has_button(self) -> bool:

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 from edge.capture.config import RecordConfig
-from edge.errors import ConfigError
+from edge.errors import ConfigError, HardwareError
 from edge.hardware.base import Camera, WheelEncoder
 from edge.hardware.clock import Clock, ManualClock, SystemClock
 
@@ -150,7 +150,7 @@ def _synthetic(cfg: RecordConfig, pin_factory=None) -> Devices:
     factory = pin_factory if pin_factory is not None else ClockedMockFactory(clock)
     wheel = make_wheel(cfg, clock, factory)
     # the simulated encoder idles at 00; a pulled-up input would read 11 until driven
-    pa, pb = factory.pin(cfg.wheel.pin_a), factory.pin(cfg.wheel.pin_b)
+    pa, pb = (_mock_pin(factory, key, getattr(cfg.wheel, key)) for key in ("pin_a", "pin_b"))
     wheel.pull = "down"
     times, states = sim.quadrature()
     driver = QuadratureDriver(clock, pa, pb, times, states)
@@ -158,6 +158,17 @@ def _synthetic(cfg: RecordConfig, pin_factory=None) -> Devices:
             "length_m": spec.length, "lighting": cond.lighting,
             "wheel_scale_error": s.wheel_scale_error}}
     return Devices(clock, camera, wheel, None, METRES_PER_TICK, meta, simulation=driver)
+
+
+def _mock_pin(factory, key: str, name: str):
+    """The mock pin ``name`` of ``[wheel] key``; HardwareError naming both when gpiozero refuses it."""
+    from edge.hardware.wheel_gpio import describe_gpio_error
+
+    try:
+        return factory.pin(name)
+    except Exception as exc:  # gpiozero's PinInvalidPin and friends
+        raise HardwareError(f"[wheel] {key} = {name!r}: the simulated wheel cannot drive this pin "
+                            f"({describe_gpio_error(exc)}); give a BCM number such as 17") from exc
 
 
 def open_devices(cfg: RecordConfig, clock: Clock | None = None, pin_factory=None) -> Devices:

@@ -23,7 +23,8 @@ import time
 from pathlib import Path
 
 from edge.capture.checks import Monitor
-from edge.capture.config import RecordConfig
+from edge.atomic import atomic_path
+from edge.capture.config import NAME_MAX, RecordConfig, check_name
 from edge.capture.control import Control
 from edge.capture.devices import Devices, open_devices, pin_factory_for
 from edge.capture.loop import RecordingStatus, record
@@ -151,7 +152,11 @@ class Recorder:
         stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(self.clock.wall()))
         base = o.name.format(route=o.route, time=stamp, n=len(self.passes) + 1)
         root = self.cfg.passes_dir()
+        check_name("[output] name", base, "set [output] name to e.g. '{route}_{time}'",
+                   max_length=2 * NAME_MAX)
         path = root / f"{base}.pass"
+        if path.parent != root:  # pragma: no cover - check_name refuses separators
+            raise ConfigError(f"pass {path} would be written outside the passes directory {root}")
         k = 2
         while path.exists():
             path = root / f"{base}-{k}.pass"
@@ -325,7 +330,8 @@ class Recorder:
 
                 from edge.synth.site import TRUE_POSITIONS
 
-                np.save(path / TRUE_POSITIONS, np.asarray(true, np.float64))
+                with atomic_path(path / TRUE_POSITIONS) as tmp:
+                    np.save(tmp, np.asarray(true, np.float64))
                 writer.update_meta(true_positions_file=TRUE_POSITIONS)
         self.passes.append(path)
         self.statuses.append(status)

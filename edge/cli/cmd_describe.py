@@ -40,6 +40,36 @@ def parse_params(items: list[str] | None) -> dict:
     return params
 
 
+def check_count(option: str, value: int | None, minimum: int = 1, advice: str = "") -> None:
+    """ConfigError unless the integer option ``value`` is ``None`` or at least ``minimum``.
+
+    Shared by the commands: counts (frames, words, workers, threads) are
+    positive, seeds and indices not negative.
+    """
+    from edge.errors import ConfigError
+
+    if value is not None and value < minimum:
+        want = "a positive number" if minimum == 1 else f"{minimum} or more"
+        raise ConfigError(f"{option} {value}: give {want}" + (f" ({advice})" if advice else ""))
+
+
+def check_number(option: str, value: float | None, minimum: float = 0.0, *, strict: bool = True,
+                 advice: str = "") -> None:
+    """ConfigError unless the number option ``value`` is ``None`` or finite and above ``minimum``
+    (or equal to it, with ``strict=False``)."""
+    import math
+
+    from edge.errors import ConfigError
+
+    if value is None:
+        return
+    ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
+    if not ok:
+        bound = f"above {minimum:g}" if strict else f"{minimum:g} or more"
+        raise ConfigError(f"{option} {value:g}: give a finite number {bound}"
+                          + (f" ({advice})" if advice else ""))
+
+
 def add_method_args(parser: argparse.ArgumentParser) -> None:
     """--method and --param, shared by the commands that compute descriptors."""
     parser.add_argument("--method", required=True,

@@ -38,7 +38,11 @@ def run(args) -> int:
 
     from edge.capture import config as config_mod
     from edge.capture.recorder import Recorder
+    from edge.cli.cmd_describe import check_number
 
+    check_number("--seconds", args.seconds, advice="how long to record, e.g. --seconds 60")
+    if args.route is not None:
+        config_mod.check_name("--route", args.route, "name the corridor, e.g. --route C1")
     path = args.config or os.environ.get("EDGE_CONFIG") or None
     if path is None and Path("/etc/edge/record.toml").is_file():
         path = "/etc/edge/record.toml"

@@ -42,6 +42,15 @@ def default_pin_factory():
     return Device.pin_factory
 
 
+def describe_gpio_error(exc: BaseException) -> str:
+    """gpiozero's error as a short phrase: its class name (PinInvalidPin, ...) and its text."""
+    text = str(exc).strip()
+    name = type(exc).__name__
+    if isinstance(exc, HardwareError):
+        return text
+    return f"{name}: {text}" if text else name
+
+
 class GpioWheel(WheelEncoder):
     """Wheel encoder on GPIO pins ``pin_a`` and ``pin_b`` (gpiozero pin names, e.g. 17 or "GPIO17").
 
@@ -82,20 +91,24 @@ class GpioWheel(WheelEncoder):
             return
         factory = self.pin_factory if self.pin_factory is not None else default_pin_factory()
         pins = []
-        try:
-            for name in (self.pin_a, self.pin_b):
+        for channel, key, name in (("A", "pin_a", self.pin_a), ("B", "pin_b", self.pin_b)):
+            try:
                 pin = factory.pin(name)
+                if pins and pin is pins[0]:
+                    raise HardwareError(f"it is the same pin as channel A ({self.pin_a!r})")
                 pin.function = "input"
                 pin.pull = self.pull
                 pin.edges = "both"
                 pins.append(pin)
-        except Exception as exc:
-            for pin in pins:
-                pin.close()
-            raise HardwareError(
-                f"wheel encoder pins A={self.pin_a!r} B={self.pin_b!r} could not be opened: {exc}; "
-                "check [wheel] pin_a/pin_b in the configuration and that the user is in group gpio"
-            ) from exc
+            except Exception as exc:  # gpiozero's PinInvalidPin, PinInUse, PinFixedPull, ...
+                for opened in pins:
+                    opened.close()
+                raise HardwareError(
+                    f"wheel encoder channel {channel}, [wheel] {key} = {name!r}, could not be "
+                    f"opened: {describe_gpio_error(exc)}; check [wheel] {key} in the configuration "
+                    "(a BCM number such as 17 or a name such as \"GPIO17\"), the wiring, and "
+                    "that the user is in group gpio"
+                ) from exc
         self._factory = factory
         self._t0 = (factory.ticks(), self.clock.monotonic())
         initial = (2 if pins[0].state else 0) | (1 if pins[1].state else 0)
