@@ -287,8 +287,8 @@ WRITERS: dict[str, Writer] = {
     "index add (existing index)": Writer(("index", "add", "--index", "{dest}/index.sqlite", "--model",
                                           "{model}", "{passes}"), "index.sqlite", "index",
                                          ("model", "passes"), existing=("index",)),
-    "synth": Writer(("synth", "--out", "{dest}/site", "--corridors", "1", "--passes", "3", "--lengths",
-                     "4", "--jobs", "1", "--seed", "0"), "site", "passes"),
+    "synth": Writer(("synth", "--out", "{dest}/site", "--corridors", "1", "--passes", "2", "--lengths",
+                     "3", "--jobs", "1", "--seed", "0"), "site", "passes"),  # about 1.3 MB
     "import": Writer(("import", "sequence", "{images}", "--route", "C1", "--pass-id", "C1_P09",
                       "--out", "{dest}/imp"), "imp", "passes", ("images",)),
     "pass export": Writer(("pass", "export", "{pass}", "--out", "{dest}/exp"), "exp", "tree", ("pass",)),
