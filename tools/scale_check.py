@@ -45,10 +45,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-QUERIES = ("exact", "projected", "windowed")
-
 
 from edge.atomic import atomic_path, write_text  # noqa: E402 (after the path set-up above)
+from edge.index.choose import QUERIES  # noqa: E402
 from edge.progress import done, step  # noqa: E402
 
 

@@ -25,7 +25,7 @@ they are built, about a second of one x86 core per 10,000 rows of HA-4000
 from __future__ import annotations
 
 from edge.errors import ConfigError
-from edge.index.query import Matcher
+from edge.index.query import Matcher, QueryMatcher
 from edge.index.store import EncodingSet
 
 #: The query names, exact first (the default).
@@ -72,7 +72,7 @@ def check_query(query: str, scoring: str, encoding: str | None = None, method: s
 
 
 def make_matcher(db: EncodingSet, query: str = "exact", use_filter: bool = True,
-                 copy: bool = False, **options) -> Matcher:
+                 copy: bool = False, **options) -> QueryMatcher:
     """The matcher named ``query`` over the encodings ``db``.
 
     ``options`` go to :class:`~edge.index.fast.ProjectedMatcher` or
@@ -97,13 +97,6 @@ def make_matcher(db: EncodingSet, query: str = "exact", use_filter: bool = True,
     return WindowedMatcher(db, **options)
 
 
-def query_name(matcher) -> str:
+def query_name(matcher: QueryMatcher) -> str:
     """``"windowed"``, ``"projected"`` or ``"exact"``: the query ``matcher`` runs."""
-    from edge.index.fast import ProjectedMatcher
-    from edge.index.windowed import WindowedMatcher
-
-    if isinstance(matcher, WindowedMatcher):
-        return "windowed"
-    if isinstance(matcher, ProjectedMatcher):
-        return "projected"
-    return "exact"
+    return matcher.name

@@ -50,7 +50,7 @@ import numpy as np
 
 from edge import scoring
 from edge.errors import ConfigError, ModelError
-from edge.index.query import Matcher, QueryResult, likelihoods
+from edge.index.query import Matcher, QueryResult, confidence, likelihoods, top_k
 from edge.index.store import EncodingSet
 
 
@@ -250,6 +250,8 @@ class ProjectedMatcher(Matcher):
         or ``"off"``.
     """
 
+    name = "projected"  # the query's name (edge.index.choose.QUERIES)
+
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
                  reference_rows: int = 1024, cache: str | Path | None = None) -> None:
@@ -386,14 +388,8 @@ class ProjectedMatcher(Matcher):
             self._check_route(route)
             mask = self._route_code == self.route_names.index(route)
         s, cand = self._scores(q, mask)
-        k = max(1, min(int(k), self.n))
-        if k <= cand.size:  # every other row scores at most the lowest candidate
-            order = np.lexsort((cand, -s[cand]))[:k]
-            top = cand[order]
-        else:
-            top = np.argpartition(-s, k - 1)[:k]
-            top = top[np.argsort(-s[top], kind="stable")]
-        matches = [self._match(int(i), float(s[i])) for i in top]
+        # every row outside the candidates scores at most the lowest candidate
+        matches = [self._match(int(i), float(s[i])) for i in top_k(s, k, cand)]
         best = matches[0]
         ref = self.reference(s)
         if mask is None:
@@ -403,9 +399,8 @@ class ProjectedMatcher(Matcher):
             lik[mask] = likelihoods(s[mask], sharpness, ref)
         near = (self._route_code == self.route_names.index(best.route)) & \
             (np.abs(self._positions - best.position_m) <= radius_m)
-        total = lik.sum()
-        conf = float(lik[near].sum() / total) if total > 0 else 0.0
-        return QueryResult(best.route, best.position_m, best.score, conf, matches, s, ref)
+        return QueryResult(best.route, best.position_m, best.score, confidence(lik, near),
+                           matches, s, ref)
 
     def reference(self, scores: np.ndarray) -> float:
         """The median of ``scores (N,)`` over the fixed reference sample (its finite values;

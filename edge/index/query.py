@@ -25,6 +25,7 @@ likelihood (:func:`likelihoods`) that falls on the best route within
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -62,6 +63,49 @@ def likelihoods(scores: np.ndarray, sharpness: float = 8.0,
 def likelihood_spread_ok(spread: float | None) -> bool:
     """Whether ``spread`` (best minus median score) can scale likelihoods: finite and > 0."""
     return spread is not None and bool(np.isfinite(spread)) and spread > 0
+
+
+def top_k(scores: np.ndarray, k: int, candidates: np.ndarray | None = None,
+          ids: np.ndarray | None = None) -> np.ndarray:
+    """Indices into ``scores (N,)`` of the ``k`` best, best first; equal scores by ``ids``.
+
+    ``candidates``: indices known to hold the ``k`` best when there are at
+    least ``k`` of them (every other entry scores no more than the lowest
+    candidate: a re-ranked shortlist); ``None`` looks at every entry.
+    ``ids`` (default the indices themselves) break ties, lowest first, so
+    the best is ``np.argmax``'s answer: the first of the highest scores.
+    """
+    s = np.asarray(scores)
+    k = max(1, min(int(k), s.size))
+    if candidates is not None and k <= len(candidates):
+        pool = np.asarray(candidates, np.int64)
+    elif k < s.size:
+        cut = np.partition(s, s.size - k)[s.size - k]
+        pool = np.flatnonzero(s >= cut)
+    else:
+        pool = np.arange(s.size)
+    key = pool if ids is None else np.asarray(ids)[pool]
+    return pool[np.lexsort((key, -s[pool]))[:k]]
+
+
+def confidence(lik: np.ndarray, near: np.ndarray, rest: float = 0.0) -> float:
+    """Share of the likelihood ``lik (N,)`` (plus ``rest`` of unscored rows) on the rows ``near``
+    the best match: the matchers' 0..1 confidence (0 when there is none at all)."""
+    total = float(lik.sum()) + rest
+    return float(lik[near].sum() / total) if total > 0 else 0.0
+
+
+class QueryMatcher(Protocol):
+    """What every query of the index implements (exact :class:`Matcher`,
+    :class:`edge.index.fast.ProjectedMatcher`, :class:`edge.index.windowed.WindowedMatcher`):
+    the live pipeline, replay and the service take any of them."""
+
+    name: str  # one of edge.index.choose.QUERIES
+    n: int
+    route_names: list[str]
+
+    def query(self, q: np.ndarray, k: int = 5, route: str | None = None,
+              radius_m: float = 2.0, sharpness: float = 8.0) -> QueryResult: ...
 
 
 def _hellinger_in_place(x: np.ndarray, block: int = 256) -> None:
@@ -120,6 +164,8 @@ class Matcher:
     copy : for Hellinger, normalise a copy of ``db.dense``; ``False`` normalises it
         in place (half the memory; ``db`` then holds the normalised rows).
     """
+
+    name = "exact"  # the query's name (edge.index.choose.QUERIES)
 
     def __init__(self, db: EncodingSet, scoring_name: str | None = None, copy: bool = True) -> None:
         name = scoring_name or db.model["scoring"]
@@ -235,17 +281,13 @@ class Matcher:
             self._check_route(route)
             mask = self.db.routes == route
             s = np.where(mask, s, -np.inf)
-        k = max(1, min(int(k), self.n))
-        top = np.argpartition(-s, k - 1)[:k]
-        top = top[np.argsort(-s[top], kind="stable")]
-        matches = [self._match(int(i), float(s[i])) for i in top]
+        matches = [self._match(int(i), float(s[i])) for i in top_k(s, k)]
         best = matches[0]
         valid = slice(None) if mask is None else mask
         lik = np.zeros(self.n)
         lik[valid] = likelihoods(s[valid], sharpness)
         near = (self.db.routes == best.route) & (np.abs(self.db.positions - best.position_m) <= radius_m)
-        conf = float(lik[near].sum() / lik.sum()) if lik.sum() > 0 else 0.0
-        return QueryResult(best.route, best.position_m, best.score, conf, matches, s)
+        return QueryResult(best.route, best.position_m, best.score, confidence(lik, near), matches, s)
 
     def _check_route(self, route: str) -> None:
         """ConfigError naming the index's routes unless ``route`` is one of them."""

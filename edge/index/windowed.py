@@ -53,7 +53,7 @@ import numpy as np
 
 from edge.errors import ConfigError
 from edge.index.fast import ProjectedMatcher, calibration_line, feature_map
-from edge.index.query import QueryResult, likelihoods
+from edge.index.query import QueryResult, confidence, likelihoods, top_k
 from edge.index.store import EncodingSet
 
 BACKGROUNDS = ("median", "floor")
@@ -91,6 +91,8 @@ class WindowedMatcher(ProjectedMatcher):
         search's is searched in full instead.
     cache : as :class:`ProjectedMatcher`'s (the projection is the same).
     """
+
+    name = "windowed"  # the query's name (edge.index.choose.QUERIES)
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
@@ -217,13 +219,7 @@ class WindowedMatcher(ProjectedMatcher):
             return self.query(q, k=k, route=route, radius_m=radius_m, sharpness=sharpness)
         self.window_searches += 1
         self._full_best = None
-        k = max(1, min(int(k), rows.size))
-        if k <= cand.size:
-            order = np.lexsort((rows[cand], -s[cand]))[:k]
-            top = cand[order]
-        else:
-            top = np.argsort(-s, kind="stable")[:k]
-        matches = [self._match(int(rows[i]), float(s[i])) for i in top]
+        matches = [self._match(int(rows[i]), float(s[i])) for i in top_k(s, k, cand, ids=rows)]
         best = matches[0]
         if self.background == "median":
             lik = likelihoods(s, sharpness, ref, spread)
@@ -232,8 +228,7 @@ class WindowedMatcher(ProjectedMatcher):
             lik, rest, ref, spread = likelihoods(s, sharpness), 0.0, None, None
         near = (self._route_code[rows] == self.route_names.index(best.route)) & \
             (np.abs(self._positions[rows] - best.position_m) <= radius_m)
-        total = lik.sum() + rest
-        conf = float(lik[near].sum() / total) if total > 0 else 0.0
+        conf = confidence(lik, near, rest)
         full = np.full(self.n, -np.inf)
         full[rows] = s
         return WindowedResult(best.route, best.position_m, best.score, conf, matches, full,
