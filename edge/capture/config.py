@@ -68,7 +68,7 @@ def check_name(what: str, value, advice: str = "", max_length: int = NAME_MAX) -
         problem = "it contains a path separator"
     elif ".." in text:
         problem = "it contains '..'"
-    elif not _NAME.match(text):
+    elif not _NAME.fullmatch(text):
         problem = "use letters, digits, '_', '-' and '.' (not first) only"
     if problem:
         shown = f"{what} {value!r}" if what.startswith("--") else f"{what} = {value!r}"
@@ -79,7 +79,7 @@ def check_name(what: str, value, advice: str = "", max_length: int = NAME_MAX) -
 
 def canonical_pin(value: str) -> str:
     """A comparable form of a pin name: ``17``, ``"BCM17"`` and ``"GPIO17"`` are all ``"GPIO17"``."""
-    m = _PIN.match(str(value).strip())
+    m = _PIN.fullmatch(str(value).strip())
     if not m:
         return str(value).strip().upper()
     if m.group("number") is not None and (m.group("prefix") or "GPIO").upper() in ("GPIO", "BCM"):
@@ -101,7 +101,7 @@ def check_pin(where: str, value) -> str:
                           "gpiozero name such as \"GPIO17\"")
     if value == "":
         return value
-    m = _PIN.match(value.strip())
+    m = _PIN.fullmatch(value.strip())
     if not m:
         raise ConfigError(f"{where} = {value!r}: not a pin name; give a BCM number such as 17 or "
                           "a gpiozero name such as \"GPIO17\", \"BOARD11\" or \"J8:11\"")
