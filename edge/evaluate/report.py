@@ -152,13 +152,27 @@ def route_table(results: dict) -> list[str]:
 
 def render_markdown(results: dict, source: str = "", preset_name: str = "",
                     figures: dict[str, str] | None = None, notes: list[str] | None = None) -> str:
-    """The whole report as Markdown text (``notes``: extra bullet points on the setup)."""
+    """The whole report as Markdown text (``notes``: extra bullet points on the setup).
+
+    Sections, in order: the set-up, Table 4 (:func:`_table4_section`), the
+    single-device and filter tables (:func:`_settings_section`), the fast
+    path (:func:`_fast_section`), route identification
+    (:func:`_route_section`), notes and figures (:func:`_appendix`).
+    """
+    lines = [*_setup_section(results, source, preset_name), *_table4_section(results),
+             *_settings_section(results), *_fast_section(results), *_route_section(results),
+             *_appendix(notes, figures)]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _setup_section(results: dict, source: str, preset_name: str) -> list[str]:
+    """Title and the data, vocabularies, protocol, frames and timings of the run."""
     meta = results["meta"]
     passes = meta["passes"]
     pre = meta["preset"]
     devices = sorted({p["device"] for p in passes})
     t = meta.get("timings_s", {})
-    lines = [
+    return [
         "# edge evaluate: appearance-based localization, descriptor comparison",
         "",
         f"Data: {source or 'passes'}; {len(meta['routes'])} routes ({', '.join(meta['routes'])}), "
@@ -177,6 +191,12 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         f"{meta.get('backend', 'onnx')}.",
         "Time per stage (s): " + ", ".join(f"{k} {v:.0f}" for k, v in t.items()) + ".",
         "",
+    ]
+
+
+def _table4_section(results: dict) -> list[str]:
+    """The paper's Table 4 beside this run's, and RANDOM's sanity check."""
+    lines = [
         "## Table 4: all other passes of the route, per-frame best match",
         "",
         *table4(results, "all"),
@@ -196,7 +216,12 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
                   "random match on exactly these queries and databases has expected AUC "
                   + (f"{exact:.2f}" if exact is not None else "-")
                   + f", and {exp:.2f} if positions were uniform along the corridors."]
-    lines += [
+    return lines
+
+
+def _settings_section(results: dict) -> list[str]:
+    """The single-device table and the filter / same / cross database settings."""
+    return [
         "",
         "## Single-device table",
         "",
@@ -211,26 +236,35 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         *settings_table(results),
         "",
     ]
+
+
+def _fast_section(results: dict) -> list[str]:
+    """The real-time fast path beside its exact rows (nothing when the run had none)."""
     ft = fast_table(results)
-    if ft:
-        lines += [
-            "## Real-time fast path",
-            "",
-            "The exact row beside the fast path of docs/REALTIME.md, same vocabularies, queries "
-            "and protocol (all other passes of the route). Fast encoder: HA through "
-            f"edge.vocab.cells.word_cells(vocabulary, cells={FAST_CELLS}, spill={FAST_SPILL:g}) "
-            "(best cell, then best word of that cell, whose words include those spilled from "
-            "neighbouring cells, chosen on the vocabulary's training samples; the histogram of "
-            "the fast ONNX graph), scored with the exact chi2 "
-            "kernel. Fast + projected: the same histograms scored with "
-            "edge.index.fast.projected_kernel (chi2 feature map projected on 32 directions, exact "
-            "chi2 re-ranking of the 100 best rows). Change: of the mean error, relative to the "
-            "exact row. AUC: bootstrap min-max.",
-            "",
-            *ft,
-            "",
-        ]
-    lines += [
+    if not ft:
+        return []
+    return [
+        "## Real-time fast path",
+        "",
+        "The exact row beside the fast path of docs/REALTIME.md, same vocabularies, queries "
+        "and protocol (all other passes of the route). Fast encoder: HA through "
+        f"edge.vocab.cells.word_cells(vocabulary, cells={FAST_CELLS}, spill={FAST_SPILL:g}) "
+        "(best cell, then best word of that cell, whose words include those spilled from "
+        "neighbouring cells, chosen on the vocabulary's training samples; the histogram of "
+        "the fast ONNX graph), scored with the exact chi2 "
+        "kernel. Fast + projected: the same histograms scored with "
+        "edge.index.fast.projected_kernel (chi2 feature map projected on 32 directions, exact "
+        "chi2 re-ranking of the 100 best rows). Change: of the mean error, relative to the "
+        "exact row. AUC: bootstrap min-max.",
+        "",
+        *ft,
+        "",
+    ]
+
+
+def _route_section(results: dict) -> list[str]:
+    """Route identification and the per-route errors."""
+    return [
         "## Route identification and per-route errors",
         "",
         "Route not given: the query is encoded with its own route's held-out vocabulary and with "
@@ -243,13 +277,18 @@ def render_markdown(results: dict, source: str = "", preset_name: str = "",
         "",
         *route_table(results),
     ]
+
+
+def _appendix(notes: list[str] | None, figures: dict[str, str] | None) -> list[str]:
+    """Notes on the run and the figures, each section only when there is something to show."""
+    lines: list[str] = []
     if notes:
         lines += ["", "## Notes on this run", ""] + [f"- {n}" for n in notes]
     if figures:
         lines += ["", "## Figures", ""]
         for title, rel in figures.items():
             lines += [f"### {title}", "", f"![{title}]({rel})", ""]
-    return "\n".join(lines).rstrip() + "\n"
+    return lines
 
 
 def write_report(results_path: Path, out: Path, source: str = "", preset_name: str = "",
