@@ -147,7 +147,9 @@ def run_recover(args) -> int:
     print(f"{args.path}: {report['status']}: {report['frames']} frames, "
           f"ground truth from {report['gt_source']}, "
           f"{report['truncated_bytes']} uncommitted bytes cut, "
-          f"{report['dropped_frames']} frames lost")
+          f"{report['dropped_frames']} frames lost"
+          + (f", {report['frames_without_rows']} more whose index rows are lost"
+             if report["exit_status"] and report["frames_without_rows"] else ""))
     for line in report["notes"]:
         print(f"  note: {line}")
     if report["lost_frames"]:

@@ -36,6 +36,7 @@ produced it raises :class:`~edge.errors.PassError` and changes nothing.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import sqlite3
@@ -112,6 +113,11 @@ class _Recovery:
         self.shm = directory / (DB_NAME + SHM_SUFFIX)
         self.damage: list[str] = []   # what was found wrong (exit status 3)
         self.notes: list[str] = []    # what was done that is not damage
+        self.rows_lost = False        # index rows of committed frames may be lost
+        self.rowless = 0              # whole frames in the data files' tails without a row
+        self.salvaged = False         # rows were read page by page, not by SQLite
+        self.tx_commits: list[int] = []   # WAL commit frame ends of the transactions used
+        self.tx_damaged: set[int] = set()  # transactions (by their end frame) with damage
 
     # ---- reading ---------------------------------------------------------
     def read_rows(self) -> Rows:
@@ -123,7 +129,9 @@ class _Recovery:
             self.damage.append(f"{self.db}: the database header is damaged or not SQLite's")
         wal = parse_wal(wal_bytes, page_size) if wal_bytes else None
         wal_damaged = False
+        self.commit_end = -1
         if wal is not None:
+            self.commit_end = wal.last_commit
             n = len(wal.frames)
             if not wal.header_ok and (n or wal.size > 32):
                 self.damage.append(f"{self.wal}: header damaged ({wal.header_problem}); "
@@ -136,16 +144,22 @@ class _Recovery:
                 wal_damaged = True
             torn = [k for k in wal.damaged_after_commit if wal.frames[k].commit]
             if torn:
+                self.rows_lost = True
                 self.damage.append(
                     f"{self.wal}: frame {torn[0]} after the last intact commit is damaged and "
                     "marks a commit; that batch is lost")
                 wal_damaged = True
             shm = read_shm_header(shm_bytes) if shm_bytes else None
             if shm is not None and shm.salts == wal.salts and shm.max_frame > wal.last_commit + 1:
+                held = min(shm.max_frame, len(wal.frames))
                 self.damage.append(
                     f"{self.wal}: its index ({self.shm.name}) names {shm.max_frame} committed "
-                    f"frames but only {wal.last_commit + 1} are intact: the log was truncated "
-                    "or damaged and the commits past it are lost")
+                    f"frames but the last intact commit is frame {wal.last_commit}: the log was "
+                    + ("truncated; the commits past its end are lost" if held < shm.max_frame
+                       else "damaged; the intact frames of the later commits were kept"))
+                if held == shm.max_frame:  # the whole log is there: its intact frames count
+                    self.commit_end = held - 1
+                self.rows_lost = True
                 wal_damaged = True
             if wal.partial_bytes and not wal_damaged:
                 self.notes.append(f"{self.wal}: the last {wal.partial_bytes} bytes are a "
@@ -158,12 +172,35 @@ class _Recovery:
         reserved = db_bytes[20] if page_size is not None else 0
         versions = db_pages(db_bytes, size)
         if wal is not None:
-            end = wal.last_commit
+            end = self.commit_end
             versions += [(f.index, f.pgno, wal.page(wal_bytes, f)) for f in wal.frames
                          if f.intact and f.index <= end]
+        self.salvaged = True
+        self._transactions(wal)
         self.notes.append("rows were salvaged page by page from the database"
                           + (" and its WAL" if wal is not None else ""))
         return salvage_rows(versions, size, reserved)
+
+    def _transactions(self, wal) -> None:
+        """The WAL's transactions up to ``commit_end`` and which of them hold a damaged frame."""
+        if wal is None:
+            return
+        start = 0
+        for f in wal.frames[:self.commit_end + 1]:
+            if (f.intact and f.commit) or f.index == self.commit_end:
+                if any(not g.intact for g in wal.frames[start:f.index + 1]):
+                    self.tx_damaged.add(f.index)
+                self.tx_commits.append(f.index)
+                start = f.index + 1
+
+    def _tx(self, order: int) -> int:
+        """The transaction (its last frame) that wrote a page version; -1 for the database file."""
+        import bisect
+
+        if order < 0 or not self.tx_commits:
+            return -1
+        return self.tx_commits[min(bisect.bisect_left(self.tx_commits, order),
+                                   len(self.tx_commits) - 1)]
 
     def _rows_by_sqlite(self, db_bytes: bytes, wal_bytes: bytes) -> Rows | None:
         """Rows read by SQLite from a copy (which replays the WAL copy), or ``None`` if damaged."""
@@ -228,21 +265,34 @@ class _Recovery:
         complete = meta.get("complete") is True
         kept, lost = self._select_frames(rows, complete)
         wheel = self._select_wheel(rows)
-        if wheel and kept:  # frames past the end of a cut wheel log would get a wrong position
-            t_end = wheel[-1][1]
-            late = [k for k in kept if rows.frames[k][0] > t_end]
+        wheel_rows = wheel if wheel is not None else [(i, *v) for i, v in sorted(rows.wheel.items())]
+        if kept and (wheel or self.tx_damaged):
+            # frames past the end of a wheel log that may have been cut would get a wrong
+            # position: drop them when wheel rows were lost, or when they were written by a
+            # damaged WAL transaction later than the last readable wheel row's (whose own
+            # wheel rows may be lost)
+            t_end = wheel_rows[-1][1] if wheel_rows else -math.inf
+            tx_w = (self._tx(rows.first_seen.get(("wheel", wheel_rows[-1][0]), -1))
+                    if wheel_rows else -2)
+
+            def suspect(k):
+                tx = self._tx(rows.first_seen.get(("frames", k), -1))
+                return wheel is not None or (tx in self.tx_damaged and tx > tx_w)
+
+            late = [k for k in kept if rows.frames[k][0] > t_end and suspect(k)]
             if late:
-                self.damage.append(f"{len(late)} frame(s) after the last readable wheel sample "
-                                   f"(from frame {late[0]}) were dropped: their ground truth "
-                                   "would be wrong")
+                self.damage.append(
+                    f"{len(late)} frame(s) after the last readable wheel sample (from frame "
+                    f"{late[0]}) were dropped: their wheel rows may be lost, so their ground "
+                    "truth could be wrong")
                 kept = [k for k in kept if rows.frames[k][0] <= t_end]
                 lost = sorted(set(lost) | set(late))
-        wheel_rows = wheel if wheel is not None else [(i, *v) for i, v in sorted(rows.wheel.items())]
-        if rows.frames and not kept:
+        if not kept and (rows.frames or self.damage):
+            have = (f"none of its {len(rows.frames)} frame row(s) could be kept"
+                    if rows.frames else "no frame row can be read")
             raise PassError(
-                f"{self.dir}: none of its {len(rows.frames)} frame row(s) has intact bytes "
-                f"in {FRAMES_NAME} and {THUMBS_NAME} ({'; '.join(self.damage) or 'all lost'}); "
-                "nothing usable can be recovered (no file was changed)")
+                f"{self.dir}: {have} ({'; '.join(self.damage)}); nothing usable can be "
+                "recovered (no file was changed)")
         gt_positions = None
         if complete and meta.get("gt_source") == "given":
             if all(k in rows.ground_truth for k in kept):
@@ -420,13 +470,20 @@ class _Recovery:
         n = count_thumbnails(tail, meta.get("thumb_codec", "raw"))
         beyond_rows = n - sum(1 for f in rows.frames.values() if f[5] >= end)
         batch = meta.get("commit_frames")
+        self.rowless = max(0, beyond_rows)
         if isinstance(batch, int) and beyond_rows > batch:
             self.damage.append(
-                f"the data files hold {n} whole frame(s) past the last kept one, more than "
-                f"one uncommitted batch ({batch}): index rows of committed frames were lost; "
-                f"their bytes are kept in {THUMBS_NAME}.tail.orig and {FRAMES_NAME}.tail.orig")
-        elif n:
-            self.notes.append(f"{n} frame(s) past the last committed one were never committed")
+                f"the data files hold {beyond_rows} whole frame(s) without an index row past the "
+                f"last kept one, more than one uncommitted batch ({batch}): index rows of "
+                f"committed frames were lost; their bytes are kept in the .tail.orig files")
+        elif beyond_rows > 0 and self.rows_lost:
+            self.damage.append(
+                f"the data files hold {beyond_rows} whole frame(s) without an index row past "
+                "the last kept one: committed frames whose rows were lost, or the uncommitted "
+                "batch; their bytes are kept in the .tail.orig files")
+        elif beyond_rows > 0:
+            self.notes.append(f"{beyond_rows} frame(s) past the last committed one were never "
+                              "committed; their bytes were cut off")
 
     def _write_db(self, tmp, rows, meta, complete, status, kept, lost, wheel_rows,
                   gt_positions, truncated) -> None:
@@ -522,7 +579,8 @@ class _Recovery:
         partial = bool(self.damage or lost)
         return {"status": status, "exit_status": EXIT_PARTIAL if partial else 0,
                 "frames": len(kept), "dropped_frames": len(lost), "lost_frames": lost,
-                "truncated_bytes": truncated, "kept_files": kept_files,
+                "truncated_bytes": truncated, "frames_without_rows": self.rowless,
+                "kept_files": kept_files,
                 "damage": list(self.damage), "notes": list(self.notes), "gt_source": gt}
 
 

@@ -44,6 +44,7 @@ class Rows:
     events: dict = field(default_factory=dict)          # id -> (t_mono | None, kind, detail)
     ground_truth: dict = field(default_factory=dict)    # idx -> position
     bad_meta: list = field(default_factory=list)        # keys whose value is not JSON
+    first_seen: dict = field(default_factory=dict)      # (table, key) -> earliest page version
 
 
 def _num(v) -> bool:
@@ -202,6 +203,9 @@ def classify(rows: Rows, rowid: int, values: list, order: int, seen: dict) -> No
         table, key, value = "ground_truth", rowid, float(values[1])
     if table is None:
         return
+    first = rows.first_seen.get((table, key))
+    if first is None or order < first:
+        rows.first_seen[(table, key)] = order
     if seen.get((table, key), -2) > order:
         return
     seen[(table, key)] = order
