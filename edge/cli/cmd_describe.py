@@ -33,6 +33,8 @@ def parse_params(items: list[str] | None) -> dict:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"descriptor parameter {item!r} is not KEY=VALUE (e.g. --param step=3)")
+        if key.strip() in params:
+            raise ConfigError(f"descriptor parameter {key.strip()!r} is given twice (--param {item})")
         try:
             params[key.strip()] = json.loads(value)
         except ValueError:
@@ -75,7 +77,8 @@ def add_method_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", required=True,
                         help="descriptor method: sf_gabor, dsift, st_gabor, st_gauss, hog3d, lw_color")
     parser.add_argument("--param", action="append", metavar="KEY=VALUE",
-                        help="descriptor parameter (repeatable), e.g. --param step=3")
+                        help="descriptor parameter (repeatable), e.g. --param step=3 (the grid's "
+                        "spacing, also called stride); an unknown name lists the method's parameters")
 
 
 def register(subparsers) -> None:
@@ -96,8 +99,13 @@ def _read(path: Path):
     from edge.frames import to_thumbnail
 
     if not path.is_file():
-        raise InputDataError(f"image {path} not found")
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        raise InputDataError(f"image {path} not found" + (" (it is a directory)" if path.is_dir() else ""))
+    if path.stat().st_size == 0:
+        raise InputDataError(f"image {path} is empty (0 bytes); give a JPEG or PNG file")
+    try:
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    except cv2.error:
+        bgr = None
     if bgr is None:
         raise InputDataError(f"image {path} cannot be decoded; give a JPEG or PNG file")
     return to_thumbnail(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
@@ -106,6 +114,7 @@ def _read(path: Path):
 def run(args) -> int:
     import numpy as np
 
+    from edge.atomic import atomic_path
     from edge.descriptors.temporal import window_indices
     from edge.errors import ConfigError
     from edge.graphs.build import canonical_method, temporal_pad_for
@@ -126,7 +135,8 @@ def run(args) -> int:
         line = f"{path}: {d.shape[0]} descriptors x {d.shape[1]}"
         if args.save:
             out = args.save / f"{stem}.npy"
-            np.save(out, d)
+            with atomic_path(out) as tmp:
+                np.save(tmp, d)
             line += f" -> {out}"
         print(line)
     return 0

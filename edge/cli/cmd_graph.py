@@ -66,11 +66,12 @@ def register(subparsers) -> None:
 
 def run_build(args) -> int:
     from edge.cli.cmd_describe import parse_params
+    from edge.descriptors import check_params
     from edge.graphs.build import build_model, save_model
     from edge.vocab import Vocabulary
 
+    params = check_params(args.method, parse_params(args.param)) if args.param else None
     vocab = Vocabulary.load(args.vocab) if args.vocab else None
-    params = parse_params(args.param) if args.param else None
     if args.cells is not None:
         from edge.graphs.cells import build_cells_model
         from edge.vocab.cells import WordCells

@@ -11,11 +11,15 @@ Each method is one module ``edge/descriptors/<name>.py`` defining:
   centres of the dense grid (``(1, 2)`` of the frame centre for whole-frame methods).
 
 :func:`get_method` returns that module; :data:`METHOD_NAMES` lists them.
+:func:`check_params` validates parameters given by a user (``--param KEY=VALUE``)
+against the method's ``describe`` before anything is computed.
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
+import math
 from types import ModuleType
 
 METHOD_NAMES = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
@@ -33,3 +37,101 @@ def get_method(name: str) -> ModuleType:
             f"unknown descriptor method {name!r}; choose one of {', '.join(METHOD_NAMES)}"
         )
     return importlib.import_module(f"edge.descriptors.{key}")
+
+
+#: Other names accepted for a parameter: the grid's spacing is ``stride`` in the
+#: lobe methods and ``step`` in dense SIFT and HOG3D; either name works for all.
+ALIASES = {"step": "stride", "stride": "step"}
+
+#: Least values of the numeric parameters (``None``: any finite number).
+_MINIMUM = {"step": 1, "stride": 1, "bin_size": 1, "subblock_size": 1, "border": 0,
+            "smooth": 0.0, "window_size": 1e-6, "clip": 1e-6, "eps": 1e-12, "min_mass": 0.0}
+#: Allowed values of the text parameters.
+_CHOICES = {"lobe_form": ("reference", "paper"), "undefined_azimuth": ("zero", "bin0")}
+
+
+def _parameters(name: str) -> list[inspect.Parameter]:
+    sig = inspect.signature(get_method(name).describe)
+    return [p for p in sig.parameters.values()
+            if p.name != "frames" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+
+
+def method_params(name: str) -> dict:
+    """``{parameter: default}`` of the method's ``describe`` (everything but ``frames``)."""
+    return {p.name: p.default for p in _parameters(name)}
+
+
+def _describe_value(value) -> str:
+    return "null" if value is None else repr(value)
+
+
+def check_params(name: str, params: dict | None) -> dict:
+    """``params`` for method ``name`` with aliases resolved; ConfigError naming a bad one.
+
+    Each name must be a parameter of the method's ``describe`` (the message
+    lists them with their defaults); each value must have the default's
+    type (an integer, a number, true/false, one of the allowed words) and a
+    sensible range; and the frame must still hold at least one descriptor.
+    """
+    from edge.errors import ConfigError
+
+    module = get_method(name)
+    method = module.__name__.rsplit(".", 1)[-1]
+    known = method_params(name)
+    nullable = {p.name for p in _parameters(name) if p.default is None or "None" in str(p.annotation)}
+    listing = ", ".join(f"{k}={_describe_value(v)}" for k, v in known.items()) or "none"
+    out = {}
+    for key, value in dict(params or {}).items():
+        given = key
+        if key not in known and ALIASES.get(key) in known:
+            key = ALIASES[key]
+        if key not in known:
+            raise ConfigError(f"--param {given}: {method} has no parameter {given!r}; its "
+                              f"parameters (with defaults) are: {listing}")
+        if key in out:
+            raise ConfigError(f"--param {given}: {key!r} is given twice (step and stride name "
+                              "the same parameter, the grid's spacing)")
+        if value is None and key in nullable:
+            out[key] = None
+            continue
+        out[key] = _check_value(method, given, key, value, known[key])
+    try:
+        points = len(module.grid_points(**out))
+    except ConfigError:
+        raise
+    except (TypeError, ValueError, ZeroDivisionError) as exc:
+        raise ConfigError(f"--param for {method}: {out} do not give a descriptor grid ({exc})") from None
+    if points < 1:
+        raise ConfigError(f"--param for {method}: {out} leave no descriptor on the "
+                          "208 x 117 frame; use a smaller border or step")
+    return out
+
+
+def _check_value(method: str, given: str, key: str, value, default):
+    from edge.errors import ConfigError
+
+    where = f"--param {given}={_describe_value(value)} ({method})"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false")
+        return value
+    if key in _CHOICES:
+        if value not in _CHOICES[key]:
+            raise ConfigError(f"{where}: expected one of {', '.join(_CHOICES[key])}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer (default {default})")
+    elif isinstance(default, float) or default is None:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: expected a number (default {_describe_value(default)})")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number")
+    elif isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a word (default {default!r})")
+        return value
+    low = _MINIMUM.get(key)
+    if low is not None and value < low:
+        raise ConfigError(f"{where}: must be {low:g} or more")
+    return value

@@ -52,10 +52,11 @@ def describer(method: str, params: dict, engine: str = "reference"):
     ``engine="reference"`` uses ``edge.descriptors.<method>.describe``;
     ``"graph"`` runs ``edge.graphs.desc_<method>`` with onnxruntime.
     """
-    from edge.descriptors import get_method
+    from edge.descriptors import check_params, get_method
 
     if engine not in ENGINES:
         raise ConfigError(f"unknown descriptor engine {engine!r}; choose one of {', '.join(ENGINES)}")
+    params = check_params(method, params)
     if engine == "reference":
         module = get_method(method)
         return (lambda frames: module.describe(frames, **params)), int(module.WINDOW)
@@ -148,9 +149,11 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
     """
     from edge.graphs.build import canonical_method, temporal_pad_for
 
+    from edge.descriptors import check_params
+
     method = canonical_method(method)
     pad = temporal_pad_for(method)
-    params = dict(params or {})
+    params = check_params(method, params)
     for name, value in (("k", k), ("frames_per_pass", frames_per_pass),
                         ("descriptors_per_frame", descriptors_per_frame), ("max_iter", max_iter)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
