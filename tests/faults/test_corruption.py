@@ -6,13 +6,15 @@ the vocabulary) Hypothesis draws damages; each damage is applied to a fresh
 copy and every command that reads the file runs on it.  Each run must end in
 a clean error or give the clean run's answer, keep every frame that was
 readable before it, and leave no debris.  The default suite tries
-``QUICK_EXAMPLES`` damages per (file, fault); the slow one ``SLOW_EXAMPLES``
-(about 700 command runs in all).
+``QUICK_EXAMPLES`` damage per (file, fault), each (file, command) pair under
+one of the two faults; the slow one ``SLOW_EXAMPLES`` per (file, fault) with
+every command (about 780 command runs in all).
 """
 
 from __future__ import annotations
 
 import itertools
+import zlib
 
 import pytest
 from hypothesis import HealthCheck, Phase, given, settings
@@ -34,13 +36,20 @@ def _fuzz(world, ref_root, tmp_path, target, fault, examples, slow):
     counter = itertools.count()
     pairs = commands_reading(target)
     assert pairs, target
+    if not slow:  # the default suite: each (file, command) pair once, under one of the two faults
+        parity = ("byte flip", "truncation").index(fault)
+        pairs = [p for k, p in enumerate(pairs) if (k + parity) % 2 == 0] or pairs[:1]
+    # Hypothesis starts from its simplest value (byte 0, a cut to 0 bytes); a fixed shift per
+    # (file, fault) moves the default suite's few examples to other places of each file
+    # (the slow suite starts from them)
+    shift = 0.0 if slow else (zlib.crc32(f"{target}/{fault}".encode()) % 997) / 997
 
     def damage_with(value):
         def damage(paths):
             path = target_file(paths, target)
             if fault == "byte flip":
-                return h.flip_bytes(path, value)
-            return h.truncate_file(path, value)
+                return h.flip_bytes(path, [((f + shift) % 1.0, m) for f, m in value])
+            return h.truncate_file(path, (value + shift) % 1.0)
         return damage
 
     @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
