@@ -8,6 +8,9 @@ Writes, under ``out``::
 Frames are the 208 x 117 thumbnails as JPEG; a pass whose frames already are
 208 x 117 JPEGs (an imported RSM pass) has its JPEG bytes copied unchanged,
 so importing and exporting RSM data round-trips byte for byte.
+
+Every file is written atomically (:mod:`edge.atomic`): an interrupted export
+leaves whole files only, never a truncated one; the CSV is written last.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from edge.atomic import write_bytes, write_text
 from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W
 
@@ -72,8 +76,8 @@ def export_rsm(reader, out, corridor: int | None = None, pass_no: int | None = N
             data = reader.jpeg(i)
         else:
             data = codec.encode_jpeg(reader.thumbnails([i])[0], quality)
-        (frames_dir / name).write_bytes(data)
+        write_bytes(frames_dir / name, data)
         lines.append(f"{name},{positions_cm[i]:.2f}")
     csv = out / f"ground_truth_C{corridor}_P{pass_no}.csv"
-    csv.write_text("\n".join(lines) + "\n")
+    write_text(csv, "\n".join(lines) + "\n")
     return csv

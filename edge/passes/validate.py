@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -108,22 +109,32 @@ def _check_bytes(reader, progress, desc) -> tuple[list[int], list[int]]:
     n = len(reader)
     size = (reader.meta.get("width"), reader.meta.get("height"))
     idx = reader._idx
-    bad_frames, bad_thumbs = [], []
-    items = _frames_in_blocks(reader)
-    if progress:
-        items = progress(items, total=n, desc=desc, unit="frame")
-    for i, jpeg, data in items:
+    thumb_codec = reader.thumb_codec
+
+    def check(item):
+        i, jpeg, data = item
         _off, length, crc, _toff, tlen, tcrc = (int(v) for v in idx[i])
-        if len(jpeg) != length or zlib.crc32(jpeg) != crc or not _decodes(jpeg, size):
-            bad_frames.append(i)
-        if (len(data) != tlen or zlib.crc32(data) != tcrc
-                or codec.decode_thumbnail(data, reader.thumb_codec) is None):
-            bad_thumbs.append(i)
+        frame_ok = len(jpeg) == length and zlib.crc32(jpeg) == crc and _decodes(jpeg, size)
+        thumb_ok = (len(data) == tlen and zlib.crc32(data) == tcrc
+                    and codec.decode_thumbnail(data, thumb_codec) is not None)
+        return i, frame_ok, thumb_ok
+
+    bad_frames, bad_thumbs = [], []
+    # decoding dominates and OpenCV releases the GIL: check frames on a few threads
+    with ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))) as pool:
+        results = (r for block in _frames_in_blocks(reader) for r in pool.map(check, block))
+        if progress:
+            results = progress(results, total=n, desc=desc, unit="frame")
+        for i, frame_ok, thumb_ok in results:
+            if not frame_ok:
+                bad_frames.append(i)
+            if not thumb_ok:
+                bad_thumbs.append(i)
     return bad_frames, bad_thumbs
 
 
 def _frames_in_blocks(reader):
-    """``(i, jpeg bytes, thumbnail bytes)`` of every frame, read a block of frames at a time."""
+    """Lists of ``(i, jpeg bytes, thumbnail bytes)``, one list per block of frames read at once."""
     idx = reader._idx
     for block in _runs(idx[:, 0], idx[:, 1]):
         first, last = block[0], block[-1]
@@ -132,9 +143,11 @@ def _frames_in_blocks(reader):
         t0 = int(idx[first:last + 1, 3].min())
         t1 = int((idx[first:last + 1, 3] + idx[first:last + 1, 4]).max())
         tdata = os.pread(reader._thumbs, t1 - t0, t0)
+        items = []
         for i in block:
             off, length, _crc, toff, tlen, _tcrc = (int(v) for v in idx[i])
-            yield i, fdata[off - off0:off - off0 + length], tdata[toff - t0:toff - t0 + tlen]
+            items.append((i, fdata[off - off0:off - off0 + length], tdata[toff - t0:toff - t0 + tlen]))
+        yield items
 
 
 def _decodes(jpeg: bytes, size) -> bool:
