@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.errors import InputDataError
-from edge.vocab.model import Vocabulary
+from edge.errors import InputDataError, ModelError
+from edge.vocab.model import Vocabulary, check_words
 
 
 def _method_dim(method: str) -> int | None:
@@ -44,17 +44,21 @@ def import_mat(path, method: str, variable: str = "VWords", trained_on=None, rou
     method = canonical_method(method)
     if not path.is_file():
         raise InputDataError(f"MATLAB file {path} not found")
+    if path.stat().st_size == 0:
+        raise InputDataError(f"MATLAB file {path} is empty (0 bytes); copy or export it again")
     try:
         data = scipy.io.loadmat(path)
-    except (ValueError, OSError, NotImplementedError, scipy.io.matlab.MatReadError) as exc:
-        raise InputDataError(f"{path} cannot be read as a MATLAB .mat file ({exc}); "
+    except Exception as exc:  # noqa: BLE001 - SciPy's reader raises TypeError, zlib.error, ... on damaged files
+        raise InputDataError(f"{path} cannot be read as a MATLAB .mat file "
+                             f"({type(exc).__name__}: {exc}); it is damaged or not a .mat file; "
                              "save it with MATLAB's -v7 format or earlier") from None
     if variable not in data:
         found = sorted(k for k in data if not k.startswith("__"))
         raise InputDataError(f"{path} has no variable {variable!r} (found: {', '.join(found) or 'none'}); "
                              "name the words' variable with --variable")
     m = np.asarray(data[variable])
-    if m.ndim != 2 or not np.issubdtype(m.dtype, np.number) or m.size == 0:
+    if (m.ndim != 2 or not np.issubdtype(m.dtype, np.number) or np.iscomplexobj(m)
+            or m.size == 0):
         raise InputDataError(f"{path}: {variable} must be a numeric D x K matrix, got shape {m.shape} {m.dtype}")
     dim = _method_dim(method)
     layout = "D x K"
@@ -66,6 +70,11 @@ def import_mat(path, method: str, variable: str = "VWords", trained_on=None, rou
     words = np.ascontiguousarray(m.T, dtype=np.float32)
     if not np.all(np.isfinite(words)):
         raise InputDataError(f"{path}: {variable} contains NaN or infinite values")
+    try:
+        check_words(words, f"{path}: {variable}",
+                    advice="check that the file holds the vocabulary's words (--variable names them)")
+    except ModelError as exc:
+        raise InputDataError(str(exc)) from None
     return Vocabulary(
         words=words,
         method=method,

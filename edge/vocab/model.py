@@ -28,6 +28,40 @@ from edge.errors import ModelError
 FORMAT = "edge-vocabulary/1"
 
 
+def _rows(indices, limit: int = 8) -> str:
+    shown = ", ".join(str(int(i)) for i in indices[:limit])
+    return shown + (f", ... ({len(indices)} in all)" if len(indices) > limit else "")
+
+
+def check_words(words: np.ndarray, what: str = "the vocabulary", advice: str = "") -> None:
+    """ModelError unless every word of ``words (K, D)`` is non-zero and no two are equal.
+
+    A zero word or a repeated word is a degenerate vocabulary (a k-means run
+    on too few distinct samples, a damaged or wrong file): its histogram
+    bins are dead or split arbitrarily.  The message says how many words
+    are bad and which (counted from 0), then ``advice`` (default: train it again
+    or check the file).
+    """
+    zero = np.flatnonzero(~np.any(words != 0, axis=1))
+    if len(zero):
+        raise ModelError(
+            f"{what} has {len(zero)} all-zero word(s) of {len(words)} (words {_rows(zero)}, "
+            "counted from 0); "
+            "a vocabulary needs non-zero words: "
+            + (advice or "train it again (more descriptors, fewer words) or check the file"))
+    _, first, counts = np.unique(np.ascontiguousarray(words), axis=0, return_index=True,
+                                 return_counts=True)
+    if np.any(counts > 1):
+        keep = np.zeros(len(words), bool)
+        keep[first] = True
+        repeated = np.flatnonzero(~keep)
+        raise ModelError(
+            f"{what} has {len(repeated)} duplicated word(s) of {len(words)} (words "
+            f"{_rows(repeated)}, counted from 0, repeat earlier ones); a vocabulary needs distinct words: "
+            + (advice or "train it again with fewer words or more (and more varied) descriptors, "
+               "or check the file"))
+
+
 @dataclass(frozen=True)
 class Vocabulary:
     """Visual words and their provenance.
@@ -59,11 +93,15 @@ class Vocabulary:
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        w = np.asarray(self.words, dtype=np.float32)
+        try:
+            w = np.asarray(self.words, dtype=np.float32)
+        except (TypeError, ValueError) as exc:
+            raise ModelError(f"vocabulary words must be a numeric (K, D) array ({exc})") from None
         if w.ndim != 2 or w.shape[0] < 1 or w.shape[1] < 1:
             raise ModelError(f"vocabulary words must be a (K, D) array, got shape {w.shape}")
         if not np.all(np.isfinite(w)):
             raise ModelError(f"vocabulary for {self.method!r} has NaN or infinite words")
+        check_words(w, f"the {self.method} vocabulary")
         object.__setattr__(self, "words", np.ascontiguousarray(w))
         if self.trained_on is not None:
             object.__setattr__(self, "trained_on", tuple(str(p) for p in self.trained_on))
@@ -120,29 +158,58 @@ class Vocabulary:
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"vocabulary file {path} not found; train one with 'edge vocab train'")
+        import zipfile
+        import zlib
+
+        if path.stat().st_size == 0:
+            raise ModelError(f"vocabulary file {path} is empty (0 bytes); train it again with "
+                             "'edge vocab train' or copy it again")
+        advice = "give a vocabulary made by 'edge vocab train' or 'edge vocab import'"
         try:
-            with np.load(path, allow_pickle=False) as data:
+            data = np.load(path, allow_pickle=False)
+            if not hasattr(data, "files"):
+                raise ValueError("it is a single .npy array, not an .npz archive")
+            with data:
+                missing = [k for k in ("words", "provenance") if k not in data.files]
+                if missing:
+                    raise ValueError(f"it has no {' and no '.join(map(repr, missing))} "
+                                     f"(arrays: {', '.join(data.files) or 'none'})")
                 words = data["words"]
                 prov = json.loads(str(data["provenance"]))
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
+                NotImplementedError) as exc:
+            reason = str(exc) or type(exc).__name__
+            if "pickled" in reason:  # what NumPy says of bytes that are no .npy/.npz at all
+                reason = "it is neither an .npz archive nor an .npy array"
             raise ModelError(
-                f"{path} is not an edge vocabulary (.npz with 'words' and 'provenance'): {exc}"
+                f"{path} is not an edge vocabulary (.npz with 'words' and 'provenance'): {reason}; {advice}"
             ) from None
+        if not isinstance(prov, dict):
+            raise ModelError(f"{path}: the vocabulary's provenance is not a JSON object; {advice}")
         if prov.get("format") != FORMAT:
             raise ModelError(
                 f"{path}: unknown vocabulary format {prov.get('format')!r} (expected {FORMAT!r})"
             )
-        vocab = cls(
-            words=words,
-            method=prov["method"],
-            trained_on=prov.get("trained_on"),
-            route=prov.get("route"),
-            params=prov.get("params") or {},
-            seed=prov.get("seed"),
-            source=prov.get("source", "kmeans"),
-            sampling=prov.get("sampling") or {},
-            extra=prov.get("extra") or {},
-        )
+        if not isinstance(prov.get("method"), str):
+            raise ModelError(f"{path}: the vocabulary's provenance names no method; {advice}")
+        if not np.issubdtype(words.dtype, np.number) or words.dtype == np.bool_:
+            raise ModelError(f"{path}: the words are {words.dtype} values, not numbers; {advice}")
+        try:
+            vocab = cls(
+                words=words,
+                method=prov["method"],
+                trained_on=prov.get("trained_on"),
+                route=prov.get("route"),
+                params=prov.get("params") or {},
+                seed=prov.get("seed"),
+                source=prov.get("source", "kmeans"),
+                sampling=prov.get("sampling") or {},
+                extra=prov.get("extra") or {},
+            )
+        except ModelError as exc:
+            raise ModelError(f"{path}: {exc}") from None
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ModelError(f"{path}: the vocabulary's provenance is malformed ({exc}); {advice}") from None
         if prov.get("words_sha256") not in (None, vocab.words_sha256()):
             raise ModelError(f"{path}: words do not match their recorded sha256; the file is damaged")
         return vocab

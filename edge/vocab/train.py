@@ -31,7 +31,7 @@ import numpy as np
 from edge.descriptors.temporal import window_indices
 from edge.errors import ConfigError, PassError
 from edge.progress import progress
-from edge.vocab.model import Vocabulary
+from edge.vocab.model import Vocabulary, check_words
 
 ALGORITHMS = ("kmeans", "minibatch")
 INITS = ("random", "k-means++")
@@ -189,6 +189,10 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
             "(frames_per_pass, descriptors_per_frame) or use fewer words"
         )
     words, facts = kmeans(samples, int(k), int(seed), int(max_iter), algorithm, init, threads)
+    check_words(words, f"k-means of {len(samples)} descriptors into {k} words",
+                advice=f"the samples hold fewer than {k} distinct descriptors; use fewer words "
+                "(--k) or sample more frames and descriptors (--frames-per-pass, "
+                "--descriptors-per-frame) from more varied passes")
     return Vocabulary(
         words=words,
         method=method,
