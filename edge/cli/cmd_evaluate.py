@@ -64,8 +64,17 @@ def run(args: argparse.Namespace) -> int:
     from edge.errors import ConfigError
     from edge.evaluate.run import run_passes, run_sequences
 
+    from edge.cli.cmd_describe import check_count
+
     if args.jobs < 1:
         raise ConfigError(f"--jobs {args.jobs}: give at least 1 worker process")
+    check_count("--seed", args.seed, 0, "seeds are 0 or more")
+    if args.seed > 2**31 - 1:
+        raise ConfigError(f"--seed {args.seed}: give a seed below 2**31 (2147483648)")
+    check_count("--k-ha", args.k_ha, 2, "words of the HA vocabularies")
+    check_count("--k-vlad", args.k_vlad, 2, "words of the VLAD vocabularies")
+    check_count("--frame-stride", args.frame_stride, 1, "1 evaluates every frame")
+    check_count("--tolerance", args.tolerance, 0, "frames either side of the truth")
     if args.sequences:
         report = run_sequences(args.sequences[0], args.sequences[1], args.out,
                                methods=args.methods, preset=args.preset or "mini",

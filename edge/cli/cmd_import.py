@@ -26,6 +26,10 @@ comes from a wheel log CSV t,ticks (--wheel) and --metres-per-tick.
 """
 
 
+STRICT_HELP = ("refuse ground truth that goes backwards (positions or wheel ticks that "
+               "decrease); without it such input is imported with a warning")
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("import", help="import RSM, image sequences or videos as passes",
                               description="Convert real datasets into passes.")
@@ -40,6 +44,7 @@ def register(subparsers) -> None:
     r.add_argument("--fps", type=float, default=30.0, help="nominal frame rate (default 30)")
     r.add_argument("--device-profile", help="meta device_profile (e.g. handheld, headworn)")
     r.add_argument("--out", type=Path, required=True, metavar="DIR")
+    r.add_argument("--strict", action="store_true", help=STRICT_HELP)
     r.set_defaults(func=run_rsm)
 
     s = sub.add_parser("sequence", help="a folder of images with frame correspondences",
@@ -54,6 +59,7 @@ def register(subparsers) -> None:
     s.add_argument("--route", help="route name (default: the folder's parent's name)")
     s.add_argument("--pass-id", help="pass id (default: the folder's name)")
     s.add_argument("--out", type=Path, required=True, metavar="DIR")
+    s.add_argument("--strict", action="store_true", help=STRICT_HELP)
     s.set_defaults(func=run_sequence)
 
     v = sub.add_parser("video", help="a video file with a per-frame CSV", description=VIDEO_HELP,
@@ -67,6 +73,7 @@ def register(subparsers) -> None:
     v.add_argument("--pass-id", help="pass id (default: the video's file stem)")
     v.add_argument("--quality", type=int, default=90, help="JPEG quality of stored frames (default 90)")
     v.add_argument("--out", type=Path, required=True, metavar="DIR")
+    v.add_argument("--strict", action="store_true", help=STRICT_HELP)
     v.set_defaults(func=run_video)
 
 
@@ -80,7 +87,8 @@ def run_rsm(args) -> int:
     from edge.importers import import_rsm
 
     return _done(import_rsm(args.root, args.out, corridor=args.corridor, pass_no=args.pass_no,
-                            fps=args.fps, device_profile=args.device_profile))
+                            fps=args.fps, device_profile=args.device_profile,
+                            strict=args.strict))
 
 
 def run_sequence(args) -> int:
@@ -88,7 +96,7 @@ def run_sequence(args) -> int:
 
     return _done([import_sequence(args.folder, args.out, correspondences=args.correspondences,
                                   unit=args.unit, fps=args.fps, site=args.site, route=args.route,
-                                  pass_id=args.pass_id)])
+                                  pass_id=args.pass_id, strict=args.strict)])
 
 
 def run_video(args) -> int:
@@ -97,4 +105,4 @@ def run_video(args) -> int:
     return _done([import_video(args.video, args.csv, args.out, wheel=args.wheel,
                                metres_per_tick=args.metres_per_tick, site=args.site,
                                route=args.route, pass_id=args.pass_id,
-                               jpeg_quality=args.quality)])
+                               jpeg_quality=args.quality, strict=args.strict)])

@@ -76,6 +76,7 @@ def run(args) -> int:
     from edge.localize.sources import open_source
     from edge.localize.speech import Announcer
 
+    check_localize_options(args)
     source = open_source(args.camera, fps=args.fps, pace=args.realtime)
     localizer = Localizer.from_index(args.index, args.model, route=args.route,
                                      use_filter=not args.no_filter, threads=args.threads,
@@ -103,6 +104,17 @@ def run(args) -> int:
     print(f"edge localize: {n} frames localized, query {localizer.query}"
           + _searches(localizer.matcher), file=sys.stderr)
     return 0
+
+
+def check_localize_options(args) -> None:
+    """ConfigError for a count or rate that cannot be meant (shared with ``edge replay``)."""
+    from edge.cli.cmd_describe import check_count, check_number
+
+    check_count("--threads", args.threads, 1, "onnxruntime threads, e.g. --threads 1")
+    check_number("--fps", getattr(args, "fps", None), advice="frames per second, e.g. --fps 15")
+    check_count("--max-frames", getattr(args, "max_frames", None), 1, "leave it out for no limit")
+    check_number("--announce-interval", getattr(args, "announce_interval", None), strict=False,
+                 advice="seconds between announcements, e.g. --announce-interval 8")
 
 
 def _searches(matcher) -> str:

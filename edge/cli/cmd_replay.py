@@ -46,8 +46,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from edge.cli.cmd_localize import check_localize_options
     from edge.replay import format_table, plot_replays, replay
 
+    check_localize_options(args)
     result = replay(args.pass_path, args.index, args.model, use_filter=not args.no_filter,
                     realtime=args.realtime, route=args.route, threads=args.threads,
                     query=args.query)

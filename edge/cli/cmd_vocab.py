@@ -119,11 +119,26 @@ def _pass_paths(items: list[Path]) -> list[Path]:
     return out
 
 
+def _check_seed(seed: int) -> None:
+    from edge.cli.cmd_describe import check_count
+    from edge.errors import ConfigError
+
+    check_count("--seed", seed, 0, "seeds are 0 or more")
+    if seed > 2**32 - 1:
+        raise ConfigError(f"--seed {seed}: give a seed below 2**32 (4294967296)")
+
+
 def run_train(args) -> int:
-    from edge.cli.cmd_describe import parse_params
+    from edge.cli.cmd_describe import check_count, parse_params
     from edge.encodings import DEFAULT_WORDS
     from edge.vocab import train_vocabulary
 
+    check_count("--k", args.k, 1, "the number of words, e.g. --k 4000")
+    check_count("--frames-per-pass", args.frames_per_pass)
+    check_count("--descriptors-per-frame", args.descriptors_per_frame)
+    check_count("--iterations", args.iterations)
+    check_count("--threads", args.threads, 1, "threads of the k-means fit, e.g. --threads 1")
+    _check_seed(args.seed)
     k = args.k if args.k is not None else DEFAULT_WORDS[args.encoding]
     readers = _readers_except(args.passes, args.exclude)
     vocab = train_vocabulary(readers, args.method, k, seed=args.seed,
@@ -152,10 +167,17 @@ def _readers_except(items: list[Path], exclude: list[str]) -> list:
 
 
 def run_cells(args) -> int:
+    from edge.cli.cmd_describe import check_count, check_number
     from edge.errors import ConfigError
     from edge.vocab import Vocabulary
     from edge.vocab.cells import make_cells
 
+    check_count("--cells", args.cells, 1, "e.g. --cells 32")
+    check_number("--spill", args.spill, 0.0, strict=False, advice="e.g. --spill 1.0")
+    check_count("--iterations", args.iterations)
+    check_count("--frames-per-pass", args.frames_per_pass)
+    check_count("--descriptors-per-frame", args.descriptors_per_frame)
+    _check_seed(args.seed)
     vocab = Vocabulary.load(args.vocab)
     if args.exclude and not args.passes:
         raise ConfigError("--exclude leaves passes out of --passes; give --passes too")

@@ -42,12 +42,55 @@ def load_frame(path: Path) -> bytes | np.ndarray:
         data = path.read_bytes()
     except OSError as exc:
         raise InputDataError(f"{path}: cannot read it ({exc.strerror})") from None
+    if not data:
+        raise InputDataError(f"{path}: the image file is empty (0 bytes); copy it again or "
+                             "remove it from the folder")
     if jpeg_size(data) is not None:
         return data
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    try:
+        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    except cv2.error:
+        bgr = None
     if bgr is None:
-        raise InputDataError(f"{path}: not a readable image file")
+        raise InputDataError(f"{path}: not a readable image file ({len(data)} bytes that "
+                             "decode as no image); copy it again or remove it from the folder")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def warn(message: str) -> None:
+    """An importer's warning, on standard error: ``edge: warning: <message>``."""
+    import sys
+
+    print(f"edge: warning: {message}", file=sys.stderr, flush=True)
+
+
+def check_order(positions: np.ndarray, where, what: str, unit: str, strict: bool = False,
+                warn=warn) -> int:
+    """Warn where the ground truth ``positions`` go backwards; with ``strict``, refuse them.
+
+    ``where(i)`` names row ``i`` (a file and line).  A pass's positions along
+    its route normally never decrease: a decrease is a walker stepping back,
+    or rows out of order or mistyped.  Returns the number of decreases.
+    """
+    positions = np.asarray(positions, np.float64)
+    back = np.flatnonzero(np.diff(positions) < 0) + 1
+    if not len(back):
+        return 0
+    i = int(back[0])
+    message = (f"{what}: the ground-truth position goes backwards at {len(back)} place(s), "
+               f"first at {where(i)} ({positions[i]:g} {unit} after {positions[i - 1]:g} {unit})")
+    if strict:
+        raise InputDataError(f"{message}; correct the ground truth (rows out of order or "
+                             "mistyped?), or import without --strict to keep it as it is")
+    warn(f"{message}; imported as given (--strict refuses such ground truth)")
+    return len(back)
+
+
+def check_pass_name(what: str, value: str, advice: str) -> str:
+    """``value`` if it is a safe route or pass name (:func:`edge.capture.config.check_name`)."""
+    from edge.capture.config import check_name
+
+    return check_name(what, value, advice)
 
 
 def write_pass(path: Path, meta: dict, frames: Iterable[tuple[object, float, float, str]],

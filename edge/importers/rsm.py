@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import InputDataError
-from edge.importers.common import IMAGE_SUFFIXES, check_fps, load_frame, write_pass
+from edge.importers.common import IMAGE_SUFFIXES, check_fps, check_order, load_frame, write_pass
 from edge.importers.csvfile import number, read_table
 
 _CSV = re.compile(r"^ground_truth_C(\d+)_P(\d+)\.csv$")
@@ -62,10 +62,24 @@ def frames_dir(root: Path, corridor: int, pass_no: int) -> Path:
     return root / f"C{corridor}" / "videos" / str(pass_no) / "frames_resized_w208p"
 
 
+def _check_number(what: str, value: int) -> int:
+    from edge.errors import ConfigError
+
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f"{what} {value!r}: RSM corridors and passes are numbered from 1")
+    return value
+
+
 def import_rsm_pass(root, corridor: int, pass_no: int, out, *, csv: Path | None = None,
-                    fps: float = 30.0, device_profile: str | None = None) -> Path:
-    """Import one RSM pass; return the new pass directory ``out/C<c>/C<c>_P<pp>.pass``."""
+                    fps: float = 30.0, device_profile: str | None = None,
+                    strict: bool = False) -> Path:
+    """Import one RSM pass; return the new pass directory ``out/C<c>/C<c>_P<pp>.pass``.
+
+    Ground truth that goes backwards is imported with a warning, or refused
+    with ``strict``.
+    """
     root, out, fps = Path(root), Path(out), check_fps(fps)
+    corridor, pass_no = _check_number("--corridor", corridor), _check_number("--pass", pass_no)
     if csv is None:
         candidates = [root / f"ground_truth_C{corridor}_P{pass_no}.csv",
                       root / f"C{corridor}" / f"ground_truth_C{corridor}_P{pass_no}.csv"]
@@ -92,6 +106,7 @@ def import_rsm_pass(root, corridor: int, pass_no: int, out, *, csv: Path | None 
         "source": "rsm", "source_frames": str(folder), "source_ground_truth": str(csv),
     }
     positions = np.array([cm for _, _, cm in rows], dtype=np.float64) / 100.0
+    check_order(positions * 100.0, lambda i: f"{csv}:{rows[i][0]}", f"{csv}", "cm", strict)
     frames = ((load_frame(folder / name), i / fps, i / fps, folder / name)
               for i, (_, name, _) in enumerate(rows))
     return write_pass(out / f"C{corridor}" / f"{pass_id}.pass", meta, frames, positions,
@@ -99,17 +114,25 @@ def import_rsm_pass(root, corridor: int, pass_no: int, out, *, csv: Path | None 
 
 
 def import_rsm(root, out, *, corridor: int | None = None, pass_no: int | None = None,
-               fps: float = 30.0, device_profile: str | None = None) -> list[Path]:
+               fps: float = 30.0, device_profile: str | None = None,
+               strict: bool = False) -> list[Path]:
     """Import every RSM pass under ``root`` (or those of ``corridor`` / ``pass_no``)."""
     root = Path(root)
+    check_fps(fps)
+    if corridor is not None:
+        _check_number("--corridor", corridor)
+    if pass_no is not None:
+        _check_number("--pass", pass_no)
     if not root.is_dir():
         raise InputDataError(f"{root}: RSM dataset folder not found")
     if corridor is not None and pass_no is not None:
-        return [import_rsm_pass(root, corridor, pass_no, out, fps=fps, device_profile=device_profile)]
+        return [import_rsm_pass(root, corridor, pass_no, out, fps=fps, device_profile=device_profile,
+                                strict=strict)]
     todo = [(c, p, csv) for c, p, csv in find_rsm_passes(root)
             if (corridor is None or c == corridor) and (pass_no is None or p == pass_no)]
     if not todo:
         raise InputDataError(f"{root}: no ground_truth_C<c>_P<p>.csv (at the root or in C<c>/) "
                              "matching the corridor/pass asked for")
-    return [import_rsm_pass(root, c, p, out, csv=csv, fps=fps, device_profile=device_profile)
+    return [import_rsm_pass(root, c, p, out, csv=csv, fps=fps, device_profile=device_profile,
+                            strict=strict)
             for c, p, csv in todo]

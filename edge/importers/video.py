@@ -21,12 +21,15 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import ConfigError, InputDataError
-from edge.importers.common import write_pass
+from edge.importers.common import check_order, check_pass_name, write_pass
 from edge.importers.csvfile import increasing, number, read_table
 
 
-def read_frame_table(csv: Path) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """``(t (N,) or None, position (N,) or None)`` from a per-frame CSV."""
+def read_frame_table(csv: Path, strict: bool = False) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``(t (N,) or None, position (N,) or None)`` from a per-frame CSV.
+
+    Positions that go backwards are read with a warning, or refused with ``strict``.
+    """
     header, rows = read_table(csv, (), ("frame", "t", "position"))
     if "t" not in header and "position" not in header:
         raise InputDataError(f"{csv}:1: header {','.join(header)!r} has neither a 't' nor a "
@@ -44,11 +47,17 @@ def read_frame_table(csv: Path) -> tuple[np.ndarray | None, np.ndarray | None]:
         increasing(csv, cols["t"], "t", strict=True)
     t = np.array([v for _, v in cols["t"]]) if "t" in cols else None
     pos = np.array([v for _, v in cols["position"]]) if "position" in cols else None
+    if pos is not None:
+        check_order(pos, lambda i: f"{csv}:{cols['position'][i][0]}", str(csv), "m", strict)
     return t, pos
 
 
-def read_wheel_csv(csv: Path) -> tuple[np.ndarray, np.ndarray]:
-    """``(t (M,), ticks (M,))`` from a ``t,ticks`` wheel log CSV."""
+def read_wheel_csv(csv: Path, strict: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``(t (M,), ticks (M,))`` from a ``t,ticks`` wheel log CSV.
+
+    Ticks that go backwards (the wheel rolled back) are read with a warning,
+    or refused with ``strict``.
+    """
     _, rows = read_table(csv, ("t", "ticks"))
     if not rows:
         raise InputDataError(f"{csv}: no rows; expected one row per wheel edge")
@@ -60,6 +69,7 @@ def read_wheel_csv(csv: Path) -> tuple[np.ndarray, np.ndarray]:
             raise InputDataError(f"{csv}:{ln}: ticks {r['ticks']!r} is not an integer")
         ticks.append(v)
     increasing(csv, t, "t", strict=False)
+    check_order(np.array(ticks), lambda i: f"{csv}:{rows[i][0]}", f"{csv} (ticks)", "ticks", strict)
     return np.array([v for _, v in t]), np.array(ticks)
 
 
@@ -85,21 +95,34 @@ def _video_frames(video: Path):
 
 def import_video(video, csv, out, *, wheel=None, metres_per_tick: float | None = None,
                  site: str | None = None, route: str | None = None, pass_id: str | None = None,
-                 jpeg_quality: int = 90) -> Path:
+                 jpeg_quality: int = 90, strict: bool = False) -> Path:
     """Import ``video`` with its per-frame ``csv`` as ``out/<pass_id>.pass``; return its path.
 
-    ``pass_id`` defaults to the video file's stem.
+    ``pass_id`` defaults to the video file's stem; it and ``route`` must be
+    safe names.  Ground truth (positions or wheel ticks) that goes backwards
+    is imported with a warning, or refused with ``strict``.
     """
     video, csv, out = Path(video), Path(csv), Path(out)
+    if pass_id is not None:
+        check_pass_name("--pass-id", pass_id, "name the pass, e.g. --pass-id C1_P01")
+    if route is not None:
+        check_pass_name("--route", route, "name the route, e.g. --route C1")
+    if metres_per_tick is not None and not (np.isfinite(metres_per_tick) and metres_per_tick > 0):
+        raise ConfigError(f"--metres-per-tick {metres_per_tick:g}: give the wheel's calibration, "
+                          "a finite number above 0 (edge wheel calibrate measures it)")
+    if not (isinstance(jpeg_quality, int) and 1 <= jpeg_quality <= 100):
+        raise ConfigError(f"--quality {jpeg_quality!r}: give a JPEG quality from 1 to 100")
     if not video.is_file():
         raise InputDataError(f"{video}: video file not found")
-    t_csv, pos = read_frame_table(csv)
+    pass_id = pass_id or check_pass_name(f"pass id (the video's file stem, {video.name})",
+                                         video.stem, "give --pass-id")
+    t_csv, pos = read_frame_table(csv, strict)
     if pos is None and wheel is None:
         raise InputDataError(f"{csv} has no 'position' column: give positions, or a wheel log "
                              "(--wheel) with --metres-per-tick")
     if pos is None and metres_per_tick is None:
         raise ConfigError("a wheel log needs --metres-per-tick (the wheel's calibration)")
-    wheel_log = read_wheel_csv(Path(wheel)) if wheel is not None else None
+    wheel_log = read_wheel_csv(Path(wheel), strict) if wheel is not None else None
     n_rows = (t_csv if t_csv is not None else pos).size
 
     def frames():
@@ -115,7 +138,6 @@ def import_video(video, csv, out, *, wheel=None, metres_per_tick: float | None =
             raise InputDataError(f"{csv}: {n_rows} rows, but {video} has {count} frames; "
                                  "give one row per frame")
 
-    pass_id = pass_id or video.stem
     meta = {
         "site": site, "route": route, "pass_id": pass_id, "position_unit": "m",
         "metres_per_tick": metres_per_tick, "source": "video", "source_video": str(video),
