@@ -103,8 +103,19 @@ def _import_rsm(src: Path, target: Path) -> Path:
     return target
 
 
-def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
-    """Complete passes under ``world`` (optionally only ``routes``), sorted by route then id."""
+def _warn(message: str) -> None:
+    import sys
+
+    print(f"edge: warning: {message}", file=sys.stderr, flush=True)
+
+
+def list_passes(world: Path, routes: list[str] | None = None, warn=_warn) -> list[PassInfo]:
+    """Complete passes under ``world`` (optionally only ``routes``), sorted by route then id.
+
+    An incomplete pass (a recording that was cut off and not yet recovered)
+    is left out with a warning through ``warn`` naming it and the command
+    that finishes it; so is a pass without ground-truth positions.
+    """
     from edge.passes import find_passes, open_pass
 
     found = []
@@ -112,6 +123,8 @@ def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
     for path in find_passes(Path(world)):
         p = open_pass(path)
         if not p.complete:
+            warn(f"pass {path} is incomplete (its recording did not finish) and is left out of "
+                 f"the evaluation; finish it with 'edge pass recover {path}' and run again")
             continue
         meta = p.meta
         route = str(meta.get("route") or "")
@@ -122,6 +135,8 @@ def list_passes(world: Path, routes: list[str] | None = None) -> list[PassInfo]:
             continue
         pos = p.positions()
         if len(pos) == 0:
+            warn(f"pass {path} has no ground-truth positions and is left out of the evaluation; "
+                 f"check it with 'edge pass validate {path}'")
             continue
         digest = hashlib.sha1(np.asarray(p.times(), np.float64).tobytes())
         digest.update(np.asarray(pos, np.float64).tobytes())
