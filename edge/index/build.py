@@ -126,6 +126,8 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
                 plan = ix.check_pass(*frames, sha, path=where, fingerprint=fingerprint,
                                      replace=replace)
                 if plan == "skipped":
+                    if ix.pass_row(pass_id)["fingerprint"] is None:
+                        ix.fill_fingerprint(pass_id, fingerprint)   # migrated from version 1
                     results.append(PassResult(pass_id, meta["route"], len(reader), "skipped", 0.0))
                     continue
                 t0 = time.monotonic()

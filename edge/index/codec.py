@@ -73,7 +73,7 @@ def unpack_dense(blob: bytes, dim: int) -> np.ndarray:
 
 # -- checksums ---------------------------------------------------------------
 _KINDS = {"sparse": 1, "dense": 2}
-_ROW = struct.Struct("<BBqqdddqqq")
+_ROW = struct.Struct("<BBqqdddqqqq")
 
 
 def _generic(value) -> bytes:
@@ -95,8 +95,10 @@ class PassChecksum:
     """SHA-256 of one pass's frames and encodings by one model, in frame order.
 
     Each row (a frame and its encoding) contributes its frame number, monotonic
-    and wall time, ground-truth position, storage kind, ``nnz`` and the three
-    blobs with their lengths; ``count`` is the number of rows added.  The same
+    and wall time, ground-truth position, device profile, storage kind,
+    ``nnz`` and the three blobs with their lengths: every column of the
+    ``frames`` and ``encodings`` rows but the ids that join them.  ``count``
+    is the number of rows added.  The same
     values give the same digest whether they come from the encoder (at write
     time) or from the file (on load and in ``edge index verify``).
     """
@@ -105,26 +107,32 @@ class PassChecksum:
         self._hash = hashlib.sha256(b"edge-index-pass-rows-v1")
         self.count = 0
 
-    def add(self, idx, t_mono, t_wall, position_m, kind, nnz, words, counts, vector) -> None:
+    def add(self, idx, t_mono, t_wall, position_m, device_profile, kind, nnz, words, counts,
+            vector) -> None:
         h = self._hash
         self.count += 1
         kind_code = _KINDS.get(kind) if isinstance(kind, str) else None
         if (kind_code is not None and type(idx) is int and type(nnz) is int
                 and type(t_mono) is float and type(position_m) is float
                 and (t_wall is None or type(t_wall) is float)
+                and (device_profile is None or type(device_profile) is str)
                 and all(b is None or type(b) is bytes for b in (words, counts, vector))):
+            profile = b"" if device_profile is None else device_profile.encode("utf-8",
+                                                                             "surrogatepass")
             flags = (t_wall is None) | (words is None) << 1 | (counts is None) << 2 \
-                | (vector is None) << 3
+                | (vector is None) << 3 | (device_profile is None) << 4
             h.update(b"R")
             h.update(_ROW.pack(kind_code, flags, idx, nnz, t_mono,
-                               0.0 if t_wall is None else t_wall, position_m,
+                               0.0 if t_wall is None else t_wall, position_m, len(profile),
                                len(words or b""), len(counts or b""), len(vector or b"")))
+            h.update(profile)
             for blob in (words, counts, vector):
                 if blob:
                     h.update(blob)
             return
         h.update(b"G")
-        for value in (idx, t_mono, t_wall, position_m, kind, nnz, words, counts, vector):
+        for value in (idx, t_mono, t_wall, position_m, device_profile, kind, nnz, words, counts,
+                      vector):
             h.update(_generic(value))
 
     def hexdigest(self) -> str:

@@ -12,7 +12,8 @@ Version 2 adds what makes the file self-verifying:
   (:func:`edge.passes.pass_fingerprint`), ``NULL`` for passes migrated from
   version 1 until they are added again or verified against their directory;
 - ``indexed_passes.checksum``: SHA-256 of the pass's frames and encodings by
-  that model, in frame order (:class:`edge.index.codec.PassChecksum`);
+  that model, in frame order, computed from the rows (the version-1 step
+  computes it from the rows it finds) (:class:`edge.index.codec.PassChecksum`);
   ``indexed_passes.n_frames`` is the number of encoding rows written;
 - ``meta.catalog_sha256``: SHA-256 of the small tables (:func:`catalog_digest`).
 
@@ -185,8 +186,8 @@ def _v1_to_v2(conn: sqlite3.Connection) -> None:
     for pass_id, sha, n_marker, n_pass in markers:
         check = codec.PassChecksum()
         for row in conn.execute(
-                "SELECT f.idx, f.t_mono, f.t_wall, f.position_m, e.kind, e.nnz, e.words, "
-                "e.counts, e.vector FROM frames f JOIN encodings e ON e.frame_id = f.id "
+                "SELECT f.idx, f.t_mono, f.t_wall, f.position_m, f.device_profile, e.kind, "
+                "e.nnz, e.words, e.counts, e.vector FROM frames f JOIN encodings e ON e.frame_id = f.id "
                 "WHERE f.pass_id = ? AND e.model_sha256 = ? ORDER BY f.idx", (pass_id, sha)):
             check.add(*row)
         if not (n_marker == n_pass == check.count):

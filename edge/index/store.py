@@ -331,8 +331,8 @@ class Index:
         """Replace the pass's encodings by this model and mark it indexed; inside a transaction."""
         sha = model["sha256"]
         frames = self.conn.execute(
-            "SELECT id, idx, t_mono, t_wall, position_m FROM frames WHERE pass_id = ? "
-            "ORDER BY idx", (pass_id,)).fetchall()
+            "SELECT id, idx, t_mono, t_wall, position_m, device_profile FROM frames "
+            "WHERE pass_id = ? ORDER BY idx", (pass_id,)).fetchall()
         if len(frames) != len(packed):
             raise IndexStoreError(
                 f"index {self.path}: pass {pass_id} has {len(frames)} frames rows, "
@@ -343,8 +343,9 @@ class Index:
             "(SELECT id FROM frames WHERE pass_id = ?)", (sha, pass_id))
         check = codec.PassChecksum()
         rows = []
-        for (fid, idx, tm, tw, pos), (kind, nnz, w, c, v) in zip(frames, packed, strict=True):
-            check.add(idx, tm, tw, pos, kind, nnz, w, c, v)
+        for (fid, idx, tm, tw, pos, prof), (kind, nnz, w, c, v) in zip(frames, packed,
+                                                                      strict=True):
+            check.add(idx, tm, tw, pos, prof, kind, nnz, w, c, v)
             rows.append((fid, sha, kind, nnz, w, c, v))
         self.conn.executemany(
             "INSERT INTO encodings(frame_id, model_sha256, kind, nnz, words, counts, vector) "
@@ -407,6 +408,18 @@ class Index:
             f"different content ({how}); rename the new pass (give it another pass_id) or "
             f"replace the indexed one with 'edge index add --replace {path} ...'"
         )
+
+    def fill_fingerprint(self, pass_id: str, fingerprint: str) -> bool:
+        """Store ``fingerprint`` for a pass that has none (migrated from schema version 1).
+
+        Call it only for a pass found the same by its frames (:meth:`check_pass`
+        returned ``"skipped"``).  Returns whether it was filled in.
+        """
+        with self.transaction():
+            cur = self.conn.execute(
+                "UPDATE passes SET fingerprint = ? WHERE pass_id = ? AND fingerprint IS NULL",
+                (fingerprint, pass_id))
+            return cur.rowcount > 0
 
     def check_pass(self, meta: dict, t_mono, t_wall, positions, model_sha256: str,
                    path: str | None = None, fingerprint: str | None = None,
@@ -572,8 +585,8 @@ class Index:
             where.append(f"p.pass_id NOT IN ({','.join('?' * len(exclude_passes))})")
             params += list(exclude_passes)
         sql = (
-            "SELECT f.id, f.idx, f.pass_id, p.route, f.position_m, f.t_mono, f.t_wall, e.kind, "
-            "e.nnz, e.words, e.counts, e.vector "
+            "SELECT f.id, f.idx, f.pass_id, p.route, f.position_m, f.t_mono, f.t_wall, "
+            "f.device_profile, e.kind, e.nnz, e.words, e.counts, e.vector "
             "FROM encodings e JOIN frames f ON f.id = e.frame_id "
             "JOIN passes p ON p.pass_id = f.pass_id "
             "JOIN indexed_passes ip ON ip.pass_id = p.pass_id AND ip.model_sha256 = e.model_sha256 "
@@ -584,11 +597,11 @@ class Index:
         dense = np.empty((total, dim), dtype=np.float32) if kind == "dense" else None
         checks: dict[str, codec.PassChecksum] = {}
         for r in self.conn.execute(sql, params):
-            fid, idx, pass_id, route, pos, t_mono, t_wall, ekind, nnz, w, c, v = r
+            fid, idx, pass_id, route, pos, t_mono, t_wall, prof, ekind, nnz, w, c, v = r
             check = checks.get(pass_id)
             if check is None:
                 check = checks[pass_id] = codec.PassChecksum()
-            check.add(idx, t_mono, t_wall, pos, ekind, nnz, w, c, v)
+            check.add(idx, t_mono, t_wall, pos, prof, ekind, nnz, w, c, v)
             i = len(meta_rows)
             meta_rows.append((fid, idx, pass_id, route, pos))
             if kind == "dense":
@@ -725,7 +738,9 @@ class Index:
         whose directory has the same frames gets it filled in, when nothing
         else is wrong and ``fill_fingerprints``.
         """
-        problems, notes = self.count_problems()
+        problems, leftovers = self.count_problems()
+        problems += leftovers     # unfinished passes and partial encodings: not a sound index
+        notes: list[str] = []
         add = problems.append
         meta = self.meta()
         if meta.get("format") != schema.FORMAT:
@@ -775,16 +790,16 @@ class Index:
                 continue
             checks: dict[str, codec.PassChecksum] = {}
             bad: dict[str, list] = {}
-            for pass_id, idx, t_mono, t_wall, pos, ekind, nnz, w, c, v in self.conn.execute(
-                    "SELECT f.pass_id, f.idx, f.t_mono, f.t_wall, f.position_m, e.kind, e.nnz, "
-                    "e.words, e.counts, e.vector FROM encodings e JOIN frames f "
+            for pass_id, idx, t_mono, t_wall, pos, prof, ekind, nnz, w, c, v in self.conn.execute(
+                    "SELECT f.pass_id, f.idx, f.t_mono, f.t_wall, f.position_m, f.device_profile, "
+                    "e.kind, e.nnz, e.words, e.counts, e.vector FROM encodings e JOIN frames f "
                     "ON f.id = e.frame_id WHERE e.model_sha256 = ? ORDER BY f.pass_id, f.idx",
                     (sha,)):
                 n_rows += 1
                 check = checks.get(pass_id)
                 if check is None:
                     check = checks[pass_id] = codec.PassChecksum()
-                check.add(idx, t_mono, t_wall, pos, ekind, nnz, w, c, v)
+                check.add(idx, t_mono, t_wall, pos, prof, ekind, nnz, w, c, v)
                 why = _row_problem(kind, dim, ekind, nnz, w, c, v)
                 if why:
                     bad.setdefault(pass_id, []).append((idx, why))
