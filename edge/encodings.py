@@ -3,8 +3,7 @@
 An encoder turns the dense descriptors of one frame, ``(N, D) float32``,
 into that frame's encoding, ``(E,) float32``.  These functions *define* the
 encodings; the ONNX stages of :mod:`edge.graphs.encoders` (what the device
-runs) and the evaluation's stacked encoder (:mod:`edge.evaluate.encode`)
-are tested against them.  NumPy only: importable on the device and by
+runs, and what the evaluation runs too) are tested against them.  NumPy only: importable on the device and by
 every layer above it.
 
 HA (docs/METHOD.md, "Vocabularies and encodings"; paper section 3.2)

@@ -9,7 +9,7 @@ import pytest
 
 from edge.errors import ConfigError
 from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Row, add_fast_rows, select_rows
-from edge.evaluate.kernels import chi2_matrix, kernel
+from edge.evaluate.kernels import kernel
 
 
 def _vocab(k=24, d=16, seed=0):
@@ -22,7 +22,8 @@ def _vocab(k=24, d=16, seed=0):
 
 def test_word_cells_with_one_cell_is_exact_ha():
     from edge.encodings import ha_encode
-    from edge.evaluate.encode import MultiEncoder
+    from edge.graphs.encoders import ha_model
+    from edge.graphs.runtime import make_session
     from edge.vocab.cells import word_cells
 
     voc = _vocab()
@@ -30,7 +31,8 @@ def test_word_cells_with_one_cell_is_exact_ha():
     d[:5] = 0.0  # zero descriptors are not counted, as in exact HA
     fast = word_cells(voc, cells=1).encode(d)
     np.testing.assert_array_equal(fast, ha_encode(d, voc.words))
-    np.testing.assert_array_equal(fast, MultiEncoder([("ha", voc.words)])(d)[0])
+    device = make_session(ha_model(voc.words).SerializeToString(), threads=1)
+    np.testing.assert_array_equal(fast, device.run(None, {"descriptors": d})[0])
     assert fast.sum() == 295
 
 
@@ -74,7 +76,7 @@ def test_projected_kernel_rows_are_exact_on_the_reranked_rows():
     rng = np.random.default_rng(3)
     db = rng.poisson(0.5, size=(300, 64)).astype(np.float32)
     q = db[rng.integers(0, 300, 12)] + rng.poisson(0.2, size=(12, 64))
-    exact = chi2_matrix(q, db)
+    exact = kernel("chi2", q, db)
     fast = kernel("chi2_projected", q, db, seed=7)
     assert fast.shape == exact.shape == (12, 300) and fast.dtype == np.float32
     # the best row is re-ranked exactly, so its score is the exact one

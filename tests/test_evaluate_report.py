@@ -98,16 +98,22 @@ def test_expected_random_auc_weights_routes_by_frames():
     assert expected_random_auc(results) == pytest.approx(expected_auc(random_error_cdf(30.0)))
 
 
-def test_multi_encoder_equals_the_device_encoders():
+def test_evaluation_encoders_are_the_device_encoders(tmp_path):
     from edge.encodings import ha_encode, vlad_encode
-    from edge.evaluate.encode import MultiEncoder
+    from edge.evaluate.features import encoder_session
+    from edge.evaluate.vocabularies import VocabRef
+    from edge.vocab.model import Vocabulary
 
     rng = np.random.default_rng(8)
-    d = np.abs(rng.standard_normal((300, 12))).astype(np.float32)
+    d = np.abs(rng.standard_normal((300, 136))).astype(np.float32)
     d[:5] = 0.0  # zero-norm descriptors are not counted, as on the device
-    w1, w2, w3 = (rng.standard_normal((k, 12)).astype(np.float32) for k in (20, 6, 9))
-    enc = MultiEncoder([("ha", w1), ("vlad", w2), ("ha", w3)])(d)
-    np.testing.assert_array_equal(enc[0], ha_encode(d, w1))
-    np.testing.assert_allclose(enc[1], vlad_encode(d, w2), atol=1e-6)
-    np.testing.assert_array_equal(enc[2], ha_encode(d, w3))
-    assert enc[0].sum() == 295
+    enc = []
+    for i, (kind, k) in enumerate((("ha", 20), ("vlad", 6), ("ha", 9))):
+        words = rng.standard_normal((k, 136)).astype(np.float32)
+        path = Vocabulary(words, "sf_gabor", ["C1_P02"], "C1").save(tmp_path / f"v{i}.npz")
+        ref = VocabRef(name=f"v{i}", encoding=kind, path=str(path), key=f"k{i}")
+        enc.append((encoder_session("sf_gabor", ref).run(None, {"descriptors": d})[0], words))
+    np.testing.assert_array_equal(enc[0][0], ha_encode(d, enc[0][1]))
+    np.testing.assert_allclose(enc[1][0], vlad_encode(d, enc[1][1]), atol=1e-6)
+    np.testing.assert_array_equal(enc[2][0], ha_encode(d, enc[2][1]))
+    assert enc[0][0].sum() == 295

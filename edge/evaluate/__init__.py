@@ -4,8 +4,8 @@ Stages (one module each, hloc-style: inputs and an output folder in, cached
 results out, path returned), chained by :func:`edge.evaluate.pipeline.evaluate`:
 
 - :mod:`~edge.evaluate.dataset`: the passes (synthetic world, folder, RSM);
-- :mod:`~edge.evaluate.features`: descriptor samples, per-frame encodings
-  (:mod:`~edge.evaluate.encode` encodes under many vocabularies at once);
+- :mod:`~edge.evaluate.features`: descriptor samples and per-frame encodings,
+  drawn and encoded as ``edge vocab train`` and the device's graphs do;
 - :mod:`~edge.evaluate.vocabularies`: one k-means vocabulary per route,
   held-out pass, method and encoding (leave-one-journey-out);
 - :mod:`~edge.evaluate.matching`: kernels (:mod:`~edge.evaluate.kernels`),

@@ -3,18 +3,21 @@
 Descriptors are never kept for whole passes (about 2000 x 136 floats per
 frame); instead
 
-- :func:`sample_descriptors` describes a seeded random choice of frames of one
-  pass and keeps a random subset of each frame's descriptors, the training
-  material of the vocabularies (docs/METHOD.md: frames and descriptors drawn with
-  replacement);
+- :func:`sample_descriptors` draws one pass's training material of the
+  vocabularies with :func:`edge.vocab.train.sample_pass`, exactly as
+  ``edge vocab train`` draws it (docs/METHOD.md: frames and descriptors drawn
+  with replacement, seeded by the seed and the pass id);
 - :func:`encode_pass` describes every frame of one pass once and encodes it
-  under every vocabulary it is given (:class:`edge.evaluate.encode.MultiEncoder`,
-  the device's encoder definitions: HA histogram of raw counts, VLAD with one
-  global L2 normalisation).  LW_COLOR's one 144-d descriptor
-  per frame is its own encoding (``none``).
+  under every vocabulary it is given with the device's own encoder graphs
+  (:func:`edge.graphs.encoders.encoder_model`, the second half of the model
+  ``edge graph build`` makes; the fast path's word cells with
+  :func:`edge.graphs.cells.cells_model`), so its encodings are the ones
+  ``edge index add`` stores.  LW_COLOR's one 144-d descriptor per frame is
+  its own encoding (``none``).
 
 Descriptors come from the device's ONNX descriptor graphs by default
-(:class:`Describer`; the NumPy reference with ``backend="reference"``).
+(``backend="onnx"``, engine ``"graph"`` of :mod:`edge.vocab.train`; the
+NumPy reference with ``backend="reference"``).
 Space-time methods need ``WINDOW`` frames around the encoded one; at the
 ends of a pass the window is padded exactly as on the device
 (:func:`frame_windows`).
@@ -67,31 +70,20 @@ def frame_windows(n_frames: int, window: int, method: str) -> np.ndarray:
 class Describer:
     """``describer(frames (WINDOW, 117, 208, 3) uint8) -> (N, DIM) float32`` for one method.
 
-    ``backend="onnx"`` runs the method's descriptor graph in onnxruntime with
-    one thread; ``"reference"`` calls ``edge.descriptors.<method>.describe``.
+    The describer of ``edge vocab train`` (:func:`edge.vocab.train.describer`,
+    default parameters): ``backend="onnx"`` runs the method's descriptor graph
+    in onnxruntime with one thread; ``"reference"`` calls
+    ``edge.descriptors.<method>.describe``.
     """
 
     def __init__(self, method: str, backend: str = "onnx") -> None:
-        from edge.descriptors import get_method
-        from edge.errors import ConfigError
+        from edge.vocab.train import describer as make_describer
 
-        if backend not in BACKENDS:
-            raise ConfigError(f"unknown descriptor backend {backend!r}; choose one of {', '.join(BACKENDS)}")
         self.method = method
-        self.module = get_method(method)
-        self.window = int(self.module.WINDOW)
-        self._session = None
-        if backend == "onnx":
-            from edge.graphs.build import descriptor_graph
-            from edge.graphs.runtime import make_session
-
-            self._session = make_session(descriptor_graph(method).SerializeToString(), threads=1)
-            self._input = self._session.get_inputs()[0].name
+        self._describe, self.window = make_describer(method, {}, engine_of(backend))
 
     def __call__(self, frames: np.ndarray) -> np.ndarray:
-        if self._session is None:
-            return self.module.describe(frames)
-        return self._session.run(None, {self._input: np.ascontiguousarray(frames)})[0]
+        return self._describe(np.ascontiguousarray(frames))
 
 
 @lru_cache(maxsize=8)
@@ -111,14 +103,30 @@ def _describe_all(method: str, thumbs: np.ndarray, frames: np.ndarray,
 def _thumbnails(info: PassInfo) -> np.ndarray:
     from edge.passes import open_pass
 
-    return open_pass(info.path).thumbnails()
+    with open_pass(info.path) as reader:
+        return reader.thumbnails()
+
+
+#: Recipe of the cached samples (bumped when the drawing changes).
+SAMPLES_FORMAT = "edge.vocab.train.sample_pass/1"
+
+
+def engine_of(backend: str) -> str:
+    """The descriptor engine of :mod:`edge.vocab.train` for an evaluation ``backend``."""
+    from edge.errors import ConfigError
+
+    engines = {"onnx": "graph", "graph": "graph", "reference": "reference"}
+    if backend not in engines:
+        raise ConfigError(f"unknown descriptor backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    return engines[backend]
 
 
 def sample_path(out: Path, info: PassInfo, method: str, frames: int, per_frame: int, seed: int,
                 backend: str = "onnx") -> Path:
     """Where :func:`sample_descriptors` keeps its result."""
     k = cache.key(stage="samples", pass_key=info.fingerprint, n=info.n_frames, method=method,
-                  frames=frames, per_frame=per_frame, seed=seed, backend=backend)
+                  frames=frames, per_frame=per_frame, seed=seed, engine=engine_of(backend),
+                  recipe=SAMPLES_FORMAT)
     return Path(out) / "samples" / method / f"{info.pass_id}-{k}.npy"
 
 
@@ -128,24 +136,30 @@ def sample_descriptors(
 ) -> Path:
     """Random training descriptors of one pass: ``(frames * per_frame, DIM) float32``.
 
-    ``frames`` frames are drawn with replacement (seeded by ``seed`` and the
-    pass id), and ``per_frame`` descriptors with replacement from each.
-    Returns the ``.npy`` path (cached).
+    :func:`edge.vocab.train.sample_pass` with the method's own window padding:
+    ``frames`` frames drawn with replacement (seeded by ``seed`` and the pass
+    id), ``per_frame`` descriptors with replacement from each; zero-norm rows
+    are kept here and left out when the vocabulary is fitted
+    (:func:`edge.vocab.fit.fit_vocabulary`).  Returns the ``.npy`` path (cached).
     """
+    from edge.graphs.build import temporal_pad_for
+    from edge.passes import open_pass
+    from edge.vocab.train import sample_pass
+
     path = sample_path(out, info, method, frames, per_frame, seed, backend)
     if path.is_file():
         return path
-    rng = np.random.default_rng([seed, *info.pass_id.encode()])
-    chosen = np.sort(rng.integers(0, info.n_frames, size=frames))
-    unique, counts = np.unique(chosen, return_counts=True)
-    thumbs = _thumbnails(info)
-    rows = []
-    for desc, c in zip(_describe_all(method, thumbs, unique, backend), counts, strict=True):
-        rows.append(desc[rng.integers(0, len(desc), size=c * per_frame)])
-    data = np.concatenate(rows).astype(np.float32)
+    describe = describer(method, backend)
+    with open_pass(info.path) as reader:
+        data = sample_pass(reader, describe, describe.window, frames, per_frame, seed,
+                           show_progress=False, temporal_pad=temporal_pad_for(method))
     with atomic_path(path) as tmp:
-        np.save(tmp, data)
+        np.save(tmp, np.asarray(data, dtype=np.float32))
     return path
+
+
+#: How encodings are computed (bumped when that changes): the device's encoder graphs.
+ENCODER_FORMAT = "edge.graphs.encoders/1"
 
 
 def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None,
@@ -156,7 +170,7 @@ def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None
                       backend=backend, stride=stride)
         return Path(out) / "encodings" / method / info.pass_id / f"raw-{k}.npy"
     k = cache.key(stage="enc", pass_key=info.fingerprint, n=info.n_frames, method=method,
-                  vocab=vocab.key, backend=backend, stride=stride)
+                  vocab=vocab.key, backend=backend, stride=stride, encoder=ENCODER_FORMAT)
     return Path(out) / "encodings" / method / info.pass_id / f"{vocab.name}-{k}.npy"
 
 
@@ -167,32 +181,62 @@ def encode_pass(
     """Encode every ``stride``-th frame of a pass under each vocabulary (or raw, ``vocabs=None``).
 
     Describes each of those frames once (space-time windows still read the
-    pass's consecutive frames); the encodings already on disk are skipped.
-    Returns the ``.npy`` paths in the order of ``vocabs`` (one path when raw).
+    pass's consecutive frames) and runs each vocabulary's encoder graph on
+    the descriptors (:func:`encoder_session`); the encodings already on disk
+    are skipped.  Returns the ``.npy`` paths in the order of ``vocabs`` (one
+    path when raw).
     """
-    from edge.evaluate.encode import MultiEncoder
-
     targets = [None] if vocabs is None else list(vocabs)
     paths = [encoding_path(out, info, method, v, backend, stride) for v in targets]
     todo = [(v, p) for v, p in zip(targets, paths, strict=True) if not p.is_file()]
     if not todo:
         return paths
-    coded = [(v, p) for v, p in todo if v is not None and v.encoding != "ha_cells"]
-    celled = [(_word_cells(v.path, v.cells, v.cells_seed, v.spill, v.samples), p) for v, p in todo
-              if v is not None and v.encoding == "ha_cells"]
-    encoder = MultiEncoder([(v.encoding, load_words(v.path)) for v, _ in coded])
+    sessions = [(None if v is None else encoder_session(method, v), p) for v, p in todo]
     rows: dict[str, list[np.ndarray]] = {str(p): [] for _, p in todo}
     thumbs = _thumbnails(info)
     for desc in _describe_all(method, thumbs, np.arange(0, info.n_frames, stride), backend):
-        if coded:
-            for (_, p), enc in zip(coded, encoder(desc), strict=True):
-                rows[str(p)].append(enc)
-        for cells, p in celled:
-            rows[str(p)].append(cells.encode(desc))
-        if len(coded) + len(celled) < len(todo):
-            rows[str(next(p for v, p in todo if v is None))].append(
-                np.asarray(desc, dtype=np.float32).reshape(-1))
+        desc = np.ascontiguousarray(desc, dtype=np.float32)
+        for session, p in sessions:
+            if session is None:
+                rows[str(p)].append(desc.reshape(-1))
+            else:
+                rows[str(p)].append(session.run(None, {"descriptors": desc})[0])
     for _, p in todo:
         with atomic_path(p) as tmp:
             np.save(tmp, np.stack(rows[str(p)]))
     return paths
+
+
+@lru_cache(maxsize=8)
+def _descriptor_facts(method: str) -> tuple[int, int]:
+    """``(opset, descriptor dimension)`` of ``method``'s descriptor graph."""
+    from edge.graphs.build import descriptor_graph
+
+    desc = descriptor_graph(method)
+    opset = next((o.version for o in desc.opset_import if o.domain in ("", "ai.onnx")), 17)
+    out = desc.graph.output[0].type.tensor_type.shape.dim
+    return int(opset), int(out[-1].dim_value)
+
+
+@lru_cache(maxsize=64)
+def encoder_session(method: str, vocab: VocabRef):
+    """An onnxruntime session of ``vocab``'s encoder stage: ``descriptors (N, D) -> (E,)``.
+
+    HA and VLAD: :func:`edge.graphs.encoders.encoder_model`, the stage that
+    :func:`edge.graphs.build.build_model` joins to the descriptor graph of the
+    device's model; ``ha_cells``: :func:`edge.graphs.cells.cells_model` over
+    the vocabulary's word cells, the stage of the fast model.  One thread.
+    """
+    from edge.graphs.runtime import make_session
+
+    opset, dim = _descriptor_facts(method)
+    if vocab.encoding == "ha_cells":
+        from edge.graphs.cells import cells_model
+
+        cells = _word_cells(vocab.path, vocab.cells, vocab.cells_seed, vocab.spill, vocab.samples)
+        model = cells_model(cells, opset=opset, prefix="enc/")
+    else:
+        from edge.graphs.encoders import encoder_model
+
+        model = encoder_model(vocab.encoding, load_words(vocab.path), dim=dim, opset=opset)
+    return make_session(model.SerializeToString(), threads=1)

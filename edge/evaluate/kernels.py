@@ -1,12 +1,13 @@
 """Similarity kernels between a query pass and a database, as full matrices.
 
-``kernel(scoring, queries (Q, E), database (N, E)) -> (Q, N) float32``, larger
-is closer, with the definitions of :mod:`edge.scoring` (exact additive chi2
-on L2-normalised histograms; Hellinger = signed square root, L2, dot;
-negative Euclidean distance; ``chi2_projected`` = the real-time fast path's
-chi2 scores, :func:`edge.index.fast.projected_kernel`).  The database is normalised once, and chi2
-touches only the words present in each query (docs/METHOD.md: only shared words
-contribute), so a query pass against nine others costs a few matrix products.
+``kernel(scoring, queries (Q, E), database (N, E)) -> (Q, N)``, larger is
+closer, with the definitions of :mod:`edge.scoring` (exact additive chi2 on
+L2-normalised histograms; Hellinger = signed square root, L2, dot; negative
+Euclidean distance), computed by the device's own matcher
+(:func:`device_kernel`, float64) so the evaluation's best matches are the
+device's; ``chi2_projected`` = the real-time fast path's chi2 scores
+(:func:`edge.index.fast.projected_kernel`, float32).  chi2 touches only the
+words present in each query (docs/METHOD.md: only shared words contribute).
 """
 
 from __future__ import annotations
@@ -14,31 +15,40 @@ from __future__ import annotations
 import numpy as np
 
 from edge.errors import EvaluationError
-from edge.scoring import hellinger_normalise, l2_normalise
 
 #: Scorings accepted by :func:`kernel`; ``random`` is RANDOM's uniform scores,
 #: ``chi2_projected`` the fast path's compact projection with exact re-ranking.
 KERNEL_SCORINGS = ("chi2", "chi2_projected", "hellinger", "euclidean", "random")
 
 
-def chi2_matrix(q: np.ndarray, db: np.ndarray) -> np.ndarray:
-    """``(Q, N)`` additive chi2 kernel ``sum_i 2 a_i b_i / (a_i + b_i)`` of L2-normalised rows."""
-    a = l2_normalise(q).astype(np.float32)
-    b = l2_normalise(db).astype(np.float32)
-    out = np.zeros((len(a), len(b)), dtype=np.float32)
-    for i, row in enumerate(a):
-        shared = np.flatnonzero(row > 0)
-        if shared.size == 0:
-            continue
-        a_s = row[shared]
-        b_s = b[:, shared]
-        den = a_s + b_s  # > 0 since a_s > 0
-        out[i] = (2.0 * a_s * b_s / den).sum(axis=1)
+def device_kernel(scoring_name: str, q: np.ndarray, db: np.ndarray) -> np.ndarray:
+    """``(Q, N) float64`` scores of each query row against every database row, as the device
+    scores them: :meth:`edge.index.query.Matcher.scores` over the rows ``db (N, E)``.
+
+    The same float arithmetic as ``edge localize`` and ``edge replay`` (a row's
+    score does not depend on the other rows of the index), so the best match of
+    each query is the one the device would answer.
+    """
+    from edge.index.query import Matcher
+    from edge.index.store import EncodingSet
+
+    db = np.ascontiguousarray(db, dtype=np.float32)
+    n, e = db.shape
+    rows = EncodingSet(
+        model={"sha256": "evaluation", "scoring": scoring_name, "dim": e}, kind="dense", dim=e,
+        frame_ids=np.arange(n, dtype=np.int64), frame_idx=np.arange(n, dtype=np.int64),
+        pass_ids=np.full(n, "", dtype=object), routes=np.full(n, "", dtype=object),
+        positions=np.zeros(n), dense=db)
+    matcher = Matcher(rows, scoring_name, copy=True)
+    out = np.empty((len(q), n), dtype=np.float64)
+    for i, row in enumerate(np.asarray(q, dtype=np.float32)):
+        out[i] = matcher.scores(row)
     return out
 
 
 def kernel(scoring: str, q: np.ndarray, db: np.ndarray, seed: int = 0) -> np.ndarray:
-    """Score every query row against every database row: ``(Q, N) float32``.
+    """Score every query row against every database row: ``(Q, N)`` (float64 as the device
+    scores; float32 for ``random`` and ``chi2_projected``).
 
     Parameters
     ----------
@@ -56,20 +66,12 @@ def kernel(scoring: str, q: np.ndarray, db: np.ndarray, seed: int = 0) -> np.nda
             f"query encodings are {q.shape[1]}-d but the database's are {db.shape[1]}-d; "
             "encode both with the same vocabulary"
         )
-    if scoring == "chi2":
-        return chi2_matrix(q, db)
+    if scoring in ("chi2", "hellinger", "euclidean"):
+        return device_kernel(scoring, q, db)
     if scoring == "chi2_projected":
         from edge.index.fast import projected_kernel
 
         return projected_kernel(q, db, seed=seed % (2**32))
-    if scoring == "hellinger":
-        return (hellinger_normalise(q).astype(np.float32)
-                @ hellinger_normalise(db).astype(np.float32).T)
-    if scoring == "euclidean":
-        qq = np.asarray(q, dtype=np.float64)
-        dd = np.asarray(db, dtype=np.float64)
-        d2 = (qq * qq).sum(1)[:, None] + (dd * dd).sum(1)[None, :] - 2.0 * qq @ dd.T
-        return (-np.sqrt(np.maximum(d2, 0.0))).astype(np.float32)
     raise EvaluationError(f"unknown scoring {scoring!r}; choose one of {', '.join(KERNEL_SCORINGS)}")
 
 

@@ -35,7 +35,7 @@ from edge.evaluate.protocol import best_match_errors
 
 SETTINGS = ("all", "same", "cross")
 #: Bumped when the content of a match file changes, so old cached files are not reused.
-MATCH_FORMAT = 2
+MATCH_FORMAT = 3
 
 
 @dataclass(frozen=True)

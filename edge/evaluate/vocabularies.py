@@ -2,11 +2,11 @@
 
 The leave-one-journey-out protocol (docs/METHOD.md) trains each route's
 vocabulary without the query journey: for a route of P passes that is P
-vocabularies per method and encoding, each trained by k-means on the
-descriptor samples (:func:`edge.evaluate.features.sample_descriptors`) of
-the other P - 1 passes.  k-means: Lloyd's algorithm, ``iterations``
-iterations (20, as the reference), initialised from K distinct samples
-chosen with the seed (``sklearn.cluster.KMeans(init="random", n_init=1)``).
+vocabularies per method and encoding, each fitted on the descriptor samples
+(:func:`edge.evaluate.features.sample_descriptors`) of the other P - 1
+passes by :func:`edge.vocab.fit.fit_vocabulary`, the same k-means as
+``edge vocab train`` (Lloyd, ``iterations`` iterations, 20 as the
+reference, initialised from K distinct samples chosen with the seed).
 
 Each vocabulary is saved as an :class:`edge.vocab.model.Vocabulary` (words
 plus provenance: route, ``trained_on`` pass ids, seed, sampling), so the
@@ -58,13 +58,18 @@ def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
                     cells=cells, cells_seed=seed, spill=float(spill), samples=samples)
 
 
+#: The fitting recipe (bumped when it changes, so old cached vocabularies are not reused).
+FIT_FORMAT = "edge.vocab.fit/1"
+
+
 def vocab_ref(
     out: Path, route: str, held_out: str, method: str, encoding: str, k: int,
     sample_paths: list[Path], iterations: int, seed: int,
 ) -> VocabRef:
     """The :class:`VocabRef` (name, path, key) of one vocabulary, trained or not."""
     kk = cache.key(stage="vocab", method=method, encoding=encoding, k=k, iterations=iterations,
-                   seed=seed, samples=sorted(Path(p).name for p in sample_paths))
+                   seed=seed, samples=sorted(Path(p).name for p in sample_paths),
+                   fit=FIT_FORMAT)
     name = f"{route}-minus-{held_out}-{encoding}{k}"
     path = Path(out) / "vocabularies" / method / f"{name}-{kk}.npz"
     return VocabRef(name=name, encoding=encoding, path=str(path), key=kk)
@@ -74,28 +79,33 @@ def train(
     ref: VocabRef, method: str, route: str, trained_on: list[str], sample_paths: list[Path],
     k: int, iterations: int = 20, seed: int = 0,
 ) -> Path:
-    """k-means on the samples of ``trained_on`` passes; saves ``ref.path`` (cached)."""
-    from sklearn.cluster import KMeans
+    """The vocabulary of ``trained_on`` passes from their samples; saves ``ref.path`` (cached).
 
-    from edge.vocab.model import Vocabulary
+    :func:`edge.vocab.fit.fit_vocabulary`, the k-means of ``edge vocab train``:
+    the samples joined in pass-id order, zero-norm rows left out, Lloyd from
+    K distinct samples, ``iterations`` iterations.
+    """
+    from edge.errors import ConfigError
+    from edge.vocab.fit import fit_vocabulary
 
     path = Path(ref.path)
     if path.is_file():
         return path
-    data = np.concatenate([np.load(p) for p in sample_paths]).astype(np.float32)
-    if len(data) < k:
+    if len(trained_on) != len(sample_paths):
+        raise EvaluationError(f"vocabulary {ref.name}: {len(trained_on)} training passes but "
+                              f"{len(sample_paths)} sample files")
+    samples = {str(pid): np.load(p) for pid, p in zip(trained_on, sample_paths, strict=True)}
+    usable = sum(int(np.count_nonzero(np.einsum("ij,ij->i", s, s) > 0)) for s in samples.values())
+    if usable < k:
         raise EvaluationError(
-            f"vocabulary {ref.name} for {method}: {len(data)} training descriptors for K={k} "
+            f"vocabulary {ref.name} for {method}: {usable} training descriptors for K={k} "
             "words; sample more frames per pass or choose a smaller K"
         )
-    km = KMeans(n_clusters=k, init="random", n_init=1, max_iter=iterations, tol=0.0,
-                random_state=seed, algorithm="lloyd").fit(data)
-    vocab = Vocabulary(
-        words=km.cluster_centers_.astype(np.float32), method=method, trained_on=list(trained_on),
-        route=route, seed=seed, source="kmeans",
-        sampling={"n_samples": int(len(data))},
-        extra={"iterations": iterations, "inertia": float(km.inertia_), "encoding": ref.encoding},
-    )
+    try:
+        vocab = fit_vocabulary(samples, method, int(k), int(seed), route, max_iter=iterations,
+                               extra={"encoding": ref.encoding})
+    except ConfigError as exc:
+        raise EvaluationError(f"vocabulary {ref.name} for {method}: {exc}") from None
     return vocab.save(path)
 
 
