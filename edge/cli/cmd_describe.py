@@ -72,6 +72,36 @@ def check_number(option: str, value: float | None, minimum: float = 0.0, *, stri
                           + (f" ({advice})" if advice else ""))
 
 
+def check_output(option: str, path: Path | None, folder: bool = False) -> None:
+    """Refuse an output path that cannot be written, before any work is done.
+
+    The nearest existing folder of ``path`` (of its parent, unless ``folder``
+    says ``path`` is an output folder) must be a directory, not a file, that
+    this user may write to, and a file output must not be a directory.
+    Raises the matching :class:`OSError` (``ENOTDIR``, ``EACCES``,
+    ``EISDIR``) naming ``path``, which the CLI reports as ``edge: error:
+    <path>: ...``.
+    """
+    import errno
+    import os
+
+    if path is None:
+        return
+    path = Path(path)
+    if not folder and path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, f"{option} names a directory; give a file name",
+                                str(path))
+    parent = path if folder else path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a directory "
+                                 f"({option})", str(path))
+    if parent.is_dir() and not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(errno.EACCES, f"the folder {parent} is not writable ({option})",
+                              str(path))
+
+
 def add_method_args(parser: argparse.ArgumentParser) -> None:
     """--method and --param, shared by the commands that compute descriptors."""
     parser.add_argument("--method", required=True,
@@ -120,6 +150,7 @@ def run(args) -> int:
     from edge.graphs.build import canonical_method, temporal_pad_for
     from edge.vocab.train import describer
 
+    check_output("--save", args.save, folder=True)
     method = canonical_method(args.method)
     stems = [Path(p).stem for p in args.images]
     if args.save and len(set(stems)) != len(stems):

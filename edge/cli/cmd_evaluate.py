@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from edge.errors import ConfigError
     from edge.evaluate.run import run_passes, run_sequences
 
-    from edge.cli.cmd_describe import check_count
+    from edge.cli.cmd_describe import check_count, check_output
 
     if args.jobs < 1:
         raise ConfigError(f"--jobs {args.jobs}: give at least 1 worker process")
@@ -75,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     check_count("--k-vlad", args.k_vlad, 2, "words of the VLAD vocabularies")
     check_count("--frame-stride", args.frame_stride, 1, "1 evaluates every frame")
     check_count("--tolerance", args.tolerance, 0, "frames either side of the truth")
+    check_output("--out", args.out, folder=True)
     if args.sequences:
         report = run_sequences(args.sequences[0], args.sequences[1], args.out,
                                methods=args.methods, preset=args.preset or "mini",

@@ -65,11 +65,12 @@ def register(subparsers) -> None:
 
 
 def run_build(args) -> int:
-    from edge.cli.cmd_describe import parse_params
+    from edge.cli.cmd_describe import check_output, parse_params
     from edge.descriptors import check_params
     from edge.graphs.build import build_model, save_model
     from edge.vocab import Vocabulary
 
+    check_output("--out", args.out)
     params = check_params(args.method, parse_params(args.param)) if args.param else None
     vocab = Vocabulary.load(args.vocab) if args.vocab else None
     if args.cells is not None:

@@ -77,6 +77,12 @@ def register(subparsers) -> None:
     v.set_defaults(func=run_video)
 
 
+def _check_out(args) -> None:
+    from edge.cli.cmd_describe import check_output
+
+    check_output("--out", args.out, folder=True)
+
+
 def _done(paths) -> int:
     for path in paths:
         print(path)
@@ -86,6 +92,7 @@ def _done(paths) -> int:
 def run_rsm(args) -> int:
     from edge.importers import import_rsm
 
+    _check_out(args)
     return _done(import_rsm(args.root, args.out, corridor=args.corridor, pass_no=args.pass_no,
                             fps=args.fps, device_profile=args.device_profile,
                             strict=args.strict))
@@ -94,6 +101,7 @@ def run_rsm(args) -> int:
 def run_sequence(args) -> int:
     from edge.importers import import_sequence
 
+    _check_out(args)
     return _done([import_sequence(args.folder, args.out, correspondences=args.correspondences,
                                   unit=args.unit, fps=args.fps, site=args.site, route=args.route,
                                   pass_id=args.pass_id, strict=args.strict)])
@@ -102,6 +110,7 @@ def run_sequence(args) -> int:
 def run_video(args) -> int:
     from edge.importers import import_video
 
+    _check_out(args)
     return _done([import_video(args.video, args.csv, args.out, wheel=args.wheel,
                                metres_per_tick=args.metres_per_tick, site=args.site,
                                route=args.route, pass_id=args.pass_id,

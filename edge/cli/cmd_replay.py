@@ -46,10 +46,12 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from edge.cli.cmd_describe import check_output
     from edge.cli.cmd_localize import check_localize_options
     from edge.replay import format_table, plot_replays, replay
 
     check_localize_options(args)
+    check_output("--plot", args.plot)
     result = replay(args.pass_path, args.index, args.model, use_filter=not args.no_filter,
                     realtime=args.realtime, route=args.route, threads=args.threads,
                     query=args.query)

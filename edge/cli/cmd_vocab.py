@@ -129,7 +129,7 @@ def _check_seed(seed: int) -> None:
 
 
 def run_train(args) -> int:
-    from edge.cli.cmd_describe import check_count, parse_params
+    from edge.cli.cmd_describe import check_count, check_output, parse_params
     from edge.encodings import DEFAULT_WORDS
     from edge.vocab import train_vocabulary
 
@@ -139,6 +139,7 @@ def run_train(args) -> int:
     check_count("--iterations", args.iterations)
     check_count("--threads", args.threads, 1, "threads of the k-means fit, e.g. --threads 1")
     _check_seed(args.seed)
+    check_output("--out", args.out)
     k = args.k if args.k is not None else DEFAULT_WORDS[args.encoding]
     readers = _readers_except(args.passes, args.exclude)
     vocab = train_vocabulary(readers, args.method, k, seed=args.seed,
@@ -167,11 +168,12 @@ def _readers_except(items: list[Path], exclude: list[str]) -> list:
 
 
 def run_cells(args) -> int:
-    from edge.cli.cmd_describe import check_count, check_number
+    from edge.cli.cmd_describe import check_count, check_number, check_output
     from edge.errors import ConfigError
     from edge.vocab import Vocabulary
     from edge.vocab.cells import make_cells
 
+    check_output("--out", args.out)
     check_count("--cells", args.cells, 1, "e.g. --cells 32")
     check_number("--spill", args.spill, 0.0, strict=False, advice="e.g. --spill 1.0")
     check_count("--iterations", args.iterations)
@@ -201,8 +203,10 @@ def run_cells(args) -> int:
 
 
 def run_import(args) -> int:
+    from edge.cli.cmd_describe import check_output
     from edge.vocab import import_mat
 
+    check_output("--out", args.out)
     trained = None
     if args.trained_on:
         trained = [s.strip() for s in args.trained_on.split(",") if s.strip()]
