@@ -70,7 +70,7 @@ def site(tmp_path_factory):
 def test_vocab_cells_spill_from_the_training_descriptors(site, capsys):
     from edge.vocab import Vocabulary
     from edge.vocab.cells import WordCells, training_descriptors, word_cells
-    from edge.vocab.train import kmeans
+    from edge.vocab.fit import kmeans
 
     out_path = site["root"] / "cells_again.npz"
     code, out, err = run(capsys, "vocab", "cells", "--vocab", site["vocab"], "--passes",

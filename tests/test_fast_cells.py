@@ -45,8 +45,8 @@ def sf_frames():
 @pytest.fixture(scope="module")
 def cells(data):
     from edge.vocab.cells import word_cells
+    from edge.vocab.fit import kmeans
     from edge.vocab.model import Vocabulary
-    from edge.vocab.train import kmeans
 
     words, _ = kmeans(data["x"][:2000], 60, seed=0, max_iter=10)
     vocab = Vocabulary(words, "sf_gabor", ["C1_P02"], "C1")
@@ -128,8 +128,8 @@ def test_cells_model_is_an_ha_tree_encoder(tmp_path, sf_frames):
     from edge.graphs.cells import build_cells_model
     from edge.graphs.runtime import load_encoder
     from edge.vocab.cells import word_cells
+    from edge.vocab.fit import kmeans
     from edge.vocab.model import Vocabulary
-    from edge.vocab.train import kmeans
 
     frame, desc = sf_frames
     words, _ = kmeans(desc[desc.any(axis=1)], 50, seed=0, max_iter=5)
@@ -144,8 +144,8 @@ def test_cells_model_is_an_ha_tree_encoder(tmp_path, sf_frames):
 def test_cells_model_refuses_another_methods_cells(sf_frames):
     from edge.graphs.cells import build_cells_model
     from edge.vocab.cells import word_cells
+    from edge.vocab.fit import kmeans
     from edge.vocab.model import Vocabulary
-    from edge.vocab.train import kmeans
 
     _, desc = sf_frames
     words, _ = kmeans(desc[desc.any(axis=1)], 20, seed=0, max_iter=5)

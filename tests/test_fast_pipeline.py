@@ -18,7 +18,8 @@ def site(tmp_path_factory):
     from edge.passes import open_pass
     from edge.vocab import Vocabulary
     from edge.vocab.cells import word_cells
-    from edge.vocab.train import describer, kmeans
+    from edge.vocab.fit import kmeans
+    from edge.vocab.train import describer
 
     root = tmp_path_factory.mktemp("fastsite")
     texture = strip(14.0, 3)

@@ -27,7 +27,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from edge.errors import ConfigError
-from edge.vocab.model import Vocabulary
+from edge.vocab.model import Vocabulary, check_words
 
 ALGORITHMS = ("kmeans", "minibatch")
 INITS = ("random", "k-means++")
@@ -93,6 +93,8 @@ def fit_vocabulary(samples_by_pass: Mapping[str, np.ndarray], method: str, k: in
     ------
     ConfigError
         when fewer non-zero samples than ``k`` were drawn.
+    ModelError
+        when k-means gives zero or repeated words (fewer distinct samples than ``k``).
     """
     samples, drawn, ids = join_samples(samples_by_pass)
     if len(samples) < k:
@@ -100,7 +102,13 @@ def fit_vocabulary(samples_by_pass: Mapping[str, np.ndarray], method: str, k: in
             f"only {len(samples)} non-zero descriptors were sampled for {k} words; sample more "
             "(frames_per_pass, descriptors_per_frame) or use fewer words"
         )
+    if algorithm not in ALGORITHMS:
+        raise ConfigError(f"unknown k-means algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
     words, facts = kmeans(samples, int(k), int(seed), int(max_iter), algorithm, init, threads)
+    check_words(words, f"k-means of {len(samples)} descriptors into {k} words",
+                advice=f"the samples hold fewer than {k} distinct descriptors; use fewer words "
+                "(--k) or sample more frames and descriptors (--frames-per-pass, "
+                "--descriptors-per-frame) from more varied passes")
     return Vocabulary(
         words=words, method=method, trained_on=ids, route=route, params=dict(params or {}),
         seed=int(seed), source="kmeans" if algorithm == "kmeans" else "minibatch-kmeans",

@@ -6,10 +6,11 @@ drawn frame ``descriptors_per_frame`` random descriptors (with replacement).
 A frame drawn twice is described once and sampled twice.  Frames of a
 space-time method are described with their window, edge frames replicated
 (:func:`edge.descriptors.temporal.window_indices`, the method's padding
-rule, :func:`edge.graphs.build.temporal_pad_for`).  Zero-norm descriptors (flat
-patches) are left out, as the encoders leave them out.  k-means is
-scikit-learn's (``KMeans``: Lloyd, one run, 20 iterations, fixed seed; or
-``MiniBatchKMeans`` for large K).  Initialisation defaults to ``"random"``:
+rule, :func:`edge.graphs.build.temporal_pad_for`).  The samples then go to
+:func:`edge.vocab.fit.fit_vocabulary`, the one k-means step that the
+evaluation uses too: zero-norm descriptors (flat patches) left out, as the
+encoders leave them out, and scikit-learn's ``KMeans`` (Lloyd, one run, 20
+iterations, fixed seed; or ``MiniBatchKMeans`` for large K).  Initialisation defaults to ``"random"``:
 K distinct samples drawn at random, VLFeat ``vl_kmeans``' default
 (``RANDSEL``); ``"k-means++"`` is available but costs far more than the
 iterations for large K (about 14 s for K = 400 on 40,000 x 136 samples on one
@@ -31,10 +32,9 @@ import numpy as np
 from edge.descriptors.temporal import window_indices
 from edge.errors import ConfigError, PassError
 from edge.progress import progress
-from edge.vocab.model import Vocabulary, check_words
+from edge.vocab.fit import ALGORITHMS, INITS, fit_vocabulary
+from edge.vocab.model import Vocabulary
 
-ALGORITHMS = ("kmeans", "minibatch")
-INITS = ("random", "k-means++")
 ENGINES = ("reference", "graph")
 
 
@@ -97,31 +97,6 @@ def sample_pass(reader, describe, window: int, frames_per_pass: int, descriptors
     return np.concatenate(out)
 
 
-def kmeans(samples: np.ndarray, k: int, seed: int, max_iter: int = 20, algorithm: str = "kmeans",
-           init: str = "random", threads: int | None = 1):
-    """k-means centres ``(k, D) float32`` of ``samples (M, D)`` and facts about the run.
-
-    ``threads`` limits BLAS/OpenMP threads during the fit (None: the libraries' default).
-    """
-    from sklearn.cluster import KMeans, MiniBatchKMeans
-    from threadpoolctl import threadpool_limits
-
-    if init not in INITS:
-        raise ConfigError(f"unknown k-means initialisation {init!r}; choose one of {', '.join(INITS)}")
-    if algorithm == "kmeans":
-        km = KMeans(n_clusters=k, init=init, n_init=1, max_iter=max_iter, random_state=seed)
-    elif algorithm == "minibatch":
-        km = MiniBatchKMeans(n_clusters=k, init=init, n_init=1, max_iter=max_iter,
-                             batch_size=max(4096, 4 * k), random_state=seed)
-    else:
-        raise ConfigError(f"unknown k-means algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
-    with threadpool_limits(limits=threads):
-        km.fit(samples)
-    facts = {"algorithm": type(km).__name__, "init": init, "max_iter": max_iter,
-             "n_iter": int(km.n_iter_), "inertia": float(km.inertia_)}
-    return km.cluster_centers_.astype(np.float32), facts
-
-
 def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass: int = 800,
                      descriptors_per_frame: int = 200, params: dict | None = None,
                      max_iter: int = 20, algorithm: str = "kmeans", engine: str = "reference",
@@ -147,9 +122,8 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
     -------
     :class:`Vocabulary` with words ``(k, D)`` and the pass ids it was trained on.
     """
-    from edge.graphs.build import canonical_method, temporal_pad_for
-
     from edge.descriptors import check_params
+    from edge.graphs.build import canonical_method, temporal_pad_for
 
     method = canonical_method(method)
     pad = temporal_pad_for(method)
@@ -176,34 +150,14 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
         if not r.meta.get("complete", False):
             raise PassError(f"pass {pid} is incomplete; finish or recover it ('edge pass recover') first")
     describe, window = describer(method, params, engine)
-    samples = np.concatenate([
-        sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame, seed, show_progress,
-                    temporal_pad=pad)
-        for r in readers
-    ])
-    drawn = len(samples)
-    samples = samples[np.einsum("ij,ij->i", samples, samples) > 0]
-    if len(samples) < k:
-        raise ConfigError(
-            f"only {len(samples)} non-zero descriptors were sampled for {k} words; sample more "
-            "(frames_per_pass, descriptors_per_frame) or use fewer words"
-        )
-    words, facts = kmeans(samples, int(k), int(seed), int(max_iter), algorithm, init, threads)
-    check_words(words, f"k-means of {len(samples)} descriptors into {k} words",
-                advice=f"the samples hold fewer than {k} distinct descriptors; use fewer words "
-                "(--k) or sample more frames and descriptors (--frames-per-pass, "
-                "--descriptors-per-frame) from more varied passes")
-    return Vocabulary(
-        words=words,
-        method=method,
-        trained_on=ids,
-        route=routes[0],
-        params=params,
-        seed=int(seed),
-        source="kmeans" if algorithm == "kmeans" else "minibatch-kmeans",
+    samples = {pid: sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame, seed,
+                                show_progress, temporal_pad=pad)
+               for r, pid in zip(readers, ids, strict=True)}
+    return fit_vocabulary(
+        samples, method, int(k), int(seed), routes[0], params=params, max_iter=int(max_iter),
+        algorithm=algorithm, init=init, threads=threads,
         sampling={"frames_per_pass": int(frames_per_pass),
                   "descriptors_per_frame": int(descriptors_per_frame),
-                  "with_replacement": True, "n_drawn": int(drawn), "n_samples": int(len(samples)),
-                  "engine": engine, "window": window, "temporal_pad": pad},
-        extra=facts,
+                  "with_replacement": True, "engine": engine, "window": window,
+                  "temporal_pad": pad},
     )

@@ -221,8 +221,8 @@ def run(work: Path) -> None:
             print(f"{name} assignment of 2275 x 136 descriptors, {threads} thread(s): {ms:.1f} ms "
                   f"({sum(count_flops(model, {'N': 2275}).values()) / 1e9:.2f} GFLOP)")
 
-    # Vocabulary training cost (edge.vocab.train.kmeans: random init, 20 Lloyd iterations).
-    from edge.vocab.train import kmeans
+    # Vocabulary training cost (edge.vocab.fit.kmeans: random init, 20 Lloyd iterations).
+    from edge.vocab.fit import kmeans
 
     samples = np.abs(rng.standard_normal((40_000, 136))).astype(np.float32)
     samples /= np.linalg.norm(samples, axis=1, keepdims=True)

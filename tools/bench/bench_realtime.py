@@ -573,7 +573,7 @@ def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
     training samples) and the cells without spill."""
     from edge.vocab import Vocabulary
     from edge.vocab.cells import word_cells
-    from edge.vocab.train import kmeans
+    from edge.vocab.fit import kmeans
 
     f = work / "vocab" / f"{query}.npy"
     rng = np.random.default_rng(0)
