@@ -77,8 +77,10 @@ def check_order(positions: np.ndarray, where, what: str, unit: str, strict: bool
     if not len(back):
         return 0
     i = int(back[0])
-    message = (f"{what}: the ground-truth position goes backwards at {len(back)} place(s), "
-               f"first at {where(i)} ({positions[i]:g} {unit} after {positions[i - 1]:g} {unit})")
+    unit = f" {unit}" if unit else ""
+    places = "1 place" if len(back) == 1 else f"{len(back)} places"
+    message = (f"{what}: the ground-truth position goes backwards at {places}, "
+               f"first at {where(i)} ({positions[i]:g}{unit} after {positions[i - 1]:g}{unit})")
     if strict:
         raise InputDataError(f"{message}; correct the ground truth (rows out of order or "
                              "mistyped?), or import without --strict to keep it as it is")

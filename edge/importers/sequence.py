@@ -33,7 +33,8 @@ from edge.importers.common import (
 from edge.importers.csvfile import number, read_table
 
 
-def read_correspondences(csv: Path, images: list[Path], strict: bool = False) -> np.ndarray:
+def read_correspondences(csv: Path, images: list[Path], strict: bool = False,
+                         unit: str = "") -> np.ndarray:
     """``(N,)`` positions of ``images`` from a ``Filename,position`` CSV (one row per image).
 
     Positions that go backwards (in the images' order) are read with a
@@ -56,7 +57,7 @@ def read_correspondences(csv: Path, images: list[Path], strict: bool = False) ->
                              f"first: {missing[0]}")
     positions = np.array([by_name[p.name][1] for p in images], dtype=np.float64)
     check_order(positions, lambda i: f"{csv}:{by_name[images[i].name][0]} ({images[i].name})",
-                str(csv), "", strict)
+                str(csv), {"m": "m", "frame": "frames"}.get(unit, unit), strict)
     return positions
 
 
@@ -92,7 +93,7 @@ def import_sequence(folder, out, *, correspondences=None, unit: str = "frame",
         positions = np.arange(len(images), dtype=np.float64)
         gt = "identity: frame k of every traversal shows the same place"
     else:
-        positions = read_correspondences(Path(correspondences), images, strict)
+        positions = read_correspondences(Path(correspondences), images, strict, unit)
         gt = f"correspondences from {correspondences}"
     meta = {
         "site": site, "route": route, "pass_id": pass_id,

@@ -158,9 +158,6 @@ class Vocabulary:
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"vocabulary file {path} not found; train one with 'edge vocab train'")
-        import zipfile
-        import zlib
-
         if path.stat().st_size == 0:
             raise ModelError(f"vocabulary file {path} is empty (0 bytes); train it again with "
                              "'edge vocab train' or copy it again")
@@ -176,8 +173,9 @@ class Vocabulary:
                                      f"(arrays: {', '.join(data.files) or 'none'})")
                 words = data["words"]
                 prov = json.loads(str(data["provenance"]))
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
-                NotImplementedError) as exc:
+        except Exception as exc:  # noqa: BLE001 - NumPy's reader of a damaged file raises
+            # OSError, ValueError, EOFError, SyntaxError, tokenize.TokenError, zipfile.BadZipFile,
+            # zlib.error, ...: every one means the same, this is no vocabulary
             reason = str(exc) or type(exc).__name__
             if "pickled" in reason:  # what NumPy says of bytes that are no .npy/.npz at all
                 reason = "it is neither an .npz archive nor an .npy array"
