@@ -677,19 +677,36 @@ class Index:
         if problem:
             problems.append(problem)
         passes = {r["pass_id"]: r["n_frames"] for r in self.passes()}
-        by_table = dict(self.conn.execute(
-            "SELECT pass_id, count(*) FROM frames NOT INDEXED GROUP BY pass_id"))
-        by_index = dict(self.conn.execute(
-            "SELECT pass_id, count(*) FROM frames INDEXED BY frames_by_pass GROUP BY pass_id"))
-        for pass_id in sorted(passes.keys() | by_table.keys() | by_index.keys(), key=str):
+        # every frame counted (and its id and number summed) through the table and
+        # through each of its indexes: a damaged index b-tree disagrees
+        sums = "SELECT pass_id, count(*), sum(id), sum(idx) FROM frames {} GROUP BY pass_id"
+        by_table = {r[0]: r[1:] for r in self.conn.execute(sums.format("NOT INDEXED"))}
+        for name in self._indexes("frames"):
+            by_index = {r[0]: r[1:] for r in self.conn.execute(sums.format(f"INDEXED BY {name}"))}
+            if by_index != by_table:
+                wrong = sorted(by_index.keys() ^ by_table.keys()
+                               | {k for k in by_index.keys() & by_table.keys()
+                                  if by_index[k] != by_table[k]}, key=str)
+                problems.append(f"the index {name} does not match the table frames (passes "
+                                f"{', '.join(map(str, wrong[:3]))})")
+        for pass_id in sorted(passes.keys() | by_table.keys(), key=str):
             n = passes.get(pass_id)
-            got = (by_table.get(pass_id, 0), by_index.get(pass_id, 0))
+            got = by_table.get(pass_id, (0,))[0]
             if n is None:
-                problems.append(f"{got[0]} frames rows belong to pass {pass_id!r}, which has "
+                problems.append(f"{got} frames rows belong to pass {pass_id!r}, which has "
                                 f"no passes row")
-            elif got != (n, n):
-                problems.append(f"pass {pass_id} has {got[0]} frames rows ({got[1]} through "
-                                f"the index frames_by_pass), its passes row says {n}")
+            elif got != n:
+                problems.append(f"pass {pass_id} has {got} frames rows, its passes row says {n}")
+        enc_sums = ("SELECT model_sha256, count(*), sum(rowid) FROM encodings {} "
+                    "GROUP BY model_sha256")
+        seen = None
+        for name in self._indexes("encodings"):
+            got = dict((r[0], r[1:]) for r in self.conn.execute(
+                enc_sums.format(f"INDEXED BY {name}")))
+            if seen is not None and got != seen[1]:
+                problems.append(f"the indexes {seen[0]} and {name} of the table encodings "
+                                f"disagree")
+            seen = (name, got)
         unfinished = self.unfinished_passes()
         for pass_id in unfinished:
             notes.append(f"pass {pass_id} is unfinished (an interrupted run): run "
@@ -725,6 +742,12 @@ class Index:
                 problems.append(f"model {sha[:12]} has {total} encoding rows, "
                                 f"{sum(per_pass.values())} of them belong to frames")
         return problems, notes
+
+    def _indexes(self, table: str) -> list[str]:
+        """The names of ``table``'s indexes (its own and SQLite's automatic ones)."""
+        return [r[0] for r in self.conn.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'index' AND tbl_name = ? ORDER BY name",
+            (table,))]
 
     def verify(self, pass_dirs=(), fill_fingerprints: bool = True) -> tuple[list[str], list[str]]:
         """Every cross-check of ``edge index verify`` but ``integrity_check``: ``(problems, notes)``.
