@@ -182,3 +182,16 @@ def test_an_interrupted_export_leaves_no_truncated_file(sound, tmp_path, monkeyp
         for i, f in enumerate(frames):  # every file there is whole
             assert f.read_bytes() == codec.encode_jpeg(p.thumbnails([i])[0], 95)
     assert not list(out.rglob("*.csv")) and not list(out.rglob(".*tmp*"))
+
+
+def test_recover_never_calls_a_pass_that_fails_validate_complete(sound, tmp_path, capsys):
+    path = _copy(sound, tmp_path)
+    conn = sqlite3.connect(path / "pass.sqlite")
+    conn.execute("UPDATE meta SET value = '29' WHERE key = 'frames'")
+    conn.commit()
+    conn.close()
+    assert validate_pass(path) != []
+    assert main(["pass", "recover", str(path)]) == 3
+    out = capsys.readouterr()
+    assert "already complete" not in out.out and "meta frames = 29" in out.err
+    assert validate_pass(path) == []

@@ -263,6 +263,9 @@ class _Recovery:
             raise PassError(f"{self.db}: pass format version {version!r} is not "
                             f"{FORMAT_VERSION}; use a matching edge release (no file was changed)")
         complete = meta.get("complete") is True
+        if complete and meta.get("frames") != len(rows.frames):
+            self.damage.append(f"{self.db}: meta frames = {meta.get('frames')!r} but "
+                               f"{len(rows.frames)} frame rows were read")
         kept, lost = self._select_frames(rows, complete)
         wheel = self._select_wheel(rows)
         wheel_rows = wheel if wheel is not None else [(i, *v) for i, v in sorted(rows.wheel.items())]
