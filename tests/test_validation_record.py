@@ -216,3 +216,29 @@ def test_wheel_options(tmp_path, capsys, argv, named):
 
 def test_default_configuration_loads():
     assert load(None).output.route == "R1"
+
+
+# -- devices that are not what the configuration says -----------------------------------------
+
+@pytest.mark.parametrize("kind", ["file", "directory"])
+def test_evdev_wheel_on_a_file_or_directory(tmp_path, capsys, kind):
+    target = tmp_path / "not-a-device"
+    if kind == "file":
+        target.write_bytes(b"\x00" * 96)
+    else:
+        target.mkdir()
+    path = _mock_record(tmp_path, wheel=f"backend = \"evdev\"\ndevice = \"{target}\"\n")
+    _fails(capsys, ["record", "-c", str(path)], str(target), f"is a {'regular file' if kind == 'file' else 'directory'}")
+
+
+def test_file_camera_names_a_damaged_jpeg(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "001.jpg"), np.full((48, 64, 3), 90, np.uint8))
+    (folder / "002.jpg").write_bytes(b"\xff\xd8\xff\xc0\x00\x11\x08\x00\x10\x00\x10\x03garbage")
+    path = _mock_record(tmp_path, camera=f"backend = \"file\"\npath = \"{folder}\"\npace = false\n",
+                        wheel="backend = \"none\"\n")
+    _fails(capsys, ["record", "-c", str(path)], str(folder / "002.jpg"), "does not decode")

@@ -121,6 +121,7 @@ class FileCamera(Camera):
     def _next(self):
         """``(relative time, image or None, jpeg or None)`` or ``None`` at the end."""
         import cv2
+        import numpy as np
 
         if self._files is not None:
             if self._i >= len(self._files):
@@ -128,8 +129,22 @@ class FileCamera(Camera):
             path, t = self._files[self._i], self._times[self._i]
             self._i += 1
             if path.suffix.lower() in (".jpg", ".jpeg"):
-                return t, None, path.read_bytes()
-            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+                data = path.read_bytes()
+                # the writer stores JPEG bytes as they are: check here that they decode, so a
+                # damaged file is named (a reduced decode costs a fraction of a full one)
+                try:
+                    small = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_REDUCED_GRAYSCALE_8) \
+                        if data else None
+                except cv2.error:
+                    small = None
+                if small is None:
+                    raise InputDataError(f"{path} does not decode as a JPEG image "
+                                         f"({len(data)} bytes); replace it or remove it from the folder")
+                return t, None, data
+            try:
+                bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            except cv2.error:
+                bgr = None
             if bgr is None:
                 raise InputDataError(f"{path} does not decode as an image")
             return t, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None

@@ -22,6 +22,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+import stat
 import struct
 import time
 
@@ -74,6 +75,13 @@ class EvdevWheel(WheelEncoder):
                 f"wheel input device {self.device!r} could not be opened ({exc.strerror}); check the "
                 "rotary-encoder overlay in config.txt, the udev rule and that the user is in group input"
             ) from exc
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+            os.close(fd)
+            raise HardwareError(
+                f"wheel input device {self.device!r} is a {'directory' if stat.S_ISDIR(mode) else 'regular file'}, "
+                "not an input device; set [wheel] device to the encoder's event node "
+                "(/dev/input/edge-wheel with the udev rule, or /dev/input/eventN)")
         try:
             fcntl.ioctl(fd, EVIOCSCLOCKID, struct.pack("i", time.CLOCK_MONOTONIC))
             self.timestamps = "monotonic"
