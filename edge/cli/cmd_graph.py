@@ -74,8 +74,13 @@ def run_build(args) -> int:
     params = check_params(args.method, parse_params(args.param)) if args.param else None
     vocab = Vocabulary.load(args.vocab) if args.vocab else None
     if args.cells is not None:
+        from edge.errors import ModelError
         from edge.graphs.cells import build_cells_model
         from edge.vocab.cells import WordCells
+
+        if args.cells.is_file() and args.cells.stat().st_size == 0:
+            raise ModelError(f"word cells file {args.cells} is empty (0 bytes); make it again "
+                             "with 'edge vocab cells'")
 
         model = build_cells_model(args.method, args.encoding, WordCells.load(args.cells), vocab,
                                   params=params, count_zero=args.count_zero,
