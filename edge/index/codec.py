@@ -96,44 +96,80 @@ class PassChecksum:
 
     Each row (a frame and its encoding) contributes its frame number, monotonic
     and wall time, ground-truth position, device profile, storage kind,
-    ``nnz`` and the three blobs with their lengths: every column of the
-    ``frames`` and ``encodings`` rows but the ids that join them.  ``count``
-    is the number of rows added.  The same
-    values give the same digest whether they come from the encoder (at write
-    time) or from the file (on load and in ``edge index verify``).
+    ``nnz`` and the three blobs: every column of the ``frames`` and
+    ``encodings`` rows but the ids that join them.  The digest hashes a
+    header of fixed-size records (the numbers, flags for ``NULL`` and the
+    lengths of the profile and of each blob), then the profiles, all
+    ``words`` blobs, all ``counts`` blobs and all ``vector`` blobs, each
+    concatenated in frame order: a few large updates per pass, which
+    :mod:`hashlib` runs without holding the GIL.  Rows a damaged file may
+    hold (a number read as text, ...) are hashed value by value instead.
+    The same values give the same digest whether they come from the encoder
+    (at write time) or from the file (on load and in ``edge index verify``).
+
+    ``add(*fields)`` takes the ten values; :meth:`add_row` takes a row whose
+    ten values start at ``offset`` (rows of a query, kept as they are).
+    ``count`` is the number of rows added.
     """
 
-    def __init__(self) -> None:
-        self._hash = hashlib.sha256(b"edge-index-pass-rows-v1")
-        self.count = 0
+    def __init__(self, offset: int = 0) -> None:
+        self.rows: list[tuple] = []
+        self._offset = offset
+
+    @property
+    def count(self) -> int:
+        return len(self.rows)
 
     def add(self, idx, t_mono, t_wall, position_m, device_profile, kind, nnz, words, counts,
             vector) -> None:
-        h = self._hash
-        self.count += 1
-        kind_code = _KINDS.get(kind) if isinstance(kind, str) else None
-        if (kind_code is not None and type(idx) is int and type(nnz) is int
-                and type(t_mono) is float and type(position_m) is float
-                and (t_wall is None or type(t_wall) is float)
-                and (device_profile is None or type(device_profile) is str)
-                and all(b is None or type(b) is bytes for b in (words, counts, vector))):
-            profile = b"" if device_profile is None else device_profile.encode("utf-8",
-                                                                             "surrogatepass")
-            flags = (t_wall is None) | (words is None) << 1 | (counts is None) << 2 \
-                | (vector is None) << 3 | (device_profile is None) << 4
-            h.update(b"R")
-            h.update(_ROW.pack(kind_code, flags, idx, nnz, t_mono,
-                               0.0 if t_wall is None else t_wall, position_m, len(profile),
-                               len(words or b""), len(counts or b""), len(vector or b"")))
-            h.update(profile)
-            for blob in (words, counts, vector):
-                if blob:
-                    h.update(blob)
-            return
-        h.update(b"G")
-        for value in (idx, t_mono, t_wall, position_m, device_profile, kind, nnz, words, counts,
-                      vector):
-            h.update(_generic(value))
+        self.rows.append((idx, t_mono, t_wall, position_m, device_profile, kind, nnz, words,
+                          counts, vector))
+
+    def add_row(self, row: tuple) -> None:
+        self.rows.append(row)
 
     def hexdigest(self) -> str:
-        return self._hash.hexdigest()
+        return rows_digest(self.rows, self._offset)
+
+
+def rows_digest(rows: list[tuple], offset: int = 0) -> str:
+    """The hex digest of :class:`PassChecksum` for ``rows`` (ten values from ``offset``)."""
+    pack = _ROW.pack
+    header, profiles, words, counts, vectors = [], [], [], [], []
+    end = offset + 10
+    for r in rows:
+        idx, t_mono, t_wall, pos, profile, kind, nnz, w, c, v = r[offset:end]
+        kind_code = _KINDS.get(kind) if type(kind) is str else None
+        if not (kind_code is not None and type(idx) is int and type(nnz) is int
+                and type(t_mono) is float and type(pos) is float
+                and (t_wall is None or type(t_wall) is float)
+                and (profile is None or type(profile) is str)
+                and (w is None or type(w) is bytes) and (c is None or type(c) is bytes)
+                and (v is None or type(v) is bytes)):
+            return _generic_digest(rows, offset)
+        p = b"" if profile is None else profile.encode("utf-8", "surrogatepass")
+        header.append(pack(kind_code, (t_wall is None) | (w is None) << 1 | (c is None) << 2
+                           | (v is None) << 3 | (profile is None) << 4, idx, nnz, t_mono,
+                           0.0 if t_wall is None else t_wall, pos, len(p), len(w or b""),
+                           len(c or b""), len(v or b"")))
+        if p:
+            profiles.append(p)
+        if w:
+            words.append(w)
+        if c:
+            counts.append(c)
+        if v:
+            vectors.append(v)
+    h = hashlib.sha256(b"edge-index-pass-rows-v1 R")
+    h.update(len(rows).to_bytes(8, "little"))
+    for part in (header, profiles, words, counts, vectors):
+        h.update(b"".join(part))
+    return h.hexdigest()
+
+
+def _generic_digest(rows: list[tuple], offset: int) -> str:
+    h = hashlib.sha256(b"edge-index-pass-rows-v1 G")
+    for r in rows:
+        for value in r[offset:offset + 10]:
+            h.update(_generic(value))
+    return h.hexdigest()

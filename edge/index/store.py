@@ -35,10 +35,12 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import re
 import sqlite3
 import time
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -585,7 +587,7 @@ class Index:
             where.append(f"p.pass_id NOT IN ({','.join('?' * len(exclude_passes))})")
             params += list(exclude_passes)
         sql = (
-            "SELECT f.id, f.idx, f.pass_id, p.route, f.position_m, f.t_mono, f.t_wall, "
+            "SELECT f.id, f.pass_id, p.route, f.idx, f.t_mono, f.t_wall, f.position_m, "
             "f.device_profile, e.kind, e.nnz, e.words, e.counts, e.vector "
             "FROM encodings e JOIN frames f ON f.id = e.frame_id "
             "JOIN passes p ON p.pass_id = f.pass_id "
@@ -595,39 +597,54 @@ class Index:
         total = sum(n for n, _ in expected.values() if isinstance(n, int) and n > 0)
         meta_rows, words, values, bad = [], [], [], []
         dense = np.empty((total, dim), dtype=np.float32) if kind == "dense" else None
-        checks: dict[str, codec.PassChecksum] = {}
-        for r in self.conn.execute(sql, params):
-            fid, idx, pass_id, route, pos, t_mono, t_wall, prof, ekind, nnz, w, c, v = r
-            check = checks.get(pass_id)
-            if check is None:
-                check = checks[pass_id] = codec.PassChecksum()
-            check.add(idx, t_mono, t_wall, pos, prof, ekind, nnz, w, c, v)
-            i = len(meta_rows)
-            meta_rows.append((fid, idx, pass_id, route, pos))
-            if kind == "dense":
-                if type(v) is bytes and len(v) == 4 * dim and i < total:
-                    dense[i] = np.frombuffer(v, dtype=codec.VALUE_DTYPE)
+        # Each pass's rows are contiguous: its checksum is computed by a worker
+        # thread as soon as they are all read (hashlib releases the GIL), so the
+        # hashing overlaps with reading the next passes, and rows are not kept.
+        checks: dict[str, Future] = {}
+        counts: dict[str, int] = {}
+        current, current_id = None, None
+        with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
+            for r in self.conn.execute(sql, params):
+                pass_id = r[1]
+                if pass_id != current_id:
+                    if current is not None:
+                        checks[current_id] = pool.submit(current.hexdigest)
+                        counts[current_id] = current.count
+                    if pass_id in checks:
+                        problems.append(f"the rows of pass {pass_id} are not contiguous")
+                    current, current_id = codec.PassChecksum(offset=3), pass_id
+                current.add_row(r)
+                i = len(meta_rows)
+                meta_rows.append((r[0], r[3], pass_id, r[2], r[6]))
+                w, c, v = r[10], r[11], r[12]
+                if kind == "dense":
+                    if type(v) is bytes and len(v) == 4 * dim and i < total:
+                        dense[i] = np.frombuffer(v, dtype=codec.VALUE_DTYPE)
+                    else:
+                        bad.append(f"frame {r[0]} has a dense encoding of "
+                                   f"{len(v) // 4 if type(v) is bytes else 0} values, model "
+                                   f"{model_sha256[:12]} makes {dim}")
+                elif type(w) is bytes and type(c) is bytes and len(w) == len(c):
+                    words.append(w)
+                    values.append(c)
                 else:
-                    bad.append(f"frame {fid} has a dense encoding of "
-                               f"{len(v) // 4 if type(v) is bytes else 0} values, model "
-                               f"{model_sha256[:12]} makes {dim}")
-            elif type(w) is bytes and type(c) is bytes and len(w) == len(c):
-                words.append(w)
-                values.append(c)
-            else:
-                words.append(b"")
-                values.append(b"")
-                bad.append(f"frame {fid} has an inconsistent sparse encoding")
-        for pass_id in sorted(checks.keys() - expected.keys()):
-            problems.append(f"{checks[pass_id].count} rows of pass {pass_id} were loaded, "
+                    words.append(b"")
+                    values.append(b"")
+                    bad.append(f"frame {r[0]} has an inconsistent sparse encoding")
+            if current is not None:
+                checks[current_id] = pool.submit(current.hexdigest)
+                counts[current_id] = current.count
+            current = None
+            digests = {pass_id: f.result() for pass_id, f in checks.items()}
+        for pass_id in sorted(digests.keys() - expected.keys(), key=str):
+            problems.append(f"{counts[pass_id]} rows of pass {pass_id} were loaded, "
                             f"which is not marked indexed by model {model_sha256[:12]}")
-        for pass_id, (n, checksum) in sorted(expected.items()):
-            got = checks.get(pass_id)
-            count = got.count if got else 0
+        for pass_id, (n, checksum) in sorted(expected.items(), key=str):
+            count = counts.get(pass_id, 0)
             if count != n:
                 problems.append(f"pass {pass_id} has {count} encodings by model "
                                 f"{model_sha256[:12]}, {n} were written")
-            elif got is not None and got.hexdigest() != checksum:
+            elif pass_id in digests and digests[pass_id] != checksum:
                 problems.append(f"the {n} encoding rows of pass {pass_id} by model "
                                 f"{model_sha256[:12]} do not match their checksum")
         problems += bad[:1]
