@@ -77,6 +77,7 @@ SYNTH = ["synth", "--corridors", "1", "--lengths", "5"]
     (["--passes", "two"], "--passes 'two'"),
 ])
 def test_synth_counts(tmp_path, capsys, extra, named):
+    # edge.synth checks these itself, naming the argument without its dashes
     refused(capsys, *SYNTH, "--out", tmp_path / "w", *extra, named=[named])
     assert not (tmp_path / "w" / "passes").exists()
 
@@ -101,9 +102,9 @@ def test_vocab_train_counts(site, tmp_path, capsys, extra, named):
 
 
 @pytest.mark.parametrize("extra, named", [
-    (["--cells", "0"], "--cells 0"),
-    (["--spill", "-1"], "--spill -1"),
-    (["--spill", "nan"], "--spill nan"),
+    (["--cells", "0"], "cells must be a positive integer, got 0"),
+    (["--spill", "-1"], "got -1"),
+    (["--spill", "nan"], "got nan"),
     (["--seed", "-3"], "--seed -3"),
     (["--iterations", "0"], "--iterations 0"),
     (["--frames-per-pass", "0"], "--frames-per-pass 0"),

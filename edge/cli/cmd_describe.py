@@ -98,6 +98,13 @@ def check_output(option: str, path: Path | None, folder: bool = False) -> None:
         raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a directory "
                                  f"({option})", str(path))
     if parent.is_dir() and not os.access(parent, os.W_OK | os.X_OK):
+        try:
+            read_only = bool(os.statvfs(parent).f_flag & os.ST_RDONLY)
+        except OSError:
+            read_only = False
+        if read_only:
+            raise OSError(errno.EROFS, f"the folder {parent} is on a read-only filesystem "
+                          f"({option})", str(path))
         raise PermissionError(errno.EACCES, f"the folder {parent} is not writable ({option})",
                               str(path))
 

@@ -77,10 +77,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from edge.cli.cmd_describe import check_output
     from edge.synth import generate, preview
 
-    check_output("--out", args.out, folder=True)
     paths = generate(
         args.out, _int("corridors", args.corridors), _int("passes", args.passes),
         _int("seed", args.seed), args.scale, jobs=_int("jobs", args.jobs),

@@ -168,14 +168,13 @@ def _readers_except(items: list[Path], exclude: list[str]) -> list:
 
 
 def run_cells(args) -> int:
-    from edge.cli.cmd_describe import check_count, check_number, check_output
+    from edge.cli.cmd_describe import check_count, check_output
     from edge.errors import ConfigError
     from edge.vocab import Vocabulary
     from edge.vocab.cells import make_cells
 
     check_output("--out", args.out)
-    check_count("--cells", args.cells, 1, "e.g. --cells 32")
-    check_number("--spill", args.spill, 0.0, strict=False, advice="e.g. --spill 1.0")
+    # --cells and --spill are checked by make_cells
     check_count("--iterations", args.iterations)
     check_count("--frames-per-pass", args.frames_per_pass)
     check_count("--descriptors-per-frame", args.descriptors_per_frame)

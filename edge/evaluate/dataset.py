@@ -97,9 +97,10 @@ def _import_rsm(src: Path, target: Path) -> Path:
             f"the RSM importer is not available in this build ({exc}); import the dataset "
             "with `edge import` and pass the folder of passes with --world"
         ) from exc
+    from edge.atomic import write_text
+
     rsm_importer.import_rsm(src, target)
-    done.parent.mkdir(parents=True, exist_ok=True)
-    done.write_text(f"{src}\n")
+    write_text(done, f"{src}\n")
     return target
 
 
