@@ -148,8 +148,8 @@ def test_button_pin_gpiozero_refuses(tmp_path, capsys):
 
 
 def test_gpio_wheel_names_the_channel_directly():
-    from edge.hardware.gpio_mock import ClockedMockFactory
     from edge.hardware.clock import ManualClock
+    from edge.hardware.gpio_mock import ClockedMockFactory
     from edge.hardware.wheel_gpio import GpioWheel
 
     clock = ManualClock()

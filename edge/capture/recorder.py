@@ -22,8 +22,8 @@ import sys
 import time
 from pathlib import Path
 
-from edge.capture.checks import Monitor
 from edge.atomic import atomic_path
+from edge.capture.checks import Monitor
 from edge.capture.config import NAME_MAX, RecordConfig, check_name
 from edge.capture.control import Control
 from edge.capture.devices import Devices, open_devices, pin_factory_for

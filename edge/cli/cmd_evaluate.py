@@ -61,10 +61,9 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from edge.cli.cmd_describe import check_count, check_output
     from edge.errors import ConfigError
     from edge.evaluate.run import run_passes, run_sequences
-
-    from edge.cli.cmd_describe import check_count, check_output
 
     if args.jobs < 1:
         raise ConfigError(f"--jobs {args.jobs}: give at least 1 worker process")
