@@ -374,10 +374,10 @@ def test_damaged_complete_pass_is_repaired(template, tmp_path, capsys, damage):
         off, _ = _frame_span(path, 30)
         (path / "frames.mjpeg").write_bytes((path / "frames.mjpeg").read_bytes()[:off + 5])
         lost = list(range(30, 40))
-    elif damage == "thumbs truncated":
+    elif damage == "thumbs truncated":  # thumbnails are made again from the intact JPEGs
         off, _ = _frame_span(path, 35, thumbs=True)
         (path / "thumbs.bin").write_bytes((path / "thumbs.bin").read_bytes()[:off])
-        lost = list(range(35, 40))
+        lost = []
     elif damage == "frame flipped":
         off, length = _frame_span(path, 7)
         _flip(path / "frames.mjpeg", off + length // 2)
@@ -385,7 +385,7 @@ def test_damaged_complete_pass_is_repaired(template, tmp_path, capsys, damage):
     elif damage == "thumb flipped":
         off, length = _frame_span(path, 0, thumbs=True)
         _flip(path / "thumbs.bin", off + length - 3)
-        lost = [0]
+        lost = []
     else:
         for i in (3, 21):
             off, length = _frame_span(path, i)
@@ -402,14 +402,19 @@ def test_damaged_complete_pass_is_repaired(template, tmp_path, capsys, damage):
     kept = [k for k in range(40) if k not in lost]
     with open_pass(path) as p:
         assert len(p) == len(kept) and p.meta["repaired"] is True
-        assert p.meta["lost_frames"] == lost
+        assert p.meta.get("lost_frames", []) == lost
+        assert np.array_equal(p.thumbnails(), np.stack(
+            [codec.thumbnail_from_jpeg(jpegs[k], (32, 24)) for k in kept]))
         assert [p.jpeg(i) for i in range(len(p))] == [jpegs[k] for k in kept]
         assert np.array_equal(p.times(), [_t(k) for k in kept])
         assert np.array_equal(p.positions(), positions[kept])  # consistent with the kept times
         assert p.events()[-1][1] == "repaired"
     assert (path / "pass.sqlite.orig").read_bytes() == before["pass.sqlite"]
     assert {"frames.mjpeg", "thumbs.bin"} <= set(_snapshot(path))
-    assert (path / "frames.mjpeg").read_bytes() == before["frames.mjpeg"]  # data files untouched
+    assert (path / "frames.mjpeg").read_bytes() == before["frames.mjpeg"]  # never changed
+    thumbs = (path / "thumbs.bin").read_bytes()  # only appended to, with made-again thumbnails
+    assert thumbs.startswith(before["thumbs.bin"]) and (("thumb" in damage) == (
+        len(thumbs) > len(before["thumbs.bin"])))
     rc, out, _ = _recover_cli(path, capsys)
     assert rc == 0 and "already complete" in out
 
@@ -425,14 +430,34 @@ def test_truncated_frames_message_points_to_a_command_that_helps(template, tmp_p
     assert validate_pass(path) == []
 
 
-@pytest.mark.parametrize("victim", ["frames.mjpeg", "thumbs.bin"])
-def test_missing_data_file_of_a_complete_pass_changes_nothing(template, tmp_path, capsys, victim):
+def test_missing_frames_file_of_a_complete_pass_changes_nothing(template, tmp_path, capsys):
     path = _copy(template, "complete", tmp_path)
-    (path / victim).unlink()
+    (path / "frames.mjpeg").unlink()
     before = _snapshot(path)
     rc, out, err = _recover_cli(path, capsys)
-    assert rc == 1 and f"{victim} is missing" in err and "no file was changed" in err
+    assert rc == 1 and "frames.mjpeg is missing" in err and "no file was changed" in err
     assert "already complete" not in out and _snapshot(path) == before
+
+
+def test_missing_thumbnails_file_is_made_again(template, tmp_path, capsys):
+    path = _copy(template, "complete", tmp_path)
+    want = (path / "thumbs.bin").read_bytes()
+    (path / "thumbs.bin").unlink()
+    rc, out, err = _recover_cli(path, capsys)
+    assert rc == 3 and "thumbs.bin is missing" in err and "made again" in err
+    assert validate_pass(path) == [] and (path / "thumbs.bin").read_bytes() == want
+
+
+@pytest.mark.parametrize("keep", [0.1, 0.5, 0.97])
+def test_truncated_thumbnails_of_an_interrupted_pass_lose_no_frame(template, tmp_path, capsys,
+                                                                   keep):
+    path = _copy(template, "interrupted", tmp_path)
+    data = (path / "thumbs.bin").read_bytes()
+    (path / "thumbs.bin").write_bytes(data[: int(len(data) * keep)])
+    before = _snapshot(path)
+    rc, out, err = _recover_cli(path, capsys)
+    assert rc == 3 and "made again" in err
+    assert _check_outcome(path, before, rc, err, N, require_all=True) == N
 
 
 def test_damaged_database_of_a_complete_pass(template, tmp_path, capsys):
@@ -571,3 +596,33 @@ def test_wal_checksums_are_checked_frame_by_frame(template):
     bad[HEADER + 3 * fs + FRAME_HEADER + 11] ^= 1
     info2 = parse_wal(bytes(bad))
     assert info2.damaged == [3] and info2.clean_commit < 3 <= info2.last_commit
+
+
+# -- readers never let SQLite drop a damaged WAL ------------------------------------
+
+
+@pytest.mark.parametrize("damage", ["flip", "empty database", "truncated wal"])
+def test_readers_refuse_a_damaged_wal_and_change_nothing(template, tmp_path, capsys, damage):
+    path = _copy(template, "interrupted", tmp_path)
+    wal = path / "pass.sqlite-wal"
+    if damage == "flip":
+        _flip(wal, _wal_offsets(path)["middle frame"])
+    elif damage == "empty database":  # SQLite deletes the WAL of a 0-byte database on open
+        (path / "pass.sqlite").write_bytes(b"")
+    else:
+        data = wal.read_bytes()
+        info = parse_wal(data)
+        wal.write_bytes(data[:HEADER + (len(info.frames) - 3) * (FRAME_HEADER + info.page_size)])
+    before = _snapshot(path)
+    for argv in (["pass", "info", str(path)], ["pass", "validate", str(path)]):
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert "edge: error:" in err and "edge pass recover" in err, err
+    with pytest.raises(PassError, match="recover"):
+        open_pass(path)
+    assert _snapshot(path) == before  # the WAL is still there, byte for byte
+    rc, out, err = _recover_cli(path, capsys)
+    assert rc == 3, err
+    n = _check_outcome(path, before, rc, err, N)
+    if damage != "truncated wal":
+        assert n == N

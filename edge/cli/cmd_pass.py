@@ -90,6 +90,8 @@ def summary(reader) -> dict:
         pos = reader.positions()
         length = float(np.max(pos) - np.min(pos)) if n else 0.0
     except PassError:
+        if reader.complete and reader.meta.get("gt_source") in ("wheel", "given"):
+            raise  # it has ground truth, which is damaged: not "no length"
         length = None
     return {
         "path": str(reader.path), "frames": n, "duration_s": duration,

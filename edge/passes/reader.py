@@ -145,7 +145,8 @@ class PassReader:
         start = 0
         while start < idx.size:  # read runs of consecutive frames (up to 256) in one call
             stop = start + 1
-            while stop < idx.size and idx[stop] == idx[stop - 1] + 1 and stop - start < 256:
+            while (stop < idx.size and idx[stop] == idx[stop - 1] + 1 and stop - start < 256
+                   and self._idx[idx[stop], 3] >= self._idx[idx[stop - 1], 3]):
                 stop += 1
             first, last = int(idx[start]), int(idx[stop - 1])
             off0 = int(self._idx[first, 3])

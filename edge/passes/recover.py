@@ -116,6 +116,7 @@ class _Recovery:
         self.rows_lost = False        # index rows of committed frames may be lost
         self.rowless = 0              # whole frames in the data files' tails without a row
         self.salvaged = False         # rows were read page by page, not by SQLite
+        self.regen: dict[int, bytes] = {}  # frame -> thumbnail made again from its JPEG
         self.tx_commits: list[int] = []   # WAL commit frame ends of the transactions used
         self.tx_damaged: set[int] = set()  # transactions (by their end frame) with damage
 
@@ -266,23 +267,20 @@ class _Recovery:
         if complete and meta.get("frames") != len(rows.frames):
             self.damage.append(f"{self.db}: meta frames = {meta.get('frames')!r} but "
                                f"{len(rows.frames)} frame rows were read")
-        kept, lost = self._select_frames(rows, complete)
+        kept, lost = self._select_frames(rows, complete, meta)
         wheel = self._select_wheel(rows)
         wheel_rows = wheel if wheel is not None else [(i, *v) for i, v in sorted(rows.wheel.items())]
-        if kept and (wheel or self.tx_damaged):
-            # frames past the end of a wheel log that may have been cut would get a wrong
-            # position: drop them when wheel rows were lost, or when they were written by a
-            # damaged WAL transaction later than the last readable wheel row's (whose own
-            # wheel rows may be lost)
+        if kept and (wheel is not None or self.rows_lost or self.tx_damaged):
+            # a frame after the last readable wheel sample takes that sample's count; if
+            # committed wheel samples after it may be lost (wheel rows cut, a truncated log,
+            # a damaged transaction at or after the one that wrote that sample), its position
+            # could be wrong: drop such frames
             t_end = wheel_rows[-1][1] if wheel_rows else -math.inf
             tx_w = (self._tx(rows.first_seen.get(("wheel", wheel_rows[-1][0]), -1))
                     if wheel_rows else -2)
-
-            def suspect(k):
-                tx = self._tx(rows.first_seen.get(("frames", k), -1))
-                return wheel is not None or (tx in self.tx_damaged and tx > tx_w)
-
-            late = [k for k in kept if rows.frames[k][0] > t_end and suspect(k)]
+            maybe_lost = (wheel is not None or self.rows_lost
+                          or any(tx >= tx_w for tx in self.tx_damaged))
+            late = [k for k in kept if rows.frames[k][0] > t_end] if maybe_lost else []
             if late:
                 self.damage.append(
                     f"{len(late)} frame(s) after the last readable wheel sample (from frame "
@@ -329,7 +327,7 @@ class _Recovery:
                 meta["width"], meta["height"] = size
         return meta
 
-    def _select_frames(self, rows: Rows, complete: bool) -> tuple[list[int], list[int]]:
+    def _select_frames(self, rows: Rows, complete: bool, meta: dict) -> tuple[list[int], list[int]]:
         """(kept original indices, lost original indices), checking each frame's bytes."""
         frames = rows.frames
         p = 0
@@ -356,24 +354,34 @@ class _Recovery:
                 if p:
                     self.damage.append(f"{self.dir / name} is missing")
         kept, missing, corrupt = [], [], []
+        thumb_codec = meta.get("thumb_codec", "raw")
         try:
             for k in range(p):
                 _t, _tw, off, length, crc, toff, tlen, tcrc = frames[k]
-                ok = True
-                for name, o, n, c in ((FRAMES_NAME, off, length, crc), (THUMBS_NAME, toff, tlen, tcrc)):
-                    if sizes[name] < o + n:
-                        ok = False
-                        missing.append(k)
-                        break
-                    if zlib.crc32(os.pread(fds[name], n, o)) != c:
-                        ok = False
+                if sizes[FRAMES_NAME] < off + length:
+                    missing.append(k)
+                    continue
+                jpeg = os.pread(fds[FRAMES_NAME], length, off)
+                if zlib.crc32(jpeg) != crc:
+                    corrupt.append(k)
+                    continue
+                if (sizes[THUMBS_NAME] < toff + tlen
+                        or zlib.crc32(os.pread(fds[THUMBS_NAME], tlen, toff)) != tcrc):
+                    thumb = _thumbnail_of(jpeg, thumb_codec)  # derived data: make it again
+                    if thumb is None:
                         corrupt.append(k)
-                        break
-                if ok:
-                    kept.append(k)
+                        continue
+                    self.regen[k] = thumb
+                kept.append(k)
         finally:
             for fd in fds.values():
                 os.close(fd)
+        if self.regen:
+            first = min(self.regen)
+            self.damage.append(
+                f"the thumbnails of {len(self.regen)} frame(s) (first: frame {first}) are "
+                f"missing or corrupt in {THUMBS_NAME}; they were made again from the frames' "
+                "intact JPEGs and appended to it")
         if missing:
             self.damage.append(
                 f"{len(missing)} frame(s) have no bytes in the data files (first: frame "
@@ -420,7 +428,8 @@ class _Recovery:
         for k in kept:
             f = rows.frames[k]
             ends[0] = max(ends[0], f[2] + f[3])
-            ends[1] = max(ends[1], f[5] + f[6])
+            if k not in self.regen:
+                ends[1] = max(ends[1], f[5] + f[6])
         cuts = {}
         if not complete:  # an interrupted pass: cut the data files' uncommitted tails
             for name, end in zip((FRAMES_NAME, THUMBS_NAME), ends, strict=True):
@@ -428,6 +437,18 @@ class _Recovery:
                 if path.exists() and path.stat().st_size > end:
                     cuts[name] = (end, path.stat().st_size)
         self._tail_estimate(rows, meta, kept, cuts)
+        thumbs = self.dir / THUMBS_NAME
+        size_now = thumbs.stat().st_size if thumbs.exists() else -1
+        base = cuts[THUMBS_NAME][0] if THUMBS_NAME in cuts else max(size_now, 0)
+        pending = bytearray()
+        for k in kept:  # regenerated thumbnails go to the end of thumbs.bin
+            if k in self.regen:
+                data = self.regen[k]
+                f = rows.frames[k]
+                rows.frames[k] = (*f[:5], base + len(pending), len(data), zlib.crc32(data))
+                pending += data
+        if pending:
+            ends[1] = max(ends[1], base + len(pending))
         truncated = sum(size - end for end, size in cuts.values())
         if complete and not self.damage and not lost:
             status = "already complete"
@@ -442,8 +463,10 @@ class _Recovery:
             with atomic_path(self.db) as tmp:
                 gt = self._write_db(tmp, rows, meta, complete, status, kept, lost, wheel_rows,
                                     gt_positions, truncated)
-                self._verify(tmp, kept, ends)
+                self._verify(tmp, kept, ends, (base, bytes(pending)))
                 entries = self._keep_originals(cuts, kept_files)
+                if pending and THUMBS_NAME not in cuts:
+                    entries["tails"].append([THUMBS_NAME, base, size_now, None])
                 write_text(journal, json.dumps(entries, indent=1))
                 journal_written = True
                 for p in (self.wal, self.shm):
@@ -452,6 +475,13 @@ class _Recovery:
                 for name, (end, _size) in cuts.items():
                     with open(self.dir / name, "r+b") as fh:
                         fh.truncate(end)
+                        os.fsync(fh.fileno())
+                if pending:
+                    with open(thumbs, "r+b" if thumbs.exists() else "wb") as fh:
+                        fh.truncate(base)
+                        fh.seek(base)
+                        fh.write(pending)
+                        fh.flush()
                         os.fsync(fh.fileno())
         except BaseException:
             if journal_written:
@@ -525,7 +555,7 @@ class _Recovery:
             conn.close()
         return meta.get("gt_source")
 
-    def _verify(self, tmp, kept, ends) -> None:
+    def _verify(self, tmp, kept, ends, pending) -> None:
         """Check the new database before anything is replaced; raise PassError if unsound."""
         conn = sqlite3.connect(f"{Path(tmp).resolve().as_uri()}?mode=ro", uri=True)
         try:
@@ -539,13 +569,18 @@ class _Recovery:
             got = conn.execute("SELECT * FROM frames ORDER BY idx").fetchall()
             if [r[0] for r in got] != list(range(len(kept))) or meta.get("frames") != len(kept):
                 problems.append("frame indices are not 0..K-1")
+            thumbs = self.dir / THUMBS_NAME
             with open(self.dir / FRAMES_NAME, "rb") if kept else _nothing() as fj, \
-                    open(self.dir / THUMBS_NAME, "rb") if kept else _nothing() as ft:
+                    open(thumbs, "rb") if kept and thumbs.exists() else _nothing() as ft:
                 for r in got:
                     for fh, off, length, crc, end in ((fj, r[3], r[4], r[5], ends[0]),
                                                       (ft, r[6], r[7], r[8], ends[1])):
-                        fh.seek(off)
-                        if zlib.crc32(fh.read(length)) != crc or off + length > end:
+                        if fh is ft and pending[1] and off >= pending[0]:
+                            data = pending[1][off - pending[0]:off - pending[0] + length]
+                        else:
+                            fh.seek(off)
+                            data = fh.read(length)
+                        if zlib.crc32(data) != crc or off + length > end:
                             problems.append(f"frame {r[0]}: bytes do not match their CRC")
                             break
             gt = conn.execute("SELECT count(*) FROM ground_truth").fetchone()[0]
@@ -640,17 +675,32 @@ def _roll_back(directory: Path) -> None:
     for live, orig in copies:  # pass.sqlite first, then its -wal and -shm
         with atomic_path(directory / live) as tmp:
             shutil.copyfile(directory / orig, tmp)
-    for name, end, size, orig in tails:
+    for name, end, size, orig in tails:  # cut tails (orig) and appended thumbnails (None)
         path = directory / name
-        if path.stat().st_size != size:
-            with open(path, "r+b") as fh, open(directory / orig, "rb") as src:
+        if size < 0:  # the file was made by the recovery
+            if path.exists():
+                path.unlink()
+        elif path.stat().st_size != size:
+            with open(path, "r+b") as fh:
                 fh.truncate(end)
-                fh.seek(end)
-                shutil.copyfileobj(src, fh)
+                if orig is not None:
+                    fh.seek(end)
+                    with open(directory / orig, "rb") as src:
+                        shutil.copyfileobj(src, fh)
                 fh.flush()
                 os.fsync(fh.fileno())
     fsync_dir(directory)
     journal.unlink()
+
+
+def _thumbnail_of(jpeg: bytes, thumb_codec: str) -> bytes | None:
+    """A frame's thumbnail bytes made from its JPEG, as the writer makes them; ``None`` if it
+    does not decode."""
+    from edge.passes import codec
+
+    size = codec.jpeg_size(jpeg)
+    thumb = None if size is None else codec.thumbnail_from_jpeg(jpeg, size)
+    return None if thumb is None else codec.encode_thumbnail(thumb, thumb_codec)
 
 
 def count_thumbnails(data: bytes, thumb_codec: str) -> int:

@@ -35,8 +35,61 @@ def pass_dir(path) -> Path:
     return p
 
 
+def check_wal(db: Path) -> None:
+    """Refuse to let SQLite open ``db`` when its WAL is damaged (raise PassError).
+
+    SQLite replays a WAL only up to the first frame whose checksum fails, and
+    a database file of 0 bytes makes it delete the WAL outright, even for a
+    read-only connection: a reader would see part of the committed frames, or
+    destroy them.  Only ``edge pass recover`` (which works on copies) may
+    then touch the files.  A damaged or incomplete frame after the last
+    commit (a batch being written) is not damage.
+    """
+    from edge.passes.salvage import db_page_size
+    from edge.passes.wal import parse_wal, read_shm_header
+
+    wal = db.with_name(db.name + "-wal")
+    shm = db.with_name(db.name + "-shm")
+    try:
+        shm_bytes = shm.read_bytes()[:96] if shm.exists() else b""  # first: it only grows behind
+        wal_bytes = wal.read_bytes()
+    except FileNotFoundError:
+        return
+    if not wal_bytes:
+        return
+    with open(db, "rb") as fh:
+        head = fh.read(100)
+    fix = (f"run `edge pass recover {db.parent}` (it salvages the committed frames and keeps "
+           "the original files as .orig)")
+    page_size = db_page_size(head)
+    if page_size is None:
+        raise PassError(f"{db}: {len(head)} bytes, not an SQLite header, but its WAL holds "
+                        f"{len(wal_bytes)} bytes of committed data; opening it would discard "
+                        f"them: {fix}")
+    info = parse_wal(wal_bytes, page_size)
+    problem = None
+    if not info.header_ok and info.frames:
+        problem = f"its header is damaged ({info.header_problem})"
+    elif info.damaged:
+        problem = (f"{len(info.damaged)} frame(s) before its last commit fail their checksum "
+                   f"(first: frame {info.damaged[0]})")
+    else:
+        hdr = read_shm_header(shm_bytes) if shm_bytes else None
+        if hdr is not None and hdr.salts == info.salts and hdr.max_frame > len(info.frames):
+            problem = (f"its index names {hdr.max_frame} committed frames but it holds "
+                       f"{len(info.frames)}: it was truncated")
+    if problem:
+        raise PassError(f"{wal}: {problem}; SQLite would see only part of the committed "
+                        f"frames: {fix}")
+
+
 def connect(db: Path, *, readonly: bool) -> sqlite3.Connection:
-    """Open ``db``; read-only if asked (falling back to read-write to replay a WAL)."""
+    """Open ``db``; read-only if asked (falling back to read-write to replay a WAL).
+
+    A read-only open first checks the WAL (:func:`check_wal`).
+    """
+    if readonly:
+        check_wal(db)
     try:
         if readonly:
             try:
