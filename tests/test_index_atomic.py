@@ -11,12 +11,11 @@ and the migration from schema version 1.
 from __future__ import annotations
 
 import json
-import os
-import sys
 import shutil
 import signal
 import sqlite3
 import subprocess
+import sys
 import time
 
 import numpy as np

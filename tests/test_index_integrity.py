@@ -100,7 +100,7 @@ def check_damaged_copy(s, data: bytes, offset: int, bit: int):
         path.write_bytes(bytes(damaged))
         got = outcomes(path, s["shas"])
     base = s["base"]
-    for (rc, out, err), name in ((got["info"], "info"), (got["verify"], "verify")):
+    for (rc, _out, err), name in ((got["info"], "info"), (got["verify"], "verify")):
         assert rc in (0, 1), (name, rc, err)          # never an internal error
         if rc == 1:
             assert err.startswith("edge: error: ") or "\nedge: error: " in err, err
