@@ -569,24 +569,25 @@ def _world_descriptors(work: Path) -> dict:
 
 
 def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
-    """Flat HA-4000 k-means words of a fold (cached), its cells (spilled on the same
-    training samples) and the cells without spill."""
+    """Flat HA-4000 words of a fold (cached; fitted by edge.vocab.fit, the k-means of
+    ``edge vocab train`` and the evaluation), its cells (spilled on the same training
+    samples) and the cells without spill."""
     from edge.vocab import Vocabulary
     from edge.vocab.cells import word_cells
-    from edge.vocab.fit import kmeans
+    from edge.vocab.fit import fit_vocabulary, join_samples
 
-    f = work / "vocab" / f"{query}.npy"
-    rng = np.random.default_rng(0)
-    smp = np.concatenate([
-        data[t]["desc"].reshape(-1, 136)[rng.integers(0, data[t]["desc"].shape[0] * 2275,
-                                                      data[t]["desc"].shape[0] * ACC_SAMPLES)]
-        for t in train]).astype(np.float32)
-    smp = smp[np.einsum("ij,ij->i", smp, smp) > 0]
-    if not f.is_file():
-        words, _ = kmeans(smp, K, seed=0, max_iter=20)
-        with atomic_path(f) as tmp:
-            np.save(tmp, words)
-    vocab = Vocabulary(np.load(f), "sf_gabor", train, data[query]["route"].item())
+    f = work / "vocab" / f"{query}.npz"
+    samples = {}
+    for t in train:  # ACC_SAMPLES descriptors of every frame, seeded per pass
+        rng = np.random.default_rng([0, *t.encode()])
+        d = data[t]["desc"].reshape(-1, 136)
+        samples[t] = d[rng.integers(0, len(d), data[t]["desc"].shape[0] * ACC_SAMPLES)]
+    if f.is_file():
+        vocab = Vocabulary.load(f)
+    else:
+        vocab = fit_vocabulary(samples, "sf_gabor", K, 0, data[query]["route"].item(), max_iter=20)
+        vocab.save(f)
+    smp = join_samples(samples)[0]
     return (vocab, word_cells(vocab, CELLS, seed=0, spill=SPILL, descriptors=smp),
             word_cells(vocab, CELLS, seed=0, spill=0.0))
 
@@ -594,7 +595,7 @@ def _fold_vocab(work: Path, data: dict, query: str, train: list[str]):
 def accuracy(work: Path) -> dict:
     """Leave-one-journey-out errors of exact and fast paths on the small world; prints a table."""
     from edge.encodings import ha_encode
-    from edge.evaluate.protocol import summarise
+    from edge.evaluate.protocol import leave_one_journey_out, summarise
     from edge.evaluate.tracking import filtered_estimates
     from edge.index import Matcher
     from edge.index.fast import ProjectedMatcher
@@ -607,48 +608,48 @@ def accuracy(work: Path) -> dict:
     by_route: dict[str, list[str]] = {}
     for pid, d in sorted(data.items()):
         by_route.setdefault(d["route"].item(), []).append(pid)
+    splits = leave_one_journey_out(by_route)  # the evaluation's splits
     variants = ("exact", "cells, no spill", "cells+exact search", "flat+fast search", "fast",
                 "fast + windowed")
     full_share = []
     errs = {v: [] for v in variants}
     ferrs = {v: [] for v in variants}
     agree, agree_plain = [], []
-    for ids in by_route.values():
-        for q in ids:
-            train = [t for t in ids if t != q]
-            vocab, cells, plain = _fold_vocab(work, data, q, train)
-            qd = data[q]["desc"].astype(np.float32)
-            agree.append(cells.agreement(qd[::4].reshape(-1, 136)))
-            agree_plain.append(plain.agreement(qd[::4].reshape(-1, 136)))
-            enc = {"flat": lambda d, w=vocab.words: ha_encode(d, w), "cells": cells.encode,
-                   "plain": plain.encode}
-            codes = {name: {p: np.stack([fn(f.astype(np.float32)) for f in data[p]["desc"]])
-                            for p in ids} for name, fn in enc.items()}
-            pos = np.concatenate([data[t]["pos"] for t in train])
-            for variant in variants[:-1]:
-                code = ("flat" if variant in ("exact", "flat+fast search")
-                        else "plain" if variant == "cells, no spill" else "cells")
-                rows = np.concatenate([codes[code][t] for t in train])
-                nz = [np.flatnonzero(r) for r in rows]
-                db = EncodingSet(
-                    model={"sha256": "d" * 64, "scoring": "chi2", "encoding": "ha"}, kind="sparse",
-                    dim=K, frame_ids=np.arange(len(rows)), frame_idx=np.arange(len(rows)),
-                    pass_ids=np.zeros(len(rows), object), routes=np.full(len(rows), "r", object),
-                    positions=pos, indptr=np.r_[0, np.cumsum([x.size for x in nz])].astype(np.int64),
-                    words=np.concatenate(nz).astype(np.uint32),
-                    values=np.concatenate([r[x] for r, x in zip(rows, nz, strict=True)]))
-                exhaustive = variant in ("exact", "cells, no spill", "cells+exact search")
-                m = Matcher(db) if exhaustive else ProjectedMatcher(db, dims=DIMS, rerank=RERANK)
-                scores = np.stack([m.scores(e) for e in codes[code][q]])
-                errs[variant].append(np.abs(data[q]["pos"] - pos[np.argmax(scores, axis=1)]) * 100)
-                est = filtered_estimates(scores, pos, data[q]["t"])
-                ferrs[variant].append(np.abs(data[q]["pos"] - est) * 100)
-                if variant == "fast":  # the same projection, queried in the filter's window
-                    west, wmatch, share = windowed_filtered(WindowedMatcher.from_matcher(m),
-                                                            codes[code][q], data[q]["t"])
-                    errs["fast + windowed"].append(np.abs(data[q]["pos"] - wmatch) * 100)
-                    ferrs["fast + windowed"].append(np.abs(data[q]["pos"] - west) * 100)
-                    full_share.append(share)
+    for route, q, train in splits:
+        ids = by_route[route]
+        vocab, cells, plain = _fold_vocab(work, data, q, train)
+        qd = data[q]["desc"].astype(np.float32)
+        agree.append(cells.agreement(qd[::4].reshape(-1, 136)))
+        agree_plain.append(plain.agreement(qd[::4].reshape(-1, 136)))
+        enc = {"flat": lambda d, w=vocab.words: ha_encode(d, w), "cells": cells.encode,
+               "plain": plain.encode}
+        codes = {name: {p: np.stack([fn(f.astype(np.float32)) for f in data[p]["desc"]])
+                        for p in ids} for name, fn in enc.items()}
+        pos = np.concatenate([data[t]["pos"] for t in train])
+        for variant in variants[:-1]:
+            code = ("flat" if variant in ("exact", "flat+fast search")
+                    else "plain" if variant == "cells, no spill" else "cells")
+            rows = np.concatenate([codes[code][t] for t in train])
+            nz = [np.flatnonzero(r) for r in rows]
+            db = EncodingSet(
+                model={"sha256": "d" * 64, "scoring": "chi2", "encoding": "ha"}, kind="sparse",
+                dim=K, frame_ids=np.arange(len(rows)), frame_idx=np.arange(len(rows)),
+                pass_ids=np.zeros(len(rows), object), routes=np.full(len(rows), "r", object),
+                positions=pos, indptr=np.r_[0, np.cumsum([x.size for x in nz])].astype(np.int64),
+                words=np.concatenate(nz).astype(np.uint32),
+                values=np.concatenate([r[x] for r, x in zip(rows, nz, strict=True)]))
+            exhaustive = variant in ("exact", "cells, no spill", "cells+exact search")
+            m = Matcher(db) if exhaustive else ProjectedMatcher(db, dims=DIMS, rerank=RERANK)
+            scores = np.stack([m.scores(e) for e in codes[code][q]])
+            errs[variant].append(np.abs(data[q]["pos"] - pos[np.argmax(scores, axis=1)]) * 100)
+            est = filtered_estimates(scores, pos, data[q]["t"])
+            ferrs[variant].append(np.abs(data[q]["pos"] - est) * 100)
+            if variant == "fast":  # the same projection, queried in the filter's window
+                west, wmatch, share = windowed_filtered(WindowedMatcher.from_matcher(m),
+                                                        codes[code][q], data[q]["t"])
+                errs["fast + windowed"].append(np.abs(data[q]["pos"] - wmatch) * 100)
+                ferrs["fast + windowed"].append(np.abs(data[q]["pos"] - west) * 100)
+                full_share.append(share)
     print(f"\naccuracy: synthetic world {ACC_ROUTES} corridors x {ACC_PASSES} passes (mini), "
           f"SF_GABOR, HA-{K} k-means (20 iterations, {ACC_SAMPLES} descriptors x every frame "
           f"of each training pass), leave-one-journey-out, chi2; {CELLS} cells, spill {SPILL:g} "
