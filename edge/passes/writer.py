@@ -130,6 +130,11 @@ class PassWriter:
         self._committed = 0
         self._frames_end = 0
         self._thumbs_end = 0
+        # data-file lengths of what is committed; a failed commit's partial bytes past
+        # them are cut off before the batch is written again
+        self._frames_base = 0
+        self._thumbs_base = 0
+        self._tail_dirty = False
         self._last_t: float | None = None
         self._last_wheel_t: float | None = None
         self._size: tuple[int, int] | None = None
@@ -266,6 +271,10 @@ class PassWriter:
         self._check_open()
         if not (self._rows or self._wheel or self._imu or self._events or self._meta):
             return
+        if self._tail_dirty:  # an earlier attempt failed half-way (a full disk): start clean
+            os.ftruncate(self._frames_fd, self._frames_base)
+            os.ftruncate(self._thumbs_fd, self._thumbs_base)
+        self._tail_dirty = True
         write_all(self._frames_fd, self._fbuf)
         write_all(self._thumbs_fd, self._tbuf)
         if self.durable and self._rows:
@@ -285,6 +294,8 @@ class PassWriter:
             c.execute("ROLLBACK")
             raise
         self._committed = self._n
+        self._frames_base, self._thumbs_base = self._frames_end, self._thumbs_end
+        self._tail_dirty = False
         self._reset_batch()
         self._last_commit = time.monotonic()
 
