@@ -64,7 +64,7 @@ def test_plain_tables_for_other_tools(tmp_path):
     counts = np.frombuffer(row["counts"], "<f4")
     np.testing.assert_array_equal(words, np.flatnonzero(enc[3]))
     np.testing.assert_array_equal(counts, enc[3][words])
-    assert sqlite3.connect(path).execute("PRAGMA user_version").fetchone()[0] == 1
+    assert sqlite3.connect(path).execute("PRAGMA user_version").fetchone()[0] == schema.SCHEMA_VERSION
 
 
 def test_add_pass_is_idempotent_and_checks_frame_count(tmp_path):
@@ -155,8 +155,8 @@ def test_newer_schema_is_refused(tmp_path):
 
 def test_migrations_run_in_order_and_roll_back(tmp_path):
     path = tmp_path / "site.sqlite"
-    fill(path)
     conn = sqlite3.connect(path)
+    schema.migrate(conn, "site", target=1)          # a version-1 file
 
     def add_notes(c):
         c.execute("ALTER TABLE routes ADD COLUMN notes TEXT")
