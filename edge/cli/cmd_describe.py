@@ -148,10 +148,28 @@ def _read(path: Path):
     return to_thumbnail(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
 
 
+def _save_npy(path: Path, array) -> None:
+    """``np.save`` to ``path`` atomically; an OSError names ``path`` (a full disk included)."""
+    import io
+
+    import numpy as np
+
+    from edge.atomic import atomic_open
+
+    buf = io.BytesIO()
+    np.save(buf, array)  # in memory: NumPy's own file writes report a short write without errno
+    try:
+        with atomic_open(path, "wb") as fh:
+            fh.write(buf.getbuffer())
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
+        raise
+
+
 def run(args) -> int:
     import numpy as np
 
-    from edge.atomic import atomic_path
     from edge.descriptors.temporal import window_indices
     from edge.errors import ConfigError
     from edge.graphs.build import canonical_method, temporal_pad_for
@@ -173,8 +191,7 @@ def run(args) -> int:
         line = f"{path}: {d.shape[0]} descriptors x {d.shape[1]}"
         if args.save:
             out = args.save / f"{stem}.npy"
-            with atomic_path(out) as tmp:
-                np.save(tmp, d)
+            _save_npy(out, d)
             line += f" -> {out}"
         print(line)
     return 0
