@@ -22,6 +22,7 @@ Example::
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import secrets
 from collections.abc import Iterator
@@ -76,6 +77,17 @@ def fsync_directory(directory: str | os.PathLike) -> None:
         os.close(fd)
 
 
+def _make_parents(path: Path) -> None:
+    """Create ``path``'s folders; a part of the path that is a file is ENOTDIR naming ``path``."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        blocker = next((p for p in [*reversed(path.parents)] if p.exists() and not p.is_dir()),
+                       path.parent)
+        raise NotADirectoryError(errno.ENOTDIR, f"{blocker} is a file, not a folder",
+                                 str(path)) from None
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, make_parents: bool = True) -> Iterator[Path]:
     """Yield a temporary path to write ``path``'s new content to; commit it on success.
@@ -89,7 +101,7 @@ def atomic_path(path: str | os.PathLike, *, make_parents: bool = True) -> Iterat
     """
     path = Path(path)
     if make_parents:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        _make_parents(path)
     remove_stale_temporaries(path)
     tmp = _temporary_for(path)
     try:

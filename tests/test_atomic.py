@@ -72,3 +72,12 @@ def test_unwritable_directory_raises_oserror_and_leaves_nothing(tmp_path):
     with pytest.raises(OSError):
         write_text(blocker / "out.txt", "x")
     assert blocker.read_text() == "a regular file, not a directory"
+
+
+def test_a_file_in_the_path_is_named_as_not_a_folder(tmp_path):
+    blocker = tmp_path / "models"
+    blocker.write_text("a file where a folder should be")
+    with pytest.raises(NotADirectoryError) as info:
+        write_text(blocker / "deep" / "m.onnx.json", "{}")
+    assert info.value.filename == str(blocker / "deep" / "m.onnx.json")
+    assert f"{blocker} is a file" in info.value.strerror

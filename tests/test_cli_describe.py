@@ -134,7 +134,7 @@ def test_vocab_import_from_mat(tmp_path, capsys):
     import scipy.io
 
     mat = tmp_path / "VWords_C1.mat"
-    scipy.io.savemat(mat, {"VWords": np.ones((128, 6), np.float32)})
+    scipy.io.savemat(mat, {"VWords": np.random.default_rng(0).random((128, 6), dtype=np.float32)})
     out = tmp_path / "v.npz"
     assert main(["vocab", "import", str(mat), "--method", "sift", "--trained-on", "C1_P01, C1_P02",
                  "--route", "C1", "--out", str(out)]) == 0

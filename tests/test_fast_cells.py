@@ -152,3 +152,24 @@ def test_cells_model_refuses_another_methods_cells(sf_frames):
     wc = word_cells(Vocabulary(words, "dsift", ["C1_P02"], "C1"), cells=3)
     with pytest.raises(ModelError, match="dsift"):
         build_cells_model("sf_gabor", "ha", wc)
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"", "empty"), (b"not an archive at all", "neither an .npz"),
+    (b"PK\x03\x04 cut short", "not an edge word cells")])
+def test_damaged_cells_files_are_named(tmp_path, content, words):
+    from edge.vocab.cells import WordCells
+
+    path = tmp_path / "c.npz"
+    path.write_bytes(content)
+    with pytest.raises(ModelError, match=words) as info:
+        WordCells.load(path)
+    assert str(path) in str(info.value)
+
+
+def test_a_vocabulary_is_not_word_cells(tmp_path, cells):
+    from edge.vocab.cells import WordCells
+
+    path = cells.vocabulary.save(tmp_path / "v.npz")
+    with pytest.raises(ModelError, match="centres"):
+        WordCells.load(path)

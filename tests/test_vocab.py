@@ -216,7 +216,7 @@ def test_import_mat_errors(tmp_path):
     import scipy.io
 
     path = tmp_path / "words.mat"
-    scipy.io.savemat(path, {"Centers": np.zeros((128, 4), np.float32)})
+    scipy.io.savemat(path, {"Centers": np.random.default_rng(0).random((128, 4), dtype=np.float32)})
     with pytest.raises(InputDataError, match=r"words.mat has no variable 'VWords' \(found: Centers\)"):
         import_mat(path, "dsift")
     v = import_mat(path, "dsift", variable="Centers")

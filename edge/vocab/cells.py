@@ -27,7 +27,6 @@ word is one of the cell's words.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -180,38 +179,33 @@ class WordCells:
         return float(np.mean(self.assign(d) == _exact_words(d, self.vocabulary.words)))
 
     def save(self, path) -> Path:
-        """Write ``path`` (``.npz``: words, centres, cell, provenance); return it."""
-        from edge.atomic import atomic_open
+        """Write ``path`` (``.npz``: words, centres, cell, spill, provenance); return it."""
+        from edge.npzfile import write_npz
 
-        path = Path(path)
         prov = {**self.provenance(), "tree_format": FORMAT, "kind": "cells"}  # key kept for old files
-        with atomic_open(path, "wb") as fh:
-            np.savez(fh, words=self.vocabulary.words, centres=self.centres, cell=self.cell,
-                     spill=self.spill, provenance=np.array(json.dumps(prov, sort_keys=True)))
-        return path
+        return write_npz(path, {"words": self.vocabulary.words, "centres": self.centres,
+                                "cell": self.cell, "spill": self.spill}, prov)
 
     @classmethod
     def load(cls, path) -> WordCells:
         """Read cells written by :meth:`save`; ModelError if they are not."""
+        from edge.npzfile import read_npz
+
         path = Path(path)
-        if not path.is_file():
-            raise ModelError(f"word cells {path} not found; make them with 'edge vocab cells --vocab VOCAB.npz --out {path}'")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                prov = json.loads(str(data["provenance"]))
-                words, centres, cell = data["words"], data["centres"], data["cell"]
-                spill = data["spill"] if "spill" in data.files else None
-        except (OSError, ValueError, KeyError) as exc:
-            raise ModelError(f"{path} is not an edge word-cells file: {exc}") from None
+        advice = ("make them with 'edge vocab cells --vocab VOCAB.npz --out "
+                  f"{path}'")
+        arrays, prov = read_npz(path, ("words", "centres", "cell"), "word cells", advice)
         if prov.get("tree_format") != FORMAT or prov.get("kind") != "cells":
             raise ModelError(f"{path}: not a word-cells file of format {FORMAT!r}")
-        vocab = Vocabulary(words=words, method=prov["method"], trained_on=prov.get("trained_on"),
-                           route=prov.get("route"), params=prov.get("params") or {},
-                           seed=prov.get("seed"), source=prov.get("source", "kmeans"),
-                           sampling=prov.get("sampling") or {}, extra=prov.get("extra") or {})
+        vocab = Vocabulary.from_provenance(arrays["words"], prov, path, advice)
         if prov.get("words_sha256") != vocab.words_sha256():
             raise ModelError(f"{path}: words do not match their recorded sha256; the file is damaged")
-        return cls(vocab, centres, cell, spill)
+        try:
+            return cls(vocab, arrays["centres"], arrays["cell"], arrays.get("spill"))
+        except ModelError as exc:
+            raise ModelError(f"{path}: {exc}") from None
+        except (TypeError, ValueError, IndexError) as exc:
+            raise ModelError(f"{path}: the word cells are malformed ({exc}); {advice}") from None
 
 
 def _exact_words(descriptors: np.ndarray, words: np.ndarray, chunk: int = 4096) -> np.ndarray:

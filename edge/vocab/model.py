@@ -15,7 +15,6 @@ On disk a vocabulary is one ``.npz`` file with two arrays: ``words`` and
 from __future__ import annotations
 
 import hashlib
-import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,56 +143,35 @@ class Vocabulary:
 
     def save(self, path) -> Path:
         """Write the vocabulary to ``path`` (an ``.npz`` file, written as named); return it."""
-        from edge.atomic import atomic_open
+        from edge.npzfile import write_npz
 
-        path = Path(path)
-        text = json.dumps(self.provenance(), sort_keys=True)
-        with atomic_open(path, "wb") as fh:
-            np.savez(fh, words=self.words, provenance=np.array(text))
-        return path
+        return write_npz(path, {"words": self.words}, self.provenance())
 
     @classmethod
     def load(cls, path) -> Vocabulary:
         """Read a vocabulary written by :meth:`save`; ModelError if it is not one."""
+        from edge.npzfile import read_npz
+
         path = Path(path)
-        if not path.is_file():
-            raise ModelError(f"vocabulary file {path} not found; train one with 'edge vocab train'")
-        if path.stat().st_size == 0:
-            raise ModelError(f"vocabulary file {path} is empty (0 bytes); train it again with "
-                             "'edge vocab train' or copy it again")
         advice = "give a vocabulary made by 'edge vocab train' or 'edge vocab import'"
-        try:
-            data = np.load(path, allow_pickle=False)
-            if not hasattr(data, "files"):
-                raise ValueError("it is a single .npy array, not an .npz archive")
-            with data:
-                missing = [k for k in ("words", "provenance") if k not in data.files]
-                if missing:
-                    raise ValueError(f"it has no {' and no '.join(map(repr, missing))} "
-                                     f"(arrays: {', '.join(data.files) or 'none'})")
-                words = data["words"]
-                prov = json.loads(str(data["provenance"]))
-        except Exception as exc:  # noqa: BLE001 - NumPy's reader of a damaged file raises
-            # OSError, ValueError, EOFError, SyntaxError, tokenize.TokenError, zipfile.BadZipFile,
-            # zlib.error, ...: every one means the same, this is no vocabulary
-            reason = str(exc) or type(exc).__name__
-            if "pickled" in reason:  # what NumPy says of bytes that are no .npy/.npz at all
-                reason = "it is neither an .npz archive nor an .npy array"
-            raise ModelError(
-                f"{path} is not an edge vocabulary (.npz with 'words' and 'provenance'): {reason}; {advice}"
-            ) from None
-        if not isinstance(prov, dict):
-            raise ModelError(f"{path}: the vocabulary's provenance is not a JSON object; {advice}")
+        arrays, prov = read_npz(path, ("words",), "vocabulary", advice,
+                                missing_advice="train one with 'edge vocab train'")
         if prov.get("format") != FORMAT:
             raise ModelError(
                 f"{path}: unknown vocabulary format {prov.get('format')!r} (expected {FORMAT!r})"
             )
         if not isinstance(prov.get("method"), str):
             raise ModelError(f"{path}: the vocabulary's provenance names no method; {advice}")
-        if not np.issubdtype(words.dtype, np.number) or words.dtype == np.bool_:
-            raise ModelError(f"{path}: the words are {words.dtype} values, not numbers; {advice}")
+        vocab = cls.from_provenance(arrays["words"], prov, path, advice)
+        if prov.get("words_sha256") not in (None, vocab.words_sha256()):
+            raise ModelError(f"{path}: words do not match their recorded sha256; the file is damaged")
+        return vocab
+
+    @classmethod
+    def from_provenance(cls, words: np.ndarray, prov: dict, path, advice: str) -> Vocabulary:
+        """The vocabulary of ``words`` with the provenance ``prov`` read from file ``path``."""
         try:
-            vocab = cls(
+            return cls(
                 words=words,
                 method=prov["method"],
                 trained_on=prov.get("trained_on"),
@@ -206,11 +184,8 @@ class Vocabulary:
             )
         except ModelError as exc:
             raise ModelError(f"{path}: {exc}") from None
-        except (TypeError, ValueError, AttributeError) as exc:
-            raise ModelError(f"{path}: the vocabulary's provenance is malformed ({exc}); {advice}") from None
-        if prov.get("words_sha256") not in (None, vocab.words_sha256()):
-            raise ModelError(f"{path}: words do not match their recorded sha256; the file is damaged")
-        return vocab
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ModelError(f"{path}: the provenance is malformed ({exc}); {advice}") from None
 
 
 def _provenance_of(vocab) -> dict | None:
