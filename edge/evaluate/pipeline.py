@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -96,6 +97,37 @@ def _positions(out: Path, info: PassInfo, stride: int = 1) -> tuple[str, str]:
     return str(path), str(times)
 
 
+@dataclass
+class _Run:
+    """What every stage of one evaluation needs: where, what, and how."""
+
+    cdir: Path
+    passes: list[PassInfo]
+    preset: Preset
+    jobs: int
+    seed: int
+    route_id: bool
+    backend: str
+    frame_stride: int
+    by_route: dict[str, list[PassInfo]] = field(default_factory=dict)
+    splits: list[tuple[str, str, list[str]]] = field(default_factory=list)
+    info_of: dict[str, PassInfo] = field(default_factory=dict)
+    rid_held: dict[str, str] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        by_route: dict[str, list[PassInfo]] = defaultdict(list)
+        for p in self.passes:
+            by_route[p.route].append(p)
+        self.by_route = by_route
+        self.splits = leave_one_journey_out({r: [p.pass_id for p in ps]
+                                             for r, ps in by_route.items()})
+        self.info_of = {p.pass_id: p for p in self.passes}
+        # Route identification uses, for every other route, the vocabulary held out of
+        # its first pass.
+        self.rid_held = {r: sorted(p.pass_id for p in ps)[0] for r, ps in by_route.items()}
+
+
 def evaluate(
     out: Path,
     passes: list[PassInfo],
@@ -116,13 +148,7 @@ def evaluate(
     samples still use all frames.
     """
     out = Path(out)
-    cdir = out / "cache"
-    timings: dict[str, float] = {}
-    by_route: dict[str, list[PassInfo]] = defaultdict(list)
-    for p in passes:
-        by_route[p.route].append(p)
-    splits = leave_one_journey_out({r: [p.pass_id for p in ps] for r, ps in by_route.items()})
-    info_of = {p.pass_id: p for p in passes}
+    run = _Run(out / "cache", passes, preset, jobs, seed, route_id, backend, frame_stride)
     status = {r.method: method_status(r.method, backend) for r in rows}
     for m, why in status.items():
         if why:
@@ -131,62 +157,100 @@ def evaluate(
     coded = sorted({r.method for r in live if r.encoding in ("ha", "vlad")})
     raw = sorted({r.method for r in live if r.encoding == "none"})
     encs_of = {m: sorted({r.encoding for r in live if r.method == m}) for m in coded}
-    kernel_query = kernel_query or splits[0][1]
+    kernel_query = kernel_query or run.splits[0][1]
 
-    t0 = time.perf_counter()
-    sample_items = [(cdir, p, m, preset, seed, backend) for m in coded for p in passes]
-    sample_paths = dict(zip([(a[2], a[1].pass_id) for a in sample_items],
-                            run_jobs(sample_job, sample_items, jobs, "descriptor samples", "pass"),
-                            strict=True))
-    timings["samples"] = time.perf_counter() - t0
+    sample_paths = _timed(run, "samples", _sample_stage, run, coded)
+    refs = _timed(run, "vocabularies", _vocabulary_stage, run, coded, encs_of, sample_paths)
+    fast_methods = {r.method for r in live if r.fast}
+    enc_of = _timed(run, "encodings", _encoding_stage, run, coded, raw, encs_of, refs,
+                    fast_methods, sample_paths)
+    matched = _timed(run, "matching", _matching_stage, run, live, refs, enc_of, kernel_query)
+    results = _timed(run, "summaries", _summary_stage, run, rows, status, matched)
+    meta = {
+        "passes": [p.to_dict() for p in passes],
+        "routes": sorted(run.by_route),
+        "preset": preset.__dict__,
+        "seed": seed,
+        "jobs": jobs,
+        "route_id": route_id,
+        "backend": backend,
+        "frame_stride": frame_stride,
+        "kernel_query": kernel_query,
+        "timings_s": run.timings,
+    }
+    return cache.save_json(out / "results.json", {"meta": meta, "rows": results})
 
+
+def _timed(run: _Run, name: str, stage, *args):
+    """``stage(*args)``, its wall time kept in ``run.timings[name]`` (seconds)."""
     t0 = time.perf_counter()
+    try:
+        return stage(*args)
+    finally:
+        run.timings[name] = time.perf_counter() - t0
+
+
+def _sample_stage(run: _Run, coded: list[str]) -> dict[tuple[str, str], str]:
+    """Stage 1: descriptor samples of every (method, pass): ``{(method, pass_id): .npy}``."""
+    items = [(run.cdir, p, m, run.preset, run.seed, run.backend) for m in coded for p in run.passes]
+    paths = run_jobs(sample_job, items, run.jobs, "descriptor samples", "pass")
+    return dict(zip([(a[2], a[1].pass_id) for a in items], paths, strict=True))
+
+
+def _vocabulary_stage(run: _Run, coded, encs_of, sample_paths) -> dict[tuple, VocabRef]:
+    """Stage 2: one vocabulary per (method, route, held-out pass, encoding), trained."""
     refs: dict[tuple[str, str, str, str], VocabRef] = {}  # (method, route, held_out, enc)
-    vocab_items = []
+    items = []
+    iterations = run.preset.kmeans_iterations
     for m in coded:
-        for route, held, train_ids in splits:
+        for route, held, train_ids in run.splits:
             smp = [sample_paths[(m, t)] for t in train_ids]
             for enc in encs_of[m]:
-                k = preset.k_ha if enc == "ha" else preset.k_vlad
-                ref = vocab_ref(cdir, route, held, m, enc, k, smp, preset.kmeans_iterations, seed)
+                k = run.preset.k_ha if enc == "ha" else run.preset.k_vlad
+                ref = vocab_ref(run.cdir, route, held, m, enc, k, smp, iterations, run.seed)
                 refs[(m, route, held, enc)] = ref
-                vocab_items.append((ref, m, route, train_ids, smp, k, preset.kmeans_iterations, seed))
-    run_jobs(vocab_job, vocab_items, jobs, "vocabularies", "vocabulary")
-    timings["vocabularies"] = time.perf_counter() - t0
+                items.append((ref, m, route, train_ids, smp, k, iterations, run.seed))
+    run_jobs(vocab_job, items, run.jobs, "vocabularies", "vocabulary")
+    return refs
 
-    # Route identification uses, for every other route, the vocabulary held out of its first pass.
-    rid_held = {r: sorted(p.pass_id for p in ps)[0] for r, ps in by_route.items()}
-    t0 = time.perf_counter()
-    fast_methods = {r.method for r in live if r.fast}
+
+def _encoding_stage(run: _Run, coded, raw, encs_of, refs, fast_methods,
+                    sample_paths) -> dict[tuple[str, str, str], str]:
+    """Stage 3: every pass encoded under its route's vocabularies (and, for route
+    identification, one of each other route); fast-path methods also through their
+    word cells (``refs`` gains them).  ``{(method, pass_id, vocab name or "raw"): .npy}``."""
     for (m, route, held, enc), ref in list(refs.items()):
         if enc == "ha" and m in fast_methods:
-            train_ids = next(t for r, h, t in splits if (r, h) == (route, held))
+            train_ids = next(t for r, h, t in run.splits if (r, h) == (route, held))
             refs[(m, route, held, "ha_cells")] = cells_ref(
-                ref, FAST_CELLS, seed, FAST_SPILL, [sample_paths[(m, t)] for t in train_ids])
-    enc_items = []
+                ref, FAST_CELLS, run.seed, FAST_SPILL, [sample_paths[(m, t)] for t in train_ids])
+    items = []
     for m in coded:
         encs = encs_of[m] + (["ha_cells"] if m in fast_methods else [])
-        for p in passes:
-            mine = [refs[(m, p.route, h.pass_id, e)] for h in by_route[p.route]
+        for p in run.passes:
+            mine = [refs[(m, p.route, h.pass_id, e)] for h in run.by_route[p.route]
                     for e in encs]
-            theirs = [refs[(m, r, rid_held[r], e)] for r in by_route if r != p.route
-                      for e in encs] if route_id else []
-            enc_items.append((cdir, p, m, mine + theirs, backend, frame_stride))
-    enc_items += [(cdir, p, m, None, backend, frame_stride) for m in raw for p in passes]
-    enc_paths = run_jobs(encode_job, enc_items, jobs, "encodings", "pass")
-    enc_of: dict[tuple[str, str, str], str] = {}  # (method, pass_id, vocab name or "raw")
-    for item, paths in zip(enc_items, enc_paths, strict=True):
+            theirs = [refs[(m, r, run.rid_held[r], e)] for r in run.by_route if r != p.route
+                      for e in encs] if run.route_id else []
+            items.append((run.cdir, p, m, mine + theirs, run.backend, run.frame_stride))
+    items += [(run.cdir, p, m, None, run.backend, run.frame_stride) for m in raw for p in run.passes]
+    paths_of = run_jobs(encode_job, items, run.jobs, "encodings", "pass")
+    enc_of: dict[tuple[str, str, str], str] = {}
+    for item, paths in zip(items, paths_of, strict=True):
         _, p, m, vrefs, _, _ = item
         for ref, path in zip(vrefs or [None], paths, strict=True):
             enc_of[(m, p.pass_id, ref.name if ref else "raw")] = str(path)
-    timings["encodings"] = time.perf_counter() - t0
+    return enc_of
 
-    t0 = time.perf_counter()
-    frames_of = {p.pass_id: _positions(cdir, p, frame_stride) for p in passes}
+
+def _matching_stage(run: _Run, live: list[Row], refs, enc_of, kernel_query: str) -> list:
+    """Stage 4: every row's query passes matched; ``[(row, route, query, match .npz)]``."""
+    frames_of = {p.pass_id: _positions(run.cdir, p, run.frame_stride) for p in run.passes}
     pos_of = {k: v[0] for k, v in frames_of.items()}
-    match_items = []
+    info_of, by_route, rid_held = run.info_of, run.by_route, run.rid_held
+    items = []
     for row in live:
-        for route, q, train_ids in splits:
+        for route, q, train_ids in run.splits:
             def encp(pid, r, h, row=row):
                 if row.method == "random":
                     return ""
@@ -198,40 +262,27 @@ def evaluate(
             qi = info_of[q]
             db = tuple((t, info_of[t].device, encp(t, route, q), pos_of[t]) for t in train_ids)
             others = ()
-            if route_id:
+            if run.route_id:
                 others = tuple(
                     (r, encp(q, r, rid_held[r]),
                      tuple((encp(p.pass_id, r, rid_held[r]), pos_of[p.pass_id]) for p in by_route[r]))
                     for r in sorted(by_route) if r != route)
             vpath = refs[(row.method, route, q, row.encoding)].path if row.encoding in ("ha", "vlad") else None
-            match_items.append((row, route, q, MatchJob(
+            items.append((row, route, q, MatchJob(
                 row_key=row.key, route=route,
                 scoring="chi2_projected" if row.fast == "cells+projected" else row.scoring,
                 query=(q, qi.device, encp(q, route, q), pos_of[q]),
                 query_times=frames_of[q][1], database=db,
-                vocab_path=vpath, others=others, out=str(cdir), seed=seed,
+                vocab_path=vpath, others=others, out=str(run.cdir), seed=run.seed,
                 keep_kernel=(q == kernel_query))))
-    match_paths = run_jobs(run_match, [m[3] for m in match_items], jobs, "matching", "pass")
-    timings["matching"] = time.perf_counter() - t0
+    paths = run_jobs(run_match, [m[3] for m in items], run.jobs, "matching", "pass")
+    return [(row, route, q, path) for (row, route, q, _), path in zip(items, paths, strict=True)]
 
-    t0 = time.perf_counter()
+
+def _summary_stage(run: _Run, rows: list[Row], status, matched) -> list[dict]:
+    """Stage 5: the pooled numbers of every row (:func:`summarise_rows`)."""
     matches = defaultdict(list)
-    for (row, route, q, _), path in zip(match_items, match_paths, strict=True):
-        matches[row.key].append({"route": route, "query": q, "device": info_of[q].device,
+    for row, route, q, path in matched:
+        matches[row.key].append({"route": route, "query": q, "device": run.info_of[q].device,
                                  "path": str(path)})
-    results = summarise_rows(rows, status, matches, seed=seed)
-    timings["summaries"] = time.perf_counter() - t0
-    meta = {
-        "passes": [p.to_dict() for p in passes],
-        "routes": sorted(by_route),
-        "preset": preset.__dict__,
-        "seed": seed,
-        "jobs": jobs,
-        "route_id": route_id,
-        "backend": backend,
-        "frame_stride": frame_stride,
-        "kernel_query": kernel_query,
-        "timings_s": timings,
-    }
-    return cache.save_json(out / "results.json", {"meta": meta, "rows": results})
-
+    return summarise_rows(rows, status, matches, seed=run.seed)
