@@ -7,8 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-#: the names of edge.index.choose.QUERIES (kept here: command modules import nothing heavy)
-QUERY_CHOICES = ("exact", "projected", "windowed")
+from edge.queries import QUERIES as QUERY_CHOICES
 
 HELP = """\
 Localize every frame of --camera against the index: one JSON line per frame

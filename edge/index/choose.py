@@ -27,9 +27,8 @@ from __future__ import annotations
 from edge.errors import ConfigError
 from edge.index.query import Matcher, QueryMatcher
 from edge.index.store import EncodingSet
+from edge.queries import QUERIES
 
-#: The query names, exact first (the default).
-QUERIES = ("exact", "projected", "windowed")
 #: Scoring the fast queries serve.
 FAST_SCORING = "chi2"
 
