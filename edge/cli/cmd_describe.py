@@ -172,7 +172,7 @@ def run(args) -> int:
 
     from edge.descriptors.temporal import window_indices
     from edge.errors import ConfigError
-    from edge.graphs.build import canonical_method, temporal_pad_for
+    from edge.descriptors import canonical_method, temporal_pad_for
     from edge.vocab.train import describer
 
     check_output("--save", args.save, folder=True)

@@ -1,22 +1,38 @@
 """Reference descriptors in NumPy/OpenCV, written to read like the paper.
 
-Each method is one module ``edge/descriptors/<name>.py`` defining:
+Each method is one module ``edge/descriptors/<name>.py`` declaring its facts
+as module constants:
 
+- ``NAME``: the method's name (the module's own, one of :data:`METHOD_NAMES`);
+- ``ALIASES``: other names it answers to (``sift`` for ``dsift``), a tuple;
 - ``DIM``: descriptor dimension;
 - ``WINDOW``: frames the descriptor needs (1 for purely spatial methods); the
   encoded frame is the centre one, ``WINDOW // 2``;
+- ``TEMPORAL_PAD``: how a window is filled at a pass's first and last frames,
+  ``"symmetric"`` or ``"replicate"`` (:mod:`edge.descriptors.temporal`);
+- the dense grid's defaults where it has one (``BORDER`` and ``STRIDE``, or
+  ``STEP``);
+
+and defining
+
 - ``describe(frames, **params) -> (N, DIM) float32``, ``frames`` being
   ``(WINDOW, 117, 208, 3) uint8`` RGB; rows are L2-normalised;
 - ``grid_points(height=117, width=208, **params) -> (N, 2)`` the (row, col)
   centres of the dense grid (``(1, 2)`` of the frame centre for whole-frame methods).
 
-:func:`get_method` returns that module; :data:`METHOD_NAMES` lists them.
+This package is the one place that resolves a name to a method, from those
+constants: :func:`canonical_method` (a name or alias to its ``NAME``),
+:func:`get_method` (the module), :func:`temporal_pad_for` (its padding rule)
+and :func:`method_aliases`; :data:`METHOD_NAMES` lists the methods.
 :func:`check_params` validates parameters given by a user (``--param KEY=VALUE``)
-against the method's ``describe`` before anything is computed.
+against the method's ``describe`` before anything is computed.  Importing the
+package loads no descriptor module (nor NumPy); an alias or a padding rule
+loads them when first asked for.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import math
@@ -25,23 +41,58 @@ from types import ModuleType
 METHOD_NAMES = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
 
 
-def get_method(name: str) -> ModuleType:
-    """The descriptor module for ``name`` (one of :data:`METHOD_NAMES`)."""
-    from edge.errors import ConfigError
+def method_aliases() -> dict[str, str]:
+    """``{alias: method}`` from the ``ALIASES`` of every method module."""
+    return dict(_method_aliases())
 
-    key = name.lower().replace("-", "_")
-    aliases = {"sift": "dsift", "dense_sift": "dsift"}
-    key = aliases.get(key, key)
+
+@functools.cache
+def _method_aliases() -> dict[str, str]:
+    return {alias: method for method in METHOD_NAMES
+            for alias in importlib.import_module(f"edge.descriptors.{method}").ALIASES}
+
+
+def canonical_method(name: str) -> str:
+    """``name`` (any case, ``-`` for ``_``, or an alias) as in :data:`METHOD_NAMES`.
+
+    Raises ConfigError naming the methods when ``name`` is none of them.
+    """
+    key = str(name).lower().replace("-", "_")
     if key not in METHOD_NAMES:
+        key = _method_aliases().get(key, key)
+    if key not in METHOD_NAMES:
+        from edge.errors import ConfigError
+
         raise ConfigError(
             f"unknown descriptor method {name!r}; choose one of {', '.join(METHOD_NAMES)}"
         )
-    return importlib.import_module(f"edge.descriptors.{key}")
+    return key
+
+
+def get_method(name: str) -> ModuleType:
+    """The descriptor module for ``name`` (one of :data:`METHOD_NAMES`, or an alias)."""
+    return importlib.import_module(f"edge.descriptors.{canonical_method(name)}")
+
+
+def temporal_pad_for(method: str, override: str | None = None) -> str:
+    """How ``method``'s window is filled at a pass's ends: its module's ``TEMPORAL_PAD``.
+
+    ``override`` (``"replicate"`` or ``"symmetric"``) replaces it when given.
+    """
+    if override is None:
+        return get_method(method).TEMPORAL_PAD
+    from edge.descriptors.temporal import PAD_MODES
+    from edge.errors import ConfigError
+
+    if override not in PAD_MODES:
+        raise ConfigError(f"unknown temporal padding {override!r}; choose one of "
+                          f"{', '.join(sorted(PAD_MODES))}")
+    return override
 
 
 #: Other names accepted for a parameter: the grid's spacing is ``stride`` in the
 #: lobe methods and ``step`` in dense SIFT and HOG3D; either name works for all.
-ALIASES = {"step": "stride", "stride": "step"}
+PARAM_ALIASES = {"step": "stride", "stride": "step"}
 
 #: Least values of the numeric parameters (``None``: any finite number).
 _MINIMUM = {"step": 1, "stride": 1, "bin_size": 1, "subblock_size": 1, "border": 0,
@@ -83,8 +134,8 @@ def check_params(name: str, params: dict | None) -> dict:
     out = {}
     for key, value in dict(params or {}).items():
         given = key
-        if key not in known and ALIASES.get(key) in known:
-            key = ALIASES[key]
+        if key not in known and PARAM_ALIASES.get(key) in known:
+            key = PARAM_ALIASES[key]
         if key not in known:
             raise ConfigError(f"--param {given}: {method} has no parameter {given!r}; its "
                               f"parameters (with defaults) are: {listing}")

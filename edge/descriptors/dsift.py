@@ -17,8 +17,15 @@ import numpy as np
 from edge.errors import ConfigError, InputDataError
 from edge.frames import THUMB_H, THUMB_W, to_grey
 
+NAME = "dsift"
+ALIASES = ("sift", "dense_sift")
 DIM = 128
 WINDOW = 1
+#: One frame: nothing to pad (recorded as ``"replicate"``).
+TEMPORAL_PAD = "replicate"
+#: The grid's step and the spatial bin size, in pixels.
+STEP = 3
+BIN_SIZE = 3
 
 #: Orientation bins and spatial bins per side (fixed: they define DIM).
 N_ORIENT = 8
@@ -45,8 +52,8 @@ def check_params(step: int, bin_size: int, smooth: float | None, window_size: fl
         raise ConfigError(f"dense SIFT min_mass must be >= 0, got {min_mass!r}")
 
 
-def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = 3,
-               bin_size: int = 3) -> tuple[int, int]:
+def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
+               bin_size: int = BIN_SIZE) -> tuple[int, int]:
     """``(rows, cols)`` of the descriptor grid: ``(L - bin_size * 3 - 1) // step + 1`` per side."""
     frame = bin_size * (N_BINS - 1) + 1
     rows, cols = (height - frame) // step + 1, (width - frame) // step + 1
@@ -58,8 +65,8 @@ def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = 3,
     return rows, cols
 
 
-def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = 3,
-                bin_size: int = 3, **_ignored) -> np.ndarray:
+def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
+                bin_size: int = BIN_SIZE, **_ignored) -> np.ndarray:
     """``(N, 2) float64`` (row, col) descriptor centres, 0-based pixels, row-major order.
 
     The centre of descriptor (i, j) is ``(step * i + 1.5 * bin_size, step * j + 1.5 * bin_size)``
@@ -80,7 +87,7 @@ def gaussian_taps(sigma: float) -> np.ndarray:
     return (g / g.sum()).astype(np.float32)
 
 
-def bin_kernels(bin_size: int = 3, window_size: float = 2.0) -> np.ndarray:
+def bin_kernels(bin_size: int = BIN_SIZE, window_size: float = 2.0) -> np.ndarray:
     """``(N_BINS, 2 * bin_size - 1) float32`` 1-D spatial weights of each bin along one axis.
 
     Row ``b`` is VLFeat's kernel for bin ``b``: the triangular (bilinear) weight
@@ -162,8 +169,8 @@ def _normalise(d: np.ndarray, eps: float = _EPS_F) -> np.ndarray:
     return (d / (norm + np.float32(eps))).astype(np.float32)
 
 
-def describe(frames: np.ndarray, step: int = 3, bin_size: int = 3, smooth: float | None = 1.2,
-             window_size: float = 2.0, clip: float | None = 0.2,
+def describe(frames: np.ndarray, step: int = STEP, bin_size: int = BIN_SIZE,
+             smooth: float | None = 1.2, window_size: float = 2.0, clip: float | None = 0.2,
              matlab_cap: bool = True, min_mass: float = 1e-5) -> np.ndarray:
     """Dense SIFT descriptors of the centre frame, VLFeat ``vl_dsift`` geometry.
 
@@ -218,7 +225,7 @@ def describe(frames: np.ndarray, step: int = 3, bin_size: int = 3, smooth: float
       vectors made of round-off, which no two implementations agree on; here they are zero.
     - Only VLFeat's Gaussian window is implemented (the reference's choice); the flat-window
       approximation is not.
-    - Paper: "scale parameter sigma ~ 1"; METHODS.md and the reference: sigma 1.2.
+    - Paper: "scale parameter sigma ~ 1"; docs/METHOD.md and the reference: sigma 1.2.
 
     References
     ----------

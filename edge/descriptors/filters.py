@@ -22,7 +22,7 @@ Conventions
 References
 ----------
 Rivera-Rubio, Alexiou, Bharath, Pattern Recognition Letters (2015), Sec. 3;
-METHODS.md (SF_GABOR, ST_GABOR, ST_GAUSS) for the parameters.
+docs/METHOD.md, "Descriptors" (SF_GABOR, ST_GABOR, ST_GAUSS) for the parameters.
 """
 
 from __future__ import annotations

@@ -21,6 +21,8 @@ import numpy as np
 from edge.errors import ConfigError, InputDataError
 from edge.frames import THUMB_H, THUMB_W, to_grey
 
+NAME = "hog3d"
+ALIASES: tuple[str, ...] = ()
 #: Spatial cells per side, temporal cells, sub-blocks per cell side (Klaeser's M, N, S).
 XY_CELLS, T_CELLS, SUBBLOCKS = 4, 2, 3
 #: Temporal length of one sub-block in frames.
@@ -31,6 +33,11 @@ N_BINS = 6
 DIM = XY_CELLS * XY_CELLS * T_CELLS * N_BINS  # 192
 #: The support plus one frame each side for the temporal central difference.
 WINDOW = SUPPORT_FRAMES + 2  # 8
+#: The edge frame is repeated at a pass's ends.
+TEMPORAL_PAD = "replicate"
+#: The grid's step and the sub-block side, in pixels.
+STEP = 3
+SUBBLOCK_SIZE = 2
 
 _PHI = (1.0 + math.sqrt(5.0)) / 2.0
 _EPS = 1e-12
@@ -59,13 +66,13 @@ def check_params(step: int, subblock_size: int) -> None:
             raise ConfigError(f"HOG3D {name} must be a positive integer (pixels), got {value!r}")
 
 
-def patch_size(subblock_size: int = 2) -> int:
+def patch_size(subblock_size: int = SUBBLOCK_SIZE) -> int:
     """Side of the descriptor's spatial support in pixels: ``4 cells * 3 * subblock_size``."""
     return XY_CELLS * SUBBLOCKS * subblock_size
 
 
-def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = 3,
-               subblock_size: int = 2) -> tuple[int, int]:
+def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
+               subblock_size: int = SUBBLOCK_SIZE) -> tuple[int, int]:
     """``(rows, cols)`` of the dense grid: ``(L - patch_size) // step + 1`` per side."""
     p = patch_size(subblock_size)
     rows, cols = (height - p) // step + 1, (width - p) // step + 1
@@ -77,8 +84,8 @@ def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = 3,
     return rows, cols
 
 
-def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = 3,
-                subblock_size: int = 2, **_ignored) -> np.ndarray:
+def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
+                subblock_size: int = SUBBLOCK_SIZE, **_ignored) -> np.ndarray:
     """``(N, 2) float64`` (row, col) patch centres, 0-based, row-major:
     ``(step * i + (patch - 1) / 2, step * j + (patch - 1) / 2)``."""
     rows, cols = grid_shape(height, width, step, subblock_size)
@@ -135,7 +142,8 @@ def quantise(g: np.ndarray) -> np.ndarray:
     return (mag * qp / (qn + np.float32(_EPS))).astype(np.float32)
 
 
-def describe(frames: np.ndarray, step: int = 3, subblock_size: int = 2) -> np.ndarray:
+def describe(frames: np.ndarray, step: int = STEP,
+             subblock_size: int = SUBBLOCK_SIZE) -> np.ndarray:
     """Dense HOG3D descriptors of the centre frame of an 8-frame window.
 
     Parameters

@@ -8,7 +8,7 @@ response of channel ``c`` pooled by lobe ``l`` (lobe-major), L2-normalised.
 Grid
 ----
 Stride 3 px; a 1-based coordinate ``p`` is kept when
-``border < p < size - border`` (METHODS.md, "Frames").  In 0-based
+``border < p < size - border`` (docs/METHOD.md, "Frames").  In 0-based
 coordinates ``q = p - 1``: ``q % stride == 0`` and
 ``border <= q <= size - border - 2``.  On 208 x 117 this gives 65 x 35 = 2275
 points with border 6 (SF_GABOR) and 63 x 33 = 2079 with border 9 (ST_*).

@@ -17,8 +17,12 @@ import numpy as np
 from edge.errors import ConfigError, InputDataError
 from edge.frames import THUMB_H, THUMB_W
 
+NAME = "lw_color"
+ALIASES: tuple[str, ...] = ()
 DIM = 144
 WINDOW = 3
+#: The edge frame is repeated at a pass's ends (a zero temporal derivative there).
+TEMPORAL_PAD = "replicate"
 
 N_DIRECTIONS = 8
 #: Decay rates of the two radial profiles rho^3.5 exp(-a rho).

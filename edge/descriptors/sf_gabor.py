@@ -25,7 +25,7 @@ Output shape: ``(N, 136)`` with ``N = n(H) * n(W)``,
 Departures from the paper
 -------------------------
 - Four odd Gabors with both half-wave rectifications instead of eight
-  filters (equivalent, see above; METHODS.md).
+  filters (equivalent, see above; docs/METHOD.md, "Descriptors").
 - Lobes with the reference's 4th powers (``lobe_form="paper"`` gives Eq. 2).
 - The paper does not say how borders are handled; here both the Gabor
   filtering and the pooling use symmetric padding (at the default border of
@@ -57,7 +57,11 @@ from edge.descriptors.lobes import (
     pooling_lobes,
 )
 
+NAME = "sf_gabor"
+ALIASES: tuple[str, ...] = ()
 WINDOW = 1
+#: One frame: nothing to pad (recorded as ``"replicate"``).
+TEMPORAL_PAD = "replicate"
 N_ORIENTATIONS = 4
 N_CHANNELS = 2 * N_ORIENTATIONS
 DIM = N_LOBES * N_CHANNELS  # 136

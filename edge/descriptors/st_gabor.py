@@ -72,6 +72,8 @@ from edge.descriptors.lobes import (
     pooling_lobes,
 )
 
+NAME = "st_gabor"
+ALIASES: tuple[str, ...] = ()
 N_AZIMUTH = 8
 N_ELEVATION = 5
 N_CHANNELS = N_AZIMUTH + N_ELEVATION
@@ -81,6 +83,8 @@ SPATIAL = dict(sigma=1.0, wavelength=4.0)
 TEMPORAL = dict(sigma=2.0, wavelength=8.0)
 SMOOTH = dict(n=11, sigma=2.0)
 WINDOW = int(4 * TEMPORAL["sigma"] + 1) + SMOOTH["n"] - 1  # 19
+#: The window is mirrored at a pass's ends (MATLAB ``'symmetric'``, as the spatial borders).
+TEMPORAL_PAD = "symmetric"
 BORDER = 9
 STRIDE = 3
 EPS = 1e-3

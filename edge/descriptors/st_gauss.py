@@ -63,11 +63,15 @@ from edge.descriptors.lobes import (
     pooling_lobes,
 )
 
+NAME = "st_gauss"
+ALIASES: tuple[str, ...] = ()
 N_CHANNELS = 8
 DIM = N_LOBES * N_CHANNELS  # 136
 POWER = 9
 SMOOTH = dict(n=11, sigma=2.0)
 WINDOW = 2 * SMOOTH["n"] - 1  # 21
+#: The window is mirrored at a pass's ends (MATLAB ``'symmetric'``, as the spatial borders).
+TEMPORAL_PAD = "symmetric"
 BORDER = 9
 STRIDE = 3
 EPS = 1e-3

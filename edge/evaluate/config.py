@@ -8,7 +8,7 @@ check of Fig. 8.
 
 Presets fix the vocabulary sizes and the sampling of training descriptors.
 ``paper`` is the paper's (HA-4000, VLAD-256; 800 frames x 200 descriptors per
-training pass, METHODS.md).  ``mini`` is for the mini synthetic world on a
+training pass, docs/METHOD.md).  ``mini`` is for the mini synthetic world on a
 two-core machine: 10 leave-one-journey-out vocabularies per route and method
 make the k-means and the assignment matmuls the cost, so it uses HA-128 and
 VLAD-32 trained on 20 frames x 100 descriptors per training pass.
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from edge.descriptors import method_aliases
 from edge.errors import ConfigError
 from edge.vocab.cells import FAST_CELLS, FAST_SPILL  # noqa: F401 (re-exported)
 
@@ -121,7 +122,7 @@ def select_rows(methods: str | None) -> list[Row]:
         if not name:
             continue
         name, _, enc = name.partition(":")
-        name = {"sift": "dsift", "dense_sift": "dsift"}.get(name, name)
+        name = method_aliases().get(name, name)
         if name not in known:
             raise ConfigError(
                 f"unknown method {raw.strip()!r} in --methods; choose from "
@@ -145,7 +146,8 @@ def add_fast_rows(rows: list[Row], methods: str | None) -> list[Row]:
     without an HA / chi2 row among ``rows`` is skipped (it was not selected).
     """
     names = {m.strip().lower().replace("-", "_") for m in (methods or "").split(",") if m.strip()}
-    names = {{"sift": "dsift", "dense_sift": "dsift"}.get(n, n) for n in names} - {"none"}
+    aliases = method_aliases()
+    names = {aliases.get(n, n) for n in names} - {"none"}
     if not names:
         return list(rows)
     known = set(PATCH_METHODS)

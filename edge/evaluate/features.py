@@ -57,11 +57,11 @@ def frame_windows(n_frames: int, window: int, method: str) -> np.ndarray:
     """``(n_frames, window)`` frame indices centred on each frame, padded as on the device.
 
     The padding at the pass's ends is the method's
-    (:func:`edge.graphs.build.temporal_pad_for`, via
+    (:func:`edge.descriptors.temporal_pad_for`, via
     :func:`edge.descriptors.temporal.window_indices`).
     """
+    from edge.descriptors import temporal_pad_for
     from edge.descriptors.temporal import window_indices
-    from edge.graphs.build import temporal_pad_for
 
     mode = temporal_pad_for(method)
     return np.stack([window_indices(n_frames, i, window, mode) for i in range(n_frames)])
@@ -142,7 +142,7 @@ def sample_descriptors(
     are kept here and left out when the vocabulary is fitted
     (:func:`edge.vocab.fit.fit_vocabulary`).  Returns the ``.npy`` path (cached).
     """
-    from edge.graphs.build import temporal_pad_for
+    from edge.descriptors import temporal_pad_for
     from edge.passes import open_pass
     from edge.vocab.train import sample_pass
 

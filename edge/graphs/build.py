@@ -36,37 +36,12 @@ import importlib
 import json
 from pathlib import Path
 
+from edge.descriptors import canonical_method, temporal_pad_for
 from edge.encodings import ENCODINGS, SCORING
 from edge.errors import ConfigError, ModelError
 from edge.graphs.encoders import encoder_model
 
 FORMAT = "edge-encoder/1"
-_ALIASES = {"sift": "dsift", "dense_sift": "dsift"}
-#: Temporal padding at a pass's ends per method, as the descriptor modules' docstrings
-#: give it: ST_GABOR and ST_GAUSS mirror (``edge.descriptors.temporal.pad_window``'s
-#: default, MATLAB ``'symmetric'``); HOG3D and LW_COLOR replicate the edge frame.
-TEMPORAL_PAD = {"st_gabor": "symmetric", "st_gauss": "symmetric"}
-PAD_MODES = ("replicate", "symmetric")
-
-
-def temporal_pad_for(method: str, pad: str | None = None) -> str:
-    """The temporal padding of ``method`` (``pad`` overrides it when given)."""
-    if pad is None:
-        return TEMPORAL_PAD.get(canonical_method(method), "replicate")
-    if pad not in PAD_MODES:
-        raise ConfigError(f"unknown temporal padding {pad!r}; choose one of {', '.join(PAD_MODES)}")
-    return pad
-
-
-def canonical_method(name: str) -> str:
-    """``name`` as in ``edge.descriptors.METHOD_NAMES`` (ConfigError if unknown)."""
-    from edge.descriptors import METHOD_NAMES
-
-    key = str(name).lower().replace("-", "_")
-    key = _ALIASES.get(key, key)
-    if key not in METHOD_NAMES:
-        raise ConfigError(f"unknown descriptor method {name!r}; choose one of {', '.join(METHOD_NAMES)}")
-    return key
 
 
 def descriptor_graph(method: str, **params):
@@ -120,8 +95,9 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
     count_zero : count zero-norm descriptors (see :mod:`edge.graphs.encoders`).
     descriptor : a descriptor ``ModelProto`` to use instead of
         ``edge.graphs.desc_<method>.build(**params)``.
-    temporal_pad : ``"replicate"`` or ``"symmetric"``; default per method
-        (:data:`TEMPORAL_PAD`).  Irrelevant for a window of one frame.
+    temporal_pad : ``"replicate"`` or ``"symmetric"``; default the method module's
+        ``TEMPORAL_PAD`` (:func:`edge.descriptors.temporal_pad_for`).  Irrelevant for a
+        window of one frame.
     """
     import onnx
     from onnx import compose

@@ -110,10 +110,10 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
     params : descriptor parameters; must be the vocabulary's if given.
     count_zero : count zero-norm descriptors.
     temporal_pad : ``"replicate"`` or ``"symmetric"``; default the method's own
-        (:func:`edge.graphs.build.temporal_pad_for`).
+        (:func:`edge.descriptors.temporal_pad_for`).
     cells_name, vocab_name : how to name the files in messages.
     """
-    from edge.graphs.build import canonical_method
+    from edge.descriptors import canonical_method
 
     if encoding != "ha":
         raise ConfigError(

@@ -77,7 +77,7 @@ def _pool_weights(bin_size: int, window_size: float, groups: int) -> np.ndarray:
     return np.tile(w, (groups, 1)).reshape(groups * ref.N_BINS, 1, span)
 
 
-def build(step: int = 3, bin_size: int = 3, smooth: float | None = 1.2,
+def build(step: int = ref.STEP, bin_size: int = ref.BIN_SIZE, smooth: float | None = 1.2,
           window_size: float = 2.0, clip: float | None = 0.2, matlab_cap: bool = True,
           min_mass: float = 1e-5):
     """The dense SIFT graph; parameters as :func:`edge.descriptors.dsift.describe`.

@@ -31,7 +31,7 @@ from edge.graphs import gradient_ops as ops
 from edge.graphs.builder import GraphBuilder
 
 
-def build(step: int = 3, subblock_size: int = 2):
+def build(step: int = ref.STEP, subblock_size: int = ref.SUBBLOCK_SIZE):
     """The HOG3D graph; parameters as :func:`edge.descriptors.hog3d.describe`.
 
     Returns

@@ -372,7 +372,7 @@ def training_descriptors(vocabulary: Vocabulary, passes, frames_per_pass: int | 
     records none); the seed is the vocabulary's.  Returns the non-zero
     descriptors ``(N, D) float32`` and the pass ids.
     """
-    from edge.graphs.build import temporal_pad_for
+    from edge.descriptors import temporal_pad_for
     from edge.vocab.train import _open, describer, sample_pass
 
     sampling = vocabulary.sampling or {}

@@ -38,7 +38,7 @@ def import_mat(path, method: str, variable: str = "VWords", trained_on=None, rou
     """
     import scipy.io
 
-    from edge.graphs.build import canonical_method
+    from edge.descriptors import canonical_method
 
     path = Path(path)
     method = canonical_method(method)

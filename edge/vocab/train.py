@@ -1,12 +1,12 @@
 """Vocabulary training: k-means on descriptors sampled from a route's training passes.
 
-Sampling follows the reference (METHODS.md, "Vocabularies and encodings"): per
+Sampling follows the reference (docs/METHOD.md, "Vocabularies and encodings"): per
 pass, ``frames_per_pass`` random frames (with replacement), and from each
 drawn frame ``descriptors_per_frame`` random descriptors (with replacement).
 A frame drawn twice is described once and sampled twice.  Frames of a
 space-time method are described with their window, edge frames replicated
 (:func:`edge.descriptors.temporal.window_indices`, the method's padding
-rule, :func:`edge.graphs.build.temporal_pad_for`).  The samples then go to
+rule, :func:`edge.descriptors.temporal_pad_for`).  The samples then go to
 :func:`edge.vocab.fit.fit_vocabulary`, the one k-means step that the
 evaluation uses too: zero-norm descriptors (flat patches) left out, as the
 encoders leave them out, and scikit-learn's ``KMeans`` (Lloyd, one run, 20
@@ -122,8 +122,7 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
     -------
     :class:`Vocabulary` with words ``(k, D)`` and the pass ids it was trained on.
     """
-    from edge.descriptors import check_params
-    from edge.graphs.build import canonical_method, temporal_pad_for
+    from edge.descriptors import canonical_method, check_params, temporal_pad_for
 
     method = canonical_method(method)
     pad = temporal_pad_for(method)
