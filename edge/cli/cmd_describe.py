@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from edge.cli.options import add_method_args, check_output, parse_params
 
 HELP = """\
 Compute a method's dense descriptors for each IMAGE (resized to the pipeline's
@@ -18,104 +19,6 @@ sequence, and each image is described as the centre of its window; where the
 window runs past the sequence's ends it is filled as on a pass (the first or
 last image repeated, or mirrored for st_gabor and st_gauss).
 """
-
-
-def parse_params(items: list[str] | None) -> dict:
-    """``["step=3", "smooth=1.2", "name=x"]`` -> ``{"step": 3, "smooth": 1.2, "name": "x"}``.
-
-    Values are read as JSON where they parse (numbers, true/false/null, lists),
-    otherwise kept as strings.
-    """
-    from edge.errors import ConfigError
-
-    params = {}
-    for item in items or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"descriptor parameter {item!r} is not KEY=VALUE (e.g. --param step=3)")
-        if key.strip() in params:
-            raise ConfigError(f"descriptor parameter {key.strip()!r} is given twice (--param {item})")
-        try:
-            params[key.strip()] = json.loads(value)
-        except ValueError:
-            params[key.strip()] = value
-    return params
-
-
-def check_count(option: str, value: int | None, minimum: int = 1, advice: str = "") -> None:
-    """ConfigError unless the integer option ``value`` is ``None`` or at least ``minimum``.
-
-    Shared by the commands: counts (frames, words, workers, threads) are
-    positive, seeds and indices not negative.
-    """
-    from edge.errors import ConfigError
-
-    if value is not None and value < minimum:
-        want = "a positive number" if minimum == 1 else f"{minimum} or more"
-        raise ConfigError(f"{option} {value}: give {want}" + (f" ({advice})" if advice else ""))
-
-
-def check_number(option: str, value: float | None, minimum: float = 0.0, *, strict: bool = True,
-                 advice: str = "") -> None:
-    """ConfigError unless the number option ``value`` is ``None`` or finite and above ``minimum``
-    (or equal to it, with ``strict=False``)."""
-    import math
-
-    from edge.errors import ConfigError
-
-    if value is None:
-        return
-    ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
-    if not ok:
-        bound = f"above {minimum:g}" if strict else f"{minimum:g} or more"
-        raise ConfigError(f"{option} {value:g}: give a finite number {bound}"
-                          + (f" ({advice})" if advice else ""))
-
-
-def check_output(option: str, path: Path | None, folder: bool = False) -> None:
-    """Refuse an output path that cannot be written, before any work is done.
-
-    The nearest existing folder of ``path`` (of its parent, unless ``folder``
-    says ``path`` is an output folder) must be a directory, not a file, that
-    this user may write to, and a file output must not be a directory.
-    Raises the matching :class:`OSError` (``ENOTDIR``, ``EACCES``,
-    ``EISDIR``) naming ``path``, which the CLI reports as ``edge: error:
-    <path>: ...``.
-    """
-    import errno
-    import os
-
-    if path is None:
-        return
-    path = Path(path)
-    if not folder and path.is_dir():
-        raise IsADirectoryError(errno.EISDIR, f"{option} names a directory; give a file name",
-                                str(path))
-    parent = path if folder else path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if parent.exists() and not parent.is_dir():
-        raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a directory "
-                                 f"({option})", str(path))
-    if parent.is_dir() and not os.access(parent, os.W_OK | os.X_OK):
-        try:
-            read_only = bool(os.statvfs(parent).f_flag & os.ST_RDONLY)
-        except OSError:
-            read_only = False
-        if read_only:
-            raise OSError(errno.EROFS, f"the folder {parent} is on a read-only filesystem "
-                          f"({option})", str(path))
-        raise PermissionError(errno.EACCES, f"the folder {parent} is not writable ({option})",
-                              str(path))
-
-
-def add_method_args(parser: argparse.ArgumentParser) -> None:
-    """--method and --param, shared by the commands that compute descriptors."""
-    parser.add_argument("--method", required=True,
-                        help="descriptor method: sf_gabor, dsift, st_gabor, st_gauss, hog3d, lw_color")
-    parser.add_argument("--param", action="append", metavar="KEY=VALUE",
-                        help="descriptor parameter (repeatable), e.g. --param step=3 (the grid's "
-                        "spacing, also called stride); an unknown name lists the method's parameters")
 
 
 def register(subparsers) -> None:
@@ -170,9 +73,9 @@ def _save_npy(path: Path, array) -> None:
 def run(args) -> int:
     import numpy as np
 
+    from edge.descriptors import canonical_method, temporal_pad_for
     from edge.descriptors.temporal import window_indices
     from edge.errors import ConfigError
-    from edge.descriptors import canonical_method, temporal_pad_for
     from edge.vocab.train import describer
 
     check_output("--save", args.save, folder=True)

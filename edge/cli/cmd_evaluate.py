@@ -61,7 +61,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from edge.cli.cmd_describe import check_count, check_output
+    from edge.cli.options import check_count, check_output
     from edge.errors import ConfigError
     from edge.evaluate.run import run_passes, run_sequences
 

@@ -34,7 +34,7 @@ Examples:
 
 
 def register(subparsers) -> None:
-    from edge.cli.cmd_describe import add_method_args
+    from edge.cli.options import add_method_args
 
     p = subparsers.add_parser("graph", help="build and inspect ONNX encoder models",
                               description="Build and inspect the ONNX models the device runs.")
@@ -65,7 +65,7 @@ def register(subparsers) -> None:
 
 
 def run_build(args) -> int:
-    from edge.cli.cmd_describe import check_output, parse_params
+    from edge.cli.options import check_output, parse_params
     from edge.descriptors import check_params
     from edge.graphs.build import build_model, save_model
     from edge.vocab import Vocabulary

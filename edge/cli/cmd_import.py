@@ -78,7 +78,7 @@ def register(subparsers) -> None:
 
 
 def _check_out(args) -> None:
-    from edge.cli.cmd_describe import check_output
+    from edge.cli.options import check_output
 
     check_output("--out", args.out, folder=True)
 

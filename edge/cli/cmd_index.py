@@ -50,7 +50,7 @@ exists), against the stored one.  Passes migrated from schema version 1 have
 no fingerprint yet: when their directory holds the same frames and nothing
 else is wrong, verify fills it in.
 
-Exit status 0 when the file is sound; otherwise 1, one 'edge: error:' line
+Exit status 0 when the file is sound; otherwise 1, one 'edge: problem:' line
 per problem and a last line 'edge: error: index FILE has N problem(s)'.
 Reading a whole index takes about as long as loading it for localization.
 """
@@ -84,23 +84,8 @@ def register(subparsers) -> None:
     v.set_defaults(func=run_verify)
 
 
-def expand_passes(paths: list[Path]) -> list[Path]:
-    """Pass directories as given, folders expanded to the passes under them."""
-    from edge.errors import PassError
-    from edge.passes import find_passes
-
-    out: list[Path] = []
-    for p in paths:
-        if not p.exists():
-            raise PassError(f"pass {p} does not exist")
-        found = find_passes(p)
-        if not found:
-            raise PassError(f"{p} is not a pass and holds no passes (*.pass directories)")
-        out += found
-    return out
-
-
 def run_add(args) -> int:
+    from edge.cli.options import expand_passes
     from edge.index.build import index_passes
 
     passes = expand_passes(args.passes)
@@ -124,17 +109,19 @@ def run_add(args) -> int:
 
 
 def _report(index, problems: list[str]) -> None:
-    """Print each problem as an error line; raise the summary (exit status 1)."""
+    """Print each problem as an ``edge: problem:`` line; raise the summary, the one
+    ``edge: error:`` line (exit status 1)."""
     import sys
 
     from edge.errors import IndexStoreError
 
     for p in problems:
-        print(f"edge: error: index {index}: {p}", file=sys.stderr)
+        print(f"edge: problem: index {index}: {p}", file=sys.stderr)
     raise IndexStoreError(f"index {index} has {len(problems)} problem(s)")
 
 
 def run_verify(args) -> int:
+    from edge.cli.options import expand_passes
     from edge.index.store import verify_index
 
     dirs = expand_passes(args.passes) if args.passes else []

@@ -107,7 +107,7 @@ def run(args) -> int:
 
 def check_localize_options(args) -> None:
     """ConfigError for a count or rate that cannot be meant (shared with ``edge replay``)."""
-    from edge.cli.cmd_describe import check_count, check_number
+    from edge.cli.options import check_count, check_number
 
     check_count("--threads", args.threads, 1, "onnxruntime threads, e.g. --threads 1")
     check_number("--fps", getattr(args, "fps", None), advice="frames per second, e.g. --fps 15")

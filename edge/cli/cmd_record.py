@@ -38,7 +38,7 @@ def run(args) -> int:
 
     from edge.capture import config as config_mod
     from edge.capture.recorder import Recorder
-    from edge.cli.cmd_describe import check_number
+    from edge.cli.options import check_number
 
     check_number("--seconds", args.seconds, advice="how long to record, e.g. --seconds 60")
     if args.route is not None:

@@ -46,8 +46,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from edge.cli.cmd_describe import check_output
     from edge.cli.cmd_localize import check_localize_options
+    from edge.cli.options import check_output
     from edge.replay import format_table, plot_replays, replay
 
     check_localize_options(args)

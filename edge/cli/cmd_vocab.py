@@ -38,7 +38,7 @@ Example: edge vocab cells --vocab C1_ha4000.npz --passes passes/C1 --exclude C1_
 
 
 def register(subparsers) -> None:
-    from edge.cli.cmd_describe import add_method_args
+    from edge.cli.options import add_method_args
 
     p = subparsers.add_parser("vocab", help="train, import and inspect vocabularies",
                               description="Visual-word vocabularies for HA and VLAD encodings.")
@@ -106,21 +106,8 @@ def register(subparsers) -> None:
     n.set_defaults(func=run_info)
 
 
-def _pass_paths(items: list[Path]) -> list[Path]:
-    from edge.errors import PassError
-    from edge.passes import find_passes
-
-    out = []
-    for item in items:
-        found = find_passes(item) if item.is_dir() else []
-        if not found:
-            raise PassError(f"{item} is neither a pass nor a folder holding passes")
-        out.extend(found)
-    return out
-
-
 def _check_seed(seed: int) -> None:
-    from edge.cli.cmd_describe import check_count
+    from edge.cli.options import check_count
     from edge.errors import ConfigError
 
     check_count("--seed", seed, 0, "seeds are 0 or more")
@@ -129,7 +116,7 @@ def _check_seed(seed: int) -> None:
 
 
 def run_train(args) -> int:
-    from edge.cli.cmd_describe import check_count, check_output, parse_params
+    from edge.cli.options import check_count, check_output, parse_params
     from edge.encodings import DEFAULT_WORDS
     from edge.vocab import train_vocabulary
 
@@ -156,10 +143,11 @@ def run_train(args) -> int:
 
 def _readers_except(items: list[Path], exclude: list[str]) -> list:
     """Open the passes of ``items`` but those whose id is in ``exclude`` (all must exist)."""
+    from edge.cli.options import expand_passes
     from edge.errors import ConfigError
     from edge.passes import open_pass
 
-    readers = [open_pass(p) for p in _pass_paths(items)]
+    readers = [open_pass(p) for p in expand_passes(items)]
     excluded = set(exclude)
     unknown = excluded - {str(r.meta.get("pass_id")) for r in readers}
     if unknown:
@@ -168,7 +156,7 @@ def _readers_except(items: list[Path], exclude: list[str]) -> list:
 
 
 def run_cells(args) -> int:
-    from edge.cli.cmd_describe import check_count, check_output
+    from edge.cli.options import check_count, check_output
     from edge.errors import ConfigError
     from edge.vocab import Vocabulary
     from edge.vocab.cells import make_cells
@@ -202,7 +190,7 @@ def run_cells(args) -> int:
 
 
 def run_import(args) -> int:
-    from edge.cli.cmd_describe import check_output
+    from edge.cli.options import check_output
     from edge.vocab import import_mat
 
     check_output("--out", args.out)

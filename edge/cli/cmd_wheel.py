@@ -51,7 +51,7 @@ def run_calibrate(args) -> int:
     import sys
 
     from edge.capture.calibrate import calibrate, write
-    from edge.cli.cmd_describe import check_number
+    from edge.cli.options import check_number
 
     check_number("--distance", args.distance, advice="the walked distance in metres, e.g. --distance 10")
     check_number("--seconds", args.seconds, advice="how long to count, e.g. --seconds 30")
@@ -71,7 +71,7 @@ def run_calibrate(args) -> int:
 
 
 def run_watch(args) -> int:
-    from edge.cli.cmd_describe import check_number
+    from edge.cli.options import check_number
 
     check_number("--seconds", args.seconds, advice="how long to watch, e.g. --seconds 30")
     _, clock, wheel = _setup(args)
