@@ -386,15 +386,31 @@ def run(work: Path) -> None:
 
 
 def _run(work: Path) -> None:
-    from edge.index import Matcher
-    from edge.index.fast import ProjectedMatcher
-    from edge.index.windowed import WindowedMatcher
-    from edge.localize.filter import GridFilter
-
+    """The four tables (stages, query time against index size, end to end, end to end while
+    tracking) and the accuracy on the small world; every figure into ``bench_realtime.json``."""
     work = Path(work)
     work.mkdir(parents=True, exist_ok=True)
     bg = _bench_graphs()
     rng = np.random.default_rng(0)
+    peak = _print_core()
+    frames = bg._frames(21)
+    thumbs = list(frames)
+    t0 = time.process_time()
+    db = synthetic_index(INDEX_N)
+    print(f"synthetic index: {len(db)} frames, {db.words.size / len(db):.0f} non-zeros per row "
+          f"({time.process_time() - t0:.1f} s to make)", flush=True)
+    m = _matchers(db, work)
+    e2e, tracked = _stage_table(work, db, m, frames, thumbs, rng, bg, peak)
+    _size_table(db, m, rng)
+    results = _end_to_end_table(e2e, peak)
+    results += _tracking_table(tracked, peak)
+    acc = accuracy(work / "accuracy")
+    write_text(work / "bench_realtime.json", json.dumps(
+        {"sgemm_gflops": peak, "end_to_end": results, "accuracy": acc}, indent=2))
+
+
+def _print_core() -> float:
+    """Print and return this core's sgemm rate (GFLOPS), with the machine's load."""
     peak = sgemm_gflops()
     line = f"core: sgemm {peak:.1f} GFLOPS (float32 1024^3, 1 thread, CPU time)"
     if os.environ.get("OPENBLAS_CORETYPE"):
@@ -403,13 +419,16 @@ def _run(work: Path) -> None:
     print(line)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
           "(CPU-time figures are this process's own work; wall figures include waiting)", flush=True)
+    return peak
 
-    frames = bg._frames(21)
-    thumbs = list(frames)
-    t0 = time.process_time()
-    db = synthetic_index(INDEX_N)
-    print(f"synthetic index: {len(db)} frames, {db.words.size / len(db):.0f} non-zeros per row "
-          f"({time.process_time() - t0:.1f} s to make)", flush=True)
+
+def _matchers(db, work: Path) -> dict:
+    """The exact, projected and windowed matchers over ``db`` and what building them cost
+    (CPU s): keys ``exact``, ``fast``, ``windowed``, ``build_exact``, ``build_fast``, ``load_fast``."""
+    from edge.index import Matcher
+    from edge.index.fast import ProjectedMatcher
+    from edge.index.windowed import WindowedMatcher
+
     t0 = time.process_time()
     exact_m = Matcher(db)
     build_exact = time.process_time() - t0
@@ -422,8 +441,17 @@ def _run(work: Path) -> None:
     reload = ProjectedMatcher(db, dims=DIMS, rerank=RERANK, cache=cache)
     load_fast = time.process_time() - t0
     assert reload.cache_status == "loaded", reload.cache_status
-    del reload
-    win_m = WindowedMatcher.from_matcher(fast_m)
+    return {"exact": exact_m, "fast": fast_m, "windowed": WindowedMatcher.from_matcher(fast_m),
+            "build_exact": build_exact, "build_fast": build_fast, "load_fast": load_fast}
+
+
+def _stage_table(work: Path, db, m: dict, frames, thumbs, rng, bg, peak: float):
+    """Print the per-stage table of every method; return the end-to-end runs to print
+    (``[(method, path, (cpu ms, wall ms), GFLOP)]``) and the tracking runs (by name)."""
+    from edge.index import Matcher
+    from edge.localize.filter import GridFilter
+
+    exact_m, fast_m, win_m = m["exact"], m["fast"], m["windowed"]
     tracked = {}
     qs = [fresh_draw(db.row(int(i)), rng) for i in rng.integers(0, len(db), 9)]
     it = iter(qs * 10)
@@ -467,21 +495,28 @@ def _run(work: Path) -> None:
             e2e.append((method, "fast", end_to_end(paths["fast"], fast_m, thumbs),
                         desc_g + rows[2]["gflop"] + g_fast))
             if method == "sf_gabor":
-                for name, m in (("fast, every frame in full", fast_m),
-                                ("fast + windowed query", win_m)):
-                    tracked[name] = tracked_rounds(paths["fast"], m, thumbs, db)
+                for name, matcher in (("fast, every frame in full", fast_m),
+                                      ("fast + windowed query", win_m)):
+                    tracked[name] = tracked_rounds(paths["fast"], matcher, thumbs, db)
         print(_row(f"{method} filter", *f_ms, None, peak), flush=True)
-    print(f"(index of {INDEX_N} frames: exact inverted file built in {build_exact:.1f} s CPU, "
-          f"projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in {build_fast:.1f} s CPU, "
-          f"{load_fast:.1f} s CPU from its cache file)")
+    print(f"(index of {INDEX_N} frames: exact inverted file built in {m['build_exact']:.1f} s "
+          f"CPU, projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in "
+          f"{m['build_fast']:.1f} s CPU, {m['load_fast']:.1f} s CPU from its cache file)")
+    return e2e, tracked
+
+
+def _size_table(db, m: dict, rng) -> None:
+    """Print query time, recall and score ratio against the index's size."""
+    from edge.index import Matcher
+    from edge.index.fast import ProjectedMatcher
 
     print("\nquery time against index size (CPU ms per query, median; chi2 HA-4000)")
     print(f"{'frames':>8} {'exact ms':>9} " + " ".join(
         f"{'R=' + str(r) + ' ms':>10} {'recall':>6} {'score ratio (min)':>18}" for r in RERANKS))
     for n in SIZES:
         sub = subset(db, np.linspace(0, INDEX_N - 1, n).astype(np.int64)) if n != INDEX_N else db
-        em = exact_m if n == INDEX_N else Matcher(sub)
-        fm = fast_m if n == INDEX_N else ProjectedMatcher(sub, dims=DIMS, rerank=RERANK)
+        em = m["exact"] if n == INDEX_N else Matcher(sub)
+        fm = m["fast"] if n == INDEX_N else ProjectedMatcher(sub, dims=DIMS, rerank=RERANK)
         qq = [fresh_draw(sub.row(int(i)), rng) for i in rng.integers(0, n, 15)]
         exact_scores = [em.scores(q) for q in qq]
         it2 = iter(qq * 10)
@@ -498,6 +533,9 @@ def _run(work: Path) -> None:
     print("(R: rows re-ranked exactly; recall: the exact best row is among them; score ratio: "
           "exact chi2 of the fast answer over the exact best's, median and min over 15 queries)")
 
+
+def _end_to_end_table(e2e: list, peak: float) -> list[dict]:
+    """Print the end-to-end table (with the Pi estimates by FLOP rate); return its rows."""
     print("\nend to end (Localizer.push: stream encoder + query over "
           f"{INDEX_N} frames + filter), one thread")
     print(f"{'method':<10} {'path':<6} {'cpu ms':>8} {'wall ms':>8} {'fps':>7} {'GFLOP':>7} "
@@ -511,29 +549,33 @@ def _run(work: Path) -> None:
                         "gflop": gflop, "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
     print(f"(* estimates by FLOP rate, not measured: ms x {peak:.0f} / {PI4_GFLOPS:.0f} GFLOPS "
           f"(Pi 4 core) or / {PI5_GFLOPS:.0f} (Pi 5 core))", flush=True)
-    if tracked:
-        print("\nend to end while tracking (sf_gabor, the cells model's real encoding work; the "
-              f"query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
-        print(f"{'path':<26} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
-              f"{'full share':>10} {'converged':>9} {'median err m':>12} {'Pi 4 fps*':>10} "
-              f"{'Pi 5 fps*':>10}")
-        for name, r in tracked.items():
-            pi4, pi5 = (1e3 / (r["cpu_ms"] * peak / p) for p in (PI4_GFLOPS, PI5_GFLOPS))
-            share = "-" if r["full_share"] is None else f"{r['full_share']:.2f}"
-            print(f"{name:<26} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['cpu_p95_ms']:>8.2f} "
-                  f"{r['wall_ms']:>8.2f} "
-                  f"{1e3 / r['cpu_ms']:>7.1f} {share:>10} {r['converged']:>9.2f} "
-                  f"{r['median_err_m']:>12.3f} {pi4:>10.1f} {pi5:>10.1f}")
-            results.append({"method": "sf_gabor", "path": name + " (tracking)", **r,
-                            "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
-        print(f"(CPU ms of Localizer.push over 60 frames after 45 to lock on, {TRACK_ROUNDS} "
-              "walks: median of their medians, mean of their means, largest 95th percentile; the "
-              "mean and the percentile include the full searches; full share: frames searched "
-              "in full)", flush=True)
+    return results
 
-    acc = accuracy(work / "accuracy")
-    write_text(work / "bench_realtime.json", json.dumps(
-        {"sgemm_gflops": peak, "end_to_end": results, "accuracy": acc}, indent=2))
+
+def _tracking_table(tracked: dict, peak: float) -> list[dict]:
+    """Print the end-to-end table while tracking (nothing without tracking runs); its rows."""
+    if not tracked:
+        return []
+    print("\nend to end while tracking (sf_gabor, the cells model's real encoding work; the "
+          f"query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
+    print(f"{'path':<26} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
+          f"{'full share':>10} {'converged':>9} {'median err m':>12} {'Pi 4 fps*':>10} "
+          f"{'Pi 5 fps*':>10}")
+    results = []
+    for name, r in tracked.items():
+        pi4, pi5 = (1e3 / (r["cpu_ms"] * peak / p) for p in (PI4_GFLOPS, PI5_GFLOPS))
+        share = "-" if r["full_share"] is None else f"{r['full_share']:.2f}"
+        print(f"{name:<26} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['cpu_p95_ms']:>8.2f} "
+              f"{r['wall_ms']:>8.2f} "
+              f"{1e3 / r['cpu_ms']:>7.1f} {share:>10} {r['converged']:>9.2f} "
+              f"{r['median_err_m']:>12.3f} {pi4:>10.1f} {pi5:>10.1f}")
+        results.append({"method": "sf_gabor", "path": name + " (tracking)", **r,
+                        "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
+    print(f"(CPU ms of Localizer.push over 60 frames after 45 to lock on, {TRACK_ROUNDS} "
+          "walks: median of their medians, mean of their means, largest 95th percentile; the "
+          "mean and the percentile include the full searches; full share: frames searched "
+          "in full)", flush=True)
+    return results
 
 
 # ------------------------------------------------------------------ accuracy on a synthetic world
