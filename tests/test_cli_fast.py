@@ -166,11 +166,11 @@ def test_graph_build_cells_model_encodes_with_the_cells(site, capsys, tmp_path):
     code, out, err = run(capsys, "graph", "build", "--method", "sf_gabor", "--encoding", "ha",
                          "--cells", site["cells"], "--out", alone)
     assert code == 0, err
-    assert "sf_gabor + ha_tree (6 cells) -> (48,) chi2" in out
+    assert "sf_gabor + ha_cells (6 cells) -> (48,) chi2" in out
     # without --vocab the same model as with it: the cells file holds the words
     assert read_manifest(alone)["sha256"] == read_manifest(site["models"]["fast"])["sha256"]
     enc = load_encoder(site["models"]["fast"])
-    assert enc.encoding == "ha_tree" and enc.scoring == "chi2"
+    assert enc.encoding == "ha_cells" and enc.scoring == "chi2"
     cells = WordCells.load(site["cells"])
     describe, _ = describer("sf_gabor", {}, "graph")
     with open_pass(site["query"]) as p:
@@ -178,7 +178,7 @@ def test_graph_build_cells_model_encodes_with_the_cells(site, capsys, tmp_path):
     for f in frames:
         np.testing.assert_array_equal(enc.encode(f[None]), cells.encode(describe(f[None])))
     code, out, _ = run(capsys, "graph", "info", site["models"]["fast"])
-    assert code == 0 and "encoding   ha_tree (48 words)" in out
+    assert code == 0 and "encoding   ha_cells (48 words)" in out
 
 
 def test_graph_build_cells_refusals(site, capsys, tmp_path):

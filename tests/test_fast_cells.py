@@ -123,7 +123,7 @@ def test_cells_round_trip_and_refusals(tmp_path, cells):
         WordCells.load(tmp_path / "none.npz")
 
 
-def test_cells_model_is_an_ha_tree_encoder(tmp_path, sf_frames):
+def test_cells_model_is_an_ha_cells_encoder(tmp_path, sf_frames):
     from edge.graphs.build import save_model
     from edge.graphs.cells import build_cells_model
     from edge.graphs.runtime import load_encoder
@@ -136,7 +136,7 @@ def test_cells_model_is_an_ha_tree_encoder(tmp_path, sf_frames):
     wc = word_cells(Vocabulary(words, "sf_gabor", ["C1_P02"], "C1"), cells=5)
     save_model(build_cells_model("sf_gabor", "ha", wc), tmp_path / "m.onnx")
     enc = load_encoder(tmp_path / "m.onnx")
-    assert (enc.encoding, enc.dim) == ("ha_tree", 50)
+    assert (enc.encoding, enc.dim) == ("ha_cells", 50)
     assert json.loads(enc.session.get_modelmeta().custom_metadata_map["edge.tree"])["kind"] == "cells"
     np.testing.assert_array_equal(enc.encode(frame), wc.encode(desc))
 

@@ -30,7 +30,7 @@ def index(tmp_path_factory):
     sha = "f" * 64
     rows = {}
     with open_index(path, create=True) as ix:
-        ix.add_model(sha, method="sf_gabor", encoding="ha_tree", scoring="chi2", dim=400)
+        ix.add_model(sha, method="sf_gabor", encoding="ha_cells", scoring="chi2", dim=400)
         for route in ("C1", "C2"):
             for p in range(3):
                 pid = f"{route}_P{p + 1:02d}"
@@ -45,7 +45,7 @@ def index(tmp_path_factory):
     return db, dense, queries
 
 
-def test_ha_tree_rows_are_stored_sparse(index):
+def test_ha_cells_rows_are_stored_sparse(index):
     db, dense, _ = index
     assert db.kind == "sparse"
     np.testing.assert_array_equal(db.to_dense(), dense)
@@ -220,3 +220,10 @@ def test_every_matcher_refuses_an_unknown_route_naming_the_index_routes(index):
             m.query(queries[0], route="C9")
     with pytest.raises(ConfigError, match="route 'C9'"):
         WindowedMatcher.from_matcher(fast).query(queries[0], route="C9", rows=np.arange(5))
+
+
+def test_cells_histograms_of_earlier_models_are_still_sparse():
+    from edge.index.codec import kind_for
+
+    assert kind_for("ha_tree") == kind_for("ha_cells") == kind_for("ha") == "sparse"
+    assert kind_for("vlad") == "dense"

@@ -55,7 +55,7 @@ def replay(encoder, matcher, pass_path):
 
 def test_cells_model_is_indexed_sparse_with_its_own_encoding(site):
     db = site["dbs"]["fast"]
-    assert db.model["encoding"] == "ha_tree" and db.model["scoring"] == "chi2"
+    assert db.model["encoding"] == "ha_cells" and db.model["scoring"] == "chi2"
     assert db.kind == "sparse" and db.dim == 96 and len(db) == len(site["dbs"]["exact"])
 
 

@@ -20,7 +20,7 @@ the sha256 of the .onnx bytes, which the device checks before loading.
 With --cells (word cells of the vocabulary, 'edge vocab cells') the HA stage
 is the fast two-stage search: each descriptor goes to its best cell, then to
 the best word of that cell (home and spilled words); the histogram is over
-the same K words as the exact HA, and the model's encoding is "ha_tree"
+the same K words as the exact HA, and the model's encoding is "ha_cells"
 (chi2 scoring, indexed and queried like an HA model).  --cells takes
 --encoding ha only.  The cells file holds the vocabulary's words and
 provenance, so --vocab may be left out; given, it must be the vocabulary the

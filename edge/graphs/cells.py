@@ -28,8 +28,9 @@ import numpy as np
 
 from edge.errors import ConfigError, ModelError
 
-#: Encoding name of the cells model's histograms (stored in models and the index).
-ENCODING = "ha_tree"
+#: Encoding name of the cells model's histograms (stored in models and the index;
+#: models of earlier releases call it "ha_tree", which readers still accept).
+ENCODING = "ha_cells"
 SCORING = "chi2"
 
 

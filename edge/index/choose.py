@@ -8,7 +8,7 @@ frame?) at different costs:
   protocol.
 - ``projected``: :class:`edge.index.fast.ProjectedMatcher`, compact
   projections of every row and the exact chi2 of the 100 best; chi2-scored
-  histograms only (encodings ``ha`` and ``ha_tree``).
+  histograms only (encodings ``ha`` and ``ha_cells``).
 - ``windowed``: :class:`edge.index.windowed.WindowedMatcher`, the projected
   query restricted to the temporal filter's window between periodic full
   searches; chi2-scored histograms only, and only with the filter.
@@ -58,7 +58,7 @@ def check_query(query: str, scoring: str, encoding: str | None = None, method: s
         what = f"model {model}" if model else "the model"
         kind = "/".join(x for x in (method, encoding) if x) or "its encodings"
         raise ConfigError(
-            f"--query {query} serves chi2-scored histograms (encodings ha and ha_tree), but "
+            f"--query {query} serves chi2-scored histograms (encodings ha and ha_cells), but "
             f"{what} encodes {kind} with {scoring} scoring; use --query exact with this model, "
             "or build and index an HA model ('edge graph build --encoding ha', with --cells for "
             "the fast encoder)"

@@ -1,6 +1,6 @@
 """Encodings as SQLite blobs, and the sparse/dense choice per encoding type.
 
-Hard-assignment histograms (``ha``, and ``ha_tree`` of :mod:`edge.graphs.cells`) are sparse: a frame of ~2000 descriptors
+Hard-assignment histograms (``ha``, and ``ha_cells`` of :mod:`edge.graphs.cells`) are sparse: a frame of ~2000 descriptors
 touches at most ~2000 of K words, so they are stored as ascending word ids
 (``uint32``) and their values (``float32``).  Everything else (VLAD, LW_COLOR,
 raw encodings) is stored dense as ``float32``.  All blobs are little-endian.
@@ -22,7 +22,7 @@ WORD_DTYPE = np.dtype("<u4")
 VALUE_DTYPE = np.dtype("<f4")
 
 #: encoding type -> storage kind.
-SPARSE_ENCODINGS = ("ha", "ha_tree")
+SPARSE_ENCODINGS = ("ha", "ha_cells", "ha_tree")  # "ha_tree": the cells' earlier name
 
 
 def kind_for(encoding: str) -> str:

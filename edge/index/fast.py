@@ -233,7 +233,7 @@ class ProjectedMatcher(Matcher):
 
     Parameters
     ----------
-    db : the loaded encodings of a chi2-scored model (``ha`` or ``ha_tree``).
+    db : the loaded encodings of a chi2-scored model (``ha`` or ``ha_cells``).
     dims : projection dimensions (32 by default; 16 to 256 are sensible).
     rerank : rows re-ranked exactly per query (at least the ``k`` asked for).
     fit_rows : rows of the index used to fit the projection.
