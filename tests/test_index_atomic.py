@@ -399,3 +399,41 @@ def test_add_help_describes_atomicity_and_replace():
     assert done.returncode == 0
     text = " ".join(done.stdout.split())
     assert "one SQLite transaction" in text and "--replace" in text and "fingerprint" in text
+
+
+# -- a new file, an empty file -----------------------------------------------
+def test_an_existing_empty_file_is_refused_and_a_missing_one_created(site, tmp_path):
+    """A 0-byte index (cut short, or replaced) must not silently become a new index that
+    holds only the passes added now; a path that does not exist is created, whole."""
+    empty = tmp_path / "empty.sqlite"
+    empty.write_bytes(b"")
+    done = run_edge(*add_argv(site, empty, site["passes"][:1]))
+    assert done.returncode == 1
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("edge: error: index file ") and str(empty) in last
+    assert "empty (0 bytes)" in last and "remove it" in last and "restore a backup" in last
+    assert empty.read_bytes() == b""
+    for command in ("info", "verify"):
+        done = run_edge("index", command, "--index", empty)
+        assert done.returncode == 1 and "empty (0 bytes)" in done.stderr, done.stderr
+    new = tmp_path / "sub" / "new.sqlite"
+    assert main(add_argv(site, new)) == 0
+    assert dump(new) == site["clean_dump"]
+    assert sorted(p.name for p in new.parent.iterdir()) == ["new.sqlite"]   # no temporaries
+
+
+def test_a_new_index_appears_whole_or_not_at_all(site, tmp_path, monkeypatch):
+    """The tables and meta of a new file are made in a temporary and linked into place:
+    a failure on the way leaves no file (and no temporary) at the path."""
+    from edge.errors import IndexStoreError
+    from edge.index import open_index, schema
+
+    def broken(conn):
+        conn.execute("ROLLBACK")   # as SQLite does itself on SQLITE_FULL: nothing to roll back
+        raise sqlite3.OperationalError("database or disk is full")
+
+    monkeypatch.setitem(schema.MIGRATIONS, 1, broken)
+    index = tmp_path / "new.sqlite"
+    with pytest.raises(IndexStoreError, match="the disk is full"):
+        open_index(index, create=True)
+    assert list(tmp_path.iterdir()) == []

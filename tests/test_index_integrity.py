@@ -385,3 +385,57 @@ def test_load_checks_the_rows_it_loads_only(site, tmp_path):
         db = ix.load_encodings(site["shas"][0], exclude_passes=["C1_P01"])
     assert site["base"]["load"][0][2] == summary(db)
     np.testing.assert_array_equal(np.unique(db.pass_ids), ["C1_P02", "C1_P03", "C1_P04"])
+
+
+def test_index_add_refuses_a_damaged_file_before_writing(site, tmp_path):
+    """A damaged index b-tree that quick_check misses (what a truncation or a flipped bit can
+    leave): edge index add refuses the file and does not write through it."""
+    raw = site["index"].read_bytes()
+    offsets = [o for page in site["pages"]["encodings_by_model"]
+               for o in index_rowid_bytes(raw, page, site["page_size"])]
+    damaged = bytearray(raw)
+    damaged[offsets[len(offsets) // 3]] ^= 1
+    path = tmp_path / "site.sqlite"
+    path.write_bytes(bytes(damaged))
+    conn = sqlite3.connect(path)
+    assert conn.execute("PRAGMA quick_check").fetchall() == [("ok",)]
+    conn.close()
+    rc, out, err = run(["index", "add", str(site["passes"][3]), "--index", str(path),
+                        "--model", str(site["models"]["vlad"])])
+    assert rc == 1 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"edge: error: index {path} is damaged")
+    assert path.read_bytes() == bytes(damaged)
+
+
+def test_info_and_verify_print_problems_then_one_error_line(site, tmp_path):
+    path = edited(site, tmp_path,
+                  "DELETE FROM frames WHERE pass_id = 'C1_P04' AND idx = 9",
+                  "DELETE FROM frames WHERE pass_id = 'C1_P04' AND idx = 10")
+    for command in ("info", "verify"):
+        rc, _, err = run(["index", command, "--index", str(path)])
+        lines = err.strip().splitlines()
+        assert rc == 1 and len(lines) >= 2, err
+        assert all(ln.startswith(f"edge: problem: index {path}: ") for ln in lines[:-1]), err
+        assert re.fullmatch(rf"edge: error: index {re.escape(str(path))} has "
+                            rf"{len(lines) - 1} problem\(s\)", lines[-1]), err
+
+
+def test_storage_failures_are_named_not_taken_for_damage(tmp_path):
+    from edge.index.store import SQLITE_CANTOPEN, SQLITE_FULL, SQLITE_READONLY, storage_error
+
+    def err(code, text):
+        exc = sqlite3.OperationalError(text)
+        exc.sqlite_errorcode = code
+        return exc
+
+    path = tmp_path / "site.sqlite"
+    full = str(storage_error(path, err(SQLITE_FULL, "database or disk is full")))
+    assert str(path) in full and "the disk is full" in full and "rebuild" not in full
+    gone = tmp_path / "no" / "site.sqlite"
+    cant = str(storage_error(gone, err(SQLITE_CANTOPEN, "unable to open database file")))
+    assert str(gone) in cant and "does not exist" in cant and "rebuild" not in cant
+    ro = str(storage_error(path, err(SQLITE_READONLY | (3 << 8), "attempt to write a readonly "
+                                                                   "database")))
+    assert str(path) in ro and "cannot be written" in ro
+    assert storage_error(path, err(11, "database disk image is malformed")) is None

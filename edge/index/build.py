@@ -108,6 +108,7 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
     encoder = encoder or load_encoder(model_path, threads=threads)
     results = []
     with open_index(index_path, create=True) as ix:
+        ix.check_for_writing()   # a damaged file is refused before anything is written
         sha = register_model(ix, encoder, model_path)
         items = progress(pass_paths, total=len(pass_paths), desc="indexing", unit="pass") \
             if show_progress and len(pass_paths) > 1 else pass_paths

@@ -249,7 +249,12 @@ def migrate(
                 store_catalog_digest(conn)
             conn.execute("COMMIT")
         except Exception:
-            conn.execute("ROLLBACK")
+            # SQLite may have rolled back already (a full disk, an I/O error): the step's
+            # own error is the one to report, not that there is nothing to roll back
+            try:
+                conn.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass
             raise
         version += 1
         applied += 1

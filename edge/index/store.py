@@ -172,9 +172,13 @@ class Index:
             yield
             schema.store_catalog_digest(self.conn)
             self.conn.execute("COMMIT")
-        except BaseException:
+        except BaseException as exc:
             with contextlib.suppress(sqlite3.Error):
                 self.conn.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.Error):
+                storage = storage_error(self.path, exc)
+                if storage is not None:
+                    raise storage from exc
             raise
         finally:
             self._depth = 0
@@ -189,6 +193,24 @@ class Index:
                     f"their checksum meta.{schema.CATALOG_KEY} (a row was damaged or edited "
                     "by hand; only routes.spoken_name may be edited)")
         return None
+
+    def check_for_writing(self) -> None:
+        """Refuse a damaged file before anything is written to it.
+
+        The cheap checks of ``edge index info`` (:meth:`count_problems`: the
+        catalog against its checksum, the tables counted through each of their
+        indexes, the markers' counts): ``quick_check`` (run on open) does not
+        look into index b-trees, and writing through a damaged one makes the
+        damage worse.  Unfinished passes are not damage (``edge index add``
+        redoes them).
+        """
+        try:
+            problems, _notes = self.count_problems()
+        except sqlite3.DatabaseError as exc:
+            raise (storage_error(self.path, exc)
+                   or IndexStoreError(_damage_message(self.path, [f"SQLite: {exc}"]))) from exc
+        if problems:
+            raise IndexStoreError(_damage_message(self.path, problems))
 
     # -- writing ---------------------------------------------------------
     def add_route(self, route: str, site: str | None = None, spoken_name: str | None = None,
@@ -950,6 +972,59 @@ def integrity_problems(conn: sqlite3.Connection, limit: int = 10) -> list[str]:
     return out
 
 
+#: SQLite's primary result codes of failures of the storage rather than of the file.
+SQLITE_READONLY, SQLITE_IOERR, SQLITE_FULL, SQLITE_CANTOPEN = 8, 10, 13, 14
+
+
+def _unwritable_because(path: Path) -> str | None:
+    """Why the index file ``path`` (or the journal beside it) cannot be written, if the
+    filesystem tells: read-only, a missing folder, no permission, no space left."""
+    folder = path.parent
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        st = None
+    if st is not None and st.f_flag & os.ST_RDONLY:
+        return (f"the filesystem of {folder} is read-only; write the index somewhere else or "
+                "remount it read-write")
+    if not folder.is_dir():
+        return f"its folder {folder} does not exist (or is not a folder); check the path"
+    if path.exists() and not os.access(path, os.W_OK):
+        return "the file is read-only (permission denied); check its owner and mode"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return (f"its folder {folder} cannot be written (permission denied; SQLite writes a "
+                "journal beside the file); check the folder's owner and mode")
+    if st is not None and st.f_bavail == 0:
+        return f"the disk is full (no space left on {folder}); free some space (df -h) and run again"
+    return None
+
+
+def storage_error(path: Path, exc: sqlite3.Error) -> IndexStoreError | None:
+    """An :class:`IndexStoreError` naming the real cause when ``exc`` is a failure of the
+    storage (SQLITE_FULL, SQLITE_READONLY, SQLITE_CANTOPEN, SQLITE_IOERR) rather than damage
+    of the file; ``None`` otherwise."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    primary = code & 0xFF if isinstance(code, int) else None
+    text = str(exc)
+    if primary == SQLITE_FULL or "disk is full" in text:
+        return IndexStoreError(
+            f"index file {path}: the disk is full ({text}); free some space (df -h) and run "
+            "again (what was committed before is kept)")
+    if primary not in (SQLITE_READONLY, SQLITE_CANTOPEN, SQLITE_IOERR):
+        return None
+    why = _unwritable_because(path)
+    if primary == SQLITE_READONLY:
+        return IndexStoreError(f"index file {path} cannot be written ({text}): "
+                               + (why or "the file or its folder is read-only; check their "
+                                         "owner and mode, or the mount"))
+    if primary == SQLITE_CANTOPEN:
+        return IndexStoreError(f"index file {path} cannot be opened ({text}): "
+                               + (why or "check that its folder exists and can be read and "
+                                         "written"))
+    return IndexStoreError(f"index file {path}: input/output error ({text}): "
+                           + (why or "the storage may be failing; check it (dmesg)"))
+
+
 def _connect(path: Path) -> sqlite3.Connection:
     """A connection in autocommit mode: every transaction of the index is explicit."""
     conn = sqlite3.connect(str(path), isolation_level=None)
@@ -968,9 +1043,15 @@ def verify_index(path: str | Path, pass_dirs=()) -> tuple[list[str], list[str]]:
     if not path.is_file():
         raise IndexStoreError(f"index file {path} does not exist (or is not a file)")
     problems: list[str] = []
+    if path.stat().st_size == 0:
+        return ["the file is empty (0 bytes): not an index; remove it to start a new index or "
+                "restore a backup"], []
     try:
         conn = _connect(path)
     except sqlite3.Error as exc:
+        storage = storage_error(path, exc)
+        if storage is not None:
+            raise storage from exc
         return [f"not a readable SQLite database ({exc})"], []
     try:
         try:
@@ -1019,8 +1100,15 @@ def open_index(path: str | Path, create: bool = False) -> Index:
         )
     if path.is_dir():
         raise IndexStoreError(f"index path {path} is a directory; give a .sqlite file name")
-    if create:
-        path.parent.mkdir(parents=True, exist_ok=True)
+    if create and not path.exists():
+        _create_new(path)
+    elif path.is_file() and path.stat().st_size == 0:
+        # edge never leaves an empty index (a new one appears complete, by a rename): an
+        # existing empty file was cut short or replaced; it must not become a new index
+        # holding only what is added now
+        raise IndexStoreError(
+            f"index file {path} is empty (0 bytes); remove it to start a new index or "
+            f"restore a backup")
     conn = None
     try:
         conn = _connect(path)
@@ -1040,7 +1128,9 @@ def open_index(path: str | Path, create: bool = False) -> Index:
                 f"{', '.join(sorted(tables))}); choose another --index file"
             )
         if version == 0 and not create:
-            raise IndexStoreError(f"index file {path} is empty; build it with 'edge index add'")
+            raise IndexStoreError(
+                f"index file {path} is an SQLite file without any table, not an edge index; "
+                f"remove it to build a new index with 'edge index add', or restore a backup")
         conn.execute("PRAGMA foreign_keys = ON")
         if version == 0:
             # dense encodings are blobs of 1-140 kB: larger pages mean shorter overflow chains
@@ -1058,9 +1148,12 @@ def open_index(path: str | Path, create: bool = False) -> Index:
         if fmt is None or fmt[0] != schema.FORMAT:
             raise IndexStoreError(
                 f"{path} is not an edge index (no meta.format = {schema.FORMAT!r})")
-    except sqlite3.DatabaseError as exc:
+    except sqlite3.Error as exc:
         if conn is not None:
             conn.close()
+        storage = storage_error(path, exc)
+        if storage is not None:
+            raise storage from exc
         raise IndexStoreError(
             f"index file {path} is not a readable SQLite database ({exc}); "
             f"rebuild it with 'edge index add' or restore a backup"
@@ -1070,3 +1163,53 @@ def open_index(path: str | Path, create: bool = False) -> Index:
             conn.close()
         raise
     return Index(path, conn)
+
+
+def _create_new(path: Path) -> None:
+    """Create a new, empty edge index at ``path`` (which does not exist), atomically.
+
+    The tables and ``meta`` are written to a temporary file beside ``path``
+    (``.<name>.<pid>-<token>.tmp.sqlite``), which is fsynced and then linked
+    to ``path``: a run killed on the way, or stopped by a full disk, leaves
+    no file at ``path`` (only a temporary that the next run removes), never
+    an empty or half-made one.  If another process created ``path`` in the
+    meantime, its file is kept.
+    """
+    from edge.atomic import _make_parents, _temporary_for, fsync_directory, remove_stale_temporaries
+
+    _make_parents(path)
+    remove_stale_temporaries(path)
+    tmp = _temporary_for(path)
+    try:
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+        except OSError as exc:
+            # named by the index file, not the hidden temporary
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
+        conn = _connect(tmp)
+        try:
+            # dense encodings are blobs of 1-140 kB: larger pages mean shorter overflow chains
+            conn.execute("PRAGMA page_size = 16384")
+            schema.migrate(conn, str(path))
+        except sqlite3.Error as exc:
+            raise (storage_error(path, exc) or IndexStoreError(
+                f"index file {path} could not be created (SQLite: {exc})")) from exc
+        finally:
+            conn.close()
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            pass  # created by another process meanwhile: that one is the index
+        except OSError:
+            if not path.exists():  # a filesystem without hard links
+                os.replace(tmp, path)
+        fsync_directory(path.parent)
+    finally:
+        for leftover in (tmp, tmp.with_name(tmp.name + "-journal")):
+            with contextlib.suppress(OSError):
+                leftover.unlink()

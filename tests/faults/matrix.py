@@ -228,7 +228,8 @@ def run_case(world, name: str, subject: str, case_dir: Path, damage: Callable[[d
     if pass_dir is not None:
         keep = h.frames_to_keep(world.frames[subject], pass_dir)
         before = h.snapshot_files(pass_dir)
-    index_before = h.index_dump(paths["index"]) if "index" in paths and cmd.answer == "index" else None
+    index_before = (h.index_dump(paths["index"]), h.tree_digest(paths["index"])) \
+        if "index" in paths and cmd.answer == "index" else None
     argv = resolve(cmd, paths)
     out = h.run_edge(argv, cwd=case_dir, timeout=cmd.timeout)
     case = f"edge {' '.join(_norm(a, case_dir) for a in argv)}  [{what}]"
@@ -252,7 +253,8 @@ def run_case(world, name: str, subject: str, case_dir: Path, damage: Callable[[d
 
 
 def _failed_outputs(cmd, paths, ref_paths, ref_case, case_dir, index_before) -> tuple[str, str]:
-    """After a failure: outputs are absent or whole (equal to the clean run's), the index sound."""
+    """After a failure: outputs are absent or whole (equal to the clean run's); the index sound, or
+    byte for byte as it was before the command."""
     for out in outputs_of(cmd, paths):
         mine = h.tree_digest(out)
         ref_out = ref_case / out.relative_to(case_dir)
@@ -260,10 +262,13 @@ def _failed_outputs(cmd, paths, ref_paths, ref_case, case_dir, index_before) -> 
         bad = [k for k, v in mine.items() if theirs.get(k) != v]
         if bad:
             return h.DEBRIS, f"failed but left a partial or different output: {out.name}/{bad[0]}"
-    if cmd.answer == "index" and isinstance(index_before, dict):
+    if cmd.answer == "index" and index_before is not None and isinstance(index_before[0], dict):
+        # a failed write leaves the index sound, or exactly as it was (a file damaged before
+        # the command and refused by it stays as damaged as it was, not worse)
         after = h.index_dump(paths["index"])
-        if not isinstance(after, dict) or after.get("integrity") != ["ok"]:
-            return h.DEBRIS, f"failed and left the index unreadable: {str(after)[:200]}"
+        unchanged = h.tree_digest(paths["index"]) == index_before[1]
+        if not unchanged and (not isinstance(after, dict) or after.get("integrity") != ["ok"]):
+            return h.DEBRIS, f"failed, changed the index and left it unreadable: {str(after)[:200]}"
     return h.IDENTICAL, ""
 
 
