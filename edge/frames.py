@@ -45,3 +45,15 @@ def to_grey(rgb: np.ndarray) -> np.ndarray:
     x = rgb.astype(np.float32)
     grey = r * x[..., 0] + g * x[..., 1] + b * x[..., 2]
     return np.round(grey).astype(np.float32)
+
+
+def read_rgb(path) -> np.ndarray | None:
+    """The image file ``path`` (JPEG, PNG, ... as OpenCV reads them) as ``(H, W, 3) uint8`` RGB,
+    or ``None`` when it does not decode (the caller names the file in its error)."""
+    import cv2
+
+    try:
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    except cv2.error:
+        return None
+    return None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

@@ -42,13 +42,8 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-
-from edge.atomic import write_text  # noqa: E402 (after the path set-up above)
-from edge.progress import done, step  # noqa: E402
+from edge.atomic import write_text
+from edge.progress import done, step
 
 
 def main(argv: list[str] | None = None) -> int:

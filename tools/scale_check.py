@@ -41,14 +41,9 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-
-from edge.atomic import atomic_path, write_text  # noqa: E402 (after the path set-up above)
-from edge.index.choose import QUERIES  # noqa: E402
-from edge.progress import done, step  # noqa: E402
+from edge.atomic import atomic_path, write_text
+from edge.index.choose import QUERIES
+from edge.progress import done, step
 
 
 def main(argv: list[str] | None = None) -> int:

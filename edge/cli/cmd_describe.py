@@ -33,22 +33,17 @@ def register(subparsers) -> None:
 
 
 def _read(path: Path):
-    import cv2
-
     from edge.errors import InputDataError
-    from edge.frames import to_thumbnail
+    from edge.frames import read_rgb, to_thumbnail
 
     if not path.is_file():
         raise InputDataError(f"image {path} not found" + (" (it is a directory)" if path.is_dir() else ""))
     if path.stat().st_size == 0:
         raise InputDataError(f"image {path} is empty (0 bytes); give a JPEG or PNG file")
-    try:
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    except cv2.error:
-        bgr = None
-    if bgr is None:
+    rgb = read_rgb(path)
+    if rgb is None:
         raise InputDataError(f"image {path} cannot be decoded; give a JPEG or PNG file")
-    return to_thumbnail(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    return to_thumbnail(rgb)
 
 
 def _save_npy(path: Path, array) -> None:

@@ -123,6 +123,8 @@ class FileCamera(Camera):
         import cv2
         import numpy as np
 
+        from edge.frames import read_rgb
+
         if self._files is not None:
             if self._i >= len(self._files):
                 return None
@@ -141,13 +143,10 @@ class FileCamera(Camera):
                     raise InputDataError(f"{path} does not decode as a JPEG image "
                                          f"({len(data)} bytes); replace it or remove it from the folder")
                 return t, None, data
-            try:
-                bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            except cv2.error:
-                bgr = None
-            if bgr is None:
+            rgb = read_rgb(path)
+            if rgb is None:
                 raise InputDataError(f"{path} does not decode as an image")
-            return t, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None
+            return t, rgb, None
         ok, data = self._cap.read()
         if not ok:
             return None

@@ -334,12 +334,7 @@ class ProjectedMatcher(Matcher):
         return out
 
     def _query(self, q: np.ndarray) -> np.ndarray:
-        q = np.asarray(q, dtype=np.float64).ravel()
-        if q.size != self.dim:
-            raise ModelError(
-                f"query encoding has {q.size} values but the index's model "
-                f"{self.db.model['sha256'][:12]} makes {self.dim}; use the same model"
-            )
+        q = self.query_vector(q)
         if q.size and q.min() < 0:
             raise ModelError("chi2 scoring needs a non-negative query histogram")
         return scoring.l2_normalise(q)

@@ -236,14 +236,19 @@ class Matcher:
         self.nnz = nnz
 
     # -- queries -----------------------------------------------------------
-    def scores(self, q: np.ndarray) -> np.ndarray:
-        """``(N,) float64`` scores of the ``(E,)`` query ``q`` against every row."""
+    def query_vector(self, q: np.ndarray) -> np.ndarray:
+        """``q`` as a ``(E,) float64`` vector; ModelError unless it has the model's length."""
         q = np.asarray(q, dtype=np.float64).ravel()
         if q.size != self.dim:
             raise ModelError(
                 f"query encoding has {q.size} values but the index's model "
                 f"{self.db.model['sha256'][:12]} makes {self.dim}; use the same model"
             )
+        return q
+
+    def scores(self, q: np.ndarray) -> np.ndarray:
+        """``(N,) float64`` scores of the ``(E,)`` query ``q`` against every row."""
+        q = self.query_vector(q)
         if self.scoring == "chi2":
             return self._chi2(q)
         if self.scoring == "hellinger":
