@@ -29,6 +29,19 @@ G = 9.80665
 DEG = math.pi / 180.0
 
 
+
+def check_who_am_i(bus, address: int, register: int, expected: tuple[int, ...], model: str) -> None:
+    """HardwareError unless the I2C device at ``address`` answers ``register`` (its WHO_AM_I)
+    with one of ``expected``; ``model`` names the part the configuration asked for."""
+    try:
+        who = bus.read_byte_data(address, register)
+    except OSError as exc:
+        raise HardwareError(f"no IMU answers at I2C address {address:#04x} ({exc}); check "
+                            "wiring, [imu] address and dtparam=i2c_arm=on") from exc
+    if who not in expected:
+        raise HardwareError(f"the device at {address:#04x} says WHO_AM_I={who:#04x}, not an "
+                            f"{model}; set [imu] model")
+
 class Mpu6050(Imu):
     """MPU-6050 at ``address`` (0x68, or 0x69 with AD0 high) on ``bus``."""
 
@@ -53,14 +66,7 @@ class Mpu6050(Imu):
         self.bus.write_byte_data(self.address, reg, value)
 
     def start(self) -> None:
-        try:
-            who = self.bus.read_byte_data(self.address, self.WHO_AM_I)
-        except OSError as exc:
-            raise HardwareError(f"no IMU answers at I2C address {self.address:#04x} ({exc}); check "
-                                "wiring, [imu] address and dtparam=i2c_arm=on") from exc
-        if who not in (0x68, 0x72, 0x70):
-            raise HardwareError(f"the device at {self.address:#04x} says WHO_AM_I={who:#04x}, not an "
-                                "MPU-6050 (0x68); set [imu] model")
+        check_who_am_i(self.bus, self.address, self.WHO_AM_I, (0x68, 0x72, 0x70), "MPU-6050 (0x68)")
         self._w(self.PWR_MGMT_1, 0x01)  # awake, PLL on the X gyro
         self._w(self.CONFIG, 0x03)  # DLPF 44 Hz: internal rate 1 kHz
         self._w(self.SMPLRT_DIV, self.div)
@@ -128,14 +134,7 @@ class Lsm6ds3(Imu):
         self._started = False
 
     def start(self) -> None:
-        try:
-            who = self.bus.read_byte_data(self.address, self.WHO_AM_I)
-        except OSError as exc:
-            raise HardwareError(f"no IMU answers at I2C address {self.address:#04x} ({exc}); check "
-                                "wiring, [imu] address and dtparam=i2c_arm=on") from exc
-        if who not in (0x69, 0x6A):
-            raise HardwareError(f"the device at {self.address:#04x} says WHO_AM_I={who:#04x}, not an "
-                                "LSM6DS3 (0x69/0x6a); set [imu] model")
+        check_who_am_i(self.bus, self.address, self.WHO_AM_I, (0x69, 0x6A), "LSM6DS3 (0x69/0x6a)")
         self.bus.write_byte_data(self.address, self.CTRL1_XL, 0x40)  # 104 Hz, +-2 g
         self.bus.write_byte_data(self.address, self.CTRL2_G, 0x40)  # 104 Hz, 245 dps
         self._started = True
