@@ -14,7 +14,13 @@ import math
 
 import numpy as np
 
-from edge.errors import ConfigError, InputDataError
+from edge.descriptors.gradients import (
+    check_window,
+    l2_normalise,
+    patch_grid_points,
+    patch_grid_shape,
+)
+from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W, to_grey
 
 NAME = "dsift"
@@ -56,13 +62,9 @@ def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
                bin_size: int = BIN_SIZE) -> tuple[int, int]:
     """``(rows, cols)`` of the descriptor grid: ``(L - bin_size * 3 - 1) // step + 1`` per side."""
     frame = bin_size * (N_BINS - 1) + 1
-    rows, cols = (height - frame) // step + 1, (width - frame) // step + 1
-    if rows < 1 or cols < 1:
-        raise InputDataError(
-            f"a {height} x {width} frame is smaller than one dense SIFT descriptor "
-            f"({frame} x {frame} px with bin_size {bin_size}); use larger frames or a smaller bin size"
-        )
-    return rows, cols
+    return patch_grid_shape(height, width, step, frame,
+                            f"dense SIFT descriptor ({frame} x {frame} px with bin_size "
+                            f"{bin_size}); use larger frames or a smaller bin size")
 
 
 def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
@@ -73,10 +75,7 @@ def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
     (VLFeat's keypoint ``x``, ``y`` swapped into (row, col)).
     """
     rows, cols = grid_shape(height, width, step, bin_size)
-    centre = 0.5 * bin_size * (N_BINS - 1)
-    r, c = np.meshgrid(np.arange(rows) * step + centre, np.arange(cols) * step + centre,
-                       indexing="ij")
-    return np.stack([r.ravel(), c.ravel()], axis=1).astype(np.float64)
+    return patch_grid_points(rows, cols, step, bin_size * (N_BINS - 1) + 1)
 
 
 def gaussian_taps(sigma: float) -> np.ndarray:
@@ -164,11 +163,6 @@ def _pool_axis(chan: np.ndarray, kernels: np.ndarray, bin_size: int, step: int, 
     return np.moveaxis(out, (-2, -1), (axis, axis + 1))
 
 
-def _normalise(d: np.ndarray, eps: float = _EPS_F) -> np.ndarray:
-    norm = np.sqrt(np.sum(d * d, axis=1, keepdims=True, dtype=np.float32))
-    return (d / (norm + np.float32(eps))).astype(np.float32)
-
-
 def describe(frames: np.ndarray, step: int = STEP, bin_size: int = BIN_SIZE,
              smooth: float | None = 1.2, window_size: float = 2.0, clip: float | None = 0.2,
              matlab_cap: bool = True, min_mass: float = 1e-5) -> np.ndarray:
@@ -236,13 +230,7 @@ def describe(frames: np.ndarray, step: int = STEP, bin_size: int = BIN_SIZE,
            a comparison of patch descriptor performance", Pattern Recognit. Lett. 2015.
     """
     check_params(step, bin_size, smooth, window_size, clip, min_mass)
-    frames = np.asarray(frames)
-    if frames.ndim != 4 or frames.shape[0] != WINDOW or frames.shape[3] != 3 \
-            or frames.dtype != np.uint8:
-        raise InputDataError(
-            f"dense SIFT needs frames of shape ({WINDOW}, H, W, 3) uint8, got "
-            f"{frames.shape} {frames.dtype}; pass one RGB thumbnail as frames[None]"
-        )
+    frames = check_window(frames, WINDOW, "dense SIFT", "pass one RGB thumbnail as frames[None]")
     h, w = frames.shape[1:3]
     rows, cols = grid_shape(h, w, step, bin_size)
     grey = to_grey(frames[WINDOW // 2])
@@ -261,9 +249,9 @@ def describe(frames: np.ndarray, step: int = STEP, bin_size: int = BIN_SIZE,
     if min_mass > 0:
         mass = desc.sum(axis=1, keepdims=True) / np.float32((bin_size * (N_BINS - 1) + 1) ** 2)
         desc = np.where(mass < np.float32(min_mass), np.float32(0), desc)
-    desc = _normalise(desc)
+    desc = l2_normalise(desc, _EPS_F)
     if clip is not None:
-        desc = _normalise(np.minimum(desc, np.float32(clip)))
+        desc = l2_normalise(np.minimum(desc, np.float32(clip)), _EPS_F)
     if matlab_cap:
         desc = np.minimum(np.float32(512) * desc, np.float32(255))
-    return _normalise(desc, eps=1e-12)
+    return l2_normalise(desc, 1e-12)

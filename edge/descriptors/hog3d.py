@@ -18,7 +18,13 @@ import math
 
 import numpy as np
 
-from edge.errors import ConfigError, InputDataError
+from edge.descriptors.gradients import (
+    check_window,
+    l2_normalise,
+    patch_grid_points,
+    patch_grid_shape,
+)
+from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W, to_grey
 
 NAME = "hog3d"
@@ -75,13 +81,9 @@ def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
                subblock_size: int = SUBBLOCK_SIZE) -> tuple[int, int]:
     """``(rows, cols)`` of the dense grid: ``(L - patch_size) // step + 1`` per side."""
     p = patch_size(subblock_size)
-    rows, cols = (height - p) // step + 1, (width - p) // step + 1
-    if rows < 1 or cols < 1:
-        raise InputDataError(
-            f"a {height} x {width} frame is smaller than one HOG3D patch ({p} x {p} px with "
-            f"subblock_size {subblock_size}); use larger frames or smaller sub-blocks"
-        )
-    return rows, cols
+    return patch_grid_shape(height, width, step, p,
+                            f"HOG3D patch ({p} x {p} px with subblock_size {subblock_size}); "
+                            "use larger frames or smaller sub-blocks")
 
 
 def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
@@ -89,9 +91,7 @@ def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
     """``(N, 2) float64`` (row, col) patch centres, 0-based, row-major:
     ``(step * i + (patch - 1) / 2, step * j + (patch - 1) / 2)``."""
     rows, cols = grid_shape(height, width, step, subblock_size)
-    c = (patch_size(subblock_size) - 1) / 2.0
-    r, k = np.meshgrid(np.arange(rows) * step + c, np.arange(cols) * step + c, indexing="ij")
-    return np.stack([r.ravel(), k.ravel()], axis=1)
+    return patch_grid_points(rows, cols, step, patch_size(subblock_size))
 
 
 def gradients(grey: np.ndarray) -> np.ndarray:
@@ -193,13 +193,8 @@ def describe(frames: np.ndarray, step: int = STEP,
            a comparison of patch descriptor performance", Pattern Recognit. Lett. 2015.
     """
     check_params(step, subblock_size)
-    frames = np.asarray(frames)
-    if frames.ndim != 4 or frames.shape[0] != WINDOW or frames.shape[3] != 3 \
-            or frames.dtype != np.uint8:
-        raise InputDataError(
-            f"HOG3D needs frames of shape ({WINDOW}, H, W, 3) uint8, got {frames.shape} "
-            f"{frames.dtype}; pass {WINDOW} consecutive RGB thumbnails (replicate at pass ends)"
-        )
+    frames = check_window(frames, WINDOW, "HOG3D", f"pass {WINDOW} consecutive RGB thumbnails "
+                          "(replicate at pass ends)")
     h, w = frames.shape[1:3]
     rows, cols = grid_shape(h, w, step, subblock_size)
     s = subblock_size
@@ -218,6 +213,4 @@ def describe(frames: np.ndarray, step: int = STEP,
         for cx in range(XY_CELLS):  # (step * i + cy * cell, step * j + cx * cell)
             block = cells[:, :, cy * cell::step, cx * cell::step][:, :, :rows, :cols]
             out[:, :, cy, cx] = block.transpose(2, 3, 1, 0)
-    d = out.reshape(rows * cols, DIM)
-    norm = np.sqrt(np.sum(d * d, axis=1, keepdims=True))
-    return (d / (norm + np.float32(_EPS))).astype(np.float32)
+    return l2_normalise(out.reshape(rows * cols, DIM), _EPS)

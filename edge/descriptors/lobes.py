@@ -43,6 +43,16 @@ Departures from the paper and the reference
   direction ``theta_m`` therefore gathers the channel from the opposite side,
   ``theta_m + 180`` degrees, of the grid point.
 
+What the three methods share
+----------------------------
+- Output ``(N, 17 * C) float32`` with ``N = n(H) * n(W)``,
+  ``n(S) = floor((S - border - 2) / stride) - ceil(border / stride) + 1``
+  (:func:`grid_axis`), row-major over the grid (the reference's MATLAB order
+  would be column-major; it does not matter to bag-of-words encodings).
+- Departures from the paper: lobes with the reference's 4th powers
+  (``form="paper"`` gives Eq. 2); flat patches (``||d|| < eps``) give
+  all-zero descriptors instead of a division by zero (:func:`normalise_rows`).
+
 References
 ----------
 Rivera-Rubio, Alexiou, Bharath, "Appearance-based indoor localization: a
@@ -103,6 +113,13 @@ def dense_grid(height: int, width: int, border: int, stride: int = 3) -> np.ndar
     cols = grid_axis(width, border, stride)
     rr, cc = np.meshgrid(rows, cols, indexing="ij")
     return np.stack([rr.ravel(), cc.ravel()], axis=1)
+
+
+def grid_points(height: int = 117, width: int = 208, *, border: int, stride: int,
+                **_ignored) -> np.ndarray:
+    """:func:`dense_grid` as a lobe method's ``grid_points``: takes (and ignores) the
+    method's other ``describe`` parameters too, so one parameter set serves both."""
+    return dense_grid(height, width, border, stride)
 
 
 def symmetric_indices(n: int, start: int, stop: int) -> np.ndarray:
@@ -230,6 +247,26 @@ def normalise_rows(d: np.ndarray, eps: float) -> np.ndarray:
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     out = np.divide(d, norm, out=np.zeros_like(d), where=norm >= eps)
     return out.astype(np.float32)
+
+
+# ---------------------------------------------------------------- the whole descriptor
+def lobe_descriptors(frames, method: str, window: int, channels, *, border: int, stride: int,
+                     eps: float, lobe_form: str) -> np.ndarray:
+    """The descriptors of the lobe-pooled ``method`` (its name, for messages).
+
+    ``frames`` ``(window, H, W, 3) uint8`` are checked, turned grey
+    (``(WINDOW, H, W)`` float64, :func:`edge.frames.to_grey`) and given to
+    ``channels``, which returns the ``(C, H, W)`` channels of the encoded
+    frame; these are pooled by the 17 lobes on the dense grid and the rows
+    L2-normalised (:func:`normalise_rows`).  Returns ``(N, 17 * C) float32``.
+    """
+    from edge.frames import to_grey
+
+    frames = check_frames(frames, window, method)
+    rows = grid_axis(frames.shape[1], border, stride)
+    cols = grid_axis(frames.shape[2], border, stride)
+    grey = to_grey(frames).astype(np.float64)
+    return normalise_rows(pool(channels(grey), pooling_lobes(form=lobe_form), rows, cols), eps)
 
 
 # ---------------------------------------------------------------- input checks

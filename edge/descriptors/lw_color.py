@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from edge.errors import ConfigError, InputDataError
+from edge.descriptors.gradients import check_window, l2_normalise
+from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W
 
 NAME = "lw_color"
@@ -104,13 +105,8 @@ def describe(frames: np.ndarray, absolute: bool = False,
     .. [1] J. Rivera-Rubio, I. Alexiou, A. A. Bharath, "Appearance-based indoor localization:
            a comparison of patch descriptor performance", Pattern Recognit. Lett. 2015.
     """
-    frames = np.asarray(frames)
-    if frames.ndim != 4 or frames.shape[0] != WINDOW or frames.shape[3] != 3 \
-            or frames.dtype != np.uint8 or min(frames.shape[1:3]) < 2:
-        raise InputDataError(
-            f"LW_COLOR needs frames of shape ({WINDOW}, H, W, 3) uint8 with H, W >= 2, got "
-            f"{frames.shape} {frames.dtype}; pass three consecutive RGB thumbnails"
-        )
+    frames = check_window(frames, WINDOW, "LW_COLOR", "pass three consecutive RGB thumbnails",
+                          min_side=2)
     if not isinstance(absolute, bool) or not isinstance(normalise_kernels, bool):
         raise ConfigError(
             f"LW_COLOR absolute and normalise_kernels must be True or False, got "
@@ -121,6 +117,4 @@ def describe(frames: np.ndarray, absolute: bool = False,
     if absolute:
         d = np.abs(d)
     k = pooling_kernels(h, w, normalise_kernels).reshape(16, h * w)
-    v = (d @ k.T).reshape(1, DIM).astype(np.float32)
-    norm = np.sqrt(np.sum(v * v, axis=1, keepdims=True))
-    return (v / (norm + np.float32(1e-12))).astype(np.float32)
+    return l2_normalise((d @ k.T).reshape(1, DIM).astype(np.float32), 1e-12)

@@ -18,44 +18,35 @@ therefore large where the intensity *decreases* along direction ``k * 45``
 degrees (``y`` pointing down the image): a left-to-right brightening edge
 lights channel 4 (180 degrees), not channel 0.
 
-Output shape: ``(N, 136)`` with ``N = n(H) * n(W)``,
-``n(S) = floor((S - border - 2) / stride) - ceil(border / stride) + 1``
-(35 x 65 = 2275 on 117 x 208 with border 6, stride 3).
+Output shape: ``(N, 136)``, ``N`` as for every lobe-pooled method
+(:mod:`edge.descriptors.lobes`): 35 x 65 = 2275 on 117 x 208 with border 6, stride 3.
 
 Departures from the paper
 -------------------------
 - Four odd Gabors with both half-wave rectifications instead of eight
   filters (equivalent, see above; docs/METHOD.md, "Descriptors").
-- Lobes with the reference's 4th powers (``lobe_form="paper"`` gives Eq. 2).
 - The paper does not say how borders are handled; here both the Gabor
   filtering and the pooling use symmetric padding (at the default border of
   6 px the pooling never reaches past the frame; the Gabor does).
-- Flat patches (``||d|| < eps``, in grey levels) give all-zero descriptors
-  instead of a division by zero.
-- The descriptor order is row-major over the grid (the reference's MATLAB
-  order would be column-major); it does not matter to bag-of-words encodings.
+- Those of every lobe-pooled method (:mod:`edge.descriptors.lobes`): the
+  reference's 4th-power lobes, zero rows for flat patches (``eps`` in grey
+  levels), row-major grid order.
 
 References
 ----------
-Rivera-Rubio, Alexiou, Bharath, "Appearance-based indoor localization: a
-comparison of patch descriptor performance", Pattern Recognition Letters
-(2015), Sec. 3.2.1, Eq. (1)-(2), Fig. 3.
+Rivera-Rubio, Alexiou, Bharath, Pattern Recognition Letters (2015),
+Sec. 3.2.1, Eq. (1)-(2), Fig. 3; docs/METHOD.md, "Descriptors".
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from edge.descriptors.filters import convolve2d, odd_gabor
-from edge.descriptors.lobes import (
-    N_LOBES,
-    check_frames,
-    dense_grid,
-    grid_axis,
-    normalise_rows,
-    pool,
-    pooling_lobes,
-)
+from edge.descriptors.lobes import N_LOBES, lobe_descriptors
+from edge.descriptors.lobes import grid_points as lobe_grid_points
 
 NAME = "sf_gabor"
 ALIASES: tuple[str, ...] = ()
@@ -84,13 +75,9 @@ def channels(grey: np.ndarray) -> np.ndarray:
     return np.concatenate([np.maximum(g, 0.0), np.maximum(-g, 0.0)])
 
 
-def grid_points(height: int = 117, width: int = 208, *, border: int = BORDER,
-                stride: int = STRIDE, eps: float = EPS, lobe_form: str = "reference") -> np.ndarray:
-    """``(N, 2) int64`` (row, col) of the descriptor centres, row-major.
-
-    Takes every parameter :func:`describe` takes, so one parameter set serves both.
-    """
-    return dense_grid(height, width, border, stride)
+#: ``grid_points(height=117, width=208, *, border=BORDER, stride=STRIDE, **describe_params)``:
+#: the ``(N, 2) int64`` (row, col) descriptor centres, row-major (:func:`lobes.grid_points`).
+grid_points = functools.partial(lobe_grid_points, border=BORDER, stride=STRIDE)
 
 
 def describe(frames: np.ndarray, *, border: int = BORDER, stride: int = STRIDE, eps: float = EPS,
@@ -108,11 +95,5 @@ def describe(frames: np.ndarray, *, border: int = BORDER, stride: int = STRIDE, 
     -------
     ``(N, 136) float32``, rows of unit L2 norm (or zero), ``N`` as in the module docstring.
     """
-    from edge.frames import to_grey
-
-    frames = check_frames(frames, WINDOW, "sf_gabor")
-    rows = grid_axis(frames.shape[1], border, stride)
-    cols = grid_axis(frames.shape[2], border, stride)
-    grey = to_grey(frames[0]).astype(np.float64)
-    pooled = pool(channels(grey), pooling_lobes(form=lobe_form), rows, cols)
-    return normalise_rows(pooled, eps)
+    return lobe_descriptors(frames, NAME, WINDOW, lambda grey: channels(grey[0]), border=border,
+                            stride=stride, eps=eps, lobe_form=lobe_form)

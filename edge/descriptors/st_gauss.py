@@ -19,9 +19,8 @@ On the greyscale stack (ITU-R 601 luma, rounded, 0..255) of a window of
 For the first and last frames of a pass, cut the window with
 :func:`edge.descriptors.temporal.pad_window` (symmetric by default).
 
-Output shape: ``(N, 136)`` with ``N = n(H) * n(W)``,
-``n(S) = floor((S - border - 2) / stride) - ceil(border / stride) + 1``
-(33 x 63 = 2079 on 117 x 208 with border 9, stride 3).
+Output shape: ``(N, 136)``, ``N`` as for every lobe-pooled method
+(:mod:`edge.descriptors.lobes`): 33 x 63 = 2079 on 117 x 208 with border 9, stride 3.
 
 Departures from the paper
 -------------------------
@@ -32,17 +31,18 @@ Departures from the paper
   voting" is, as in the reference, the 8 ``cos^9`` azimuth channels.
 - The paper's derivative-of-Gaussian masks are the reference's odd Gabor
   (its L1 scaling cancels in the L2 normalisation).
-- Lobes with the reference's 4th powers (``lobe_form="paper"`` gives Eq. 2);
-  flat patches (``||d|| < eps``) give all-zero descriptors; row-major grid order.
+- Those of every lobe-pooled method (:mod:`edge.descriptors.lobes`): the
+  reference's 4th-power lobes, zero rows for flat patches, row-major grid order.
 
 References
 ----------
-Rivera-Rubio, Alexiou, Bharath, "Appearance-based indoor localization: a
-comparison of patch descriptor performance", Pattern Recognition Letters
-(2015), Sec. 3.2.2 (ST_GAUSS).
+Rivera-Rubio, Alexiou, Bharath, Pattern Recognition Letters (2015),
+Sec. 3.2.2 (ST_GAUSS); docs/METHOD.md, "Descriptors".
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -53,15 +53,8 @@ from edge.descriptors.filters import (
     gaussian_taps,
     odd_gabor,
 )
-from edge.descriptors.lobes import (
-    N_LOBES,
-    check_frames,
-    dense_grid,
-    grid_axis,
-    normalise_rows,
-    pool,
-    pooling_lobes,
-)
+from edge.descriptors.lobes import N_LOBES, lobe_descriptors
+from edge.descriptors.lobes import grid_points as lobe_grid_points
 
 NAME = "st_gauss"
 ALIASES: tuple[str, ...] = ()
@@ -98,13 +91,9 @@ def channels(grey: np.ndarray) -> np.ndarray:
     return fir_valid(per_frame, smoothing_taps(), axis=0)[0]
 
 
-def grid_points(height: int = 117, width: int = 208, *, border: int = BORDER,
-                stride: int = STRIDE, eps: float = EPS, lobe_form: str = "reference") -> np.ndarray:
-    """``(N, 2) int64`` (row, col) of the descriptor centres, row-major.
-
-    Takes every parameter :func:`describe` takes, so one parameter set serves both.
-    """
-    return dense_grid(height, width, border, stride)
+#: ``grid_points(height=117, width=208, *, border=BORDER, stride=STRIDE, **describe_params)``:
+#: the ``(N, 2) int64`` (row, col) descriptor centres, row-major (:func:`lobes.grid_points`).
+grid_points = functools.partial(lobe_grid_points, border=BORDER, stride=STRIDE)
 
 
 def describe(frames: np.ndarray, *, border: int = BORDER, stride: int = STRIDE, eps: float = EPS,
@@ -122,10 +111,5 @@ def describe(frames: np.ndarray, *, border: int = BORDER, stride: int = STRIDE, 
     -------
     ``(N, 136) float32``, rows of unit L2 norm (or zero).
     """
-    from edge.frames import to_grey
-
-    frames = check_frames(frames, WINDOW, "st_gauss")
-    rows = grid_axis(frames.shape[1], border, stride)
-    cols = grid_axis(frames.shape[2], border, stride)
-    grey = to_grey(frames).astype(np.float64)
-    return normalise_rows(pool(channels(grey), pooling_lobes(form=lobe_form), rows, cols), eps)
+    return lobe_descriptors(frames, NAME, WINDOW, channels, border=border, stride=stride,
+                            eps=eps, lobe_form=lobe_form)

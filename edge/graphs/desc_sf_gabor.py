@@ -23,10 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from edge.descriptors import sf_gabor as ref
-from edge.descriptors.lobes import LOBE_SIZE, grid_shape, pooling_lobes
 from edge.frames import THUMB_H, THUMB_W
 from edge.graphs import lobe_ops as ops
-from edge.graphs.builder import GraphBuilder
 
 
 def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORDER,
@@ -39,27 +37,13 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
         ``descriptors`` ``(N, 136) float32``; metadata ``method`` = ``sf_gabor``,
         ``dim``, ``window``, ``params`` (JSON), ``grid`` (``[rows, cols]``).
     """
-    from onnx import TensorProto
-
-    grid = grid_shape(height, width, border, stride)
-    lobes = pooling_lobes(form=lobe_form)
     bank = ref.gabor_bank()
-    fr = bank.shape[-1] // 2
-    in_rows, chan_rows = ops.axis_plan(height, border, stride, LOBE_SIZE // 2, fr)
-    in_cols, chan_cols = ops.axis_plan(width, border, stride, LOBE_SIZE // 2, fr)
-
-    g = GraphBuilder("sf_gabor")
-    frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
-    x = ops.grey(g, frames)  # (1, H, W)
-    x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)
+    g, x, plan = ops.start(ref, height, width, border=border, stride=stride, lobe_form=lobe_form,
+                           filter_radius=bank.shape[-1] // 2)  # x: (1, h', w')
     x = g.op("Unsqueeze", [x, g.const(np.array([0], np.int64), "axis0")])  # (1, 1, h', w')
     w = g.const(np.ascontiguousarray(bank[:, None, ::-1, ::-1], dtype=np.float32), "gabor")
     resp = g.op("Conv", [x, w], kernel_shape=list(bank.shape[-2:]))  # (1, 4, h, w)
     resp = g.op("Squeeze", [resp, g.const(np.array([0], np.int64), "axis0")])
     chans = g.op("Concat", [g.op("Relu", [resp]), g.op("Relu", [g.op("Neg", [resp])])], axis=0)
-    d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
-    d = ops.normalise(g, d, eps)
-    params = {"border": border, "stride": stride,
-              "eps": eps, "lobe_form": lobe_form}
-    return ops.finish(g, d, method="sf_gabor", dim=ref.DIM, window=ref.WINDOW, grid=grid,
-                      params=params, doc="SF_GABOR (edge.descriptors.sf_gabor)")
+    params = {"border": border, "stride": stride, "eps": eps, "lobe_form": lobe_form}
+    return ops.pooled(g, chans, ref, plan, stride=stride, eps=eps, params=params)

@@ -24,11 +24,9 @@ stream that keeps them between frames would do 1/11 of that work.
 from __future__ import annotations
 
 from edge.descriptors import st_gabor as ref
-from edge.descriptors.lobes import LOBE_SIZE, grid_shape, pooling_lobes
 from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W
 from edge.graphs import lobe_ops as ops
-from edge.graphs.builder import GraphBuilder
 
 
 def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORDER,
@@ -42,24 +40,15 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
         ``descriptors`` ``(N, 221) float32``; metadata ``method`` = ``st_gabor``,
         ``dim``, ``window``, ``params`` (JSON), ``grid`` (``[rows, cols]``).
     """
-    from onnx import TensorProto
-
     if undefined_azimuth not in ("zero", "bin0"):
         raise ConfigError(f"undefined_azimuth={undefined_azimuth!r}; choose 'zero' or 'bin0'")
-    grid = grid_shape(height, width, border, stride)
-    lobes = pooling_lobes(form=lobe_form)
     spatial, temporal, smooth = ref.spatial_taps(), ref.temporal_taps(), ref.smoothing_taps()
     fr = len(spatial) // 2
-    in_rows, chan_rows = ops.axis_plan(height, border, stride, LOBE_SIZE // 2, fr)
-    in_cols, chan_cols = ops.axis_plan(width, border, stride, LOBE_SIZE // 2, fr)
-    h, w = len(in_rows) - 2 * fr, len(in_cols) - 2 * fr
+    g, x, plan = ops.start(ref, height, width, border=border, stride=stride, lobe_form=lobe_form,
+                           filter_radius=fr)  # x: (19, h + 4, w + 4)
+    h, w = plan.h, plan.w
     n_smooth = len(smooth)
     s, a, c = n_smooth // 2, len(temporal) // 2, ref.WINDOW // 2
-
-    g = GraphBuilder("st_gabor")
-    frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
-    x = ops.grey(g, frames)  # (19, H, W)
-    x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)  # (19, h + 4, w + 4)
     inner = ops.slice_axis(g, ops.slice_axis(g, x, 1, fr, fr + h), 2, fr, fr + w)
     span = ops.slice_axis(g, inner, 0, c - s - a, c + s + a + 1)
     gt = ops.temporal_fir(g, span, temporal, (2 * (s + a) + 1, h, w))  # (11, h, w)
@@ -74,9 +63,6 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
     parts.append(ops.elevation_channels(g, gt, rho, m, shape, ref.N_ELEVATION, ref.POWER))
     # the temporal Gaussian over the 11 frames, then the 13 channels side by side
     chans = g.op("Concat", [ops.temporal_sum(g, p, smooth) for p in parts], axis=0)  # (13, h, w)
-    d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
-    d = ops.normalise(g, d, eps)
     params = {"border": border, "stride": stride, "eps": eps,
               "lobe_form": lobe_form, "undefined_azimuth": undefined_azimuth}
-    return ops.finish(g, d, method="st_gabor", dim=ref.DIM, window=ref.WINDOW, grid=grid,
-                      params=params, doc="ST_GABOR (edge.descriptors.st_gabor)")
+    return ops.pooled(g, chans, ref, plan, stride=stride, eps=eps, params=params)

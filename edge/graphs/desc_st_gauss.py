@@ -23,10 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from edge.descriptors import st_gauss as ref
-from edge.descriptors.lobes import LOBE_SIZE, grid_shape, pooling_lobes
 from edge.frames import THUMB_H, THUMB_W
 from edge.graphs import lobe_ops as ops
-from edge.graphs.builder import GraphBuilder
 
 
 def _derivative(g, x: str, kernel: np.ndarray, h: int, w: int) -> str:
@@ -56,30 +54,17 @@ def build(height: int = THUMB_H, width: int = THUMB_W, *, border: int = ref.BORD
         ``descriptors`` ``(N, 136) float32``; metadata ``method`` = ``st_gauss``,
         ``dim``, ``window``, ``params`` (JSON), ``grid`` (``[rows, cols]``).
     """
-    from onnx import TensorProto
-
-    grid = grid_shape(height, width, border, stride)
-    lobes = pooling_lobes(form=lobe_form)
     kernels = ref.derivative_kernels()
     smooth = ref.smoothing_taps()
     fr = kernels.shape[-1] // 2
-    in_rows, chan_rows = ops.axis_plan(height, border, stride, LOBE_SIZE // 2, fr)
-    in_cols, chan_cols = ops.axis_plan(width, border, stride, LOBE_SIZE // 2, fr)
+    g, x, plan = ops.start(ref, height, width, border=border, stride=stride, lobe_form=lobe_form,
+                           filter_radius=fr)  # x: (21, h + 4, w + 4)
     n_smooth = len(smooth)
-    h, w = len(in_rows) - 2 * fr, len(in_cols) - 2 * fr
-
-    g = GraphBuilder("st_gauss")
-    frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
-    x = ops.grey(g, frames)  # (21, H, W)
-    x = ops.take(g, ops.take(g, x, 1, in_rows), 2, in_cols)
+    h, w = plan.h, plan.w
     x = ops.temporal_fir(g, x, smooth, (ref.WINDOW, h + 2 * fr, w + 2 * fr))  # (11, h+4, w+4)
     gx, gy = (_derivative(g, x, k, h, w) for k in kernels)  # (11, h, w) each
     rho = ops.magnitude(g, gx, gy)
     parts = ops.azimuth_channels(g, gx, gy, rho, rho, (n_smooth, h, w), ref.N_CHANNELS, ref.POWER)
     chans = g.op("Concat", [ops.temporal_sum(g, p, smooth) for p in parts], axis=0)  # (8, h, w)
-    d = ops.pool(g, chans, ref.N_CHANNELS, lobes, stride, chan_rows, chan_cols)
-    d = ops.normalise(g, d, eps)
-    params = {"border": border, "stride": stride, "eps": eps,
-              "lobe_form": lobe_form}
-    return ops.finish(g, d, method="st_gauss", dim=ref.DIM, window=ref.WINDOW, grid=grid,
-                      params=params, doc="ST_GAUSS (edge.descriptors.st_gauss)")
+    params = {"border": border, "stride": stride, "eps": eps, "lobe_form": lobe_form}
+    return ops.pooled(g, chans, ref, plan, stride=stride, eps=eps, params=params)

@@ -18,17 +18,26 @@ and mirrors one function of the NumPy reference:
 - :func:`azimuth_channels`, :func:`elevation_channels`: the ``cos^9``
   orientation channels of ``edge.descriptors.filters``, without trigonometry;
 - :func:`normalise`: ``edge.descriptors.lobes.normalise_rows``;
-- :func:`finish`: output, metadata, checked model.
+- :func:`finish`: output, metadata, checked model;
+- :func:`start` and :func:`pooled`: the beginning (input, grey, span) and the
+  end (pooling, normalisation, :func:`finish`) that the three graphs share.
 """
 
 from __future__ import annotations
 
 import json
+from typing import NamedTuple
 
 import numpy as np
 
 from edge.descriptors.filters import tap_pairs
-from edge.descriptors.lobes import grid_axis, symmetric_indices
+from edge.descriptors.lobes import (
+    LOBE_SIZE,
+    grid_axis,
+    grid_shape,
+    pooling_lobes,
+    symmetric_indices,
+)
 from edge.frames import LUMA_WEIGHTS
 
 
@@ -188,6 +197,58 @@ def finish(g, d: str, *, method: str, dim: int, window: int, grid: tuple[int, in
         "grid": json.dumps(list(grid)),
     }
     return g.model(metadata=meta, doc=doc)
+
+
+# ---------------------------------------------------------------- the shared beginning and end
+class Plan(NamedTuple):
+    """What :func:`start` worked out for a lobe-pooled graph."""
+
+    grid: tuple[int, int]  #: ``(rows, cols)`` of the dense grid
+    lobes: np.ndarray  #: the ``(17, 11, 11)`` pooling lobes
+    chan_rows: np.ndarray | None  #: folds of the channel span (:func:`axis_plan`)
+    chan_cols: np.ndarray | None
+    h: int  #: rows of the channel span (the grey span less the filter's reach)
+    w: int  #: its columns
+
+
+def start(ref, height: int, width: int, *, border: int, stride: int, lobe_form: str,
+          filter_radius: int):
+    """The beginning of the graph of the lobe-pooled method module ``ref``.
+
+    Returns ``(g, x, plan)``: a :class:`~edge.graphs.builder.GraphBuilder`
+    with the input ``frames`` ``(ref.WINDOW, height, width, 3) uint8``; ``x``,
+    their grey levels ``(WINDOW, plan.h + 2 r, plan.w + 2 r)`` on the span
+    the grid's pooling needs, widened by the filter's reach ``r =
+    filter_radius`` and folded symmetrically past the frame; and the
+    :class:`Plan`.
+    """
+    from onnx import TensorProto
+
+    from edge.graphs.builder import GraphBuilder
+
+    grid = grid_shape(height, width, border, stride)
+    lobes = pooling_lobes(form=lobe_form)
+    in_rows, chan_rows = axis_plan(height, border, stride, LOBE_SIZE // 2, filter_radius)
+    in_cols, chan_cols = axis_plan(width, border, stride, LOBE_SIZE // 2, filter_radius)
+    g = GraphBuilder(ref.NAME)
+    frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
+    x = grey(g, frames)  # (WINDOW, H, W)
+    x = take(g, take(g, x, 1, in_rows), 2, in_cols)
+    plan = Plan(grid, lobes, chan_rows, chan_cols,
+                len(in_rows) - 2 * filter_radius, len(in_cols) - 2 * filter_radius)
+    return g, x, plan
+
+
+def pooled(g, chans: str, ref, plan: Plan, *, stride: int, eps: float, params: dict):
+    """The end of the graph: ``(C, h, w)`` channels -> the checked model.
+
+    The lobe pooling (:func:`pool`), the normalisation (:func:`normalise`)
+    and :func:`finish` with the module ``ref``'s ``NAME``, ``DIM`` and ``WINDOW``.
+    """
+    d = pool(g, chans, ref.N_CHANNELS, plan.lobes, stride, plan.chan_rows, plan.chan_cols)
+    d = normalise(g, d, eps)
+    return finish(g, d, method=ref.NAME, dim=ref.DIM, window=ref.WINDOW, grid=plan.grid,
+                  params=params, doc=f"{ref.NAME.upper()} ({ref.__name__})")
 
 
 # ---------------------------------------------------------------- orientation channels
