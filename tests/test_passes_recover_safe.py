@@ -626,3 +626,40 @@ def test_readers_refuse_a_damaged_wal_and_change_nothing(template, tmp_path, cap
     n = _check_outcome(path, before, rc, err, N)
     if damage != "truncated wal":
         assert n == N
+
+
+# -- space -----------------------------------------------------------------------
+
+
+def test_the_originals_are_kept_without_copying_them(template, tmp_path):
+    """pass.sqlite, its WAL and its index are kept as hard links to the originals (they are
+    replaced or removed, never written in place): keeping them needs no space."""
+    path = _copy(template, "interrupted", tmp_path)
+    inodes = {n: (path / n).stat().st_ino for n in ("pass.sqlite", "pass.sqlite-wal",
+                                                    "pass.sqlite-shm")}
+    before = _snapshot(path)
+    assert recover_pass(path)["exit_status"] == 0
+    for name, ino in inodes.items():
+        kept = path / f"{name}.orig"
+        assert kept.stat().st_ino == ino and kept.read_bytes() == before[name]
+    assert (path / "pass.sqlite").stat().st_ino != inodes["pass.sqlite"]
+
+
+def test_a_full_disk_says_how_much_space_recovery_needs(template, tmp_path, monkeypatch, capsys):
+    import edge.passes.recover as rec
+
+    path = _copy(template, "interrupted", tmp_path)
+    before = _snapshot(path)
+
+    def full(self, *args, **kwargs):
+        raise sqlite3.OperationalError("database or disk is full")
+
+    monkeypatch.setattr(rec._Recovery, "_write_db", full)
+    rc, out, err = _recover_cli(path, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 1 and len(lines) == 1 and lines[0].startswith(f"edge: error: {path}: the disk is full")
+    need = (path / "pass.sqlite").stat().st_size + (path / "pass.sqlite-wal").stat().st_size
+    assert f"needs about {(need + 65536) / 1024:.0f} kB free" in lines[0]
+    assert "no file was changed" in lines[0]
+    assert _snapshot(path) == before
+    assert not list(path.glob(".*.tmp*"))

@@ -35,6 +35,7 @@ produced it raises :class:`~edge.errors.PassError` and changes nothing.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -90,9 +91,14 @@ def recover_pass(path) -> dict:
             notes.append(f"an interrupted earlier recovery was rolled back ({JOURNAL_NAME})")
         for stale in directory.glob(".recover-*"):
             shutil.rmtree(stale, ignore_errors=True)
-        work = Path(tempfile.mkdtemp(prefix=".recover-", dir=directory))
+        work = _work_dir(directory)
         try:
             report = _Recovery(directory, work).run()
+        except (OSError, sqlite3.Error) as exc:
+            full = _out_of_space(directory, exc)
+            if full is not None:
+                raise full from exc
+            raise
         finally:
             shutil.rmtree(work, ignore_errors=True)
         report["notes"] = notes + report["notes"]
@@ -593,12 +599,18 @@ class _Recovery:
             conn.close()
 
     def _keep_originals(self, cuts: dict, kept_files: list) -> dict:
-        """Copy what will change to ``.orig`` files (fsynced); return the journal's entries."""
+        """Keep what will change as ``.orig`` files (fsynced); return the journal's entries.
+
+        The database, its WAL and its index are kept as hard links to the
+        originals (they are replaced or removed, never written in place), so
+        keeping them costs no space; on a filesystem without hard links they
+        are copied.
+        """
         entries = {"copies": [], "tails": []}
         for live in (self.db, self.wal, self.shm):
             if live.exists():
                 orig = _unique(live.with_name(live.name + ".orig"))
-                _copy_synced(live, orig)
+                _keep_synced(live, orig)
                 entries["copies"].append([live.name, orig.name])
                 kept_files.append(orig.name)
         for name, (end, size) in cuts.items():
@@ -653,6 +665,64 @@ def _unique(path: Path) -> Path:
     while path.with_name(f"{path.name}.{n}").exists():
         n += 1
     return path.with_name(f"{path.name}.{n}")
+
+
+def _keep_synced(src: Path, dst: Path) -> None:
+    """``dst`` holds ``src``'s bytes, on the disk: a hard link where the filesystem has them."""
+    try:
+        os.link(src, dst)
+    except OSError as exc:
+        if exc.errno in (errno.EEXIST, errno.ENOENT, errno.ENOSPC, errno.EROFS, errno.EACCES):
+            raise
+        _copy_synced(src, dst)
+        return
+    fd = os.open(dst, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _work_dir(directory: Path) -> Path:
+    """Where the database and its WAL are copied to be read by SQLite: the system's
+    temporary folder (off the pass's filesystem, which may be full), else the pass."""
+    try:
+        return Path(tempfile.mkdtemp(prefix="edge-recover-"))
+    except OSError:
+        return Path(tempfile.mkdtemp(prefix=".recover-", dir=directory))
+
+
+def space_needed(directory: Path) -> int:
+    """About how many bytes ``edge pass recover`` writes on the pass's filesystem: the new
+    ``pass.sqlite`` (at most the database and its WAL together) and the journal."""
+    total = 64 * 1024
+    for name in (DB_NAME, DB_NAME + WAL_SUFFIX):
+        try:
+            total += (directory / name).stat().st_size
+        except OSError:
+            pass
+    return total
+
+
+def _out_of_space(directory: Path, exc: BaseException) -> PassError | None:
+    """A :class:`PassError` saying how much space recovery needs, if ``exc`` is a full disk."""
+    full = (isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)) or (
+        isinstance(exc, sqlite3.Error) and (
+            (getattr(exc, "sqlite_errorcode", 0) or 0) & 0xFF == 13 or "disk is full" in str(exc)))
+    if not full:
+        return None
+    try:
+        st = os.statvfs(directory)
+        free = f"{st.f_bavail * st.f_frsize / 1024:.0f} kB are free"
+    except OSError:
+        free = "the free space is unknown"
+    return PassError(
+        f"{directory}: the disk is full ({exc.strerror if isinstance(exc, OSError) else exc}); "
+        f"edge pass recover needs about {space_needed(directory) / 1024:.0f} kB free on the "
+        f"pass's filesystem (a new {DB_NAME} is written beside the old one, which is kept), "
+        f"{free}; free some space (df -h) and run again ("
+        + ("the next run restores the originals first, from " + JOURNAL_NAME
+           if (directory / JOURNAL_NAME).exists() else "no file was changed") + ")")
 
 
 def _copy_synced(src: Path, dst: Path) -> None:

@@ -8,6 +8,7 @@ which both :class:`~edge.passes.writer.PassWriter` and
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import os
@@ -214,7 +215,9 @@ def finalise(conn: sqlite3.Connection, positions: np.ndarray | None, extra_meta:
         write_meta(conn, fields)
         conn.execute("COMMIT")
     except BaseException:
-        conn.execute("ROLLBACK")
+        # SQLite may have rolled back already (a full disk): its error is the one to report
+        with contextlib.suppress(sqlite3.Error):
+            conn.execute("ROLLBACK")
         raise
     try:  # one self-contained file; needs a moment without readers, else stays WAL (still valid)
         conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")

@@ -17,6 +17,7 @@ batch past the last committed frame are cut off by ``edge pass recover``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -291,7 +292,9 @@ class PassWriter:
             write_meta(c, self._meta)
             c.execute("COMMIT")
         except BaseException:
-            c.execute("ROLLBACK")
+            # SQLite may have rolled back already (a full disk): its error is the one to report
+            with contextlib.suppress(sqlite3.Error):
+                c.execute("ROLLBACK")
             raise
         self._committed = self._n
         self._frames_base, self._thumbs_base = self._frames_end, self._thumbs_end
