@@ -14,12 +14,7 @@ import math
 
 import numpy as np
 
-from edge.descriptors.gradients import (
-    check_window,
-    l2_normalise,
-    patch_grid_points,
-    patch_grid_shape,
-)
+from edge.descriptors import gradients as shared
 from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W, to_grey
 
@@ -62,9 +57,9 @@ def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
                bin_size: int = BIN_SIZE) -> tuple[int, int]:
     """``(rows, cols)`` of the descriptor grid: ``(L - bin_size * 3 - 1) // step + 1`` per side."""
     frame = bin_size * (N_BINS - 1) + 1
-    return patch_grid_shape(height, width, step, frame,
-                            f"dense SIFT descriptor ({frame} x {frame} px with bin_size "
-                            f"{bin_size}); use larger frames or a smaller bin size")
+    what = (f"dense SIFT descriptor ({frame} x {frame} px with bin_size {bin_size}); "
+            "use larger frames or a smaller bin size")
+    return shared.patch_grid_shape(height, width, step, frame, what)
 
 
 def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
@@ -75,7 +70,7 @@ def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
     (VLFeat's keypoint ``x``, ``y`` swapped into (row, col)).
     """
     rows, cols = grid_shape(height, width, step, bin_size)
-    return patch_grid_points(rows, cols, step, bin_size * (N_BINS - 1) + 1)
+    return shared.patch_grid_points(rows, cols, step, bin_size * (N_BINS - 1) + 1)
 
 
 def gaussian_taps(sigma: float) -> np.ndarray:
@@ -230,7 +225,8 @@ def describe(frames: np.ndarray, step: int = STEP, bin_size: int = BIN_SIZE,
            a comparison of patch descriptor performance", Pattern Recognit. Lett. 2015.
     """
     check_params(step, bin_size, smooth, window_size, clip, min_mass)
-    frames = check_window(frames, WINDOW, "dense SIFT", "pass one RGB thumbnail as frames[None]")
+    frames = shared.check_window(frames, WINDOW, "dense SIFT",
+                                 "pass one RGB thumbnail as frames[None]")
     h, w = frames.shape[1:3]
     rows, cols = grid_shape(h, w, step, bin_size)
     grey = to_grey(frames[WINDOW // 2])
@@ -249,9 +245,9 @@ def describe(frames: np.ndarray, step: int = STEP, bin_size: int = BIN_SIZE,
     if min_mass > 0:
         mass = desc.sum(axis=1, keepdims=True) / np.float32((bin_size * (N_BINS - 1) + 1) ** 2)
         desc = np.where(mass < np.float32(min_mass), np.float32(0), desc)
-    desc = l2_normalise(desc, _EPS_F)
+    desc = shared.l2_normalise(desc, _EPS_F)
     if clip is not None:
-        desc = l2_normalise(np.minimum(desc, np.float32(clip)), _EPS_F)
+        desc = shared.l2_normalise(np.minimum(desc, np.float32(clip)), _EPS_F)
     if matlab_cap:
         desc = np.minimum(np.float32(512) * desc, np.float32(255))
-    return l2_normalise(desc, 1e-12)
+    return shared.l2_normalise(desc, 1e-12)

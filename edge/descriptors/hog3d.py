@@ -18,12 +18,7 @@ import math
 
 import numpy as np
 
-from edge.descriptors.gradients import (
-    check_window,
-    l2_normalise,
-    patch_grid_points,
-    patch_grid_shape,
-)
+from edge.descriptors import gradients as shared
 from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W, to_grey
 
@@ -81,9 +76,9 @@ def grid_shape(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
                subblock_size: int = SUBBLOCK_SIZE) -> tuple[int, int]:
     """``(rows, cols)`` of the dense grid: ``(L - patch_size) // step + 1`` per side."""
     p = patch_size(subblock_size)
-    return patch_grid_shape(height, width, step, p,
-                            f"HOG3D patch ({p} x {p} px with subblock_size {subblock_size}); "
-                            "use larger frames or smaller sub-blocks")
+    what = (f"HOG3D patch ({p} x {p} px with subblock_size {subblock_size}); "
+            "use larger frames or smaller sub-blocks")
+    return shared.patch_grid_shape(height, width, step, p, what)
 
 
 def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
@@ -91,7 +86,7 @@ def grid_points(height: int = THUMB_H, width: int = THUMB_W, step: int = STEP,
     """``(N, 2) float64`` (row, col) patch centres, 0-based, row-major:
     ``(step * i + (patch - 1) / 2, step * j + (patch - 1) / 2)``."""
     rows, cols = grid_shape(height, width, step, subblock_size)
-    return patch_grid_points(rows, cols, step, patch_size(subblock_size))
+    return shared.patch_grid_points(rows, cols, step, patch_size(subblock_size))
 
 
 def gradients(grey: np.ndarray) -> np.ndarray:
@@ -193,8 +188,8 @@ def describe(frames: np.ndarray, step: int = STEP,
            a comparison of patch descriptor performance", Pattern Recognit. Lett. 2015.
     """
     check_params(step, subblock_size)
-    frames = check_window(frames, WINDOW, "HOG3D", f"pass {WINDOW} consecutive RGB thumbnails "
-                          "(replicate at pass ends)")
+    frames = shared.check_window(frames, WINDOW, "HOG3D", f"pass {WINDOW} consecutive RGB "
+                                 "thumbnails (replicate at pass ends)")
     h, w = frames.shape[1:3]
     rows, cols = grid_shape(h, w, step, subblock_size)
     s = subblock_size
@@ -213,4 +208,4 @@ def describe(frames: np.ndarray, step: int = STEP,
         for cx in range(XY_CELLS):  # (step * i + cy * cell, step * j + cx * cell)
             block = cells[:, :, cy * cell::step, cx * cell::step][:, :, :rows, :cols]
             out[:, :, cy, cx] = block.transpose(2, 3, 1, 0)
-    return l2_normalise(out.reshape(rows * cols, DIM), _EPS)
+    return shared.l2_normalise(out.reshape(rows * cols, DIM), _EPS)

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from edge.descriptors.gradients import check_window, l2_normalise
+from edge.descriptors import gradients as shared
 from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W
 
@@ -105,8 +105,8 @@ def describe(frames: np.ndarray, absolute: bool = False,
     .. [1] J. Rivera-Rubio, I. Alexiou, A. A. Bharath, "Appearance-based indoor localization:
            a comparison of patch descriptor performance", Pattern Recognit. Lett. 2015.
     """
-    frames = check_window(frames, WINDOW, "LW_COLOR", "pass three consecutive RGB thumbnails",
-                          min_side=2)
+    frames = shared.check_window(frames, WINDOW, "LW_COLOR",
+                                 "pass three consecutive RGB thumbnails", min_side=2)
     if not isinstance(absolute, bool) or not isinstance(normalise_kernels, bool):
         raise ConfigError(
             f"LW_COLOR absolute and normalise_kernels must be True or False, got "
@@ -117,4 +117,4 @@ def describe(frames: np.ndarray, absolute: bool = False,
     if absolute:
         d = np.abs(d)
     k = pooling_kernels(h, w, normalise_kernels).reshape(16, h * w)
-    return l2_normalise((d @ k.T).reshape(1, DIM).astype(np.float32), 1e-12)
+    return shared.l2_normalise((d @ k.T).reshape(1, DIM).astype(np.float32), 1e-12)
