@@ -17,6 +17,7 @@ from edge.hardware.gpio_mock import ClockedMockFactory
 from edge.hardware.wheel_gpio import GpioWheel
 from edge.passes import open_pass
 from edge.synth import true_positions
+from edge.synth.devices import synthetic_devices
 from edge.synth.wheel import METRES_PER_TICK
 
 
@@ -33,8 +34,13 @@ def synthetic_cfg(tmp_path, **extra):
     return from_dict(data)
 
 
+def synthetic_recorder(cfg, tmp_path):
+    """A recorder of the synthetic world, its devices built by edge.synth as edge record builds them."""
+    return Recorder(cfg, devices=synthetic_devices(cfg), out=open(tmp_path / "log", "w"))
+
+
 def test_synthetic_world_through_mock_pins_matches_truth(tmp_path):
-    rec = Recorder(synthetic_cfg(tmp_path), out=open(tmp_path / "log", "w"))
+    rec = synthetic_recorder(synthetic_cfg(tmp_path), tmp_path)
     (path,) = rec.run()
     p = open_pass(path)
     truth = true_positions(path)
@@ -52,7 +58,7 @@ def test_synthetic_world_through_mock_pins_matches_truth(tmp_path):
 
 def test_ground_truth_within_wheel_specification_with_scale_error(tmp_path):
     # a wheel 4 % large: ground truth is off by at most 5 % of the distance plus one tick
-    rec = Recorder(synthetic_cfg(tmp_path, synthetic={"wheel_scale_error": 0.04}), out=open(tmp_path / "log", "w"))
+    rec = synthetic_recorder(synthetic_cfg(tmp_path, synthetic={"wheel_scale_error": 0.04}), tmp_path)
     (path,) = rec.run()
     p = open_pass(path)
     truth = true_positions(path)
@@ -62,8 +68,7 @@ def test_ground_truth_within_wheel_specification_with_scale_error(tmp_path):
 
 
 def test_bouncing_contacts_do_not_change_ground_truth(tmp_path):
-    cfg = synthetic_cfg(tmp_path)
-    rec = Recorder(cfg, out=open(tmp_path / "log", "w"))
+    rec = synthetic_recorder(synthetic_cfg(tmp_path), tmp_path)
     rec.devices.simulation.bounce, rec.devices.simulation.bounce_every = 3, 2  # chatter on every 2nd edge
     (path,) = rec.run()
     p = open_pass(path)

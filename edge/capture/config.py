@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from edge.errors import ConfigError
+from edge.routes import NAME_MAX, check_name, route_name, route_number
 
 MODES = ("warn", "refuse", "off")
 PIN_KEYS = ("pin_a", "pin_b", "button_pin", "led_pin")
@@ -43,39 +44,6 @@ MAX_BCM = 53
 #: (``BOARD11``, ``J8:11``, ``P1:11``) or a wiringPi number (``WPI0``).
 _PIN = re.compile(r"^(?:(?P<prefix>GPIO|BCM|BOARD|WPI)?(?P<number>\d+)|(?P<header>[A-Z][A-Z0-9]*):(?P<hpin>\d+))$",
                   re.IGNORECASE)
-
-#: A route or pass name: a safe single path component.
-NAME_MAX = 64
-_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
-
-
-def check_name(what: str, value, advice: str = "", max_length: int = NAME_MAX) -> str:
-    """``value`` if it is a safe name for a route or pass (one path component), else ConfigError.
-
-    Allowed: letters, digits, ``_``, ``-`` and ``.`` (not first), no ``..``,
-    1 to ``max_length`` characters.  ``what`` names the setting (``--route``,
-    ``[output] route``) in the message; ``advice`` is appended to it.
-    """
-    text = value if isinstance(value, str) else None
-    problem = None
-    if text is None:
-        problem = "expected a string"
-    elif not text:
-        problem = "it is empty"
-    elif len(text) > max_length:
-        problem = f"it is {len(text)} characters long (at most {max_length})"
-    elif "/" in text or "\\" in text:
-        problem = "it contains a path separator"
-    elif ".." in text:
-        problem = "it contains '..'"
-    elif not _NAME.fullmatch(text):
-        problem = "use letters, digits, '_', '-' and '.' (not first) only"
-    if problem:
-        shown = f"{what} {value!r}" if what.startswith("--") else f"{what} = {value!r}"
-        raise ConfigError(f"{shown} is not a valid name: {problem}; a name becomes a "
-                          f"file name, e.g. C1 or corridor-2{'; ' + advice if advice else ''}")
-    return text
-
 
 def canonical_pin(value: str) -> str:
     """A comparable form of a pin name: ``17``, ``"BCM17"`` and ``"GPIO17"`` are all ``"GPIO17"``."""
@@ -199,7 +167,7 @@ class ControlConfig:
 
 @dataclass
 class SyntheticConfig:
-    corridor: int = 1
+    corridor: int = 0  # the synthetic world's corridor, from 1; 0: the route's (C<n>), else 1
     length_m: float = 20.0
     seed: int = 0
     width: int = 208
@@ -337,7 +305,26 @@ def _check(cfg: RecordConfig, source: str) -> None:
     check_name(f"{source}: [output] name (with route {cfg.output.route!r})", example,
                "the name may hold {route}, {time} and {n} and safe characters around them",
                max_length=2 * NAME_MAX)
+    if cfg.camera.backend == "synthetic":
+        synthetic_corridor(cfg, source)
     _check_pins(cfg, source)
+
+
+def synthetic_corridor(cfg: RecordConfig, source: str = "configuration") -> int:
+    """The synthetic world's corridor (from 1) that ``[camera] backend = "synthetic"`` walks.
+
+    ``[synthetic] corridor``, or, when it is 0 (the default), the number of
+    a corridor route ``[output] route = "C<n>"`` (else corridor 1): so
+    ``edge record --camera synthetic --route C2`` walks the world's ``C2``.
+    A corridor that contradicts a ``C<n>`` route is a ConfigError.
+    """
+    named = route_number(cfg.output.route)
+    corridor = cfg.synthetic.corridor
+    if corridor and named is not None and named != corridor:
+        raise ConfigError(f"{source}: [synthetic] corridor = {corridor} but [output] route = "
+                          f"{cfg.output.route!r} is the world's {route_name(named)}; set corridor = "
+                          f"{named} or 0 (the route's), or name the route {route_name(corridor)}")
+    return corridor or named or 1
 
 
 def _span(low, high) -> str:
@@ -368,7 +355,7 @@ _RANGES = (
     ("checks", "wheel_idle_s", 0.001, math.inf),
     ("checks", "stall_s", 0.001, math.inf),
     ("control", "max_seconds", 0.0, math.inf),
-    ("synthetic", "corridor", 1, 99),
+    ("synthetic", "corridor", 0, 99),
     ("synthetic", "length_m", 3.0, 500.0),
     ("synthetic", "seed", 0, 2**31 - 1),
     ("synthetic", "width", 16, 4096),

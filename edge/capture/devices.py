@@ -1,13 +1,14 @@
 """Devices from configuration: the camera, wheel and IMU backends ``edge record`` uses.
 
 The backend is chosen by configuration (``[camera] backend``, ``[wheel]
-backend``, ``[imu]``), never by whether a test is running.  The
-``synthetic`` camera renders a corridor of the synthetic world
-(:mod:`edge.synth`) on a :class:`~edge.hardware.clock.ManualClock`; with it,
-``[wheel] backend = "gpio"`` and ``pin_factory = "mock"`` give gpiozero mock
-pins driven edge by edge from the simulated wheel
-(:class:`~edge.hardware.gpio_mock.QuadratureDriver`), so the real GPIO
-decoding path records the pass.
+backend``, ``[imu]``), never by whether a test is running.
+
+The ``synthetic`` camera is not made here: the synthetic world sits above
+the capture layer and builds its devices itself
+(:func:`edge.synth.devices.synthetic_devices`: a pass of the world on a
+:class:`~edge.hardware.clock.ManualClock`, its wheel driving gpiozero mock
+pins of a real :class:`~edge.hardware.wheel_gpio.GpioWheel`); ``edge
+record`` hands them to the :class:`~edge.capture.recorder.Recorder`.
 """
 
 from __future__ import annotations
@@ -16,14 +17,23 @@ import math
 from dataclasses import dataclass, field
 
 from edge.capture.config import RecordConfig
-from edge.errors import ConfigError, HardwareError
+from edge.errors import ConfigError
 from edge.hardware.base import Camera, WheelEncoder
-from edge.hardware.clock import Clock, ManualClock, SystemClock
+from edge.hardware.clock import Clock, SystemClock
+
+_SYNTHETIC = ("the synthetic world's devices are built by edge.synth.devices.synthetic_devices(cfg) "
+              "and handed to the recorder (Recorder(cfg, devices=...)); edge record does this")
 
 
 @dataclass
 class Devices:
-    """What one recording uses; ``meta`` goes into the pass, ``true_positions`` for simulations."""
+    """What one recording uses.
+
+    ``meta`` goes into the pass; ``simulation`` (an object with ``start()``,
+    e.g. a :class:`~edge.hardware.gpio_mock.QuadratureDriver`) is started
+    with the devices; a camera with ``true_positions`` (a simulation) has
+    them saved in the pass (:mod:`edge.capture.truth`).
+    """
 
     clock: Clock
     camera: Camera
@@ -87,7 +97,7 @@ def _make_camera(cfg: RecordConfig, clock: Clock) -> Camera:
         from edge.hardware.camera_mock import MockCamera
 
         return MockCamera(c.frames or None, c.fps, c.width, c.height, clock=clock)
-    raise ConfigError(f"[camera] backend = {c.backend!r} is made by the synthetic world, not here")
+    raise ConfigError(f"[camera] backend = {c.backend!r}: {_SYNTHETIC}")
 
 
 def make_wheel(cfg: RecordConfig, clock: Clock, pin_factory=None) -> WheelEncoder:
@@ -120,61 +130,10 @@ def make_imu(cfg: RecordConfig, clock: Clock):
     return open_imu(i.model, i.bus, i.address or None, rate_hz=i.rate_hz, clock=clock, mock=i.mock)
 
 
-def _synthetic(cfg: RecordConfig, pin_factory=None) -> Devices:
-    import numpy as np
-
-    from edge.hardware.gpio_mock import ClockedMockFactory, QuadratureDriver
-    from edge.synth.camera import SyntheticCamera
-    from edge.synth.motion import frame_times, walk
-    from edge.synth.profiles import PROFILES
-    from edge.synth.scene import build_scene
-    from edge.synth.wheel import METRES_PER_TICK, SimulatedWheel
-    from edge.synth.world import build_corridor, pass_conditions
-
-    s = cfg.synthetic
-    if cfg.wheel.backend != "gpio" or cfg.wheel.pin_factory not in ("", "mock"):
-        raise ConfigError("[camera] backend = 'synthetic' drives mock GPIO pins: set [wheel] "
-                          "backend = 'gpio' and pin_factory = 'mock'")
-    profile = PROFILES[s.profile]
-    rng = np.random.default_rng(np.random.SeedSequence([s.seed, 7919, s.corridor]))
-    spec = build_corridor(s.corridor, s.length_m, s.seed)
-    traj = walk(spec.length, profile, rng)
-    cond = pass_conditions(spec, 0, s.seed, traj.duration, traj.position)
-    scene = build_scene(spec, cond)
-    fps = float(rng.uniform(*profile.fps))
-    captures = frame_times(traj.duration, fps, rng)
-    t0 = 1000.0
-    clock = ManualClock(start=t0 - 0.5)  # half a second of standing still before the walk
-    sim = SimulatedWheel(traj.t, traj.z, clock, t0, s.wheel_scale_error)
-    camera = SyntheticCamera(scene, traj, profile, clock, s.width, s.height, fps, captures, s.stride, rng, t0=t0)
-    factory = pin_factory if pin_factory is not None else ClockedMockFactory(clock)
-    wheel = make_wheel(cfg, clock, factory)
-    # the simulated encoder idles at 00; a pulled-up input would read 11 until driven
-    pa, pb = (_mock_pin(factory, key, getattr(cfg.wheel, key)) for key in ("pin_a", "pin_b"))
-    wheel.pull = "down"
-    times, states = sim.quadrature()
-    driver = QuadratureDriver(clock, pa, pb, times, states)
-    meta = {"camera_backend": "synthetic", "synthetic": {"seed": s.seed, "corridor": s.corridor,
-            "length_m": spec.length, "lighting": cond.lighting,
-            "wheel_scale_error": s.wheel_scale_error}}
-    return Devices(clock, camera, wheel, None, METRES_PER_TICK, meta, simulation=driver)
-
-
-def _mock_pin(factory, key: str, name: str):
-    """The mock pin ``name`` of ``[wheel] key``; HardwareError naming both when gpiozero refuses it."""
-    from edge.hardware.wheel_gpio import describe_gpio_error
-
-    try:
-        return factory.pin(name)
-    except Exception as exc:  # gpiozero's PinInvalidPin and friends
-        raise HardwareError(f"[wheel] {key} = {name!r}: the simulated wheel cannot drive this pin "
-                            f"({describe_gpio_error(exc)}); give a BCM number such as 17") from exc
-
-
 def open_devices(cfg: RecordConfig, clock: Clock | None = None, pin_factory=None) -> Devices:
-    """Build (not yet open) the devices ``cfg`` names."""
+    """Build (not yet open) the devices ``cfg`` names (not the synthetic world's: see the module docstring)."""
     if cfg.camera.backend == "synthetic":
-        return _synthetic(cfg, pin_factory)
+        raise ConfigError(f"[camera] backend = 'synthetic': {_SYNTHETIC}")
     clock = clock if clock is not None else SystemClock()
     camera = make_camera(cfg, clock)
     wheel = make_wheel(cfg, clock, pin_factory)

@@ -20,19 +20,21 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from edge.atomic import atomic_path
 from edge.capture.checks import Monitor
-from edge.capture.config import NAME_MAX, RecordConfig, check_name
+from edge.capture.config import RecordConfig
 from edge.capture.control import Control
 from edge.capture.devices import Devices, open_devices, pin_factory_for
 from edge.capture.loop import RecordingStatus, record
 from edge.capture.sdnotify import Notifier
 from edge.capture.status import Speedometer, status_line
+from edge.capture.truth import save_true_positions
 from edge.errors import ConfigError, EdgeError, HardwareError, PassError
 from edge.hardware.base import Camera, WheelEdge, WheelEncoder
 from edge.hardware.clock import StepDetector
+from edge.routes import NAME_MAX, check_name
 
 
 class _Since(Camera):
@@ -75,6 +77,29 @@ class _Relative(WheelEncoder):
         for e in out:
             self.speed.add(e.t_mono, e.ticks)
         return out
+
+
+@dataclass
+class _PassRun:
+    """What one pass's stages share while it is recorded.
+
+    ``path`` the pass directory; ``mpt`` metres per tick (``None``: no wheel);
+    ``start`` monotonic s at its start; ``tty`` whether status lines redraw
+    one terminal line; ``wheel`` the wheel counted from the pass's start;
+    ``next_status`` monotonic s of the next status line; ``prints`` status
+    lines so far; ``stop`` why it was stopped (``None``: not stopped).
+    """
+
+    path: Path
+    mpt: float | None
+    start: float
+    tty: bool
+    speed: Speedometer = field(default_factory=Speedometer)
+    status: RecordingStatus = field(default_factory=RecordingStatus)
+    wheel: WheelEncoder | None = None
+    next_status: float | None = None
+    prints: int = 0
+    stop: str | None = None
 
 
 def read_calibration(path: Path) -> float | None:
@@ -234,105 +259,139 @@ class Recorder:
         }
 
     def _record_one(self, info, mpt, monitor: Monitor, control: Control) -> Path:
+        """Record one pass into a new directory (``_pass_path``); returns its path.
+
+        Stages: begin (state, status line, LED), record through the loop
+        with camera restarts, finish the pass's meta (and a simulation's
+        true positions), report.  ``mpt`` is metres per wheel tick (``None``:
+        no wheel).  Raises HardwareError after finalising the pass when the
+        camera failed for good or a check stopped it.
+        """
         from edge.passes import PassWriter
 
-        d, cfg = self.devices, self.cfg
-        path = self._pass_path()
-        speed = Speedometer()
-        wheel = _Relative(d.wheel, d.wheel.ticks, speed)
-        status = RecordingStatus()
-        steps = StepDetector(cfg.clock.step_threshold_s)
-        interval = cfg.control.status_interval_s
-        tty = hasattr(self.out, "isatty") and self.out.isatty()
-        state = {"next": None, "prints": 0, "stop": None}
-        start = self.clock.monotonic()
+        run = self._begin(mpt, monitor, control)
+        with PassWriter(run.path, self._meta(info, mpt), jpeg_quality=self.cfg.output.jpeg_quality,
+                        durable=self.cfg.output.durable) as writer:
+            writer.add_wheel(self.clock.monotonic(), 0)  # the zero reading anchors the route origin
+            failure = self._record_loop(run, writer, monitor, control)
+            if run.tty:
+                print(file=self.out)
+            ended = self._finish(run, writer, monitor, failure)
+        return self._report(run, control, monitor, ended, failure)
+
+    def _begin(self, mpt, monitor: Monitor, control: Control) -> _PassRun:
+        """The state of a pass about to be recorded; starts the monitor, lights the LED, says so."""
+        run = _PassRun(path=self._pass_path(), mpt=mpt, start=self.clock.monotonic(),
+                       tty=hasattr(self.out, "isatty") and self.out.isatty())
+        run.wheel = _Relative(self.devices.wheel, self.devices.wheel.ticks, run.speed)
         monitor.start()
         control.show("recording")
-        self._say(f"recording {path}")
+        self._say(f"recording {run.path}")
+        return run
 
-        with PassWriter(path, self._meta(info, mpt), jpeg_quality=cfg.output.jpeg_quality,
-                        durable=cfg.output.durable) as writer:
-            writer.add_wheel(self.clock.monotonic(), 0)  # the zero reading anchors the route origin
+    def _record_loop(self, run: _PassRun, writer, monitor: Monitor, control: Control):
+        """Record through :func:`~edge.capture.loop.record` until it ends; reopen a failed camera.
 
-            def on_status(st: RecordingStatus) -> None:
-                monitor.frame(st.last_t_mono)
-                now = self.clock.monotonic()
-                if state["next"] is not None and now < state["next"]:
-                    return
-                state["next"] = now + interval
-                for f in monitor.update(st.last_edge_t_mono):
-                    writer.add_event(now, "warning" if f.active else "warning_cleared",
-                                     {"check": f.check, "mode": f.mode, "message": f.message})
-                    if f.active:
-                        self.warnings.append(f.message)
-                        self._say(f"warning: {f.message}")
-                line = status_line(
-                    elapsed=now - start, frames=st.frames, fps=monitor.fps(), drops=st.dropped,
-                    distance_m=st.ticks * mpt if mpt else None, speed=speed.speed(now, mpt),
-                    ntp=self.clock.ntp().describe(), free_bytes=monitor.disk_free(cfg.passes_dir()),
-                    warnings=[f.check for f in monitor.active.values()])
-                self.notifier.status(line)
-                if tty:
-                    print("\r" + line + "\x1b[K", end="", file=self.out, flush=True)
-                elif state["prints"] % 10 == 0:
-                    print(line, file=self.out, flush=True)
-                state["prints"] += 1
-
-            def should_stop() -> bool:
-                self.notifier.feed()
-                if control.exit.is_set():
-                    state["stop"] = f"signal {control.signal_name}" if control.signal_name else "exit"
-                elif control.toggle.is_set():
-                    control.toggle.clear()
-                    state["stop"] = "button"
-                elif monitor.stop_reason is not None:
-                    state["stop"] = "check"
-                elif cfg.control.max_seconds and self.clock.monotonic() - start >= cfg.control.max_seconds:
-                    state["stop"] = "max_seconds"
-                return state["stop"] is not None
-
-            # while waiting for the button the camera's queue held old frames: skip them
-            camera = _Since(d.camera, start) if control.has_button else d.camera
-            failure = None
-            restarts = cfg.camera.restarts
-            while True:
+        Each HardwareError of the camera is a ``camera_error`` event (and a
+        commit); up to ``[camera] restarts`` reopenings follow, each a
+        ``camera_restart`` event.  Returns the error that ended the pass, or
+        ``None`` when it ended normally (stream end, signal, button, check).
+        """
+        d, cfg = self.devices, self.cfg
+        on_status = self._on_status(run, writer, monitor)
+        should_stop = self._should_stop(run, monitor, control)
+        steps = StepDetector(cfg.clock.step_threshold_s)
+        # while waiting for the button the camera's queue held old frames: skip them
+        camera = _Since(d.camera, run.start) if control.has_button else d.camera
+        restarts = cfg.camera.restarts
+        while True:
+            try:
+                record(camera, run.wheel, writer, self.clock, should_stop, on_status, imu=d.imu,
+                       step_detector=steps, stall_s=cfg.checks.stall_s, status=run.status)
+                return None
+            except HardwareError as exc:
+                writer.add_event(self.clock.monotonic(), "camera_error", str(exc))
+                writer.commit()
+                if restarts <= 0:
+                    return exc
+                restarts -= 1
+                self._say(f"warning: {exc}; reopening the camera ({restarts} restarts left)")
                 try:
-                    record(camera, wheel, writer, self.clock, should_stop, on_status, imu=d.imu,
-                           step_detector=steps, stall_s=cfg.checks.stall_s, status=status)
-                    break
-                except HardwareError as exc:
-                    writer.add_event(self.clock.monotonic(), "camera_error", str(exc))
-                    writer.commit()
-                    if restarts <= 0:
-                        failure = exc
-                        break
-                    restarts -= 1
-                    self._say(f"warning: {exc}; reopening the camera ({restarts} restarts left)")
-                    try:
-                        d.camera.close()
-                        d.camera.open()
-                        writer.add_event(self.clock.monotonic(), "camera_restart", "")
-                    except HardwareError as again:
-                        failure = again
-                        break
-            if tty:
-                print(file=self.out)
-            ended = "camera_failure" if failure else (state["stop"] or "end_of_stream")
-            counters = getattr(d.wheel, "counters", None)
-            writer.update_meta(
-                ntp_end=self.clock.ntp().as_dict(), ended_by=ended, frames_dropped=status.dropped,
-                clock_steps=status.clock_steps, camera_stalls=status.stalls,
-                wheel_counters=counters() if counters else None,
-                stopped_by_check=monitor.stop_reason)
-            true = getattr(d.camera, "true_positions", None)
-            if true is not None:
-                import numpy as np
+                    d.camera.close()
+                    d.camera.open()
+                    writer.add_event(self.clock.monotonic(), "camera_restart", "")
+                except HardwareError as again:
+                    return again
 
-                from edge.synth.site import TRUE_POSITIONS
+    def _on_status(self, run: _PassRun, writer, monitor: Monitor):
+        """The loop's per-frame callback: feeds the monitor; every ``status_interval_s`` s of the
+        recording clock logs warnings as events and shows the status line (systemd, terminal, journal)."""
+        interval = self.cfg.control.status_interval_s
+        mpt = run.mpt
 
-                with atomic_path(path / TRUE_POSITIONS) as tmp:
-                    np.save(tmp, np.asarray(true, np.float64))
-                writer.update_meta(true_positions_file=TRUE_POSITIONS)
+        def on_status(st: RecordingStatus) -> None:
+            monitor.frame(st.last_t_mono)
+            now = self.clock.monotonic()
+            if run.next_status is not None and now < run.next_status:
+                return
+            run.next_status = now + interval
+            for f in monitor.update(st.last_edge_t_mono):
+                writer.add_event(now, "warning" if f.active else "warning_cleared",
+                                 {"check": f.check, "mode": f.mode, "message": f.message})
+                if f.active:
+                    self.warnings.append(f.message)
+                    self._say(f"warning: {f.message}")
+            line = status_line(
+                elapsed=now - run.start, frames=st.frames, fps=monitor.fps(), drops=st.dropped,
+                distance_m=st.ticks * mpt if mpt else None, speed=run.speed.speed(now, mpt),
+                ntp=self.clock.ntp().describe(), free_bytes=monitor.disk_free(self.cfg.passes_dir()),
+                warnings=[f.check for f in monitor.active.values()])
+            self.notifier.status(line)
+            if run.tty:
+                print("\r" + line + "\x1b[K", end="", file=self.out, flush=True)
+            elif run.prints % 10 == 0:
+                print(line, file=self.out, flush=True)
+            run.prints += 1
+
+        return on_status
+
+    def _should_stop(self, run: _PassRun, monitor: Monitor, control: Control):
+        """The loop's stop test (polled per frame; feeds the watchdog): sets ``run.stop`` to why."""
+        max_seconds = self.cfg.control.max_seconds
+
+        def should_stop() -> bool:
+            self.notifier.feed()
+            if control.exit.is_set():
+                run.stop = f"signal {control.signal_name}" if control.signal_name else "exit"
+            elif control.toggle.is_set():
+                control.toggle.clear()
+                run.stop = "button"
+            elif monitor.stop_reason is not None:
+                run.stop = "check"
+            elif max_seconds and self.clock.monotonic() - run.start >= max_seconds:
+                run.stop = "max_seconds"
+            return run.stop is not None
+
+        return should_stop
+
+    def _finish(self, run: _PassRun, writer, monitor: Monitor, failure) -> str:
+        """The pass's closing meta (and a simulated camera's true positions); returns ``ended_by``."""
+        d, status = self.devices, run.status
+        ended = "camera_failure" if failure else (run.stop or "end_of_stream")
+        counters = getattr(d.wheel, "counters", None)
+        writer.update_meta(
+            ntp_end=self.clock.ntp().as_dict(), ended_by=ended, frames_dropped=status.dropped,
+            clock_steps=status.clock_steps, camera_stalls=status.stalls,
+            wheel_counters=counters() if counters else None,
+            stopped_by_check=monitor.stop_reason)
+        true = getattr(d.camera, "true_positions", None)
+        if true is not None:
+            save_true_positions(run.path, writer, true)
+        return ended
+
+    def _report(self, run: _PassRun, control: Control, monitor: Monitor, ended: str, failure) -> Path:
+        """Keep and announce the finished pass; raise HardwareError if it ended by a failure or a check."""
+        path, status, mpt = run.path, run.status, run.mpt
         self.passes.append(path)
         self.statuses.append(status)
         control.show("ready" if control.has_button else "off")

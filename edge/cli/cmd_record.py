@@ -65,7 +65,20 @@ def run(args) -> int:
 
         print(json.dumps(config_mod.as_dict(cfg), indent=2))
         return 0
-    passes = Recorder(cfg).run()
+    passes = Recorder(cfg, devices=open_synthetic(cfg)).run()
     for p in passes:
         print(p)
     return 0
+
+
+def open_synthetic(cfg):
+    """The synthetic world's devices for ``[camera] backend = "synthetic"``, else ``None``.
+
+    The capture layer never builds them itself (:mod:`edge.synth.devices`
+    sits above it); for other backends the recorder opens the devices.
+    """
+    if cfg.camera.backend != "synthetic":
+        return None
+    from edge.synth.devices import synthetic_devices
+
+    return synthetic_devices(cfg)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import InputDataError, PassError
+from edge.routes import check_name
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm", ".tif", ".tiff")
 
@@ -89,9 +90,7 @@ def check_order(positions: np.ndarray, where, what: str, unit: str, strict: bool
 
 
 def check_pass_name(what: str, value: str, advice: str) -> str:
-    """``value`` if it is a safe route or pass name (:func:`edge.capture.config.check_name`)."""
-    from edge.capture.config import check_name
-
+    """``value`` if it is a safe route or pass name (:func:`edge.routes.check_name`)."""
     return check_name(what, value, advice)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from edge.errors import InputDataError
 from edge.importers.common import IMAGE_SUFFIXES, check_fps, check_order, load_frame, write_pass
 from edge.importers.csvfile import number, read_table
+from edge.routes import pass_name, route_name
 
 _CSV = re.compile(r"^ground_truth_C(\d+)_P(\d+)\.csv$")
 
@@ -34,7 +35,7 @@ def find_rsm_passes(root: Path) -> list[tuple[int, int, Path]]:
     for csv in sorted(root.glob("ground_truth_C*_P*.csv")) + sorted(root.glob("C*/ground_truth_C*_P*.csv")):
         m = _CSV.match(csv.name)
         if m and (int(m.group(1)), int(m.group(2))) not in found:
-            if csv.parent != root and csv.parent.name != f"C{int(m.group(1))}":
+            if csv.parent != root and csv.parent.name != f"C{int(m.group(1))}":  # the RSM layout
                 continue
             found[(int(m.group(1)), int(m.group(2)))] = csv
     return [(c, p, path) for (c, p), path in sorted(found.items())]
@@ -59,7 +60,7 @@ def read_rsm_csv(csv: Path) -> list[tuple[int, str, float]]:
 
 def frames_dir(root: Path, corridor: int, pass_no: int) -> Path:
     """``root/C<c>/videos/<p>/frames_resized_w208p``."""
-    return root / f"C{corridor}" / "videos" / str(pass_no) / "frames_resized_w208p"
+    return root / route_name(corridor) / "videos" / str(pass_no) / "frames_resized_w208p"
 
 
 def _check_number(what: str, value: int) -> int:
@@ -82,7 +83,7 @@ def import_rsm_pass(root, corridor: int, pass_no: int, out, *, csv: Path | None 
     corridor, pass_no = _check_number("--corridor", corridor), _check_number("--pass", pass_no)
     if csv is None:
         candidates = [root / f"ground_truth_C{corridor}_P{pass_no}.csv",
-                      root / f"C{corridor}" / f"ground_truth_C{corridor}_P{pass_no}.csv"]
+                      root / route_name(corridor) / f"ground_truth_C{corridor}_P{pass_no}.csv"]
         csv = next((c for c in candidates if c.is_file()), None)
         if csv is None:
             raise InputDataError(f"ground truth of corridor {corridor} pass {pass_no} not found: "
@@ -98,9 +99,9 @@ def import_rsm_pass(root, corridor: int, pass_no: int, out, *, csv: Path | None 
     extra = sorted(present - {name for _, name, _ in rows})
     if extra:
         raise InputDataError(f"{folder}: {len(extra)} frame(s) have no row in {csv}, first: {extra[0]}")
-    pass_id = f"C{corridor}_P{pass_no:02d}"
+    pass_id = pass_name(corridor, pass_no)
     meta = {
-        "site": "rsm", "route": f"C{corridor}", "pass_id": pass_id, "fps": fps,
+        "site": "rsm", "route": route_name(corridor), "pass_id": pass_id, "fps": fps,
         "device_profile": device_profile, "position_unit": "m",
         "timestamps": f"synthesized: frame index / {fps:g} fps (RSM has no per-frame times)",
         "source": "rsm", "source_frames": str(folder), "source_ground_truth": str(csv),
@@ -109,7 +110,7 @@ def import_rsm_pass(root, corridor: int, pass_no: int, out, *, csv: Path | None 
     check_order(positions * 100.0, lambda i: f"{csv}:{rows[i][0]}", f"{csv}", "cm", strict)
     frames = ((load_frame(folder / name), i / fps, i / fps, folder / name)
               for i, (_, name, _) in enumerate(rows))
-    return write_pass(out / f"C{corridor}" / f"{pass_id}.pass", meta, frames, positions,
+    return write_pass(out / route_name(corridor) / f"{pass_id}.pass", meta, frames, positions,
                       total=len(rows), desc=pass_id)
 
 

@@ -30,12 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from edge import __version__
-from edge.atomic import atomic_path, write_text
+from edge.atomic import write_text
+from edge.capture.truth import TRUE_POSITIONS
 from edge.errors import ConfigError
+from edge.routes import pass_name, route_name
 
 #: Named scales: image size and the stride of kept camera frames.
 SCALES = {"mini": {"size": (208, 117), "stride": 10}, "paper": {"size": (208, 117), "stride": 1}}
-TRUE_POSITIONS = "true_positions.npy"
 #: Spread of the wheel's scale error from pass to pass around the site's wheel's own.
 PASS_SCALE_SD = 0.007
 _EPOCH = datetime(2026, 3, 2, tzinfo=UTC).timestamp()
@@ -58,8 +59,8 @@ class PassJob:
 
 
 def pass_id(corridor: int, pass_index: int) -> str:
-    """``C<c>_P<pp>`` for 0-based ``corridor`` and ``pass_index``."""
-    return f"C{corridor + 1}_P{pass_index + 1:02d}"
+    """``C<c>_P<pp>`` for 0-based ``corridor`` and ``pass_index`` (:func:`edge.routes.pass_name`)."""
+    return pass_name(corridor + 1, pass_index + 1)
 
 
 def profile_for(pass_index: int, passes: int) -> str:
@@ -95,7 +96,7 @@ def resolve(corridors, passes, seed, scale, size, stride, lengths) -> dict:
         raise ConfigError(f"lengths: {len(lengths)} given for {corridors} corridors; give one per corridor")
     for i, x in enumerate(lengths):
         if not (np.isfinite(x) and 3.0 <= x <= 500.0):
-            raise ConfigError(f"length of corridor C{i + 1} = {x!r} m: expected 3 to 500 metres")
+            raise ConfigError(f"length of corridor {route_name(i + 1)} = {x!r} m: expected 3 to 500 metres")
     return {"corridors": corridors, "passes": passes, "seed": seed, "scale": scale,
             "width": int(w), "height": int(h), "stride": int(stride), "lengths": lengths}
 
@@ -121,7 +122,9 @@ def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed
     """Corridor, walk, conditions, scene and timing of pass ``pass_index`` (0-based) of ``corridor``.
 
     Exactly what :func:`record_pass` records, so other tools (live demos,
-    the recorder's synthetic backend) can replay the same pass.
+    the recorder's synthetic backend :mod:`edge.synth.devices`) replay the same
+    pass.  Its random generator is seeded by ``(seed, corridor, pass_index)``
+    alone, apart from the corridor layout's (:func:`edge.synth.world.build_corridor`).
     """
     from edge.synth.motion import frame_times, walk
     from edge.synth.profiles import PROFILES
@@ -148,11 +151,25 @@ def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed
     return PassSetup(spec, prof, traj, cond, scene, fps, captures, t0, wall0, scale_error, rng)
 
 
+def synthetic_meta(su: PassSetup, seed: int, scale_error: float) -> dict:
+    """The pass meta's ``synthetic`` entry: the conditions of the pass ``su`` (wheel error ``scale_error``)."""
+    cond, traj = su.conditions, su.trajectory
+    return {
+        "seed": seed, "lighting": cond.lighting, "wheel_scale_error": scale_error,
+        "lights_off": int(len(cond.lights_on) - sum(cond.lights_on)),
+        "open_doors": len(cond.open_doors), "people": len(cond.people),
+        "props": len(cond.props), "route_length_m": su.spec.length,
+        "camera_height_m": float(np.mean(traj.y)), "lateral_offset_m": float(np.mean(traj.x)),
+        "hfov_deg": su.profile.hfov_deg,
+    }
+
+
 def record_pass(job: PassJob) -> tuple[str, int]:
     """Record one synthetic pass (run in a worker process); returns ``(path, frames)``."""
     import cv2
 
     from edge.capture.loop import record
+    from edge.capture.truth import save_true_positions
     from edge.hardware.clock import ManualClock
     from edge.passes import PassWriter
     from edge.synth.camera import SyntheticCamera
@@ -160,7 +177,7 @@ def record_pass(job: PassJob) -> tuple[str, int]:
 
     cv2.setNumThreads(1)
     su = pass_setup(job.corridor, job.length, job.pass_index, job.profile, job.seed)
-    spec, profile, traj, cond, fps, t0 = su.spec, su.profile, su.trajectory, su.conditions, su.fps, su.t0
+    spec, profile, traj, fps, t0 = su.spec, su.profile, su.trajectory, su.fps, su.t0
     scale_error = su.scale_error
     clock = ManualClock(start=t0, wall_offset=su.wall0 - t0)
     wheel = SimulatedWheel(traj.t, traj.z, clock, t0, scale_error)
@@ -177,21 +194,12 @@ def record_pass(job: PassJob) -> tuple[str, int]:
             "device_profile": profile.name, "width": info.width, "height": info.height,
             "fps": info.fps, "intrinsics": info.intrinsics, "metres_per_tick": wheel.metres_per_tick,
             "camera_backend": "synthetic", "sensor_fps": fps, "frame_stride": job.stride,
-            "synthetic": {
-                "seed": job.seed, "lighting": cond.lighting, "wheel_scale_error": scale_error,
-                "lights_off": int(len(cond.lights_on) - sum(cond.lights_on)),
-                "open_doors": len(cond.open_doors), "people": len(cond.people),
-                "props": len(cond.props), "route_length_m": spec.length,
-                "camera_height_m": float(np.mean(traj.y)), "lateral_offset_m": float(np.mean(traj.x)),
-                "hfov_deg": profile.hfov_deg,
-            },
+            "synthetic": synthetic_meta(su, job.seed, scale_error),
         }
         with PassWriter(path, meta, durable=False, commit_frames=50, commit_interval=5.0) as writer:
             with wheel:
                 record(camera, wheel, writer, clock)
-            with atomic_path(path / TRUE_POSITIONS) as tmp:
-                np.save(tmp, np.asarray(camera.true_positions, np.float64))
-            writer.update_meta(true_positions_file=TRUE_POSITIONS)
+            save_true_positions(path, writer, camera.true_positions)
     return str(path), len(camera.true_positions)
 
 
@@ -285,13 +293,13 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
     for c in range(params["corridors"]):
         ids = []
         for p in range(params["passes"]):
-            path = out / "passes" / f"C{c + 1}" / f"{pass_id(c, p)}.pass"
+            path = out / "passes" / route_name(c + 1) / f"{pass_id(c, p)}.pass"
             paths.append(path)
             ids.append(pass_id(c, p))
             if not (reuse and _is_complete(path)):
                 todo.append(PassJob(str(path), c, params["lengths"][c], p, profile_for(p, params["passes"]),
                                     params["seed"], params["width"], params["height"], params["stride"], site))
-        routes.append({"route": f"C{c + 1}", "length_m": params["lengths"][c], "passes": ids})
+        routes.append({"route": route_name(c + 1), "length_m": params["lengths"][c], "passes": ids})
     # Longest first keeps both workers busy to the end.
     todo.sort(key=lambda j: (-j.length, j.corridor, j.pass_index))
     started = time.perf_counter()

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from edge.routes import route_name
+
 #: Lengths (metres) of the six RSM corridors, C1..C6 (paper, Table 1).
 RSM_LENGTHS = (57.9, 31.0, 52.7, 49.3, 54.3, 55.9)
 
@@ -29,6 +31,11 @@ LIGHTINGS = ("day", "night", "day_lights_off", "night_lights_off")
 
 #: Lighting of the five passes of a session, shuffled ("?": sometimes with lights off).
 LIGHTING_SCHEDULE = ("day", "day", "night", "day?", "night?")
+
+#: Tags of the world's random streams (the second number of their seed sequences).
+LAYOUT_STREAM = 7919
+CONDITIONS_STREAM = 104729
+SESSION_STREAM = 104723
 
 #: Props that stand on the floor against a wall (billboards facing along the corridor).
 PROP_KINDS = ("bin", "chair", "boxes", "plant", "cabinet")
@@ -152,12 +159,58 @@ def _free(occupied: list[tuple[float, float]], z0: float, z1: float, gap: float 
     return all(z1 + gap <= a or z0 - gap >= b for a, b in occupied)
 
 
-def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
-    """Lay out corridor ``C<index+1>`` of ``length`` metres, deterministically from ``seed``.
+def layout_seed(seed: int, index: int) -> np.random.SeedSequence:
+    """The random stream of corridor ``index``'s layout (:func:`build_corridor`), from ``seed``.
 
-    Raises nothing: ``length`` is validated by the caller (:func:`edge.synth.site.generate`).
+    Each random stream of the world has its own tag (:data:`LAYOUT_STREAM`,
+    :data:`CONDITIONS_STREAM`, :data:`SESSION_STREAM`, and
+    :data:`edge.synth.site.PASS_STREAM` for a pass's walk and sensor noise),
+    so no two draw the same numbers.
     """
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 7919, index]))
+    return np.random.SeedSequence([seed, LAYOUT_STREAM, index])
+
+
+@dataclass
+class _Walls:
+    """The items of a corridor being laid out, and the spans they occupy on each side wall.
+
+    ``occ[side]`` lists ``(z0, z1)`` metres along the route, padded, on the
+    left (-1) and right (+1) walls; ``rng`` is the layout's random stream.
+    """
+
+    rng: np.random.Generator
+    items: list[Item] = field(default_factory=list)
+    occ: dict[int, list[tuple[float, float]]] = field(default_factory=lambda: {-1: [], 1: []})
+
+    def add(self, kind, side, z0, z1, y0, y1, pad=0.0, occupy=True) -> None:
+        """Hang an item (metres, see :class:`Item`); it occupies ``z0 - pad .. z1 + pad`` on its wall."""
+        self.items.append(Item(kind, side, z0, z1, y0, y1, int(self.rng.integers(1 << 31))))
+        if side and occupy:
+            self.occ[side].append((z0 - pad, z1 + pad))
+
+    def free(self, side: int, z0: float, z1: float, gap: float = 0.15) -> bool:
+        """Whether ``z0..z1`` (m) on wall ``side`` keeps ``gap`` metres from every occupied span."""
+        return _free(self.occ[side], z0, z1, gap)
+
+
+@dataclass(frozen=True)
+class _Shell:
+    """A corridor's size (m), colours (linear RGB 0..1), door width (m) and ceiling lights (``z``, m)."""
+
+    width: float
+    height: float
+    margin: float
+    wall: tuple
+    accent: tuple
+    floor_rgb: tuple
+    door_rgb: tuple
+    door_width: float
+    lights: tuple[float, ...]
+    light_rgb: tuple[float, float, float]
+
+
+def _shell(rng: np.random.Generator, length: float) -> _Shell:
+    """Size, colours and lights of a corridor of ``length`` m: the layout stream's first draws."""
     width = float(rng.uniform(2.0, 2.6))
     height = float(rng.uniform(2.6, 3.0))
     margin = float(rng.uniform(1.0, 2.5))
@@ -170,15 +223,15 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
     offset = float(rng.uniform(0.0, spacing))
     lights = tuple(float(z) for z in np.arange(-margin + offset % spacing + 0.4, length + margin - 0.4, spacing))
     light_rgb = (1.0, float(rng.uniform(0.92, 1.0)), float(rng.uniform(0.82, 0.98)))
-    items: list[Item] = []
-    occ: dict[int, list[tuple[float, float]]] = {-1: [], 1: []}
+    return _Shell(width, height, margin, wall, accent, floor_rgb, door_rgb, door_width, lights, light_rgb)
 
-    def add(kind, side, z0, z1, y0, y1, pad=0.0):
-        items.append(Item(kind, side, z0, z1, y0, y1, int(rng.integers(1 << 31))))
-        if side:
-            occ[side].append((z0 - pad, z1 + pad))
 
-    # Pillars: a regular colonnade along part of the corridor, on both walls.
+def _pillars_and_windows(walls: _Walls, length: float, height: float) -> float:
+    """A colonnade on both walls along part of the corridor (sometimes), window bands on one wall.
+
+    ``length``, ``height`` metres.  Returns the pillars' depth from the wall, m (0: none).
+    """
+    rng = walls.rng
     pillar_depth = 0.0
     if rng.random() < 0.6:
         pillar_depth = float(rng.uniform(0.12, 0.28))
@@ -188,40 +241,47 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
         stop = float(rng.uniform(length * 0.6, length))
         for z in np.arange(start, stop, pitch):
             for side in (-1, 1):
-                add("pillar", side, float(z), float(z + pw), 0.0, height, pad=0.05)
-    # Window bands on one wall.
+                walls.add("pillar", side, float(z), float(z + pw), 0.0, height, pad=0.05)
     wside = int(rng.choice([-1, 1]))
     for _ in range(int(rng.integers(1, 3))):
         span = float(rng.uniform(4.0, 10.0))
         z0 = float(rng.uniform(0.0, max(length - span, 0.1)))
         pane = float(rng.uniform(1.0, 1.6))
         for z in np.arange(z0, z0 + span - pane, pane + 0.25):
-            if _free(occ[wside], z, z + pane, 0.1):
-                add("window", wside, float(z), float(z + pane), 0.95, min(2.35, height - 0.3))
-    # Doors: one model, repeated every few metres on both walls.
+            if walls.free(wside, z, z + pane, 0.1):
+                walls.add("window", wside, float(z), float(z + pane), 0.95, min(2.35, height - 0.3))
+    return pillar_depth
+
+
+def _doors(walls: _Walls, length: float, margin: float, door_width: float) -> None:
+    """One door model every few metres on both walls, with room plates and the odd exit sign (m)."""
+    rng = walls.rng
     door_pitch = float(rng.uniform(3.5, 6.5))
     for side in (-1, 1):
         z = float(rng.uniform(0.3, door_pitch))
         while z + door_width < length + margin * 0.5:
-            if _free(occ[side], z - 0.08, z + door_width + 0.08):
-                add("door", side, z, z + door_width, 0.0, 2.05, pad=0.1)
+            if walls.free(side, z - 0.08, z + door_width + 0.08):
+                walls.add("door", side, z, z + door_width, 0.0, 2.05, pad=0.1)
                 if rng.random() < 0.75:  # room number plate beside the door
                     pz = z + door_width + 0.15
-                    if _free(occ[side], pz, pz + 0.2, 0.02):
-                        add("plate", side, pz, pz + 0.2, 1.45, 1.6)
+                    if walls.free(side, pz, pz + 0.2, 0.02):
+                        walls.add("plate", side, pz, pz + 0.2, 1.45, 1.6)
                 if rng.random() < 0.15:
-                    add("exit", side, z + door_width / 2 - 0.2, z + door_width / 2 + 0.2, 2.12, 2.3)
+                    walls.add("exit", side, z + door_width / 2 - 0.2, z + door_width / 2 + 0.2, 2.12, 2.3)
             z += door_pitch + float(rng.normal(0.0, 0.25))
-    # Fire extinguishers every ~12-20 m, alternating walls.
+
+
+def _notices(walls: _Walls, length: float) -> None:
+    """Fire extinguishers (with signs) every 12-20 m on alternating walls; boards and posters in free spans."""
+    rng = walls.rng
     z = float(rng.uniform(2.0, 10.0))
     side = int(rng.choice([-1, 1]))
     while z < length - 0.5:
-        if _free(occ[side], z, z + 0.3):
-            add("extinguisher", side, z, z + 0.3, 0.25, 0.85, pad=0.05)
-            add("sign", side, z, z + 0.3, 1.05, 1.35)
+        if walls.free(side, z, z + 0.3):
+            walls.add("extinguisher", side, z, z + 0.3, 0.25, 0.85, pad=0.05)
+            walls.add("sign", side, z, z + 0.3, 1.05, 1.35)
         z += float(rng.uniform(12.0, 20.0))
         side = -side
-    # Notice boards and posters in the remaining free spans.
     for side in (-1, 1):
         z = 0.0
         while z < length:
@@ -229,14 +289,21 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
             w = float(rng.uniform(0.9, 1.6)) if kind == "board" else float(rng.uniform(0.45, 0.8))
             h = float(rng.uniform(0.7, 1.0)) if kind == "board" else w * float(rng.uniform(1.2, 1.5))
             y0 = float(rng.uniform(1.0, 1.25))
-            if rng.random() < 0.7 and _free(occ[side], z, z + w):
-                add(kind, side, z, z + w, y0, y0 + h, pad=0.05)
+            if rng.random() < 0.7 and walls.free(side, z, z + w):
+                walls.add(kind, side, z, z + w, y0, y0 + h, pad=0.05)
                 z += w
             z += float(rng.uniform(0.3, 1.5))
-    # Small clutter, everywhere but on doors, windows and pillars: sockets,
-    # switches, vents, call points, pipes, trunking, stickers, stains.  Each is
-    # at its own place, so it tells places apart at the scale of patches.
-    blocking = [(i.z0, i.z1) for i in items if i.kind in ("door", "window", "pillar")]
+
+
+def _clutter(walls: _Walls, length: float, margin: float, height: float) -> None:
+    """Small clutter everywhere but on doors, windows and pillars (m).
+
+    Sockets, switches, vents, call points, pipes, trunking, stickers, stains:
+    each at its own place, so it tells places apart at the scale of patches.
+    Clutter occupies no wall span (notices may hang over it).
+    """
+    rng = walls.rng
+    blocking = [(i.z0, i.z1) for i in walls.items if i.kind in ("door", "window", "pillar")]
     sizes = {"socket": (0.09, 0.09, 0.25, 0.4), "switch": (0.08, 0.08, 1.05, 1.25),
              "vent": (0.3, 0.18, 2.0, 2.4), "callpoint": (0.1, 0.1, 1.3, 1.5),
              "pipe": (0.06, height, 0.0, 0.0), "trunk": (1.5, 0.06, 2.2, 2.45),
@@ -249,23 +316,36 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
             w *= float(rng.uniform(0.8, 1.6)) if kind in ("trunk", "stain") else 1.0
             y0 = 0.0 if kind == "pipe" else float(rng.uniform(ylo, max(ylo, yhi - h)))
             if _free(blocking, z, z + w, 0.05):
-                items.append(Item(kind, side, z, z + w, y0, min(y0 + h, height), int(rng.integers(1 << 31))))
+                walls.add(kind, side, z, z + w, y0, min(y0 + h, height), occupy=False)
             z += float(rng.exponential(0.9)) + w
-    # Fire-door portals across the corridor, one per 20-30 m; the zones between
-    # them may be painted differently.
+
+
+def _portals(walls: _Walls, length: float, accent: tuple) -> tuple[tuple[float, ...], tuple]:
+    """Fire-door portals across the corridor, one per 20-30 m, and the colour of each zone between them.
+
+    Returns ``(portals, zone_rgb)``: portal ``z`` (m, sorted) at the nearest
+    spot clear on both walls, and ``len(portals) + 1`` accent colours (the
+    first zone keeps ``accent``).
+    """
+    rng = walls.rng
     portals = []
     if length > 20:
         for k in range(int(length // 25)):
             zp = (k + 1) * length / (int(length // 25) + 1) + float(rng.normal(0, 1.0))
             for dz in np.arange(0.0, 4.0, 0.1):  # the nearest spot clear on both walls
                 spot = next((zp + sg * dz for sg in (1, -1)
-                             if all(_free(occ[w], zp + sg * dz - 0.2, zp + sg * dz + 0.2, 0.0) for w in (-1, 1))), None)
+                             if all(walls.free(w, zp + sg * dz - 0.2, zp + sg * dz + 0.2, 0.0) for w in (-1, 1))),
+                            None)
                 if spot is not None:
                     portals.append(round(float(spot), 3))
                     break
     zone_rgb = tuple(accent if k == 0 or rng.random() < 0.4 else _rgb(rng, 0.15, 0.55, 0.25)
                      for k in range(len(portals) + 1))
-    # Movable props against the walls.
+    return tuple(portals), zone_rgb
+
+
+def _props(rng: np.random.Generator, length: float, width: float, pillar_depth: float) -> tuple[Prop, ...]:
+    """3 to 6 movable props standing against the walls (clear of pillars), ``z`` within the route (m)."""
     props = []
     hw = width / 2
     for _ in range(int(rng.integers(3, 7))):
@@ -276,12 +356,33 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
         x = s * (hw - pillar_depth - wdt / 2 - 0.05)
         props.append(Prop(kind, float(x), float(rng.uniform(1.0, length - 1.0)), wdt, hgt,
                           int(rng.integers(1 << 31))))
+    return tuple(props)
+
+
+def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
+    """Lay out corridor ``C<index+1>`` (``index`` 0-based) of ``length`` metres, deterministically from ``seed``.
+
+    The stages draw from one random stream (:func:`layout_seed`) in a fixed
+    order: the shell (size, colours, lights), pillars and windows, doors,
+    extinguishers and notices, clutter, fire-door portals, props, then the
+    floor and end-wall styles.  Raises nothing: ``length`` is validated by
+    the caller (:func:`edge.synth.site.generate`).
+    """
+    rng = np.random.default_rng(layout_seed(seed, index))
+    sh = _shell(rng, length)
+    walls = _Walls(rng)
+    pillar_depth = _pillars_and_windows(walls, length, sh.height)
+    _doors(walls, length, sh.margin, sh.door_width)
+    _notices(walls, length)
+    _clutter(walls, length, sh.margin, sh.height)
+    portals, zone_rgb = _portals(walls, length, sh.accent)
+    props = _props(rng, length, sh.width, pillar_depth)
     return CorridorSpec(
-        route=f"C{index + 1}", index=index, seed=seed, length=float(length), width=width,
-        height=height, margin=margin, wall_rgb=wall, accent_rgb=accent, floor_rgb=floor_rgb,
-        floor_style=int(rng.integers(3)), door_rgb=door_rgb, door_width=door_width,
-        light_z=lights, light_rgb=light_rgb, pillar_depth=pillar_depth, items=tuple(items),
-        props=tuple(props), end_style=int(rng.integers(3)), portals=tuple(portals),
+        route=route_name(index + 1), index=index, seed=seed, length=float(length), width=sh.width,
+        height=sh.height, margin=sh.margin, wall_rgb=sh.wall, accent_rgb=sh.accent, floor_rgb=sh.floor_rgb,
+        floor_style=int(rng.integers(3)), door_rgb=sh.door_rgb, door_width=sh.door_width,
+        light_z=sh.lights, light_rgb=sh.light_rgb, pillar_depth=pillar_depth, items=tuple(walls.items),
+        props=props, end_style=int(rng.integers(3)), portals=portals,
         zone_rgb=zone_rgb,
     )
 
@@ -296,10 +397,10 @@ def pass_conditions(spec: CorridorSpec, pass_index: int, seed: int, duration: fl
     ``duration`` is the pass's length in seconds and ``z_of_t`` maps pass time
     (s) to the walker's position (m), so people cross where the camera sees them.
     """
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 104729, spec.index, pass_index]))
+    rng = np.random.default_rng(np.random.SeedSequence([seed, CONDITIONS_STREAM, spec.index, pass_index]))
     # Passes come in sessions of five (one device each, as in RSM); each session
     # has two or three daylight passes and one or two at night, in shuffled order.
-    session = np.random.default_rng(np.random.SeedSequence([seed, 104723, spec.index, pass_index // 5]))
+    session = np.random.default_rng(np.random.SeedSequence([seed, SESSION_STREAM, spec.index, pass_index // 5]))
     slot = LIGHTING_SCHEDULE[int(session.permutation(5)[pass_index % 5])]
     r = rng.random()
     lighting = {"day": "day", "night": "night", "day?": "day_lights_off" if r < 0.5 else "day",
