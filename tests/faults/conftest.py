@@ -6,13 +6,19 @@ import os
 
 import pytest
 
-from faults.world import build_world
+from faults.world import build_world, shared_world
 
 
 @pytest.fixture(scope="session")
-def world(tmp_path_factory):
-    """The clean world (tests/faults/world.py): passes, vocabulary, model, index, an interrupted pass."""
-    return build_world(tmp_path_factory.mktemp("fault-world"))
+def world(tmp_path_factory, request):
+    """The clean world (tests/faults/world.py): passes, vocabulary, model, index, an interrupted pass.
+
+    Built once per run: under pytest-xdist the first worker builds it in the run's shared
+    temporary folder (under a file lock) and the others use it; cases only copy from it.
+    """
+    if not hasattr(request.config, "workerinput"):  # not a pytest-xdist worker
+        return build_world(tmp_path_factory.mktemp("fault-world"))
+    return shared_world(tmp_path_factory.getbasetemp().parent)
 
 
 @pytest.fixture(scope="session")

@@ -201,16 +201,38 @@ def stage_case(world, case_dir: Path, cmd: Command, subject: str) -> dict[str, P
     return paths
 
 
+def _run_reference(world, name: str, subject: str, case: Path):
+    cmd = COMMANDS[name]
+    case.mkdir(parents=True)
+    paths = stage_case(world, case, cmd, subject)
+    out = h.run_edge(resolve(cmd, paths), cwd=case, timeout=cmd.timeout * 4)
+    return out.returncode, answer_of(cmd, out, case, paths), out, case, paths
+
+
 def reference(world, name: str, subject: str, tmp_root: Path):
-    """The clean run's (status, answer) of command ``name`` on ``subject``, computed once."""
+    """The clean run's (status, answer) of command ``name`` on ``subject``, computed once.
+
+    With a shared world (pytest-xdist) it is computed once per run, by the first worker
+    that needs it (under a lock; the others read it), in the world's shared folder.
+    """
     key = (name, subject)
     if key not in world.references:
-        cmd = COMMANDS[name]
-        case = tmp_root / f"ref-{re.sub(r'[^a-z0-9]+', '_', name + '_' + subject)}"
-        case.mkdir(parents=True)
-        paths = stage_case(world, case, cmd, subject)
-        out = h.run_edge(resolve(cmd, paths), cwd=case, timeout=cmd.timeout * 4)
-        world.references[key] = (out.returncode, answer_of(cmd, out, case, paths), out, case, paths)
+        slug = f"ref-{re.sub(r'[^a-z0-9]+', '_', name + '_' + subject)}"
+        if world.shared is None:
+            world.references[key] = _run_reference(world, name, subject, tmp_root / slug)
+        else:
+            import fcntl
+            import pickle
+
+            with open(world.shared / f"{slug}.lock", "w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                stored = world.shared / f"{slug}.pickle"
+                if stored.is_file():
+                    world.references[key] = pickle.loads(stored.read_bytes())
+                else:
+                    ref = _run_reference(world, name, subject, world.shared / slug)
+                    stored.write_bytes(pickle.dumps(ref))
+                    world.references[key] = ref
     code, answer, *_ = world.references[key]
     return code, answer
 

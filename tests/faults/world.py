@@ -84,6 +84,7 @@ class World:
     root: Path
     frames: dict  # subject ("pass", "wal pass") -> [Frame] of the clean pass
     references: dict = dataclasses.field(default_factory=dict)
+    shared: Path | None = None  # where the clean runs of matrix.reference are kept for all workers
 
     def path(self, key: str) -> Path:
         return self.root / PATHS.get(key, key)
@@ -136,4 +137,24 @@ def build_world(root: Path) -> World:
     return World(root, frames)
 
 
-__all__ = ["World", "build_world", "Frame", "edge_env", "PATHS", "record_config", "kill_recording"]
+def shared_world(parent: Path) -> World:
+    """The world in ``parent/fault-world``, built there by the first process that asks
+    (the others wait on a lock, then read it); the clean reference runs are shared too."""
+    import fcntl
+
+    root = parent / "fault-world"
+    with open(parent / "fault-world.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (root / ".built").is_file():
+            shutil.rmtree(root, ignore_errors=True)   # a build that failed half-way
+            build_world(root)
+            (root / ".built").write_text("")
+    frames = {"pass": committed_frames(root / PATHS["pass"]),
+              "wal pass": committed_frames(root / PATHS["wal pass"])}
+    assert all(frames.values()), frames
+    refs = parent / "fault-refs"
+    refs.mkdir(exist_ok=True)
+    return World(root, frames, shared=refs)
+
+
+__all__ = ["World", "build_world", "shared_world", "Frame", "edge_env", "PATHS", "record_config", "kill_recording"]
