@@ -1102,7 +1102,11 @@ def open_index(path: str | Path, create: bool = False) -> Index:
         raise IndexStoreError(f"index path {path} is a directory; give a .sqlite file name")
     if create and not path.exists():
         _create_new(path)
-    elif path.is_file() and path.stat().st_size == 0:
+    elif create:
+        from edge.atomic import remove_stale_temporaries
+
+        remove_stale_temporaries(path)   # of a creation killed after its link
+    if path.is_file() and path.stat().st_size == 0:
         # edge never leaves an empty index (a new one appears complete, by a rename): an
         # existing empty file was cut short or replaced; it must not become a new index
         # holding only what is added now
