@@ -99,7 +99,6 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
         ``TEMPORAL_PAD`` (:func:`edge.descriptors.temporal_pad_for`).  Irrelevant for a
         window of one frame.
     """
-    import onnx
     from onnx import compose
 
     from edge import __version__
@@ -168,13 +167,22 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
         "edge.input_shape": json.dumps(in_shape),
         "edge.software_version": __version__,
     }
+    return finish_model(model, meta, f"edge_{method}_{encoding}",
+                        f"edge {method} descriptors with {encoding} encoding "
+                        f"({SCORING[encoding]} scoring)")
+
+
+def finish_model(model, meta: dict[str, str], name: str, doc: str):
+    """Give ``model`` exactly the metadata ``meta``, its graph ``name`` and ``doc``; check it."""
+    import onnx
+
     del model.metadata_props[:]
     for key, value in meta.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
-    model.graph.name = f"edge_{method}_{encoding}"
+    model.graph.name = name
     model.producer_name = "edge"
-    model.doc_string = f"edge {method} descriptors with {encoding} encoding ({SCORING[encoding]} scoring)"
+    model.doc_string = doc
     onnx.checker.check_model(model)
     return model
 

@@ -158,10 +158,9 @@ def cells_model(cells, count_zero: bool = False, opset: int = 17, prefix: str = 
 
 def _join(method: str, cells, count_zero: bool, temporal_pad: str | None, descriptor=None):
     """The descriptor graph of ``method`` (cells' parameters) followed by the cells stage."""
-    import onnx
     from onnx import compose
 
-    from edge.graphs.build import build_model, descriptor_graph
+    from edge.graphs.build import build_model, descriptor_graph, finish_model
 
     desc = descriptor if descriptor is not None else descriptor_graph(method, **cells.params)
     # The flat model gives the checks and the metadata; its HA stage is then replaced
@@ -177,13 +176,6 @@ def _join(method: str, cells, count_zero: bool, temporal_pad: str | None, descri
     meta["edge.scoring"] = SCORING
     meta["edge.tree"] = json.dumps({"kind": cells.kind, "sizes": cells.sizes,
                                     "strategy": "gather"}, sort_keys=True)
-    del model.metadata_props[:]
-    for key, value in meta.items():
-        entry = model.metadata_props.add()
-        entry.key, entry.value = key, value
-    model.graph.name = f"edge_{method}_{ENCODING}"
-    model.producer_name = "edge"
-    model.doc_string = (f"edge {method} descriptors with word-cells HA "
+    return finish_model(model, meta, f"edge_{method}_{ENCODING}",
+                        f"edge {method} descriptors with word-cells HA "
                         f"({' x '.join(map(str, cells.sizes))} words, chi2 scoring)")
-    onnx.checker.check_model(model)
-    return model
