@@ -1,4 +1,4 @@
-"""Import passes of the RSM dataset (Rivera-Rubio et al. 2015; METHODS.md, "The RSM dataset's layout").
+"""Import passes of the RSM dataset (Rivera-Rubio et al. 2015; docs/METHOD.md, "The RSM dataset's layout").
 
 Input layout::
 
