@@ -44,6 +44,7 @@ from pathlib import Path
 
 from edge.atomic import write_text
 from edge.progress import done, step
+from edge.routes import require_route_number
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,7 +77,7 @@ def run(args) -> int:
     start = time.perf_counter()
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
-    corridor = max(int(args.route.lstrip("Cc")), args.corridors)
+    corridor = max(require_route_number("--route", args.route), args.corridors)
 
     t0 = step(f"synthetic world (mini, corridors C1..C{corridor}, 10 passes each) in {work / 'world'}")
     paths = generate(work / "world", corridors=corridor, passes=10, seed=args.seed, scale="mini",

@@ -36,7 +36,6 @@ import contextlib
 import json
 import math
 import os
-import re
 import sqlite3
 import time
 from collections.abc import Iterator
@@ -48,6 +47,7 @@ import numpy as np
 
 from edge.errors import IndexStoreError
 from edge.index import codec, schema
+from edge.routes import spoken_route_name
 
 
 @dataclass
@@ -101,12 +101,6 @@ class EncodingSet:
         rows = np.repeat(np.arange(len(self)), np.diff(self.indptr))
         out[rows, self.words] = self.values
         return out
-
-
-def spoken_route_name(route: str) -> str:
-    """What to say for a route id: ``"C3"`` -> ``"corridor 3"``; others unchanged."""
-    m = re.fullmatch(r"[Cc](\d+)", route)
-    return f"corridor {int(m.group(1))}" if m else route.replace("_", " ")
 
 
 @dataclass(frozen=True)

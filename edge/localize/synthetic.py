@@ -11,13 +11,13 @@ faster than ``fps``).  The simulated true positions are available as
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterator
 
 import numpy as np
 
 from edge.errors import ConfigError
 from edge.frames import to_thumbnail
+from edge.routes import require_route_number
 
 
 def synthetic_walk(route: str, pass_no: int = 1, seed: int = 0, fps: float = 15.0,
@@ -32,10 +32,7 @@ def synthetic_walk(route: str, pass_no: int = 1, seed: int = 0, fps: float = 15.
     from edge.synth.camera import SyntheticCamera
     from edge.synth.site import pass_setup, profile_for, resolve
 
-    m = re.fullmatch(r"[Cc](\d+)", route)
-    if not m or int(m.group(1)) < 1:
-        raise ConfigError(f"synthetic route {route!r}: expected C1, C2, ...")
-    corridor = int(m.group(1)) - 1
+    corridor = require_route_number("synthetic route", route) - 1
     if not 1 <= pass_no <= passes:
         raise ConfigError(f"synthetic pass P{pass_no:02d}: expected P01..P{passes:02d}")
     params = resolve(corridor + 1, passes, seed, "mini", None, 1, None)

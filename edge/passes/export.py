@@ -15,24 +15,17 @@ leaves whole files only, never a truncated one; the CSV is written last.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 from edge.atomic import write_bytes, write_text
 from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W
+from edge.routes import pass_number, route_number
 
 
 def rsm_numbers(meta: dict) -> tuple[int | None, int | None]:
     """Corridor and pass numbers from meta ``route`` (``"C2"``) and ``pass_id`` (``"C2_P05"``)."""
-    corridor = pass_no = None
-    m = re.fullmatch(r"C(\d+)", str(meta.get("route") or ""))
-    if m:
-        corridor = int(m.group(1))
-    m = re.search(r"P(\d+)$", str(meta.get("pass_id") or ""))
-    if m:
-        pass_no = int(m.group(1))
-    return corridor, pass_no
+    return route_number(meta.get("route")), pass_number(meta.get("pass_id"))
 
 
 def export_rsm(reader, out, corridor: int | None = None, pass_no: int | None = None,
