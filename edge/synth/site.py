@@ -37,6 +37,8 @@ from edge.routes import pass_name, route_name
 
 #: Named scales: image size and the stride of kept camera frames.
 SCALES = {"mini": {"size": (208, 117), "stride": 10}, "paper": {"size": (208, 117), "stride": 1}}
+#: Tag of a pass's random stream (:func:`pass_seed`).
+PASS_STREAM = 15485863
 #: Spread of the wheel's scale error from pass to pass around the site's wheel's own.
 PASS_SCALE_SD = 0.007
 _EPOCH = datetime(2026, 3, 2, tzinfo=UTC).timestamp()
@@ -118,13 +120,23 @@ class PassSetup:
     rng: np.random.Generator  # continues into the camera's sensor noise
 
 
+def pass_seed(seed: int, corridor: int, pass_index: int) -> np.random.SeedSequence:
+    """The random stream of one pass (walk, frame times, clock, wheel error, sensor noise).
+
+    Tagged :data:`PASS_STREAM`, apart from the corridor's layout
+    (:func:`edge.synth.world.layout_seed`) and conditions; ``corridor`` and
+    ``pass_index`` 0-based.
+    """
+    return np.random.SeedSequence([seed, PASS_STREAM, corridor, pass_index])
+
+
 def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed: int) -> PassSetup:
     """Corridor, walk, conditions, scene and timing of pass ``pass_index`` (0-based) of ``corridor``.
 
     Exactly what :func:`record_pass` records, so other tools (live demos,
     the recorder's synthetic backend :mod:`edge.synth.devices`) replay the same
-    pass.  Its random generator is seeded by ``(seed, corridor, pass_index)``
-    alone, apart from the corridor layout's (:func:`edge.synth.world.build_corridor`).
+    pass.  ``rng`` is the pass's own stream (:func:`pass_seed`), never the
+    corridor layout's.
     """
     from edge.synth.motion import frame_times, walk
     from edge.synth.profiles import PROFILES
@@ -133,7 +145,7 @@ def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed
     from edge.synth.world import build_corridor, pass_conditions
 
     prof = PROFILES[profile]
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 15485863, corridor, pass_index]))
+    rng = np.random.default_rng(pass_seed(seed, corridor, pass_index))
     spec = build_corridor(corridor, length, seed)
     traj = walk(spec.length, prof, rng)
     cond = pass_conditions(spec, pass_index, seed, traj.duration, traj.position)
