@@ -22,7 +22,9 @@ def register(subparsers) -> None:
     p.add_argument("--config", "-c", type=Path, default=None,
                    help="TOML configuration (default: $EDGE_CONFIG, else /etc/edge/record.toml if it exists)")
     p.add_argument("--out", type=Path, default=None, help="passes directory (overrides [output] dir)")
-    p.add_argument("--route", default=None, help="route name (overrides [output] route)")
+    p.add_argument("--route", default=None,
+                   help="route name (overrides [output] route); with --camera synthetic, C<n> walks "
+                        "the synthetic world's corridor C<n>")
     p.add_argument("--camera", default=None, metavar="BACKEND",
                    help="camera backend: v4l2, file, picamera2, synthetic, mock (overrides [camera] backend)")
     p.add_argument("--source", default=None, metavar="PATH",

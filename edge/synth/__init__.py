@@ -21,7 +21,8 @@ Modules: :mod:`~edge.synth.world` (layout and per-pass conditions),
 :mod:`~edge.synth.scene` (lit atlases and sprites), :mod:`~edge.synth.render`
 (the ray caster), :mod:`~edge.synth.motion` (walking), :mod:`~edge.synth.profiles`
 (devices, camera response), :mod:`~edge.synth.camera`, :mod:`~edge.synth.wheel`,
-:mod:`~edge.synth.site`, :mod:`~edge.synth.sheet`.
+:mod:`~edge.synth.site`, :mod:`~edge.synth.sheet`, and :mod:`~edge.synth.devices` (the
+synthetic backend of ``edge record``: a pass of this world as recording devices).
 """
 
 from __future__ import annotations
