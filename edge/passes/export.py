@@ -1,4 +1,4 @@
-"""Export a pass in the RSM dataset's layout (METHODS.md, "The RSM dataset's layout").
+"""Export a pass in the RSM dataset's layout (docs/METHOD.md, "The RSM dataset's layout").
 
 Writes, under ``out``::
 
