@@ -108,23 +108,23 @@ class World:
 
 
 def build_world(root: Path) -> World:
+    from concurrent.futures import ThreadPoolExecutor
+
     root.mkdir(parents=True, exist_ok=True)
-    _ok(run_edge(["synth", "--out", root / "site", *SYNTH_ARGS], timeout=300), "edge synth")
-    passes = root / PATHS["passes"]
-    _ok(run_edge(["vocab", "train", *VOCAB_ARGS, "--out", root / "vocab.npz", passes], timeout=300),
-        "edge vocab train")
-    _ok(run_edge(["graph", "build", *GRAPH_ARGS, "--vocab", root / "vocab.npz",
-                  "--out", root / "model.onnx"], timeout=300), "edge graph build")
-    _ok(run_edge(["index", "add", "--index", root / "index.sqlite", "--model", root / "model.onnx",
-                  passes / "C1_P01.pass", passes / "C1_P02.pass"], timeout=300), "edge index add")
     rec = root / "rec-raw"
     rec.mkdir()
     (root / "record.toml").write_text(record_config(rec))
-    killed = kill_recording(root / "record.toml", rec, min_frames=20)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        # the interrupted recording is made meanwhile (the mock camera's frames do not depend
+        # on timing): the chain below runs one process at a time
+        recording = pool.submit(kill_recording, root / "record.toml", rec, 20)
+        _build_chain(root)
+        killed = recording.result()
     (root / "rec").mkdir()
     killed.rename(root / PATHS["wal pass"])
     if not (root / PATHS["wal pass"] / "pass.sqlite-wal").is_file():
         raise RuntimeError("the killed recording left no pass.sqlite-wal")
+    passes = root / PATHS["passes"]
     images = root / "images"
     images.mkdir()
     p01 = passes / "C1_P01.pass"
@@ -135,6 +135,18 @@ def build_world(root: Path) -> World:
               "wal pass": committed_frames(root / PATHS["wal pass"])}
     assert all(frames.values()), frames
     return World(root, frames)
+
+
+def _build_chain(root: Path) -> None:
+    """synth, vocab train, graph build, index add: each needs the one before."""
+    _ok(run_edge(["synth", "--out", root / "site", *SYNTH_ARGS], timeout=300), "edge synth")
+    passes = root / PATHS["passes"]
+    _ok(run_edge(["vocab", "train", *VOCAB_ARGS, "--out", root / "vocab.npz", passes], timeout=300),
+        "edge vocab train")
+    _ok(run_edge(["graph", "build", *GRAPH_ARGS, "--vocab", root / "vocab.npz",
+                  "--out", root / "model.onnx"], timeout=300), "edge graph build")
+    _ok(run_edge(["index", "add", "--index", root / "index.sqlite", "--model", root / "model.onnx",
+                  passes / "C1_P01.pass", passes / "C1_P02.pass"], timeout=300), "edge index add")
 
 
 def shared_world(parent: Path) -> World:
