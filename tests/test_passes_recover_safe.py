@@ -663,3 +663,19 @@ def test_a_full_disk_says_how_much_space_recovery_needs(template, tmp_path, monk
     assert "no file was changed" in lines[0]
     assert _snapshot(path) == before
     assert not list(path.glob(".*.tmp*"))
+
+
+def test_a_table_sqlite_cannot_read_is_named(template, tmp_path):
+    """A damaged schema (a flipped byte in a column's name) is a PassError naming the file and
+    the table, not a bare SQLite error."""
+    path = _copy(template, "complete", tmp_path)
+    conn = sqlite3.connect(path / "pass.sqlite")
+    conn.execute("ALTER TABLE ground_truth RENAME COLUMN position TO positiom")
+    conn.execute("ALTER TABLE wheel RENAME COLUMN ticks TO tickz")
+    conn.commit()
+    conn.close()
+    with open_pass(path) as p:
+        for read, table in ((p.positions, "ground_truth"), (p.wheel, "wheel")):
+            with pytest.raises(PassError, match=rf"pass\.sqlite: cannot read table {table} "
+                                                r"\(no such column"):
+                read()

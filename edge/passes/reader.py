@@ -168,7 +168,7 @@ class PassReader:
     # -- ground truth and sensor logs ----------------------------------------
     def positions(self) -> np.ndarray:
         """``(N,) float64`` ground-truth positions along the route, in ``meta["position_unit"]``."""
-        rows = self._conn.execute("SELECT idx, position FROM ground_truth ORDER BY idx").fetchall()
+        rows = self._query("SELECT idx, position FROM ground_truth ORDER BY idx", "ground_truth")
         if not rows:
             why = ("it is incomplete: run `edge pass recover` on it" if not self.complete
                    else "it has no wheel log with metres_per_tick and no given positions")
@@ -181,21 +181,28 @@ class PassReader:
 
     def wheel(self) -> tuple[np.ndarray, np.ndarray]:
         """The wheel log: ``t_mono (M,) float64`` seconds, ``ticks (M,) int64`` cumulative."""
-        rows = self._conn.execute("SELECT t_mono, ticks FROM wheel ORDER BY id").fetchall()
+        rows = self._query("SELECT t_mono, ticks FROM wheel ORDER BY id", "wheel")
         t = np.array([r[0] for r in rows], dtype=np.float64)
         return t, np.array([r[1] for r in rows], dtype=np.int64)
 
     def imu(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """IMU samples: ``t_mono (K,)``, ``accel (K, 3)`` m/s^2, ``gyro (K, 3)`` rad/s."""
-        rows = self._conn.execute(
-            "SELECT t_mono, ax, ay, az, gx, gy, gz FROM imu ORDER BY id").fetchall()
+        rows = self._query("SELECT t_mono, ax, ay, az, gx, gy, gz FROM imu ORDER BY id", "imu")
         a = np.array(rows, dtype=np.float64).reshape(-1, 7)
         return a[:, 0].copy(), a[:, 1:4].copy(), a[:, 4:7].copy()
 
     def events(self) -> list[tuple[float | None, str, str]]:
         """Logged events as ``(t_mono, kind, detail)``, in order."""
-        return [tuple(r) for r in self._conn.execute(
-            "SELECT t_mono, kind, detail FROM events ORDER BY id")]
+        return [tuple(r) for r in self._query(
+            "SELECT t_mono, kind, detail FROM events ORDER BY id", "events")]
+
+    def _query(self, sql: str, table: str) -> list:
+        """All rows of ``sql``; a table SQLite cannot read is a :class:`PassError` naming it."""
+        try:
+            return self._conn.execute(sql).fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise PassError(f"{self._db}: cannot read table {table} ({exc}); the pass is "
+                            "corrupt") from None
 
     # -- lifetime -------------------------------------------------------------
     def close(self) -> None:
