@@ -1,7 +1,7 @@
 """Run the fault-injection suite (tests/faults) and write the fault matrix, docs/RELIABILITY.md.
 
-    python tools/fault_matrix.py            # every case, the slow ones included (about 15 minutes)
-    python tools/fault_matrix.py --quick    # the default suite's cases only (about a minute and a half)
+    python tools/fault_matrix.py --jobs 2          # every case, the slow ones included (9 minutes on 2 cores)
+    python tools/fault_matrix.py --quick --jobs 2  # the default suite's cases only (1-1.5 minutes)
 
 The cases are the suite's own (tests/faults/matrix.py holds the table of
 commands, files and faults); each one appends its verdict to a log
