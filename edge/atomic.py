@@ -34,7 +34,8 @@ def _temporary_for(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}-{token}.tmp{path.suffix}")
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs (one of another user counts as running)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -55,7 +56,7 @@ def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
     for tmp in candidates:
         rest = tmp.name[len(path.name) + 2:]
         pid_text = rest.split("-", 1)[0]
-        if not pid_text.isdigit() or _pid_alive(int(pid_text)):
+        if not pid_text.isdigit() or pid_alive(int(pid_text)):
             continue
         with contextlib.suppress(OSError):
             tmp.unlink()

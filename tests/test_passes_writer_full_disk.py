@@ -36,11 +36,13 @@ def test_a_half_written_batch_is_cut_off_before_it_is_written_again(tmp_path, mo
     w = PassWriter(path, {"route": "C1"}, thumb_codec="raw", commit_frames=2,
                    commit_interval=1e9, durable=False)
     images = []
-    with pytest.raises(OSError, match="No space"):
+    with pytest.raises(OSError, match="No space") as info:
         for i in range(10):
             images.append(_frame(rng))
             w.add_frame(images[-1], 1.0 + i, 1e9 + i)
     assert state["failed"] and w.committed == 2
+    want = "frames.mjpeg" if fail_on == "frames" else "thumbs.bin"
+    assert info.value.filename == str(path / want)  # the error names the file
     w.abandon()  # space is back: the failed batch is committed now, from a clean tail
     with open_pass(path) as r:
         assert len(r) == len(images) == 4

@@ -685,9 +685,18 @@ def _keep_synced(src: Path, dst: Path) -> None:
 
 def _work_dir(directory: Path) -> Path:
     """Where the database and its WAL are copied to be read by SQLite: the system's
-    temporary folder (off the pass's filesystem, which may be full), else the pass."""
+    temporary folder (off the pass's filesystem, which may be full), else the pass.
+    The folder's name carries this process's id; folders of recoveries that were
+    killed (their process is gone) are removed first."""
+    from edge.atomic import pid_alive
+
+    prefix = f"edge-recover-{os.getpid()}-"
+    for stale in Path(tempfile.gettempdir()).glob("edge-recover-*"):
+        pid = stale.name.split("-")[2] if stale.name.count("-") >= 3 else ""
+        if pid.isdigit() and not pid_alive(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)
     try:
-        return Path(tempfile.mkdtemp(prefix="edge-recover-"))
+        return Path(tempfile.mkdtemp(prefix=prefix))
     except OSError:
         return Path(tempfile.mkdtemp(prefix=".recover-", dir=directory))
 

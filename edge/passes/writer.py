@@ -276,11 +276,16 @@ class PassWriter:
             os.ftruncate(self._frames_fd, self._frames_base)
             os.ftruncate(self._thumbs_fd, self._thumbs_base)
         self._tail_dirty = True
-        write_all(self._frames_fd, self._fbuf)
-        write_all(self._thumbs_fd, self._tbuf)
-        if self.durable and self._rows:
-            os.fdatasync(self._frames_fd)
-            os.fdatasync(self._thumbs_fd)
+        for name, fd, data in ((FRAMES_NAME, self._frames_fd, self._fbuf),
+                               (THUMBS_NAME, self._thumbs_fd, self._tbuf)):
+            try:
+                write_all(fd, data)
+                if self.durable and self._rows:
+                    os.fdatasync(fd)
+            except OSError as exc:  # name the file (a full disk, an I/O error)
+                if exc.filename is not None:
+                    raise
+                raise OSError(exc.errno, exc.strerror, str(self.path / name)) from exc
         c = self._conn
         c.execute("BEGIN")
         try:
