@@ -180,7 +180,7 @@ def _difference(a, b, where: str = "") -> str:
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         if len(a) != len(b):
             return f"{where or 'answer'}: {len(a)} items vs {len(b)} in the clean run"
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             if x != y:
                 return _difference(x, y, f"{where}[{i}]")
     sa, sb = str(a), str(b)
@@ -443,7 +443,7 @@ def _dump(conn, base) -> dict:
         keep = [c for c in cols if (table, c) not in VOLATILE_INDEX and not (table == "frames" and c == "id")]
         rows = []
         for row in conn.execute(f"SELECT {', '.join(cols)} FROM {table}"):
-            rec = dict(zip(cols, row))
+            rec = dict(zip(cols, row, strict=True))
             if table == "meta" and (table, rec.get("key")) in VOLATILE_INDEX:
                 continue
             if "frame_id" in rec:

@@ -102,7 +102,7 @@ def crash_record(world, tmp_path, seed) -> list[tuple[str, str, str, str]]:
         verdicts.append((h.SILENT_WRONG, f"recover kept {len(after)} frames, {len(committed)} were "
                                          "committed (or their bytes/times changed)"))
     clean = world.frames["wal pass"]  # the same mock camera, killed after 20 frames
-    for i, (f, g) in enumerate(zip(after, clean)):
+    for i, (f, g) in enumerate(zip(after, clean, strict=False)):  # shorter: judged above
         if f.jpeg_sha != g.jpeg_sha:
             verdicts.append((h.SILENT_WRONG, f"frame {i}'s bytes differ from the clean recording's"))
             break
