@@ -46,9 +46,11 @@ def register(subparsers) -> None:
     p.add_argument("--frame-stride", type=int, default=None,
                    help="evaluate every Nth frame of each pass, as query and as database frame "
                    "(default: 2 for the mini world, else 1)")
-    p.add_argument("--backend", choices=("onnx", "reference"), default="onnx",
-                   help="descriptors from the device's ONNX graphs (default, faster) or from "
-                   "the NumPy reference implementations")
+    p.add_argument("--engine", "--backend", dest="backend", choices=("graph", "reference", "onnx"),
+                   default="graph",
+                   help="descriptors from the device's ONNX graphs (graph, the default and faster; "
+                   "'onnx' is its earlier name) or from the NumPy reference implementations, as "
+                   "edge vocab train --engine")
     p.add_argument("--fast-path", default="sf_gabor", metavar="METHODS",
                    help="comma-separated methods whose HA/chi2 row is also evaluated through the "
                    "real-time fast path (word-cells encoder; and with the projected chi2 query), "

@@ -16,8 +16,9 @@ frame); instead
   its own encoding (``none``).
 
 Descriptors come from the device's ONNX descriptor graphs by default
-(``backend="onnx"``, engine ``"graph"`` of :mod:`edge.vocab.train`; the
-NumPy reference with ``backend="reference"``).
+(``backend="graph"``, the engine of that name of :mod:`edge.vocab.train`;
+``"onnx"`` is accepted as its earlier name), or the NumPy reference
+(``backend="reference"``).
 Space-time methods need ``WINDOW`` frames around the encoded one; at the
 ends of a pass the window is padded exactly as on the device
 (:func:`frame_windows`).
@@ -50,7 +51,7 @@ def _word_cells(path: str, cells: int, seed: int, spill: float = 0.0, samples: t
 
 #: How descriptors are computed: the device's ONNX graphs (``edge.graphs.desc_<name>``,
 #: equal to the reference within float tolerance and 5-30x faster) or the NumPy reference.
-BACKENDS = ("onnx", "reference")
+BACKENDS = ("graph", "reference")
 
 
 def frame_windows(n_frames: int, window: int, method: str) -> np.ndarray:
@@ -71,12 +72,12 @@ class Describer:
     """``describer(frames (WINDOW, 117, 208, 3) uint8) -> (N, DIM) float32`` for one method.
 
     The describer of ``edge vocab train`` (:func:`edge.vocab.train.describer`,
-    default parameters): ``backend="onnx"`` runs the method's descriptor graph
+    default parameters): ``backend="graph"`` runs the method's descriptor graph
     in onnxruntime with one thread; ``"reference"`` calls
     ``edge.descriptors.<method>.describe``.
     """
 
-    def __init__(self, method: str, backend: str = "onnx") -> None:
+    def __init__(self, method: str, backend: str = "graph") -> None:
         from edge.vocab.train import describer as make_describer
 
         self.method = method
@@ -87,13 +88,13 @@ class Describer:
 
 
 @lru_cache(maxsize=8)
-def describer(method: str, backend: str = "onnx") -> Describer:
+def describer(method: str, backend: str = "graph") -> Describer:
     """The :class:`Describer` of ``method``, built once per process (graph building costs)."""
     return Describer(method, backend)
 
 
 def _describe_all(method: str, thumbs: np.ndarray, frames: np.ndarray,
-                  backend: str = "onnx") -> Iterator[np.ndarray]:
+                  backend: str = "graph") -> Iterator[np.ndarray]:
     describe = describer(method, backend)
     windows = frame_windows(len(thumbs), describe.window, method)
     for i in frames:
@@ -122,7 +123,7 @@ def engine_of(backend: str) -> str:
 
 
 def sample_path(out: Path, info: PassInfo, method: str, frames: int, per_frame: int, seed: int,
-                backend: str = "onnx") -> Path:
+                backend: str = "graph") -> Path:
     """Where :func:`sample_descriptors` keeps its result."""
     k = cache.key(stage="samples", pass_key=info.fingerprint, n=info.n_frames, method=method,
                   frames=frames, per_frame=per_frame, seed=seed, engine=engine_of(backend),
@@ -132,7 +133,7 @@ def sample_path(out: Path, info: PassInfo, method: str, frames: int, per_frame: 
 
 def sample_descriptors(
     out: Path, info: PassInfo, method: str, frames: int, per_frame: int, seed: int = 0,
-    backend: str = "onnx",
+    backend: str = "graph",
 ) -> Path:
     """Random training descriptors of one pass: ``(frames * per_frame, DIM) float32``.
 
@@ -163,7 +164,7 @@ ENCODER_FORMAT = "edge.graphs.encoders/1"
 
 
 def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None,
-                  backend: str = "onnx", stride: int = 1) -> Path:
+                  backend: str = "graph", stride: int = 1) -> Path:
     """Where the ``(ceil(N / stride), E) float32`` encodings of a pass under ``vocab`` are kept."""
     if vocab is None:
         k = cache.key(stage="raw", pass_key=info.fingerprint, n=info.n_frames, method=method,
@@ -176,7 +177,7 @@ def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None
 
 def encode_pass(
     out: Path, info: PassInfo, method: str, vocabs: list[VocabRef] | None,
-    backend: str = "onnx", stride: int = 1,
+    backend: str = "graph", stride: int = 1,
 ) -> list[Path]:
     """Encode every ``stride``-th frame of a pass under each vocabulary (or raw, ``vocabs=None``).
 

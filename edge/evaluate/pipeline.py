@@ -33,7 +33,7 @@ import numpy as np
 from edge.evaluate import cache
 from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
 from edge.evaluate.dataset import PassInfo
-from edge.evaluate.features import encode_pass, sample_descriptors
+from edge.evaluate.features import encode_pass, engine_of, sample_descriptors
 from edge.evaluate.matching import MatchJob, run_match
 from edge.evaluate.parallel import run_jobs
 from edge.evaluate.protocol import leave_one_journey_out
@@ -41,7 +41,7 @@ from edge.evaluate.summary import summarise_rows
 from edge.evaluate.vocabularies import VocabRef, cells_ref, train, vocab_ref
 
 
-def method_status(method: str, backend: str = "onnx") -> str | None:
+def method_status(method: str, backend: str = "graph") -> str | None:
     """``None`` when the descriptor ``method`` can run here with ``backend``, else why not."""
     import importlib.util
 
@@ -55,8 +55,8 @@ def method_status(method: str, backend: str = "onnx") -> str | None:
         return f"descriptor {method} is not available in this build ({exc.name or exc})"
     if not hasattr(mod, "describe"):
         return f"edge.descriptors.{method} has no describe()"
-    if backend == "onnx" and importlib.util.find_spec(f"edge.graphs.desc_{method}") is None:
-        return f"descriptor {method} has no ONNX graph in this build (use --backend reference)"
+    if engine_of(backend) == "graph" and importlib.util.find_spec(f"edge.graphs.desc_{method}") is None:
+        return f"descriptor {method} has no ONNX graph in this build (use --engine reference)"
     return None
 
 
@@ -137,7 +137,7 @@ def evaluate(
     seed: int = 0,
     route_id: bool = True,
     kernel_query: str | None = None,
-    backend: str = "onnx",
+    backend: str = "graph",
     frame_stride: int = 1,
     log=print,
 ) -> Path:
@@ -148,6 +148,7 @@ def evaluate(
     samples still use all frames.
     """
     out = Path(out)
+    backend = engine_of(backend)
     run = _Run(out / "cache", passes, preset, jobs, seed, route_id, backend, frame_stride)
     status = {r.method: method_status(r.method, backend) for r in rows}
     for m, why in status.items():

@@ -188,7 +188,7 @@ def _setup_section(results: dict, source: str, preset_name: str) -> list[str]:
         f"(seed {meta['seed']}); CDF over 100 bins 0-50 m; AUC = trapezoid of the CDF, max 99.",
         f"Frames evaluated: one in {meta.get('frame_stride', 1)} of each pass, as "
         "query and as database frame; descriptor backend: "
-        f"{meta.get('backend', 'onnx')}.",
+        f"{meta.get('backend', 'graph')}.",
         "Time per stage (s): " + ", ".join(f"{k} {v:.0f}" for k, v in t.items()) + ".",
         "",
     ]

@@ -48,7 +48,7 @@ def run_passes(
     out: Path, synthetic: str | None = None, world: Path | None = None, rsm: Path | None = None,
     methods: str = "", routes: str = "", preset: str = "mini", k_ha: int | None = None,
     k_vlad: int | None = None, jobs: int = 1, seed: int = 0, route_id: bool = True,
-    backend: str = "onnx", frame_stride: int | None = None, fast_path: str = "",
+    backend: str = "graph", frame_stride: int | None = None, fast_path: str = "",
 ) -> Path:
     """Evaluate on passes; writes ``out/results.json``, ``out/report.md``, ``out/figures``.
 
@@ -120,7 +120,7 @@ def setup_notes(synthetic: str | None, routes: list[str] | None, frame_stride: i
 def run_sequences(
     dir_a: Path, dir_b: Path, out: Path, methods: str = "", preset: str = "mini",
     k_ha: int | None = None, k_vlad: int | None = None, jobs: int = 1, seed: int = 0,
-    tolerance: int = 2, backend: str = "onnx",
+    tolerance: int = 2, backend: str = "graph",
 ) -> Path:
     """Place recognition between two corresponding sequences; returns ``out/report.md``."""
     from edge.evaluate.sequences import evaluate_sequences, write_sequence_report

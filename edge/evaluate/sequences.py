@@ -53,7 +53,7 @@ def import_sequences(dir_a: Path, dir_b: Path, out: Path) -> tuple[PassInfo, Pas
 
 def evaluate_sequences(
     dir_a: Path, dir_b: Path, out: Path, rows: list[Row], preset: Preset, jobs: int = 1,
-    seed: int = 0, tolerance: int = 2, backend: str = "onnx",
+    seed: int = 0, tolerance: int = 2, backend: str = "graph",
 ) -> Path:
     """Run every row on the pair; writes and returns ``out/sequence_results.json``."""
     a, b = import_sequences(dir_a, dir_b, out)
