@@ -29,7 +29,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
-def _temporary_for(path: Path) -> Path:
+def temporary_for(path: Path) -> Path:
+    """A fresh temporary name beside ``path``: ``.<name>.<pid>-<token>.tmp<suffix>``."""
     token = secrets.token_hex(4)
     return path.with_name(f".{path.name}.{os.getpid()}-{token}.tmp{path.suffix}")
 
@@ -78,7 +79,7 @@ def fsync_directory(directory: str | os.PathLike) -> None:
         os.close(fd)
 
 
-def _make_parents(path: Path) -> None:
+def ensure_parent_folders(path: Path) -> None:
     """Create ``path``'s folders; a part of the path that is a file is ENOTDIR naming ``path``."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -102,9 +103,9 @@ def atomic_path(path: str | os.PathLike, *, make_parents: bool = True) -> Iterat
     """
     path = Path(path)
     if make_parents:
-        _make_parents(path)
+        ensure_parent_folders(path)
     remove_stale_temporaries(path)
-    tmp = _temporary_for(path)
+    tmp = temporary_for(path)
     try:
         yield tmp
         if not tmp.exists():

@@ -14,7 +14,7 @@ import pytest
 
 from edge.cli import main
 from edge.passes import PassWriter, codec, open_pass
-from edge.passes.recover import validate_pass
+from edge.passes.validate import validate_pass
 
 
 @pytest.fixture(autouse=True)

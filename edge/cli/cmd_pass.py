@@ -128,7 +128,7 @@ def run_info(args) -> int:
 def run_validate(args) -> int:
     import sys
 
-    from edge.passes.recover import validate_pass
+    from edge.passes.validate import validate_pass
 
     problems = validate_pass(args.path, progress_desc="validate")
     if not problems:

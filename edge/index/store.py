@@ -1173,11 +1173,16 @@ def _create_new(path: Path) -> None:
     an empty or half-made one.  If another process created ``path`` in the
     meantime, its file is kept.
     """
-    from edge.atomic import _make_parents, _temporary_for, fsync_directory, remove_stale_temporaries
+    from edge.atomic import (
+        ensure_parent_folders,
+        fsync_directory,
+        remove_stale_temporaries,
+        temporary_for,
+    )
 
-    _make_parents(path)
+    ensure_parent_folders(path)
     remove_stale_temporaries(path)
-    tmp = _temporary_for(path)
+    tmp = temporary_for(path)
     try:
         try:
             os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))

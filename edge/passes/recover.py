@@ -52,7 +52,7 @@ from edge.errors import PassError
 from edge.passes.salvage import Rows, db_page_size, db_pages, frame_row, salvage_rows
 from edge.passes.schema import DB_NAME, FORMAT_VERSION, FRAMES_NAME, SCHEMA, THUMBS_NAME
 from edge.passes.store import WriterLock, finalise, fsync_dir, pass_dir, write_meta
-from edge.passes.validate import validate_pass  # noqa: F401  (public here since edge 0.1)
+from edge.passes.validate import validate_pass  # noqa: F401 (still importable from here)
 from edge.passes.wal import parse_wal, read_shm_header
 
 #: Exit status of ``edge pass recover`` when the pass was recovered only in part.
