@@ -39,3 +39,8 @@ class IndexStoreError(EdgeError, OSError):
 
 class EvaluationError(EdgeError, ValueError):
     """An evaluation cannot run as asked (too few passes, no ground truth, ...)."""
+
+
+class BatchError(EdgeError, RuntimeError):
+    """Batch work cannot run on its Dask cluster: the scheduler is unreachable, a worker
+    runs another ``edge`` or model, lacks a dependency, or cannot see the shared cache."""

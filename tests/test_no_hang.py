@@ -1,4 +1,4 @@
-"""No hangs: worker pools never fork a process with native thread pools, and no test runs forever."""
+"""No hangs: batch workers never fork a process with native thread pools, and no test runs forever."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from edge.evaluate.parallel import START_METHOD, run_jobs
+from edge.batch import open_engine
+from edge.batch.threads import START_METHOD
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -33,16 +34,20 @@ def _worker_facts(item):
 
 
 @pytest.mark.timeout(90)
-def test_run_jobs_starts_fresh_interpreters_not_forks(monkeypatch):
-    assert START_METHOD in ("spawn", "forkserver")
+def test_engine_workers_are_fresh_interpreters_not_forks(monkeypatch):
+    assert START_METHOD == "spawn"
     monkeypatch.setattr(f"{__name__}.MARK", "changed in the parent")
-    assert run_jobs(_mark, [1, 2], jobs=2) == ["as imported", "as imported"]
+    with open_engine(jobs=2) as engine:
+        assert engine.workers == 2
+        assert engine.map("mark", _mark, [1, 2], ["a", "b"]) == ["as imported", "as imported"]
     # jobs=1 runs in this process
-    assert run_jobs(_mark, [1], jobs=2) == ["changed in the parent"]
+    with open_engine(jobs=1) as engine:
+        assert engine.where == "this process"
+        assert engine.map("mark", _mark, [1]) == ["changed in the parent"]
 
 
 @pytest.mark.timeout(90)
-def test_run_jobs_after_native_thread_pools_started_does_not_hang():
+def test_engine_after_native_thread_pools_started_does_not_hang():
     import cv2
     import onnxruntime as ort  # noqa: F401 - its thread pools are created on import of sessions
 
@@ -58,7 +63,8 @@ def test_run_jobs_after_native_thread_pools_started_does_not_hang():
     t = threading.Thread(target=busy)
     t.start()
     try:
-        out = run_jobs(_worker_facts, [3, 5, 7, 9], jobs=2)
+        with open_engine(jobs=2) as engine:
+            out = engine.map("facts", _worker_facts, [3, 5, 7, 9], ["3", "5", "7", "9"])
     finally:
         t.join()
     assert [o[0] for o in out] == [3, 5, 7, 9]
@@ -70,10 +76,14 @@ def test_run_jobs_after_native_thread_pools_started_does_not_hang():
 
 
 @pytest.mark.timeout(90)
-def test_run_jobs_keeps_order_and_handles_empty():
-    assert run_jobs(_mark, [], jobs=2) == []
-    out = run_jobs(_worker_facts, [1, 2, 3], jobs=2)
-    assert [o[0] for o in out] == [1, 2, 3]
+def test_engine_keeps_order_shares_equal_keys_and_handles_empty():
+    with open_engine(jobs=2) as engine:
+        assert engine.map("facts", _worker_facts, []) == []
+        out = engine.map("facts", _worker_facts, [1, 2, 3, 1], ["1", "2", "3", "1"])
+        assert [o[0] for o in out] == [1, 2, 3, 1]
+        assert out[0] == out[3], "two items of one key are one task"
+        costs = engine.cost_summary()["facts"]
+        assert costs["tasks"] == 3 and costs["cpu_s"] >= 0
 
 
 def test_no_pool_in_edge_forks():

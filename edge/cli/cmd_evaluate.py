@@ -41,7 +41,17 @@ def register(subparsers) -> None:
                    "world and for --sequences, paper otherwise)")
     p.add_argument("--k-ha", type=int, default=None, help="override the HA vocabulary size")
     p.add_argument("--k-vlad", type=int, default=None, help="override the VLAD vocabulary size")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="local Dask worker processes, one thread each (default 1: this process)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="run the tasks on an existing Dask cluster (default: $EDGE_DASK_SCHEDULER; "
+                        "none: --jobs local workers)")
+    p.add_argument("--cache", type=Path, metavar="DIR", default=None,
+                   help="the stages' cache (default OUT/cache); with --scheduler, a folder every "
+                        "worker sees at the same path")
+    p.add_argument("--plan", action="store_true",
+                   help="measure each kind of task on this machine, print the projected wall "
+                        "time on 1..64 workers and stop (printed before every --preset paper run)")
     p.add_argument("--seed", type=int, default=0, help="seed of sampling, k-means and bootstrap")
     p.add_argument("--frame-stride", type=int, default=None,
                    help="evaluate every Nth frame of each pass, as query and as database frame "
@@ -77,17 +87,24 @@ def run(args: argparse.Namespace) -> int:
     check_count("--frame-stride", args.frame_stride, 1, "1 evaluates every frame")
     check_count("--tolerance", args.tolerance, 0, "frames either side of the truth")
     check_output("--out", args.out, folder=True)
+    if args.cache is not None:
+        check_output("--cache", args.cache, folder=True)
+    if args.plan and args.sequences:
+        raise ConfigError("--plan projects an evaluation of passes; drop it with --sequences")
     if args.sequences:
         report = run_sequences(args.sequences[0], args.sequences[1], args.out,
                                methods=args.methods, preset=args.preset or "mini",
                                k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs,
-                               seed=args.seed, tolerance=args.tolerance, backend=args.backend)
+                               seed=args.seed, tolerance=args.tolerance, backend=args.backend,
+                               scheduler=args.scheduler)
     else:
         preset = args.preset or ("mini" if args.synthetic == "mini" else "paper")
         report = run_passes(args.out, synthetic=args.synthetic, world=args.world, rsm=args.rsm,
                             methods=args.methods, routes=args.routes, preset=preset,
                             k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs, seed=args.seed,
                             route_id=not args.no_route_id, backend=args.backend,
-                            frame_stride=args.frame_stride, fast_path=args.fast_path)
+                            frame_stride=args.frame_stride, fast_path=args.fast_path,
+                            scheduler=args.scheduler, cache_dir=args.cache,
+                            plan="only" if args.plan else "first" if preset == "paper" else "no")
     print(report)
     return 0

@@ -121,7 +121,7 @@ def list_passes(world: Path, routes: list[str] | None = None, warn=_warn) -> lis
 
     found = []
     present: set[str] = set()
-    for path in find_passes(Path(world)):
+    for path in find_passes(Path(world).resolve()):
         p = open_pass(path)
         if not p.complete:
             warn(f"pass {path} is incomplete (its recording did not finish) and is left out of "

@@ -1,4 +1,4 @@
-"""The whole comparison on a folder of passes: stages 1-5 chained, cached, parallel.
+"""The whole comparison on a folder of passes: stages 1-5 chained, cached, on the batch engine.
 
 :func:`evaluate` takes the passes (:func:`edge.evaluate.dataset.list_passes`),
 the rows (:mod:`edge.evaluate.config`) and a preset, runs
@@ -15,8 +15,12 @@ vocabulary's word cells (:func:`edge.evaluate.vocabularies.cells_ref`), and
 stage 4 scores those histograms with the exact chi2 kernel (``cells``) or
 with the fast path's projected kernel (``cells+projected``).
 
-and returns the path of ``results.json``.  Every stage skips what is on
-disk already, so adding a method to ``--methods`` costs only that method.
+and returns the path of ``results.json``.  Stages 1-4 are tasks of the batch
+engine (:mod:`edge.batch`: this process, a local Dask cluster or a remote
+one), keyed by the content hash of the cache file each makes
+(:func:`task_key`); every task skips what is on disk already, so a rerun, a
+second client, or adding a method to ``--methods`` costs only what is new.
+Each task's CPU time is kept in ``results.json`` (``meta.task_costs``).
 Rows whose descriptor is not available in this build are kept in the
 results with ``status`` naming why (never with numbers).
 """
@@ -33,9 +37,9 @@ import numpy as np
 from edge.evaluate import cache
 from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
 from edge.evaluate.dataset import PassInfo
-from edge.evaluate.features import encode_pass, engine_of, sample_descriptors
+from edge.evaluate.features import (encode_pass, encoding_path, engine_of, sample_descriptors,
+                                    sample_path)
 from edge.evaluate.matching import MatchJob, run_match
-from edge.evaluate.parallel import run_jobs
 from edge.evaluate.protocol import leave_one_journey_out
 from edge.evaluate.summary import summarise_rows
 from edge.evaluate.vocabularies import VocabRef, cells_ref, train, vocab_ref
@@ -79,6 +83,15 @@ def encode_job(args):
     return encode_pass(out, info, method, refs, backend, *stride)
 
 
+def task_key(*paths) -> str:
+    """The batch task key of the work that makes ``paths``: a hash of their absolute names.
+
+    The cache paths already hold the content hash of everything they depend
+    on; the absolute folder is added so two caches never share a task.
+    """
+    return cache.key(paths=[str(Path(p).resolve()) for p in paths])
+
+
 def _positions(out: Path, info: PassInfo, stride: int = 1) -> tuple[str, str]:
     """Ground truth (metres) and ``t_mono`` of every ``stride``-th frame, as ``.npy`` paths."""
     from edge.passes import open_pass
@@ -104,7 +117,7 @@ class _Run:
     cdir: Path
     passes: list[PassInfo]
     preset: Preset
-    jobs: int
+    engine: object  # edge.batch.Engine
     seed: int
     route_id: bool
     backend: str
@@ -140,16 +153,27 @@ def evaluate(
     backend: str = "graph",
     frame_stride: int = 1,
     log=print,
+    engine=None,
+    cache_dir: Path | None = None,
 ) -> Path:
     """Run the comparison; returns ``OUT/results.json`` (see module docstring).
 
     ``frame_stride`` > 1 evaluates every ``frame_stride``-th frame of each pass
     (as query and as database frame); descriptor windows and vocabulary
-    samples still use all frames.
+    samples still use all frames.  ``engine``: an :class:`edge.batch.Engine`
+    (default: one of ``jobs`` local workers); ``cache_dir``: the stages' cache
+    (default ``OUT/cache``; on a cluster, a folder every worker sees).
     """
-    out = Path(out)
+    if engine is None:
+        from edge.batch import open_engine
+
+        with open_engine(jobs, shared=cache_dir or Path(out) / "cache") as engine:
+            return evaluate(out, passes, rows, preset, jobs, seed, route_id, kernel_query,
+                            backend, frame_stride, log, engine, cache_dir)
+    out = Path(out).resolve()
     backend = engine_of(backend)
-    run = _Run(out / "cache", passes, preset, jobs, seed, route_id, backend, frame_stride)
+    cdir = Path(cache_dir).resolve() if cache_dir is not None else out / "cache"
+    run = _Run(cdir, passes, preset, engine, seed, route_id, backend, frame_stride)
     status = {r.method: method_status(r.method, backend) for r in rows}
     for m, why in status.items():
         if why:
@@ -173,6 +197,8 @@ def evaluate(
         "preset": preset.__dict__,
         "seed": seed,
         "jobs": jobs,
+        "engine": {"where": engine.where, "workers": engine.workers},
+        "task_costs": engine.cost_summary(),
         "route_id": route_id,
         "backend": backend,
         "frame_stride": frame_stride,
@@ -194,7 +220,11 @@ def _timed(run: _Run, name: str, stage, *args):
 def _sample_stage(run: _Run, coded: list[str]) -> dict[tuple[str, str], str]:
     """Stage 1: descriptor samples of every (method, pass): ``{(method, pass_id): .npy}``."""
     items = [(run.cdir, p, m, run.preset, run.seed, run.backend) for m in coded for p in run.passes]
-    paths = run_jobs(sample_job, items, run.jobs, "descriptor samples", "pass")
+    pr = run.preset
+    keys = [task_key(sample_path(run.cdir, p, m, pr.frames_per_pass, pr.descriptors_per_frame,
+                                 run.seed, run.backend)) for _, p, m, *_ in items]
+    paths = run.engine.map("samples", sample_job, items, keys, [pr.frames_per_pass] * len(items),
+                           "descriptor samples", "pass")
     return dict(zip([(a[2], a[1].pass_id) for a in items], paths, strict=True))
 
 
@@ -211,7 +241,10 @@ def _vocabulary_stage(run: _Run, coded, encs_of, sample_paths) -> dict[tuple, Vo
                 ref = vocab_ref(run.cdir, route, held, m, enc, k, smp, iterations, run.seed)
                 refs[(m, route, held, enc)] = ref
                 items.append((ref, m, route, train_ids, smp, k, iterations, run.seed))
-    run_jobs(vocab_job, items, run.jobs, "vocabularies", "vocabulary")
+    per_pass = run.preset.frames_per_pass * run.preset.descriptors_per_frame
+    run.engine.map("vocabularies", vocab_job, items, [task_key(it[0].path) for it in items],
+                   [len(it[3]) * per_pass * it[5] * it[6] / 1e9 for it in items],
+                   "vocabularies", "vocabulary")
     return refs
 
 
@@ -235,7 +268,10 @@ def _encoding_stage(run: _Run, coded, raw, encs_of, refs, fast_methods,
                       for e in encs] if run.route_id else []
             items.append((run.cdir, p, m, mine + theirs, run.backend, run.frame_stride))
     items += [(run.cdir, p, m, None, run.backend, run.frame_stride) for m in raw for p in run.passes]
-    paths_of = run_jobs(encode_job, items, run.jobs, "encodings", "pass")
+    keys = [task_key(*[encoding_path(run.cdir, p, m, v, run.backend, run.frame_stride)
+                       for v in (vrefs or [None])]) for _, p, m, vrefs, *_ in items]
+    frames = [-(-p.n_frames // run.frame_stride) for _, p, *_ in items]
+    paths_of = run.engine.map("encodings", encode_job, items, keys, frames, "encodings", "pass")
     enc_of: dict[tuple[str, str, str], str] = {}
     for item, paths in zip(items, paths_of, strict=True):
         _, p, m, vrefs, _, _ = item
@@ -276,8 +312,17 @@ def _matching_stage(run: _Run, live: list[Row], refs, enc_of, kernel_query: str)
                 query_times=frames_of[q][1], database=db,
                 vocab_path=vpath, others=others, out=str(run.cdir), seed=run.seed,
                 keep_kernel=(q == kernel_query))))
-    paths = run_jobs(run_match, [m[3] for m in items], run.jobs, "matching", "pass")
+    jobs = [m[3] for m in items]
+    paths = run.engine.map("matching", run_match, jobs, [task_key(j.path) for j in jobs],
+                           [_match_units(j, info_of, run.frame_stride) for j in jobs],
+                           "matching", "pass")
     return [(row, route, q, path) for (row, route, q, _), path in zip(items, paths, strict=True)]
+
+
+def _match_units(job: MatchJob, info_of: dict[str, PassInfo], stride: int) -> float:
+    """Size of a matching task: query frames x database frames, in millions."""
+    n = lambda pid: -(-info_of[pid].n_frames // stride)  # noqa: E731
+    return n(job.query[0]) * sum(n(d[0]) for d in job.database) / 1e6
 
 
 def _summary_stage(run: _Run, rows: list[Row], status, matched) -> list[dict]:

@@ -49,12 +49,19 @@ def run_passes(
     methods: str = "", routes: str = "", preset: str = "mini", k_ha: int | None = None,
     k_vlad: int | None = None, jobs: int = 1, seed: int = 0, route_id: bool = True,
     backend: str = "graph", frame_stride: int | None = None, fast_path: str = "",
+    scheduler: str | None = None, cache_dir: Path | None = None, plan: str = "no",
 ) -> Path:
     """Evaluate on passes; writes ``out/results.json``, ``out/report.md``, ``out/figures``.
 
     ``fast_path``: comma-separated methods whose HA / chi2 row also gets the
     real-time fast path's rows (:func:`edge.evaluate.config.add_fast_rows`).
+    ``scheduler``: a Dask scheduler's address (default ``$EDGE_DASK_SCHEDULER``;
+    none: ``jobs`` local workers); ``cache_dir``: the stages' cache (default
+    ``out/cache``; on a cluster, a folder every worker sees).  ``plan``:
+    ``"no"``, ``"first"`` (print the cost projection, then run) or ``"only"``
+    (print it and return the path of ``plan.json`` without running).
     """
+    from edge.batch import open_engine
     from edge.evaluate.dataset import list_passes, prepare_world
     from edge.evaluate.pipeline import evaluate
     from edge.evaluate.report import write_report
@@ -78,8 +85,18 @@ def run_passes(
         frame_stride = DEFAULT_FRAME_STRIDE.get(synthetic, 1)
     if frame_stride < 1:
         raise ConfigError(f"--frame-stride {frame_stride}: give 1 (every frame) or more")
-    results = evaluate(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id,
-                       backend=backend, frame_stride=frame_stride)
+    if plan != "no":
+        from edge.evaluate.plan import plan_evaluation
+
+        written = plan_evaluation(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id,
+                                  backend=backend, frame_stride=frame_stride)
+        if plan == "only":
+            return written
+    cache_dir = Path(cache_dir).resolve() if cache_dir is not None else out.resolve() / "cache"
+    with open_engine(jobs, scheduler, shared=cache_dir, paths=[q.path for q in passes]) as engine:
+        results = evaluate(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id,
+                           backend=backend, frame_stride=frame_stride, engine=engine,
+                           cache_dir=cache_dir)
     source = (f"synthetic world ({synthetic}) in {folder}" if synthetic
               else f"RSM dataset {rsm}" if rsm else f"passes under {folder}")
     notes = setup_notes(synthetic, wanted, frame_stride, p, preset)
@@ -120,7 +137,7 @@ def setup_notes(synthetic: str | None, routes: list[str] | None, frame_stride: i
 def run_sequences(
     dir_a: Path, dir_b: Path, out: Path, methods: str = "", preset: str = "mini",
     k_ha: int | None = None, k_vlad: int | None = None, jobs: int = 1, seed: int = 0,
-    tolerance: int = 2, backend: str = "graph",
+    tolerance: int = 2, backend: str = "graph", scheduler: str | None = None,
 ) -> Path:
     """Place recognition between two corresponding sequences; returns ``out/report.md``."""
     from edge.evaluate.sequences import evaluate_sequences, write_sequence_report
@@ -128,5 +145,6 @@ def run_sequences(
     rows = select_rows(methods)
     p = make_preset(preset, k_ha, k_vlad)
     results = evaluate_sequences(Path(dir_a), Path(dir_b), Path(out), rows, p, jobs=jobs,
-                                 seed=seed, tolerance=tolerance, backend=backend)
+                                 seed=seed, tolerance=tolerance, backend=backend,
+                                 scheduler=scheduler)
     return write_sequence_report(results, Path(out))

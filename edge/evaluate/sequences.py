@@ -22,8 +22,8 @@ from edge.evaluate import cache
 from edge.evaluate.config import Preset, Row
 from edge.evaluate.dataset import PassInfo, list_passes
 from edge.evaluate.kernels import kernel
-from edge.evaluate.parallel import run_jobs
-from edge.evaluate.pipeline import encode_job, method_status, sample_job
+from edge.evaluate.features import encoding_path, sample_path
+from edge.evaluate.pipeline import encode_job, method_status, sample_job, task_key
 from edge.evaluate.placerec import pr_auc, recall_at_k
 from edge.evaluate.vocabularies import train, vocab_ref
 
@@ -53,9 +53,22 @@ def import_sequences(dir_a: Path, dir_b: Path, out: Path) -> tuple[PassInfo, Pas
 
 def evaluate_sequences(
     dir_a: Path, dir_b: Path, out: Path, rows: list[Row], preset: Preset, jobs: int = 1,
-    seed: int = 0, tolerance: int = 2, backend: str = "graph",
+    seed: int = 0, tolerance: int = 2, backend: str = "graph", scheduler: str | None = None,
 ) -> Path:
-    """Run every row on the pair; writes and returns ``out/sequence_results.json``."""
+    """Run every row on the pair; writes and returns ``out/sequence_results.json``.
+
+    Samples and encodings are tasks of the batch engine (:mod:`edge.batch`)
+    of ``jobs`` local workers or of ``scheduler``'s cluster.
+    """
+    from edge.batch import open_engine
+
+    out = Path(out).resolve()
+    with open_engine(jobs, scheduler, shared=out / "cache") as engine:
+        return _sequences_on(engine, dir_a, dir_b, out, rows, preset, seed, tolerance, backend)
+
+
+def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], preset: Preset,
+                  seed: int, tolerance: int, backend: str) -> Path:
     a, b = import_sequences(dir_a, dir_b, out)
     cdir = Path(out) / "cache"
     results = []
@@ -69,17 +82,23 @@ def evaluate_sequences(
         else:
             refs = None
             if row.encoding in ("ha", "vlad"):
-                smp = run_jobs(sample_job, [(cdir, a, row.method, preset, seed, backend)], 1,
-                               f"{row.label} samples", "pass")
+                spath = sample_path(cdir, a, row.method, preset.frames_per_pass,
+                                    preset.descriptors_per_frame, seed, backend)
+                smp = engine.map("samples", sample_job, [(cdir, a, row.method, preset, seed,
+                                                          backend)], [task_key(spath)],
+                                 desc=f"{row.label} samples", unit="pass")
                 k = preset.k_ha if row.encoding == "ha" else preset.k_vlad
                 ref = vocab_ref(cdir, "sequence", b.pass_id, row.method, row.encoding, k, smp,
                                 preset.kmeans_iterations, seed)
                 train(ref, row.method, "sequence", [a.pass_id], smp, k,
                       preset.kmeans_iterations, seed)
                 refs = [ref]
-            enc_a, enc_b = run_jobs(encode_job, [(cdir, a, row.method, refs, backend),
-                                                  (cdir, b, row.method, refs, backend)],
-                                    jobs, f"{row.label} encodings", "sequence")
+            keys = [task_key(*[encoding_path(cdir, s, row.method, v, backend)
+                               for v in (refs or [None])]) for s in (a, b)]
+            enc_a, enc_b = engine.map("encodings", encode_job,
+                                      [(cdir, a, row.method, refs, backend),
+                                       (cdir, b, row.method, refs, backend)], keys,
+                                      desc=f"{row.label} encodings", unit="sequence")
             K = kernel(row.scoring, np.load(enc_b[0]), np.load(enc_a[0]))
         results.append({
             "label": row.label, "status": "ok", "queries": b.n_frames, "database": a.n_frames,
