@@ -158,3 +158,39 @@ def test_the_scheduler_comes_from_the_environment(monkeypatch):
     with pytest.raises(BatchError, match="tcp://127.0.0.1:9"):
         with open_engine(jobs=1):
             pass
+
+
+def test_index_add_on_the_cluster_writes_the_index_one_process_writes(cluster, tmp_path):
+    """Workers encode, this process writes: the same rows, row for row, as a run in one process."""
+    from edge.index.build import index_passes
+    from test_index_atomic_site import dump, make_site
+
+    site = make_site(tmp_path / "site")
+    model = site["models"]["ha"]
+    here = index_passes(tmp_path / "here.sqlite", site["passes"], model, show_progress=False)
+    with open_engine(scheduler=cluster.address, files=[model], paths=site["passes"]) as engine:
+        there = index_passes(tmp_path / "there.sqlite", site["passes"], model,
+                             show_progress=False, engine=engine)
+        used = {c.worker for c in engine.costs if c.kind == "index"}
+    assert [(r.pass_id, r.status) for r in there] == [(r.pass_id, r.status) for r in here]
+    assert len(used) == 2, used
+    a, b = dump(tmp_path / "here.sqlite"), dump(tmp_path / "there.sqlite")
+    assert a == b
+
+
+def test_index_add_refuses_a_worker_with_other_model_bytes(cluster, tmp_path):
+    from edge.index.build import index_passes
+    from test_index_atomic_site import make_site
+
+    site = make_site(tmp_path / "site")
+    model = site["models"]["ha"]
+    with open_engine(scheduler=cluster.address, files=[model], paths=site["passes"]) as engine:
+        # the model changes after the check: the workers' own sha256 check refuses it
+        original = model.read_bytes()
+        model.write_bytes(site["models"]["vlad"].read_bytes())
+        try:
+            with pytest.raises(Exception, match="sha256|manifest|not the one"):
+                index_passes(tmp_path / "x.sqlite", site["passes"], model, show_progress=False,
+                             engine=engine)
+        finally:
+            model.write_bytes(original)

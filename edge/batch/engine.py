@@ -125,6 +125,44 @@ class Engine:
             return out
         return self._map_dask(kind, func, items, keys, units, desc, unit)
 
+    def imap(self, kind: str, func: Callable, items: Sequence, keys: Sequence[str],
+             window: int | None = None, desc: str = "", unit: str = "task") -> Iterator:
+        """``func(item)`` for each item, yielded in the order of ``items`` as they finish.
+
+        At most ``window`` tasks (default: twice the workers) are submitted
+        ahead of the one the caller waits for, so large results (a pass's
+        encodings) do not pile up in memory.  Costs are kept as by :meth:`map`.
+        """
+        items, keys = list(items), [str(k) for k in keys]
+        if len(keys) != len(items):
+            raise ValueError("keys must have one entry per item")
+        shown = progress(range(len(items)), total=len(items), desc=desc, unit=unit)
+        if self.client is None:
+            for item, key, _ in zip(items, keys, shown, strict=True):
+                value, cpu, wall, worker = run_task(func, item)
+                self.costs.append(TaskCost(kind, key, cpu, wall, 1.0, worker))
+                yield value
+            return
+        window = window or 2 * self.workers
+        futures: dict[int, object] = {}
+        try:
+            for i, _ in zip(range(len(items)), shown, strict=True):
+                for j in range(i, min(i + window, len(items))):
+                    if j not in futures:
+                        futures[j] = self.client.submit(run_task, func, items[j], pure=False,
+                                                        key=f"edge-{kind}-{keys[j]}")
+                fut = futures.pop(i)
+                try:
+                    value, cpu, wall, worker = fut.result()
+                except Exception:  # noqa: BLE001 - translated below, with the worker's view
+                    raise _task_error(kind, fut) from None
+                fut.release()
+                self.costs.append(TaskCost(kind, keys[i], cpu, wall, 1.0, worker))
+                yield value
+        finally:
+            if futures:
+                self.client.cancel(list(futures.values()))
+
     def _map_dask(self, kind, func, items, keys, units, desc, unit) -> list:
         from distributed import as_completed
 

@@ -24,6 +24,13 @@ indexed").  A different pass with a pass_id the index already holds is
 refused, naming both directories: give the new pass another pass_id, or
 pass --replace to replace the indexed pass (its frames and every model's
 encodings of it) by the new one, atomically.
+
+Many passes: --jobs N encodes them on N local Dask workers, --scheduler
+tcp://HOST:8786 (or EDGE_DASK_SCHEDULER) on an existing cluster's workers,
+which must see the passes and MODEL at the same paths (checked, with the
+workers' edge version and the model's sha256, before any work).  This
+process alone writes the index, in the order the passes are given, so the
+file is the one a run in one process makes.
 """
 
 INFO_HELP = """\
@@ -66,6 +73,12 @@ def register(subparsers) -> None:
     a.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
     a.add_argument("--model", required=True, type=Path, metavar="MODEL", help="encoder graph (.onnx with its manifest)")
     a.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
+    a.add_argument("--jobs", type=int, default=1,
+                   help="local Dask workers that encode passes, one thread each; this process "
+                        "alone writes the index (default 1: encode here)")
+    a.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="encode on an existing Dask cluster's workers (default: "
+                        "$EDGE_DASK_SCHEDULER); they must see the passes and MODEL at the same paths")
     a.add_argument("--replace", action="store_true",
                    help="a PASS whose pass_id is indexed with different content replaces the "
                         "indexed pass (all models' encodings of it) instead of being refused")
@@ -88,9 +101,18 @@ def run_add(args) -> int:
     from edge.cli.options import expand_passes
     from edge.index.build import index_passes
 
+    from edge.batch import open_engine
+    from edge.cli.options import check_count
+
+    check_count("--jobs", args.jobs, 1, "1 encodes in this process")
     passes = expand_passes(args.passes)
-    results = index_passes(args.index, passes, args.model, threads=args.threads,
-                           replace=args.replace)
+    model = Path(args.model)
+    from edge.graphs.artifact import manifest_path
+
+    shared = [model, manifest_path(model)] if model.is_file() else []
+    with open_engine(args.jobs, args.scheduler, files=shared, paths=passes) as engine:
+        results = index_passes(args.index, passes, args.model, threads=args.threads,
+                               replace=args.replace, engine=engine)
     for r in results:
         if r.status == "skipped":
             how = "already indexed"

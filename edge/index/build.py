@@ -14,12 +14,20 @@ pass already indexed with this model is skipped when its content
 fingerprint (:func:`edge.passes.pass_fingerprint`) is the stored one; a
 different pass under a known pass_id is refused, or with ``replace=True``
 replaces the indexed one.
+
+Encoding can run on the batch engine (:mod:`edge.batch`: local Dask workers
+or a cluster, ``engine=``): the workers encode passes (:func:`encode_for_index`)
+and send the encodings back; this process alone writes the index, pass by
+pass in the order given, so SQLite keeps one writer and the file is the one
+a run in one process makes.  A worker must see each pass with the content
+this process fingerprinted, and the model with its sha256.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 from edge.errors import PassError
@@ -83,9 +91,45 @@ def read_pass_for_index(path: str | Path):
     return reader, reader.positions()
 
 
+@lru_cache(maxsize=4)
+def _worker_encoder(model_path: str, sha: str, threads: int):
+    from edge.errors import ModelError
+    from edge.graphs.runtime import load_encoder
+
+    if model_sha256(model_path) != sha:
+        raise ModelError(f"model {model_path} on this worker is not the one the index records "
+                         f"(sha256 {sha[:12]}): give every worker the same model file")
+    return load_encoder(model_path, threads=threads)
+
+
+def encode_for_index(args: tuple) -> tuple:
+    """Batch task: ``(model_path, sha256, pass_path, threads)`` -> ``(encodings (N, E), fingerprint, s)``.
+
+    Encodes one pass with the model (loaded once per worker and checked
+    against ``sha256``); the pass's content fingerprint comes back so the
+    client can check the worker read the pass it fingerprinted.
+    """
+    model_path, sha, pass_path, threads = args
+    encoder = _worker_encoder(str(model_path), str(sha), int(threads))
+    return _encode_one(encoder, pass_path, False, fingerprint=True)
+
+
+def _encode_one(encoder, pass_path, show_progress: bool, fingerprint: bool = False) -> tuple:
+    """``(encodings, fingerprint or None, seconds)`` of one pass, encoded in this process."""
+    from edge.graphs.stream import encode_pass
+    from edge.passes import pass_fingerprint
+
+    reader, _ = read_pass_for_index(pass_path)
+    with reader:
+        t0 = time.monotonic()
+        enc = encode_pass(encoder, reader, show_progress=show_progress)
+        seconds = time.monotonic() - t0
+        return enc, pass_fingerprint(reader) if fingerprint else None, seconds
+
+
 def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_path: str | Path,
                  threads: int = 1, show_progress: bool = True, encoder=None,
-                 replace: bool = False) -> list[PassResult]:
+                 replace: bool = False, engine=None) -> list[PassResult]:
     """Encode ``pass_paths`` with the model at ``model_path`` into the index file.
 
     Parameters
@@ -97,22 +141,28 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
     encoder : an already loaded encoder of ``model_path`` (saves loading it twice).
     replace : a pass whose pass_id is indexed but whose content differs replaces
         the indexed one (all models' encodings of it) instead of being refused.
+    engine : an :class:`edge.batch.Engine` whose workers encode the passes
+        (default: this process).
 
     Returns one :class:`PassResult` per pass, in order.
     """
+    from functools import partial
+
+    from edge.errors import BatchError
     from edge.graphs.runtime import load_encoder
-    from edge.graphs.stream import encode_pass
     from edge.passes import pass_fingerprint
     from edge.progress import progress
 
     encoder = encoder or load_encoder(model_path, threads=threads)
-    results = []
+    remote = engine is not None and engine.client is not None
+    results: list[PassResult | None] = [None] * len(pass_paths)
     with open_index(index_path, create=True) as ix:
         ix.check_for_writing()   # a damaged file is refused before anything is written
         sha = register_model(ix, encoder, model_path)
-        items = progress(pass_paths, total=len(pass_paths), desc="indexing", unit="pass") \
-            if show_progress and len(pass_paths) > 1 else pass_paths
-        for path in items:
+        todo = []   # (position, path, frames, where, fingerprint)
+        items = progress(pass_paths, total=len(pass_paths), desc="checking", unit="pass") \
+            if show_progress and len(pass_paths) > 1 and remote else pass_paths
+        for n, path in enumerate(items):
             reader, positions = read_pass_for_index(path)
             with reader:
                 meta = dict(reader.meta)
@@ -129,13 +179,28 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
                 if plan == "skipped":
                     if ix.pass_row(pass_id)["fingerprint"] is None:
                         ix.fill_fingerprint(pass_id, fingerprint)   # migrated from version 1
-                    results.append(PassResult(pass_id, meta["route"], len(reader), "skipped", 0.0))
+                    results[n] = PassResult(pass_id, meta["route"], len(reader), "skipped", 0.0)
                     continue
-                t0 = time.monotonic()
-                enc = encode_pass(encoder, reader, show_progress=show_progress)
-                seconds = time.monotonic() - t0
-                status = ix.index_pass(*frames, sha, enc, path=where, fingerprint=fingerprint,
-                                       seconds=seconds, replace=replace)
-                results.append(PassResult(pass_id, meta["route"], len(reader), status,
-                                          seconds if status != "skipped" else 0.0))
-    return results
+                todo.append((n, path, frames, where, fingerprint, len(reader)))
+        if remote:
+            encoded = engine.imap(
+                "index", encode_for_index, [(str(Path(model_path).resolve()), sha, t[3], 1)
+                                             for t in todo],
+                [f"{sha[:16]}-{t[4][:16]}" for t in todo], desc="indexing", unit="pass")
+        else:
+            here = partial(_encode_one, encoder, show_progress=show_progress)
+            shown = progress(todo, total=len(todo), desc="indexing", unit="pass") \
+                if show_progress and len(todo) > 1 else todo
+            encoded = (here(t[1]) for t in shown)
+        for (n, path, frames, where, fingerprint, length), (enc, seen, seconds) in zip(
+                todo, encoded, strict=True):
+            if seen is not None and seen != fingerprint:
+                raise BatchError(f"pass {path} has other content where it was encoded "
+                                 f"(fingerprint {seen[:12]} against {fingerprint[:12]} here): "
+                                 "give every worker the same pass folder")
+            meta = frames[0]
+            status = ix.index_pass(*frames, sha, enc, path=where, fingerprint=fingerprint,
+                                   seconds=seconds, replace=replace)
+            results[n] = PassResult(meta["pass_id"], meta["route"], length, status,
+                                    seconds if status != "skipped" else 0.0)
+    return [r for r in results if r is not None]
