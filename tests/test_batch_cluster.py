@@ -15,14 +15,14 @@ import time
 from pathlib import Path
 
 import pytest
-
 from dask_cluster import LoopbackCluster
+from test_evaluate_pipeline import TINY, _world
+
 from edge.batch import open_engine
 from edge.errors import BatchError
 from edge.evaluate.config import Row
 from edge.evaluate.dataset import list_passes
 from edge.evaluate.pipeline import evaluate, method_status
-from test_evaluate_pipeline import TINY, _world
 
 pytestmark = pytest.mark.timeout(280)
 
@@ -162,8 +162,9 @@ def test_the_scheduler_comes_from_the_environment(monkeypatch):
 
 def test_index_add_on_the_cluster_writes_the_index_one_process_writes(cluster, tmp_path):
     """Workers encode, this process writes: the same rows, row for row, as a run in one process."""
-    from edge.index.build import index_passes
     from test_index_atomic_site import dump, make_site
+
+    from edge.index.build import index_passes
 
     site = make_site(tmp_path / "site")
     model = site["models"]["ha"]
@@ -179,8 +180,9 @@ def test_index_add_on_the_cluster_writes_the_index_one_process_writes(cluster, t
 
 
 def test_index_add_refuses_a_worker_with_other_model_bytes(cluster, tmp_path):
-    from edge.index.build import index_passes
     from test_index_atomic_site import make_site
+
+    from edge.index.build import index_passes
 
     site = make_site(tmp_path / "site")
     model = site["models"]["ha"]

@@ -98,11 +98,9 @@ def register(subparsers) -> None:
 
 
 def run_add(args) -> int:
-    from edge.cli.options import expand_passes
-    from edge.index.build import index_passes
-
     from edge.batch import open_engine
-    from edge.cli.options import check_count
+    from edge.cli.options import check_count, expand_passes
+    from edge.index.build import index_passes
 
     check_count("--jobs", args.jobs, 1, "1 encodes in this process")
     passes = expand_passes(args.passes)

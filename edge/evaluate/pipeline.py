@@ -37,8 +37,13 @@ import numpy as np
 from edge.evaluate import cache
 from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
 from edge.evaluate.dataset import PassInfo
-from edge.evaluate.features import (encode_pass, encoding_path, engine_of, sample_descriptors,
-                                    sample_path)
+from edge.evaluate.features import (
+    encode_pass,
+    encoding_path,
+    engine_of,
+    sample_descriptors,
+    sample_path,
+)
 from edge.evaluate.matching import MatchJob, run_match
 from edge.evaluate.protocol import leave_one_journey_out
 from edge.evaluate.summary import summarise_rows

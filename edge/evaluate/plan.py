@@ -71,7 +71,7 @@ def count_tasks(passes: list[PassInfo], rows: list[Row], preset: Preset, route_i
     frames = lambda p: -(-p.n_frames // frame_stride)  # noqa: E731
     tasks: list[Task] = []
     for m in coded:
-        for p in passes:
+        for _p in passes:
             tasks.append(Task("samples", f"describe/{m}", preset.frames_per_pass))
     per_pass = preset.frames_per_pass * preset.descriptors_per_frame
     for m in coded:

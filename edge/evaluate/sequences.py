@@ -21,8 +21,8 @@ from edge.errors import EvaluationError
 from edge.evaluate import cache
 from edge.evaluate.config import Preset, Row
 from edge.evaluate.dataset import PassInfo, list_passes
-from edge.evaluate.kernels import kernel
 from edge.evaluate.features import encoding_path, sample_path
+from edge.evaluate.kernels import kernel
 from edge.evaluate.pipeline import encode_job, method_status, sample_job, task_key
 from edge.evaluate.placerec import pr_auc, recall_at_k
 from edge.evaluate.vocabularies import train, vocab_ref
