@@ -37,7 +37,8 @@ class LoopbackCluster:
 
     def start_scheduler(self) -> str:
         self._start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", "0",
-                                  "--no-dashboard", "--scheduler-file", str(self.scheduler_file)])
+                                  "--dashboard-address", "127.0.0.1:0", "--scheduler-file",
+                                  str(self.scheduler_file)])
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             if self.scheduler_file.is_file():

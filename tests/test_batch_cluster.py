@@ -196,3 +196,21 @@ def test_index_add_refuses_a_worker_with_other_model_bytes(cluster, tmp_path):
                              engine=engine)
         finally:
             model.write_bytes(original)
+
+
+def test_vocab_train_samples_on_the_cluster_and_fits_the_same_words(world, cluster):
+    import numpy as np
+
+    from edge.passes import find_passes
+    from edge.vocab import train_vocabulary
+
+    passes = sorted(find_passes(world))
+    args = dict(method="sf_gabor", k=16, frames_per_pass=5, descriptors_per_frame=30,
+                engine="graph", show_progress=False)
+    here = train_vocabulary(passes, **args)
+    with open_engine(scheduler=cluster.address, paths=passes) as engine:
+        there = train_vocabulary(passes, batch=engine, **args)
+        assert {c.kind for c in engine.costs} == {"vocab-samples"}
+        assert len({c.worker for c in engine.costs}) == 2
+    assert np.array_equal(here.words, there.words)
+    assert here.sampling == there.sampling and here.trained_on == there.trained_on

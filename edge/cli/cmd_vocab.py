@@ -64,6 +64,12 @@ def register(subparsers) -> None:
     t.add_argument("--init", choices=("random", "k-means++"), default="random",
                    help="k-means initialisation: random samples (default, as VLFeat) or k-means++")
     t.add_argument("--threads", type=int, default=1, help="threads for k-means (default 1)")
+    t.add_argument("--jobs", type=int, default=1,
+                   help="local Dask workers that sample the passes, one thread each (default 1: "
+                        "here); the k-means runs here")
+    t.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="sample on an existing Dask cluster's workers (default: "
+                        "$EDGE_DASK_SCHEDULER); they must see the passes at the same paths")
     t.add_argument("--engine", choices=("reference", "graph"), default="reference",
                    help="compute descriptors with the NumPy reference (default) or the ONNX graph")
     t.add_argument("--out", type=Path, required=True, metavar="FILE", help="output .npz")
@@ -128,13 +134,17 @@ def run_train(args) -> int:
     _check_seed(args.seed)
     check_output("--out", args.out)
     k = args.k if args.k is not None else DEFAULT_WORDS[args.encoding]
+    check_count("--jobs", args.jobs, 1, "1 samples the passes in this process")
+    from edge.batch import open_engine
+
     readers = _readers_except(args.passes, args.exclude)
-    vocab = train_vocabulary(readers, args.method, k, seed=args.seed,
-                             frames_per_pass=args.frames_per_pass,
-                             descriptors_per_frame=args.descriptors_per_frame,
-                             params=parse_params(args.param), max_iter=args.iterations,
-                             algorithm=args.algorithm, engine=args.engine, init=args.init,
-                             threads=args.threads)
+    with open_engine(args.jobs, args.scheduler, paths=[r.path for r in readers]) as batch:
+        vocab = train_vocabulary(readers, args.method, k, seed=args.seed,
+                                 frames_per_pass=args.frames_per_pass,
+                                 descriptors_per_frame=args.descriptors_per_frame,
+                                 params=parse_params(args.param), max_iter=args.iterations,
+                                 algorithm=args.algorithm, engine=args.engine, init=args.init,
+                                 threads=args.threads, batch=batch)
     vocab.save(args.out)
     print(f"{args.out}: {vocab.k} words x {vocab.dim} ({vocab.method}), route {vocab.route}, "
           f"trained on {', '.join(vocab.trained_on)} ({vocab.sampling['n_samples']} descriptors)")

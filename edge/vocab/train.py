@@ -19,13 +19,18 @@ BLAS/OpenMP threads (default 1): on a shared machine, oversubscribed OpenMP
 threads made the same fit about 20 times slower.
 
 Each pass's draws use their own generator seeded by ``(seed, crc32(pass_id))``,
-so a pass's samples do not depend on which other passes are trained with it.
+so a pass's samples do not depend on which other passes are trained with it,
+nor on where they are drawn: with ``engine=`` (an :class:`edge.batch.Engine`
+of local Dask workers or a cluster) each pass is sampled on a worker
+(:func:`sample_task`) and the k-means runs here on the same samples.
 Build-time only: needs scikit-learn.
 """
 
 from __future__ import annotations
 
+import hashlib
 import zlib
+from pathlib import Path
 
 import numpy as np
 
@@ -69,6 +74,36 @@ def describer(method: str, params: dict, engine: str = "reference"):
     return (lambda frames: session.run(["descriptors"], {"frames": frames})[0]), window
 
 
+def sample_task(args: tuple) -> np.ndarray:
+    """Batch task: ``(pass_path, method, params, engine, frames, per_frame, seed, pad)`` ->
+    ``(samples, window)``.
+
+    :func:`sample_pass` of one pass with the method's describer (built once
+    per worker).
+    """
+    import json
+
+    from edge.passes import open_pass
+
+    path, method, params, engine, frames, per_frame, seed, pad = args
+    describe, window = _cached_describer(method, json.dumps(params, sort_keys=True), engine)
+    with open_pass(path) as reader:
+        return sample_pass(reader, describe, window, frames, per_frame, seed,
+                           show_progress=False, temporal_pad=pad), window
+
+
+_DESCRIBERS: dict = {}
+
+
+def _cached_describer(method: str, params_json: str, engine: str):
+    import json
+
+    key = (method, params_json, engine)
+    if key not in _DESCRIBERS:
+        _DESCRIBERS[key] = describer(method, json.loads(params_json), engine)
+    return _DESCRIBERS[key]
+
+
 def sample_pass(reader, describe, window: int, frames_per_pass: int, descriptors_per_frame: int,
                 seed: int, show_progress: bool = True, chunk: int = 64,
                 temporal_pad: str = "replicate") -> np.ndarray:
@@ -101,7 +136,7 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
                      descriptors_per_frame: int = 200, params: dict | None = None,
                      max_iter: int = 20, algorithm: str = "kmeans", engine: str = "reference",
                      init: str = "random", threads: int | None = 1,
-                     show_progress: bool = True) -> Vocabulary:
+                     show_progress: bool = True, batch=None) -> Vocabulary:
     """Train one route's vocabulary.
 
     Parameters
@@ -117,6 +152,8 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
     engine : compute descriptors with the ``"reference"`` describe or the ``"graph"``.
     init : k-means initialisation, ``"random"`` (VLFeat's default) or ``"k-means++"``.
     threads : BLAS/OpenMP threads of the k-means fit (None: the libraries' default).
+    batch : an :class:`edge.batch.Engine` whose workers sample the passes (they
+        must see the pass folders); the k-means runs in this process.
 
     Returns
     -------
@@ -148,10 +185,20 @@ def train_vocabulary(passes, method: str, k: int, seed: int = 0, frames_per_pass
     for r, pid in zip(readers, ids, strict=True):
         if not r.meta.get("complete", False):
             raise PassError(f"pass {pid} is incomplete; finish or recover it ('edge pass recover') first")
-    describe, window = describer(method, params, engine)
-    samples = {pid: sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame, seed,
-                                show_progress, temporal_pad=pad)
-               for r, pid in zip(readers, ids, strict=True)}
+    if batch is not None and batch.client is not None:
+        items = [(str(Path(r.path).resolve()), method, params, engine, int(frames_per_pass),
+                  int(descriptors_per_frame), int(seed), pad) for r in readers]
+        keys = [f"{pid}-{hashlib.sha1(repr(it).encode()).hexdigest()[:16]}"
+                for pid, it in zip(ids, items, strict=True)]
+        drawn = batch.map("vocab-samples", sample_task, items, keys, [frames_per_pass] * len(items),
+                          "describing", "pass")
+        samples = {pid: d for pid, (d, _) in zip(ids, drawn, strict=True)}
+        window = drawn[0][1]
+    else:
+        describe, window = describer(method, params, engine)
+        samples = {pid: sample_pass(r, describe, window, frames_per_pass, descriptors_per_frame,
+                                    seed, show_progress, temporal_pad=pad)
+                   for r, pid in zip(readers, ids, strict=True)}
     return fit_vocabulary(
         samples, method, int(k), int(seed), routes[0], params=params, max_iter=int(max_iter),
         algorithm=algorithm, init=init, threads=threads,
