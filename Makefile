@@ -40,9 +40,16 @@ scale: $(STAMP)
 evaluate: $(STAMP)
 	$(BIN)/edge evaluate --synthetic mini --out $(WORK)/evaluate --jobs $(JOBS)
 
-## The same at the paper's scale (about 90,000 frames; hours).
+## The same at the paper's scale (6 corridors x 10 passes, every frame, HA-4000 / VLAD-256).
+## It prints each kind of task's measured cost and the projected wall time on 1..64 workers
+## first.  Cut it down:  make evaluate-full ROUTES=C1 METHODS=sf_gabor:ha,dsift:vlad STRIDE=2
+## Only the projection: make evaluate-full PLAN=1
+## On a cluster:        make evaluate-full SCHEDULER=tcp://HOST:8786 CACHE=/shared/edge-cache
 evaluate-full: $(STAMP)
-	$(BIN)/edge evaluate --synthetic paper --out $(WORK)/evaluate-full --jobs $(JOBS)
+	$(BIN)/edge evaluate --synthetic paper --out $(WORK)/evaluate-full --jobs $(JOBS) \
+	  $(if $(ROUTES),--routes $(ROUTES)) $(if $(METHODS),--methods $(METHODS)) \
+	  $(if $(STRIDE),--frame-stride $(STRIDE)) $(if $(PLAN),--plan) \
+	  $(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(if $(CACHE),--cache $(CACHE))
 
 lint: $(STAMP)
 	$(BIN)/ruff check edge tests tools
