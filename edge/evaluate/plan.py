@@ -11,9 +11,10 @@ printed first by every ``--preset paper`` run and by ``make evaluate-full``):
 2. :func:`measure_rates` runs a small piece of real work of every kind on this
    machine, on one thread, and takes its CPU time per unit: each method's
    descriptor graph on a few frames of the first pass, each encoder graph of
-   the preset's vocabulary sizes on those descriptors, the k-means on random
-   samples of the method's dimension, and the matching kernel on random
-   encodings.  The core's sgemm rate is measured in the same run, so the
+   the preset's vocabulary sizes on those descriptors (words drawn from them,
+   as the k-means starts), the Lloyd iterations of the k-means on samples of
+   them, and the matching kernel with a real encoding as the query (chi2
+   touches only the query's words) against random database rows.  The core's sgemm rate is measured in the same run, so the
    figures carry over to a machine of another speed (seconds x GFLOPS);
 3. :func:`project` turns the sizes into CPU seconds and the wall time on 1,
    ``jobs``, 8 and 64 workers: each stage's tasks are dealt longest first
@@ -134,7 +135,6 @@ def measure_rates(passes: list[PassInfo], rows: list[Row], preset: Preset,
     from edge.evaluate.kernels import kernel
     from edge.graphs.encoders import encoder_model
     from edge.graphs.runtime import make_session
-    from edge.vocab.fit import kmeans
 
     rng = np.random.default_rng(0)
     first = passes[0]
@@ -145,28 +145,31 @@ def measure_rates(passes: list[PassInfo], rows: list[Row], preset: Preset,
             describe = describer(m, backend)
             windows = frame_windows(len(thumbs), describe.window, m)
             picks = np.linspace(0, len(thumbs) - 1, PROBE_FRAMES + 1).astype(int)
-            desc = describe(thumbs[windows[picks[0]]])          # warm-up: graph and session
+            describe(thumbs[windows[picks[0]]])          # warm-up: graph and session
+            parts = []
             t0 = time.process_time()
             for i in picks[1:]:
-                desc = describe(thumbs[windows[i]])
+                parts.append(describe(thumbs[windows[i]]))
             rates[f"describe/{m}"] = (time.process_time() - t0) / PROBE_FRAMES
-            desc = np.ascontiguousarray(desc, dtype=np.float32)
+            real = np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)
+            real = real[np.linalg.norm(real, axis=1) > 0]
+            desc = np.ascontiguousarray(parts[-1], dtype=np.float32)
             dim = desc.shape[1]
             for enc in sorted({r.encoding for r in rows if r.method == m} - {"none"}):
                 k = preset.k_ha if enc == "ha" else preset.k_vlad
-                words = rng.standard_normal((k, dim)).astype(np.float32)
+                # words drawn from real descriptors, as the k-means initialises them
+                words = real[rng.integers(0, len(real), size=k)] \
+                    + rng.normal(0, 1e-3, (k, dim)).astype(np.float32)
                 opset, _ = _descriptor_facts(m) if backend == "graph" else (17, dim)
                 session = make_session(encoder_model(enc, words, dim=dim, opset=opset)
                                        .SerializeToString(), threads=1)
-                session.run(None, {"descriptors": desc})
+                code = session.run(None, {"descriptors": desc})[0]
                 spent = sum(_cpu(session.run, None, {"descriptors": desc}) for _ in range(3))
                 rates[f"encode/{m}/{enc}"] = spent / 3
-                n = max(4 * k, 8000)
-                samples = rng.standard_normal((n, dim)).astype(np.float32)
-                rates[f"kmeans/{m}/{enc}"] = _cpu(kmeans, samples, k, 0, 2) / (n * k * 2)
-                e_dim = k if enc == "ha" else k * dim
-                q = np.abs(rng.standard_normal((32, e_dim))).astype(np.float32)
-                db = np.abs(rng.standard_normal((1024, e_dim))).astype(np.float32)
+                rates[f"kmeans/{m}/{enc}"] = _lloyd_rate(real, k, rng)
+                # chi2 touches only the query's words: a real encoding as the query
+                q = np.tile(np.asarray(code, np.float32).reshape(1, -1), (32, 1))
+                db = np.abs(rng.standard_normal((1024, q.shape[1]))).astype(np.float32)
                 scoring = next(r.scoring for r in rows if r.method == m and r.encoding == enc)
                 rates[f"match/{m}/{enc}"] = _cpu(kernel, scoring, q, db) / (32 * 1024)
             if any(r.method == m and r.encoding == "none" for r in rows):
@@ -174,6 +177,27 @@ def measure_rates(passes: list[PassInfo], rows: list[Row], preset: Preset,
                 db = rng.standard_normal((1024, desc.size)).astype(np.float32)
                 rates[f"match/{m}/none"] = _cpu(kernel, "euclidean", q, db) / (32 * 1024)
     return rates
+
+
+def _lloyd_rate(descriptors: np.ndarray, k: int, rng) -> float:
+    """CPU seconds per point-word of one Lloyd iteration of :func:`edge.vocab.fit.kmeans`.
+
+    The difference of a 3-iteration and a 1-iteration fit on samples of real
+    descriptors (at least ``4 k``, repeated when the probe has fewer), so the
+    initialisation and the final assignment are left out.
+    """
+    from edge.vocab.fit import kmeans
+
+    import warnings
+
+    n = max(4 * k, 8000)
+    samples = descriptors[rng.integers(0, len(descriptors), size=n)] \
+        + rng.normal(0, 1e-3, (n, descriptors.shape[1])).astype(np.float32)
+    with warnings.catch_warnings():   # near-duplicate probe samples: fewer distinct words
+        warnings.simplefilter("ignore")
+        one = _cpu(kmeans, samples, k, 0, 1)
+        three = _cpu(kmeans, samples, k, 0, 3)
+    return max(three - one, 1e-9) / (n * k * 2)
 
 
 def makespan(costs: list[float], workers: int) -> float:
