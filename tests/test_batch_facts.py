@@ -66,3 +66,25 @@ def test_a_file_with_other_bytes_or_unreadable_is_refused(tmp_path):
 def test_no_workers_is_refused():
     with pytest.raises(BatchError, match="no workers"):
         check_workers(worker_facts(), {})
+
+
+def test_one_job_needs_no_dask_and_more_names_the_extra():
+    """On a device (no Dask installed) one-job batch work runs in process; more jobs say what to install."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "for m in ('dask', 'distributed'): sys.modules[m] = None  # not installed on a device\n"
+        "import edge.cli.cmd_index, edge.index.build\n"
+        "from edge.batch import open_engine\n"
+        "from edge.errors import BatchError\n"
+        "with open_engine(1) as e: print(e.map('x', abs, [-1, -2]), e.where)\n"
+        "try:\n"
+        "    with open_engine(2): pass\n"
+        "except BatchError as exc: print(exc)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "[1, 2] this process" in out.stdout
+    assert "pip install 'edge[batch]'" in out.stdout

@@ -195,7 +195,7 @@ def test_encode_pass_equals_encode_frames_across_chunks(encoders, tmp_path, wind
 
 def test_runtime_imports_neither_onnx_nor_build_libraries():
     code = ("import sys, edge.graphs.runtime, edge.graphs.stream, edge.graphs.artifact, edge.vocab; "
-            "bad = [m for m in ('onnx', 'sklearn', 'scipy', 'matplotlib', 'tqdm') if m in sys.modules]; "
+            "bad = [m for m in ('onnx', 'sklearn', 'scipy', 'matplotlib', 'tqdm', 'dask', 'distributed') if m in sys.modules]; "
             "print(','.join(bad))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

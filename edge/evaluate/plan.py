@@ -186,9 +186,9 @@ def _lloyd_rate(descriptors: np.ndarray, k: int, rng) -> float:
     descriptors (at least ``4 k``, repeated when the probe has fewer), so the
     initialisation and the final assignment are left out.
     """
-    from edge.vocab.fit import kmeans
-
     import warnings
+
+    from edge.vocab.fit import kmeans
 
     n = max(4 * k, 8000)
     samples = descriptors[rng.integers(0, len(descriptors), size=n)] \
