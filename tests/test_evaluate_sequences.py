@@ -49,7 +49,103 @@ def test_recall_and_pr_auc_of_a_recognisable_pair(tmp_path):
     assert "| RANDOM |" in text and "+-2 frames" in text
 
 
-def test_sequences_of_different_lengths_are_refused(tmp_path):
+def test_identity_of_sequences_of_different_lengths_is_refused(tmp_path):
     a, b = _sequences(tmp_path, n=6, shift=1)
-    with pytest.raises(EvaluationError, match="6 and 5 frames"):
+    with pytest.raises(EvaluationError, match="query folder has 5 images and the reference "
+                       "folder 6.*--ground-truth"):
         evaluate_sequences(a, b, tmp_path / "out", select_rows("random"), TINY)
+    assert not (tmp_path / "out" / "sequences").exists()  # refused before any import
+
+
+def _rows():
+    """LW_COLOR (no vocabulary, the fastest real row) where it runs, and RANDOM."""
+    return select_rows("lw_color,random" if method_status("lw_color") is None else "random")
+
+
+def test_unequal_lengths_with_a_correspondence_csv(tmp_path):
+    """7 queries re-photographed at places 5..11 of a 16-frame reference."""
+    a, _ = _sequences(tmp_path, n=16)
+    b = tmp_path / "queries"
+    b.mkdir()
+    lines = ["query,reference"]
+    for k, place in enumerate(range(5, 12)):
+        img = cv2.imread(str(a / f"images-{place:05d}.png"))
+        cv2.imwrite(str(b / f"q{k}.png"), np.clip(img * 0.9 + 10, 0, 255).astype(np.uint8))
+        lines.append(f"q{k}.png,{f'images-{place:05d}.png' if k % 2 else place}")
+    (tmp_path / "pairs.csv").write_text("\n".join(lines) + "\n")
+    res_path = evaluate_sequences(a, b, tmp_path / "out", _rows(), TINY, tolerance=0,
+                                  ground_truth=tmp_path / "pairs.csv", seqslam_length=3)
+    res = json.loads(res_path.read_text())
+    assert res["meta"]["ground_truth"]["queries"] == 7
+    assert res["meta"]["ground_truth"]["references"] == 16
+    for r in res["rows"]:
+        assert (r["queries"], r["database"]) == (7, 16)
+        for variant in ("single", "filter", "seqslam"):
+            v = r[variant]
+            assert 0 <= v["pr_auc"] <= v["recall@1"] <= v["recall@5"] <= 1, (r["label"], variant)
+            assert len(v["recall_curve"]) == 25 and v["recall_curve"][-1] == 1.0
+        if r["label"] == "LW_COLOR Euclidean":
+            assert r["single"]["recall@1"] >= 6 / 7  # the exact frame, tolerance 0
+    text = write_sequence_report(res_path, tmp_path / "out").read_text()
+    assert "correspondences pairs.csv" in text and "SeqSLAM recall@1" in text
+    for png in ("pr_curves.png", "recall_at_n.png", "similarity.png"):
+        assert f"]({png})" in text
+        assert cv2.imread(str(tmp_path / "out" / png)) is not None, png
+
+
+def _vpr_bench(root, n=12):
+    """A VPR-Bench folder: references 0..n-1, queries of places n-1, n-2, ... (reversed order)."""
+    rng = np.random.default_rng(5)
+    (root / "ref").mkdir(parents=True)
+    (root / "query").mkdir()
+    places = [cv2.resize(rng.integers(0, 256, (6, 8, 3)).astype(np.uint8), (48, 24),
+                         interpolation=cv2.INTER_LINEAR) for _ in range(n)]
+    rows = np.empty((n - 2, 2), dtype=object)
+    for i, img in enumerate(places):
+        cv2.imwrite(str(root / "ref" / f"{i:07d}.jpg"), img)
+    for q in range(n - 2):
+        place = n - 1 - q
+        cv2.imwrite(str(root / "query" / f"{q:07d}.jpg"),
+                    np.clip(places[place] * 0.85 + 15, 0, 255).astype(np.uint8))
+        rows[q] = [q, [place - 1, place] if place else [place]]
+    np.save(root / "ground_truth_new.npy", rows)
+    return root
+
+
+def test_cli_end_to_end_on_a_tiny_vpr_bench_folder(tmp_path, capsys):
+    from edge.cli import main
+
+    root = _vpr_bench(tmp_path / "tiny")
+    methods = "sf_gabor:ha,random" if method_status("sf_gabor") is None else "random"
+    code = main(["evaluate", "--vpr-bench", str(root), "--out", str(tmp_path / "out"),
+                 "--methods", methods, "--k-ha", "4", "--seqslam-length", "3"])
+    assert code == 0
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert capsys.readouterr().out.strip().endswith("report.md")
+    assert "VPR-Bench ground_truth_new.npy" in report and "(12 frames); queries" in report
+    res = json.loads((tmp_path / "out" / "sequence_results.json").read_text())
+    assert res["meta"]["queries"]["pass_id"] == "B_tiny-query"
+    assert {r["label"] for r in res["rows"]} >= {"RANDOM"}
+    assert all(r["status"] == "ok" for r in res["rows"])
+    assert (tmp_path / "out" / "similarity.png").is_file()
+
+
+def test_cli_refuses_malformed_ground_truth_in_one_line(tmp_path, capsys):
+    from edge.cli import main
+
+    a, b = _sequences(tmp_path, n=6)
+    bad = tmp_path / "gt.npy"
+    np.save(bad, np.zeros((6, 5)))
+    code = main(["evaluate", "--sequences", str(a), str(b), "--out", str(tmp_path / "out"),
+                 "--methods", "random", "--ground-truth", str(bad)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.startswith("edge: error: ") and str(bad) in err and "(6, 6)" in err
+    assert "Traceback" not in err
+    root = _vpr_bench(tmp_path / "broken")
+    (root / "ground_truth_new.npy").unlink()
+    code = main(["evaluate", "--vpr-bench", str(root), "--out", str(tmp_path / "out2")])
+    assert code == 1 and "lacks ground_truth_new.npy" in capsys.readouterr().err
+    code = main(["evaluate", "--world", str(tmp_path), "--out", str(tmp_path / "out3"),
+                 "--ground-truth", str(bad)])
+    assert code == 1 and "--ground-truth belongs to --sequences" in capsys.readouterr().err

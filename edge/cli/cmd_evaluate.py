@@ -1,9 +1,9 @@
 """``edge evaluate``: rerun the paper's comparison of descriptors and encodings.
 
 A thin wrapper over :mod:`edge.evaluate`: pick the data (a synthetic world,
-an existing folder of passes, the RSM dataset, or two image sequences with
-frame correspondence), run the cached stages and write ``report.md`` and
-figures under ``--out``.
+an existing folder of passes, the RSM dataset, two image sequences with
+their ground truth, or a VPR-Bench dataset folder), run the cached stages
+and write ``report.md`` and figures under ``--out``.
 """
 
 from __future__ import annotations
@@ -28,8 +28,11 @@ def register(subparsers) -> None:
     src.add_argument("--world", type=Path, metavar="DIR", help="an existing folder of passes")
     src.add_argument("--rsm", type=Path, metavar="DIR", help="the RSM dataset's root folder")
     src.add_argument("--sequences", type=Path, nargs=2, metavar=("DIR_A", "DIR_B"),
-                     help="two image sequences with frame correspondence (A = database, "
-                     "B = queries; frame i of B shows the place of frame i of A)")
+                     help="two image sequences (A = references, B = queries); by default frame "
+                     "i of B shows the place of frame i of A, or give --ground-truth")
+    src.add_argument("--vpr-bench", type=Path, metavar="DIR",
+                     help="a VPR-Bench dataset folder: ref/ (references), query/ and "
+                     "ground_truth_new.npy")
     p.add_argument("--out", type=Path, required=True, help="output folder (report, figures, cache)")
     p.add_argument("--methods", default="",
                    help="comma-separated methods to compare (default: all): sf_gabor, st_gauss, "
@@ -68,7 +71,17 @@ def register(subparsers) -> None:
     p.add_argument("--no-route-id", action="store_true",
                    help="skip route identification (saves one encoding per other route)")
     p.add_argument("--tolerance", type=int, default=2,
-                   help="--sequences: frames either side of the truth counted correct (2)")
+                   help="--sequences: frames either side of the truth counted correct, for "
+                   "identity and a correspondence CSV (2); a matrix or VPR-Bench file is taken "
+                   "as it is")
+    p.add_argument("--ground-truth", type=Path, metavar="FILE", default=None,
+                   help="--sequences / --vpr-bench: which references show each query's place, "
+                   "read by its form: VPR-Bench rows (.npy object array), a (queries, references) "
+                   "matrix (.npy, .csv of 0/1, 8-bit PNG, non-zero = same place) or a CSV of "
+                   "'query file, reference file or index' rows (default: identity; with "
+                   "--vpr-bench, DIR/ground_truth_new.npy)")
+    p.add_argument("--seqslam-length", type=int, default=10, metavar="DS",
+                   help="--sequences / --vpr-bench: query frames of each SeqSLAM line (10)")
     p.set_defaults(func=run)
 
 
@@ -86,17 +99,25 @@ def run(args: argparse.Namespace) -> int:
     check_count("--k-vlad", args.k_vlad, 2, "words of the VLAD vocabularies")
     check_count("--frame-stride", args.frame_stride, 1, "1 evaluates every frame")
     check_count("--tolerance", args.tolerance, 0, "frames either side of the truth")
+    check_count("--seqslam-length", args.seqslam_length, 1, "query frames of a SeqSLAM line")
     check_output("--out", args.out, folder=True)
     if args.cache is not None:
         check_output("--cache", args.cache, folder=True)
-    if args.plan and args.sequences:
-        raise ConfigError("--plan projects an evaluation of passes; drop it with --sequences")
-    if args.sequences:
-        report = run_sequences(args.sequences[0], args.sequences[1], args.out,
-                               methods=args.methods, preset=args.preset or "mini",
-                               k_ha=args.k_ha, k_vlad=args.k_vlad, jobs=args.jobs,
-                               seed=args.seed, tolerance=args.tolerance, backend=args.backend,
-                               scheduler=args.scheduler)
+    pair = args.sequences or args.vpr_bench
+    if args.plan and pair:
+        raise ConfigError("--plan projects an evaluation of passes; drop it with --sequences "
+                          "and --vpr-bench")
+    if args.ground_truth is not None and not pair:
+        raise ConfigError("--ground-truth belongs to --sequences or --vpr-bench; drop it, or "
+                          "give the two folders")
+    if pair:
+        dir_a, dir_b = args.sequences or (None, None)
+        report = run_sequences(dir_a, dir_b, args.out, methods=args.methods,
+                               preset=args.preset or "mini", k_ha=args.k_ha, k_vlad=args.k_vlad,
+                               jobs=args.jobs, seed=args.seed, tolerance=args.tolerance,
+                               backend=args.backend, scheduler=args.scheduler,
+                               ground_truth=args.ground_truth, vpr_bench=args.vpr_bench,
+                               seqslam_length=args.seqslam_length)
     else:
         preset = args.preset or ("mini" if args.synthetic == "mini" else "paper")
         report = run_passes(args.out, synthetic=args.synthetic, world=args.world, rsm=args.rsm,

@@ -135,16 +135,32 @@ def setup_notes(synthetic: str | None, routes: list[str] | None, frame_stride: i
 
 
 def run_sequences(
-    dir_a: Path, dir_b: Path, out: Path, methods: str = "", preset: str = "mini",
+    dir_a: Path | None, dir_b: Path | None, out: Path, methods: str = "", preset: str = "mini",
     k_ha: int | None = None, k_vlad: int | None = None, jobs: int = 1, seed: int = 0,
     tolerance: int = 2, backend: str = "graph", scheduler: str | None = None,
+    ground_truth: Path | None = None, vpr_bench: Path | None = None, seqslam_length: int = 10,
 ) -> Path:
-    """Place recognition between two corresponding sequences; returns ``out/report.md``."""
+    """Place recognition between a reference and a query sequence; returns ``out/report.md``.
+
+    ``dir_a``: references, ``dir_b``: queries, with ``ground_truth`` (a file,
+    :mod:`edge.evaluate.groundtruth`; ``None``: identity within
+    ``+-tolerance`` frames); or ``vpr_bench``: a VPR-Bench dataset folder
+    (``ref/``, ``query/``, ``ground_truth_new.npy``, unless ``ground_truth``
+    names another file).  ``seqslam_length``: SeqSLAM's ``ds``.
+    """
     from edge.evaluate.sequences import evaluate_sequences, write_sequence_report
 
+    if vpr_bench is not None:
+        from edge.evaluate.groundtruth import vpr_bench_layout
+
+        dir_a, dir_b, shipped = vpr_bench_layout(Path(vpr_bench))
+        ground_truth = shipped if ground_truth is None else ground_truth
+    if dir_a is None or dir_b is None:
+        raise ConfigError("give the two sequence folders (--sequences A B) or --vpr-bench DIR")
     rows = select_rows(methods)
     p = make_preset(preset, k_ha, k_vlad)
     results = evaluate_sequences(Path(dir_a), Path(dir_b), Path(out), rows, p, jobs=jobs,
                                  seed=seed, tolerance=tolerance, backend=backend,
-                                 scheduler=scheduler)
+                                 scheduler=scheduler, ground_truth=ground_truth,
+                                 seqslam_length=seqslam_length)
     return write_sequence_report(results, Path(out))
