@@ -123,14 +123,17 @@ def plot_similarity(results: dict, path: Path, truth_pairs: tuple[np.ndarray, np
     fig, ax = plt.subplots(figsize=(7.5, 6.5))
     im = ax.imshow(scores, aspect="auto", cmap="viridis", interpolation="nearest")
     q, r = truth_pairs
-    ax.scatter(r, q, s=0.6, c="w", alpha=0.35, linewidths=0, label="ground truth")
+    # marker area about a third of a matrix cell, readable from 10 to 10,000 frames
+    cell = min(400 / scores.shape[0], 450 / scores.shape[1])
+    size = float(np.clip(0.3 * cell * cell, 0.5, 60))
+    ax.scatter(r, q, s=size, c="w", alpha=0.45, marker="s", linewidths=0, label="ground truth")
     best = np.argmax(scores, axis=1)
-    ax.scatter(best, np.arange(len(best)), s=1.5, c="C3", alpha=0.6, linewidths=0,
+    ax.scatter(best, np.arange(len(best)), s=size / 3, c="C3", alpha=0.8, linewidths=0,
                label="best match")
     ax.set_xlabel("reference frame (A)")
     ax.set_ylabel("query frame (B)")
     ax.set_title(f"{row['label']}: similarity, ground truth overlaid")
-    ax.legend(fontsize=7, loc="upper right", markerscale=6)
+    ax.legend(fontsize=7, loc="upper right", markerscale=max(1.0, 3 / np.sqrt(size)))
     fig.colorbar(im, ax=ax, fraction=0.04)
     fig.tight_layout()
     return _save(fig, path)
