@@ -84,3 +84,26 @@ def test_plan_is_refused_with_sequences(tmp_path, capsys):
     code, _, err = run(capsys, "evaluate", "--sequences", tmp_path, tmp_path, "--out",
                        tmp_path / "o", "--plan")
     assert code == 1 and "--plan" in err
+
+
+def test_planned_synthetic_passes_are_the_generated_ones(tmp_path):
+    from edge.evaluate.dataset import list_passes
+    from edge.synth import generate
+    from edge.synth.site import planned_passes
+
+    planned = planned_passes(corridors=1, passes=2, seed=3, scale="mini")
+    made = list_passes(generate(tmp_path / "w", corridors=1, passes=2, seed=3, scale="mini",
+                                jobs=1, show_progress=False)[0].parent.parent)
+    assert [(q["route"], q["pass_id"], q["device_profile"], q["n_frames"]) for q in planned] == \
+        [(p.route, p.pass_id, p.device, p.n_frames) for p in made]
+
+
+def test_plan_of_a_synthetic_world_renders_one_pass_only(tmp_path, capsys):
+    out = tmp_path / "plan"
+    code, _, err = run(capsys, "evaluate", "--synthetic", "mini", "--routes", "C1", "--out", out,
+                       "--methods", "dsift:ha", "--k-ha", "16", "--fast-path", "none", "--plan")
+    assert code == 0, err
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["passes"] == 10 and plan["routes"] == ["C1"] and plan["frame_stride"] == 2
+    assert not (out / "world").exists()
+    assert len(list((out / "plan-probe").rglob("pass.sqlite"))) == 1

@@ -76,18 +76,23 @@ def run_passes(
     corridors = 6
     if synthetic:
         corridors = max(_corridor_number(r) for r in wanted)
+    if frame_stride is None:
+        frame_stride = DEFAULT_FRAME_STRIDE.get(synthetic, 1)
+    if frame_stride < 1:
+        raise ConfigError(f"--frame-stride {frame_stride}: give 1 (every frame) or more")
+    from edge.evaluate.plan import plan_evaluation
+
+    if plan == "only" and synthetic:
+        # the synthetic world is planned, not rendered: one pass is made for the probe
+        passes = planned_synthetic_passes(out, synthetic, corridors, wanted, seed)
+        return plan_evaluation(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id,
+                               backend=backend, frame_stride=frame_stride)
     t0 = time.perf_counter()
     folder = prepare_world(out, synthetic=synthetic, world=world, rsm=rsm, seed=seed,
                            corridors=corridors, jobs=jobs)
     world_s = time.perf_counter() - t0
     passes = list_passes(folder, wanted)
-    if frame_stride is None:
-        frame_stride = DEFAULT_FRAME_STRIDE.get(synthetic, 1)
-    if frame_stride < 1:
-        raise ConfigError(f"--frame-stride {frame_stride}: give 1 (every frame) or more")
     if plan != "no":
-        from edge.evaluate.plan import plan_evaluation
-
         written = plan_evaluation(out, passes, rows, p, jobs=jobs, seed=seed, route_id=route_id,
                                   backend=backend, frame_stride=frame_stride)
         if plan == "only":
@@ -103,6 +108,32 @@ def run_passes(
     return write_report(results, out, source=source, preset_name=preset,
                         extra_timings={"world": world_s, "total": time.perf_counter() - start},
                         notes=notes)
+
+
+def planned_synthetic_passes(out: Path, synthetic: str, corridors: int, routes: list[str],
+                             seed: int) -> list:
+    """The synthetic world's passes as :class:`PassInfo` from its plan, without rendering it.
+
+    Only the first pass is rendered (into ``out/plan-probe``), for the
+    probe of :func:`edge.evaluate.plan.measure_rates`; the others' paths are
+    where :func:`edge.evaluate.dataset.prepare_world` will write them.
+    """
+    from edge.evaluate.dataset import PassInfo, list_passes
+    from edge.synth import generate
+    from edge.synth.site import planned_passes
+
+    probe = list_passes(generate(Path(out) / "plan-probe", corridors=1, passes=1, seed=seed,
+                                 scale=synthetic, jobs=1, show_progress=False)[0].parent)[0]
+    infos = []
+    for q in planned_passes(corridors, 10, seed, synthetic):
+        if q["route"] not in routes:
+            continue
+        path = (probe.path if not infos else
+                str(Path(out) / "world" / "passes" / q["route"] / f"{q['pass_id']}.pass"))
+        infos.append(PassInfo(route=q["route"], pass_id=q["pass_id"], device=q["device_profile"],
+                              path=path, n_frames=q["n_frames"], length_m=q["length_m"],
+                              fingerprint="planned"))
+    return infos
 
 
 def setup_notes(synthetic: str | None, routes: list[str] | None, frame_stride: int,

@@ -252,6 +252,28 @@ def _is_complete(path: Path) -> bool:
         return False
 
 
+def planned_passes(corridors: int = 6, passes: int = 10, seed: int = 0, scale: str = "mini", *,
+                   stride: int | None = None, lengths=None) -> list[dict]:
+    """The passes :func:`generate` would write, without rendering them.
+
+    One dict per pass, in route then pass order: ``route``, ``pass_id``,
+    ``device_profile``, ``n_frames`` (the frames it will hold: the walk's
+    camera captures, every ``stride``-th) and ``length_m``; what a cost
+    projection needs (``edge evaluate --plan``).  About a second per pass.
+    """
+    params = resolve(corridors, passes, seed, scale, None, stride, lengths)
+    out = []
+    for c in range(params["corridors"]):
+        for p in range(params["passes"]):
+            profile = profile_for(p, params["passes"])
+            su = pass_setup(c, params["lengths"][c], p, profile, params["seed"])
+            out.append({"route": route_name(c + 1), "pass_id": pass_id(c, p),
+                        "device_profile": profile,
+                        "n_frames": len(su.captures[::params["stride"]]),
+                        "length_m": params["lengths"][c]})
+    return out
+
+
 def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: str = "mini", *,
              jobs: int | None = None, size: tuple[int, int] | None = None, stride: int | None = None,
              lengths=None, overwrite: bool = False, show_progress: bool = True) -> list[Path]:
