@@ -126,10 +126,10 @@ def plot_similarity(results: dict, path: Path, truth_pairs: tuple[np.ndarray, np
     # marker area about a third of a matrix cell, readable from 10 to 10,000 frames
     cell = min(400 / scores.shape[0], 450 / scores.shape[1])
     size = float(np.clip(0.3 * cell * cell, 0.5, 60))
-    ax.scatter(r, q, s=size, c="w", alpha=0.45, marker="s", linewidths=0, label="ground truth")
+    ax.scatter(r, q, s=size, c="w", alpha=0.3, marker="s", linewidths=0, label="ground truth")
     best = np.argmax(scores, axis=1)
-    ax.scatter(best, np.arange(len(best)), s=size / 3, c="C3", alpha=0.8, linewidths=0,
-               label="best match")
+    ax.scatter(best, np.arange(len(best)), s=max(size / 3, 2.0), c="C3", alpha=0.8,
+               linewidths=0, label="best match (single frame)")
     ax.set_xlabel("reference frame (A)")
     ax.set_ylabel("query frame (B)")
     ax.set_title(f"{row['label']}: similarity, ground truth overlaid")
