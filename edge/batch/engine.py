@@ -85,6 +85,29 @@ class Engine:
         self.cluster = cluster
         self.log = log or _stderr
         self.costs: list[TaskCost] = []
+        self.ledger: Path | None = None
+
+    def keep_ledger(self, path: str | Path) -> None:
+        """Append every finished task's :class:`TaskCost` to ``path`` as one JSON line.
+
+        The ledger outlives an interrupted run: :func:`read_ledger` gives what
+        each task cost even when the run never finished.
+        """
+        self.ledger = Path(path)
+        self.ledger.parent.mkdir(parents=True, exist_ok=True)
+
+    def _keep(self, cost: TaskCost) -> None:
+        self.costs.append(cost)
+        if self.ledger is not None:
+            import json
+
+            line = json.dumps({**asdict(cost), "at": time.time()}) + "\n"
+            try:
+                with open(self.ledger, "a", encoding="utf-8") as f:
+                    f.write(line)      # one short line per write: whole, or cut and skipped
+            except OSError as exc:
+                self.log(f"edge: warning: cannot append to the cost ledger {self.ledger}: {exc}")
+                self.ledger = None
 
     @property
     def workers(self) -> int:
@@ -120,7 +143,7 @@ class Engine:
             for item, key, size in progress(list(zip(items, keys, units, strict=True)),
                                             total=len(items), desc=desc, unit=unit):
                 value, cpu, wall, worker = run_task(func, item)
-                self.costs.append(TaskCost(kind, key, cpu, wall, float(size), worker))
+                self._keep(TaskCost(kind, key, cpu, wall, float(size), worker))
                 out.append(value)
             return out
         return self._map_dask(kind, func, items, keys, units, desc, unit)
@@ -140,7 +163,7 @@ class Engine:
         if self.client is None:
             for item, key, _ in zip(items, keys, shown, strict=True):
                 value, cpu, wall, worker = run_task(func, item)
-                self.costs.append(TaskCost(kind, key, cpu, wall, 1.0, worker))
+                self._keep(TaskCost(kind, key, cpu, wall, 1.0, worker))
                 yield value
             return
         window = window or 2 * self.workers
@@ -157,7 +180,7 @@ class Engine:
                 except Exception:  # noqa: BLE001 - translated below, with the worker's view
                     raise _task_error(kind, fut) from None
                 fut.release()
-                self.costs.append(TaskCost(kind, keys[i], cpu, wall, 1.0, worker))
+                self._keep(TaskCost(kind, keys[i], cpu, wall, 1.0, worker))
                 yield value
         finally:
             if futures:
@@ -181,7 +204,7 @@ class Engine:
                     raise _task_error(kind, fut)
                 value, cpu, wall, worker = fut.result()
                 values[fut.key] = value
-                self.costs.append(TaskCost(kind, str(fut.key).removeprefix(f"edge-{kind}-"),
+                self._keep(TaskCost(kind, str(fut.key).removeprefix(f"edge-{kind}-"),
                                            cpu, wall, size_of[fut.key], worker))
         finally:
             pending = [f for f in futures.values() if not f.done()]
@@ -210,6 +233,25 @@ class Engine:
     def cost_rows(self) -> list[dict]:
         """Every task's :class:`TaskCost` as a dict (for a JSON ledger)."""
         return [asdict(c) for c in self.costs]
+
+
+def read_ledger(path: str | Path) -> list[TaskCost]:
+    """The :class:`TaskCost` lines of a ledger (a line cut by a crash is skipped)."""
+    import json
+
+    out = []
+    try:
+        text = Path(path).read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        return []
+    for line in text.splitlines():
+        try:
+            row = json.loads(line)
+            out.append(TaskCost(str(row["kind"]), str(row["key"]), float(row["cpu_s"]),
+                                float(row["wall_s"]), float(row["units"]), str(row["worker"])))
+        except (ValueError, KeyError, TypeError):
+            continue
+    return out
 
 
 def _task_error(kind: str, fut) -> Exception:

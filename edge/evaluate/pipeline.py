@@ -20,7 +20,9 @@ engine (:mod:`edge.batch`: this process, a local Dask cluster or a remote
 one), keyed by the content hash of the cache file each makes
 (:func:`task_key`); every task skips what is on disk already, so a rerun, a
 second client, or adding a method to ``--methods`` costs only what is new.
-Each task's CPU time is kept in ``results.json`` (``meta.task_costs``).
+Each task's CPU time is kept in ``results.json`` (``meta.task_costs``) and,
+as it finishes, in the cache's ledger ``costs.jsonl``
+(:func:`edge.batch.engine.read_ledger`).
 Rows whose descriptor is not available in this build are kept in the
 results with ``status`` naming why (never with numbers).
 """
@@ -179,6 +181,8 @@ def evaluate(
     backend = engine_of(backend)
     cdir = Path(cache_dir).resolve() if cache_dir is not None else out / "cache"
     run = _Run(cdir, passes, preset, engine, seed, route_id, backend, frame_stride)
+    if engine.ledger is None:
+        engine.keep_ledger(cdir / "costs.jsonl")
     status = {r.method: method_status(r.method, backend) for r in rows}
     for m, why in status.items():
         if why:
