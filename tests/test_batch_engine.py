@@ -49,3 +49,21 @@ def test_an_edge_error_in_a_task_arrives_as_it_is():
 def test_keys_and_units_must_match_the_items():
     with open_engine(1) as engine, pytest.raises(ValueError):
         engine.map("x", _square, [1, 2], ["only one"])
+
+
+def _needs_a_missing_module(_x):
+    import edge_module_nobody_installed  # noqa: F401
+
+
+@pytest.mark.timeout(120)
+def test_errors_from_local_workers():
+    """On Dask workers too: an edge error arrives as it is; a missing module names itself."""
+    from edge.errors import BatchError
+
+    with open_engine(2) as engine:
+        with pytest.raises(ConfigError, match="value 7: refused"):
+            engine.map("x", _refuse, [7], ["seven"])
+        with pytest.raises(BatchError, match="lacks the module edge_module_nobody_installed"):
+            engine.map("y", _needs_a_missing_module, [1], ["one"])
+        # the engine still works after failed tasks
+        assert engine.map("z", _square, [4], ["four"]) == [16]
