@@ -282,6 +282,9 @@ def plan_evaluation(out: Path, passes: list[PassInfo], rows: list[Row], preset: 
             + "".join(f"{_hours(s['wall_s'][str(w)]):>13}" for w in workers))
     log(f"  {'total':<13}{len(tasks):>7}{'':>11}{'':>10}{_hours(proj['cpu_s']):>10}"
         + "".join(f"{_hours(proj['wall_s'][str(w)]):>13}" for w in workers))
+    measured = _ledger_lines(Path(out) / "cache" / "costs.jsonl")
+    for line in measured:
+        log(line)
     log("  cut it down with --routes, --methods, --frame-stride (or smaller --k-ha / --k-vlad)")
     plan = {"passes": len(passes), "routes": routes, "frames": frames,
             "frame_stride": frame_stride, "rows": [r.label for r in live],
@@ -289,6 +292,23 @@ def plan_evaluation(out: Path, passes: list[PassInfo], rows: list[Row], preset: 
             "probe_s": probe_s, "rates_cpu_s_per_unit": rates, "projection": proj,
             "seed": seed}
     return cache.save_json(Path(out) / "plan.json", plan)
+
+
+def _ledger_lines(path: Path) -> list[str]:
+    """What the tasks of earlier runs in this cache really cost (its ledger), per kind."""
+    from edge.batch.engine import read_ledger
+
+    costs = read_ledger(path)
+    if not costs:
+        return []
+    by_kind: dict[str, list[float]] = defaultdict(list)
+    for c in costs:
+        by_kind[c.kind].append(c.cpu_s)
+    lines = [f"  measured by earlier runs in this cache ({path}):"]
+    for kind, cpu in by_kind.items():
+        lines.append(f"  {kind:<13}{len(cpu):>7}{_hours(float(np.mean(cpu))):>11}"
+                     f"{_hours(max(cpu)):>10}{_hours(sum(cpu)):>10}")
+    return lines
 
 
 def raise_empty(rows: list[Row], passes: list[PassInfo]) -> None:
