@@ -107,3 +107,29 @@ def test_plan_of_a_synthetic_world_renders_one_pass_only(tmp_path, capsys):
     assert plan["passes"] == 10 and plan["routes"] == ["C1"] and plan["frame_stride"] == 2
     assert not (out / "world").exists()
     assert len(list((out / "plan-probe").rglob("pass.sqlite"))) == 1
+
+
+def test_a_later_plan_shows_what_the_tasks_of_earlier_runs_cost(world, tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["evaluate", "--world", world, "--out", out, "--methods", "dsift:ha", "--k-ha", "8",
+            "--fast-path", "none", "--no-route-id", "--preset", "mini"]
+    code, stdout, err = run(capsys, *args)
+    assert code == 0, err
+    assert "edge evaluate plan:" not in stdout
+    assert (out / "results.json").is_file() and (out / "cache" / "costs.jsonl").is_file()
+    code, stdout, err = run(capsys, *args, "--plan")
+    assert code == 0, err
+    assert "measured by earlier runs in this cache" in stdout
+    assert "vocabularies" in stdout.split("measured by earlier runs")[1]
+
+
+@pytest.mark.parametrize("extra, plan", [([], "first"), (["--preset", "mini"], "no"),
+                                         (["--plan"], "only")])
+def test_paper_preset_runs_plan_first(world, tmp_path, capsys, monkeypatch, extra, plan):
+    import edge.evaluate.run as run_module
+
+    seen = {}
+    monkeypatch.setattr(run_module, "run_passes", lambda *a, **kw: seen.update(kw) or "report")
+    code, _, err = run(capsys, "evaluate", "--world", world, "--out", tmp_path / "o", *extra)
+    assert code == 0, err
+    assert seen["plan"] == plan
