@@ -182,22 +182,31 @@ def measure_rates(passes: list[PassInfo], rows: list[Row], preset: Preset,
 def _lloyd_rate(descriptors: np.ndarray, k: int, rng) -> float:
     """CPU seconds per point-word of one Lloyd iteration of :func:`edge.vocab.fit.kmeans`.
 
-    The difference of a 3-iteration and a 1-iteration fit on samples of real
-    descriptors (at least ``4 k``, repeated when the probe has fewer), so the
-    initialisation and the final assignment are left out.
+    The difference of a 3-iteration and a 1-iteration fit (by the fits' own
+    iteration counts), so the initialisation and the final assignment are
+    left out.  The samples are Gaussian with the descriptors' dimension and
+    spread: real descriptors drawn from a few frames repeat, and k-means on
+    them stops after an iteration.
     """
     import warnings
 
     from edge.vocab.fit import kmeans
 
     n = max(4 * k, 8000)
-    samples = descriptors[rng.integers(0, len(descriptors), size=n)] \
-        + rng.normal(0, 1e-3, (n, descriptors.shape[1])).astype(np.float32)
-    with warnings.catch_warnings():   # near-duplicate probe samples: fewer distinct words
+    d = descriptors.shape[1]
+    samples = (rng.standard_normal((n, d)) * descriptors.std(axis=0)
+               + descriptors.mean(axis=0)).astype(np.float32)
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        one = _cpu(kmeans, samples, k, 0, 1)
-        three = _cpu(kmeans, samples, k, 0, 3)
-    return max(three - one, 1e-9) / (n * k * 2)
+        t0 = time.process_time()
+        _, one = kmeans(samples, k, 0, 1)
+        t1 = time.process_time()
+        _, three = kmeans(samples, k, 0, 3)
+        t3 = time.process_time()
+    extra = three["n_iter"] - one["n_iter"]
+    if extra > 0 and (t3 - t1) > (t1 - t0):
+        return ((t3 - t1) - (t1 - t0)) / (n * k * extra)
+    return (t3 - t1) / (n * k * max(three["n_iter"], 1))
 
 
 def makespan(costs: list[float], workers: int) -> float:
