@@ -86,13 +86,17 @@ def summarise(r: ReplayResult) -> dict:
 
 
 def replay_reader(reader, localizer, realtime: bool = False, chunk: int = 128,
-                  excluded_self: bool = False, clock=None) -> ReplayResult:
-    """Replay an open pass ``reader`` through ``localizer`` (reset first)."""
+                  excluded_self: bool = False, clock=None, truth=None) -> ReplayResult:
+    """Replay an open pass ``reader`` through ``localizer`` (reset first).
+
+    ``truth``: ``(N,)`` ground truth in metres (default: the pass's own, which
+    must be metric).
+    """
     from edge.hardware.clock import SystemClock
     from edge.localize.cadence import step_cadence
 
     clock = clock or SystemClock()
-    truth = reader.positions()
+    truth = reader.positions() if truth is None else np.asarray(truth, dtype=np.float64)
     times = reader.times()
     n = len(reader)
     imu_t, imu_acc, _ = reader.imu()
@@ -138,10 +142,14 @@ def _search_counts(matcher) -> tuple[int, int]:
 
 def replay(pass_path: str | Path, index_path: str | Path, model, use_filter: bool = True,
            realtime: bool = False, route: str | None = None, filter_config=None,
-           threads: int = 1, query: str = "exact") -> ReplayResult:
+           threads: int = 1, query: str = "exact", metres_per_frame: float | None = None,
+           route_length: float | None = None) -> ReplayResult:
     """Replay the pass at ``pass_path`` against the index with encoder ``model`` (path or Encoder).
 
     ``query``: ``"exact"``, ``"projected"`` or ``"windowed"`` (:mod:`edge.index.choose`).
+    A pass with ground truth in frames gets metres from ``metres_per_frame``
+    or ``route_length`` (:func:`edge.index.build.frame_scale`), by default from
+    how the index placed the indexed passes of its route (:func:`index_frame_scale`).
     """
     from edge.graphs.runtime import load_encoder
     from edge.index.build import read_pass_for_index
@@ -154,7 +162,9 @@ def replay(pass_path: str | Path, index_path: str | Path, model, use_filter: boo
     meta = getattr(encoder, "meta", {}) or {}
     check_query(query, meta.get("scoring"), meta.get("encoding"), meta.get("method"),
                 use_filter=use_filter, model=getattr(encoder, "path", None))
-    reader, _ = read_pass_for_index(pass_path)
+    if metres_per_frame is None and route_length is None:
+        metres_per_frame, route_length = index_frame_scale(index_path, pass_path)
+    reader, truth = read_pass_for_index(pass_path, metres_per_frame, route_length)
     with reader:
         pass_id = str(reader.meta.get("pass_id") or Path(pass_path).stem)
         ensure_not_trained_on(encoder, pass_id)
@@ -163,7 +173,37 @@ def replay(pass_path: str | Path, index_path: str | Path, model, use_filter: boo
         loc = Localizer.from_index(index_path, encoder, route=route, use_filter=use_filter,
                                    filter_config=filter_config, query=query,
                                    exclude_passes=[pass_id] if in_index else [])
-        return replay_reader(reader, loc, realtime=realtime, excluded_self=in_index)
+        return replay_reader(reader, loc, realtime=realtime, excluded_self=in_index, truth=truth)
+
+
+def index_frame_scale(index_path, pass_path) -> tuple[float | None, float | None]:
+    """``(metres_per_frame, route_length)`` the index placed the frame passes of a pass's route with.
+
+    ``(None, None)`` for a metric pass, or when the index holds no frame pass
+    of that route or its passes disagree (then the pass is refused, naming
+    the options).
+    """
+    import json
+
+    from edge.index.store import open_index
+    from edge.passes import open_pass
+
+    with open_pass(pass_path) as reader:
+        if reader.meta.get("position_unit", "m") != "frame":
+            return None, None
+        route = reader.meta.get("route")
+    with open_index(index_path) as ix:
+        rows = ix.passes(route) if route else []
+    scales = set()
+    for row in rows:
+        try:
+            placed = json.loads(row["meta_json"]).get("positions_from_frames")
+        except (TypeError, ValueError):
+            placed = None
+        if placed:
+            scales.add((None, placed["route_length_m"]) if placed.get("route_length_m")
+                       else (placed.get("metres_per_frame"), None))
+    return scales.pop() if len(scales) == 1 else (None, None)
 
 
 def format_table(results: list[ReplayResult]) -> str:

@@ -31,6 +31,11 @@ which must see the passes and MODEL at the same paths (checked, with the
 workers' edge version and the model's sha256, before any work).  This
 process alone writes the index, in the order the passes are given, so the
 file is the one a run in one process makes.
+
+A pass with ground truth in frames (an image sequence brought in with 'edge
+import sequence') is indexed with --metres-per-frame X or --route-length L;
+the scale is kept with the pass, and 'edge replay' of another traversal of
+that route uses it.
 """
 
 INFO_HELP = """\
@@ -73,6 +78,13 @@ def register(subparsers) -> None:
     a.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
     a.add_argument("--model", required=True, type=Path, metavar="MODEL", help="encoder graph (.onnx with its manifest)")
     a.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
+    scale = a.add_mutually_exclusive_group()
+    scale.add_argument("--metres-per-frame", type=float, metavar="X", default=None,
+                       help="a PASS with ground truth in frames (an imported image sequence): "
+                            "X metres between consecutive frames")
+    scale.add_argument("--route-length", type=float, metavar="L", default=None,
+                       help="a PASS with ground truth in frames: its first frame at 0, its last "
+                            "at L metres")
     a.add_argument("--jobs", type=int, default=1,
                    help="local Dask workers that encode passes, one thread each; this process "
                         "alone writes the index (default 1: encode here)")
@@ -103,6 +115,9 @@ def run_add(args) -> int:
     from edge.index.build import index_passes
 
     check_count("--jobs", args.jobs, 1, "1 encodes in this process")
+    from edge.index.build import check_scale
+
+    check_scale(args.metres_per_frame, args.route_length)
     passes = expand_passes(args.passes)
     model = Path(args.model)
     from edge.graphs.artifact import manifest_path
@@ -110,7 +125,9 @@ def run_add(args) -> int:
     shared = [model, manifest_path(model)] if model.is_file() else []
     with open_engine(args.jobs, args.scheduler, files=shared, paths=passes) as engine:
         results = index_passes(args.index, passes, args.model, threads=args.threads,
-                               replace=args.replace, engine=engine)
+                               replace=args.replace, engine=engine,
+                               metres_per_frame=args.metres_per_frame,
+                               route_length=args.route_length)
     for r in results:
         if r.status == "skipped":
             how = "already indexed"

@@ -42,6 +42,12 @@ def register(subparsers) -> None:
     p.add_argument("--plot", type=Path, metavar="PNG", help="write estimated vs true position to PNG")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
+    scale = p.add_mutually_exclusive_group()
+    scale.add_argument("--metres-per-frame", type=float, metavar="X", default=None,
+                       help="a PASS with ground truth in frames: X metres between frames (default: "
+                            "as the index placed its route's passes)")
+    scale.add_argument("--route-length", type=float, metavar="L", default=None,
+                       help="a PASS with ground truth in frames: its last frame at L metres")
     p.set_defaults(func=run)
 
 
@@ -52,9 +58,13 @@ def run(args) -> int:
 
     check_localize_options(args)
     check_output("--plot", args.plot)
+    from edge.index.build import check_scale
+
+    check_scale(args.metres_per_frame, args.route_length)
     result = replay(args.pass_path, args.index, args.model, use_filter=not args.no_filter,
                     realtime=args.realtime, route=args.route, threads=args.threads,
-                    query=args.query)
+                    query=args.query, metres_per_frame=args.metres_per_frame,
+                    route_length=args.route_length)
     if args.json:
         print(json.dumps(result.summary))
     else:

@@ -70,8 +70,15 @@ def register_model(ix: Index, encoder, model_path: str | Path) -> str:
     return sha
 
 
-def read_pass_for_index(path: str | Path):
-    """Open a pass and check it can be indexed; returns ``(reader, positions)``."""
+def read_pass_for_index(path: str | Path, metres_per_frame: float | None = None,
+                        route_length: float | None = None):
+    """Open a pass and check it can be indexed; returns ``(reader, positions in metres)``.
+
+    A pass whose ground truth is in frames (``position_unit = "frame"``, an
+    imported image sequence) needs ``metres_per_frame`` or ``route_length``
+    (:func:`frame_scale`) to turn it into metres; without them it is refused,
+    naming the options.
+    """
     from edge.passes import open_pass
 
     reader = open_pass(path)
@@ -82,13 +89,56 @@ def read_pass_for_index(path: str | Path):
             f"'edge pass recover {path}' first"
         )
     unit = reader.meta.get("position_unit", "m")
+    if unit == "frame":
+        try:
+            scale = frame_scale(reader, metres_per_frame, route_length)
+        except Exception:
+            reader.close()
+            raise
+        if scale is not None:
+            return reader, reader.positions() * scale
     if unit != "m":
         reader.close()
         raise PassError(
             f"pass {path} has ground truth in {unit!r}, not metres; the index needs "
-            f"positions in metres (re-import it with a metric ground truth)"
+            "positions in metres: give --metres-per-frame X (the distance between frames) or "
+            "--route-length L (metres from its first frame to its last), or re-import it with a "
+            "metric ground truth"
         )
     return reader, reader.positions()
+
+
+def check_scale(metres_per_frame: float | None, route_length: float | None) -> None:
+    """:class:`ConfigError` unless each given scale is a positive finite number of metres."""
+    import math
+
+    from edge.errors import ConfigError
+
+    for name, value in (("--metres-per-frame", metres_per_frame), ("--route-length", route_length)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{name} {value}: give a positive number of metres")
+
+
+def frame_scale(reader, metres_per_frame: float | None = None,
+                route_length: float | None = None) -> float | None:
+    """Metres per unit of a frame-positioned pass's ground truth (``None`` for a metric pass).
+
+    ``metres_per_frame`` is taken as it is; ``route_length`` (metres) spreads
+    the pass's positions so that its last position lies at that length.
+    Raises :class:`ConfigError` for a value that is not a positive finite number.
+    """
+    check_scale(metres_per_frame, route_length)
+    if reader.meta.get("position_unit", "m") != "frame":
+        return None
+    if metres_per_frame is not None:
+        return float(metres_per_frame)
+    if route_length is not None:
+        last = float(reader.positions().max()) if len(reader) else 0.0
+        if last <= 0:
+            raise PassError(f"pass {reader.path} has no frame past its first; --route-length "
+                            "cannot place it")
+        return float(route_length) / last
+    return None
 
 
 @lru_cache(maxsize=4)
@@ -117,9 +167,9 @@ def encode_for_index(args: tuple) -> tuple:
 def _encode_one(encoder, pass_path, show_progress: bool, fingerprint: bool = False) -> tuple:
     """``(encodings, fingerprint or None, seconds)`` of one pass, encoded in this process."""
     from edge.graphs.stream import encode_pass
-    from edge.passes import pass_fingerprint
+    from edge.passes import open_pass, pass_fingerprint
 
-    reader, _ = read_pass_for_index(pass_path)
+    reader = open_pass(pass_path)
     with reader:
         t0 = time.monotonic()
         enc = encode_pass(encoder, reader, show_progress=show_progress)
@@ -127,9 +177,28 @@ def _encode_one(encoder, pass_path, show_progress: bool, fingerprint: bool = Fal
         return enc, pass_fingerprint(reader) if fingerprint else None, seconds
 
 
+def _check_same_scale(row: dict, meta: dict, path) -> None:
+    """Refuse to skip a frame-positioned pass indexed with another scale than asked for now."""
+    import json
+
+    from edge.errors import IndexStoreError
+
+    try:
+        before = json.loads(row["meta_json"]).get("positions_from_frames")
+    except (TypeError, ValueError):
+        before = None
+    now = meta.get("positions_from_frames")
+    if (before or now) and (before or {}).get("metres_per_frame") != (now or {}).get("metres_per_frame"):
+        was = (before or {}).get("metres_per_frame")
+        raise IndexStoreError(
+            f"pass {path} is indexed with {was} metres per frame, and {now and now['metres_per_frame']} "
+            "is asked for now; keep the scale the index has, or index the passes into a new file")
+
+
 def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_path: str | Path,
                  threads: int = 1, show_progress: bool = True, encoder=None,
-                 replace: bool = False, engine=None) -> list[PassResult]:
+                 replace: bool = False, engine=None, metres_per_frame: float | None = None,
+                 route_length: float | None = None) -> list[PassResult]:
     """Encode ``pass_paths`` with the model at ``model_path`` into the index file.
 
     Parameters
@@ -143,6 +212,9 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
         the indexed one (all models' encodings of it) instead of being refused.
     engine : an :class:`edge.batch.Engine` whose workers encode the passes
         (default: this process).
+    metres_per_frame, route_length : how a pass with ground truth in frames
+        gets metres (:func:`frame_scale`); kept in the pass's indexed meta
+        (``positions_from_frames``) for ``edge replay``.
 
     Returns one :class:`PassResult` per pass, in order.
     """
@@ -163,11 +235,15 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
         items = progress(pass_paths, total=len(pass_paths), desc="checking", unit="pass") \
             if show_progress and len(pass_paths) > 1 and remote else pass_paths
         for n, path in enumerate(items):
-            reader, positions = read_pass_for_index(path)
+            reader, positions = read_pass_for_index(path, metres_per_frame, route_length)
             with reader:
+                scale = frame_scale(reader, metres_per_frame, route_length)
                 meta = dict(reader.meta)
                 pass_id = str(meta.get("pass_id") or Path(path).stem)
                 meta["pass_id"] = pass_id
+                if scale is not None:
+                    meta["positions_from_frames"] = {"metres_per_frame": scale,
+                                                     "route_length_m": route_length}
                 if not meta.get("route"):
                     raise PassError(f"pass {path} has no route in its metadata; cannot index it")
                 fingerprint = pass_fingerprint(reader)
@@ -177,6 +253,7 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
                 plan = ix.check_pass(*frames, sha, path=where, fingerprint=fingerprint,
                                      replace=replace)
                 if plan == "skipped":
+                    _check_same_scale(ix.pass_row(pass_id), meta, path)
                     if ix.pass_row(pass_id)["fingerprint"] is None:
                         ix.fill_fingerprint(pass_id, fingerprint)   # migrated from version 1
                     results[n] = PassResult(pass_id, meta["route"], len(reader), "skipped", 0.0)
