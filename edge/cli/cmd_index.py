@@ -38,6 +38,17 @@ the scale is kept with the pass, and 'edge replay' of another traversal of
 that route uses it.
 """
 
+MERGE_HELP = """\
+Union the indexes of one site (made on several devices, or by several
+surveyors) into the new file --out.  Every input is checked completely
+first, and a damaged one is refused.  A pass is known by its content
+fingerprint: the same pass in two inputs is kept once, with every model's
+encodings of it (checksums must agree); a pass_id with other content in
+another input, or a route of another site, is a conflict and is refused,
+naming both files.  The result is built in a temporary file, checked, and
+only then appears at --out; an existing file is never overwritten.
+"""
+
 INFO_HELP = """\
 Print what an index holds: schema version, models, routes and passes, and
 how many frames each model has encoded.  The tables are plain SQLite
@@ -95,6 +106,11 @@ def register(subparsers) -> None:
                    help="a PASS whose pass_id is indexed with different content replaces the "
                         "indexed pass (all models' encodings of it) instead of being refused")
     a.set_defaults(func=run_add)
+    m = sub.add_parser("merge", help="union indexes of one site into a new file",
+                       description=MERGE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    m.add_argument("inputs", nargs="+", type=Path, metavar="INDEX", help="the indexes to merge (two or more)")
+    m.add_argument("--out", required=True, type=Path, metavar="FILE", help="the new merged index")
+    m.set_defaults(func=run_merge)
     i = sub.add_parser("info", help="summarise an index", description=INFO_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     i.add_argument("--index", required=True, type=Path, metavar="FILE", help="the site's .sqlite index")
@@ -155,6 +171,15 @@ def _report(index, problems: list[str]) -> None:
     for p in problems:
         print(f"edge: problem: index {index}: {p}", file=sys.stderr)
     raise IndexStoreError(f"index {index} has {len(problems)} problem(s)")
+
+
+def run_merge(args) -> int:
+    from edge.cli.options import check_output
+    from edge.index.merge import merge_indexes
+
+    check_output("--out", args.out)
+    merge_indexes(args.inputs, args.out)
+    return 0
 
 
 def run_verify(args) -> int:
