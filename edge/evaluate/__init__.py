@@ -16,7 +16,12 @@ results out, path returned), chained by :func:`edge.evaluate.pipeline.evaluate`:
 
 The protocol itself is plain NumPy in :mod:`~edge.evaluate.protocol`
 (splits, bootstrap CDF, AUC) and :mod:`~edge.evaluate.placerec` (recall@k,
-PR-AUC for :mod:`~edge.evaluate.sequences`).  What is compared and at what
-scale: :mod:`~edge.evaluate.config`.  Entry points: :mod:`~edge.evaluate.run`.
+PR-AUC for :mod:`~edge.evaluate.sequences`, which reads the datasets' ground
+truth with :mod:`~edge.evaluate.groundtruth`, adds the frame filter of
+:mod:`~edge.evaluate.seqfilter` and the sequence matching of
+:mod:`~edge.evaluate.seqslam`, and draws :mod:`~edge.evaluate.seqfigures`).
+What is compared and at what scale: :mod:`~edge.evaluate.config`; what a run
+will cost: :mod:`~edge.evaluate.plan`.  The stages run as tasks of
+:mod:`edge.batch`.  Entry points: :mod:`~edge.evaluate.run`.
 See ``docs/EVALUATION.md``.
 """
