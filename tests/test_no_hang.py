@@ -112,3 +112,43 @@ def test_each_test_has_a_timeout_with_a_stack_dump(pytestconfig):
     assert any(d.startswith("pytest-timeout") for d in project["project"]["optional-dependencies"]["test"])
     assert pytestconfig.pluginmanager.hasplugin("timeout")
     assert float(pytestconfig.getini("timeout")) == 300.0
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_stops_a_map_on_local_workers_and_leaves_no_worker_behind():
+    """SIGINT while the client waits for Dask tasks: it stops within seconds, workers and all."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = ("import time\n"
+              "from edge.batch import open_engine\n"
+              "with open_engine(2) as engine:\n"
+              "    print('ready', flush=True)\n"
+              "    engine.map('sleep', time.sleep, [60, 60], ['a', 'b'])\n"
+              "print('not stopped', flush=True)\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(2)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        stopped_in = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode != 0 and "not stopped" not in out
+    assert "KeyboardInterrupt" in err
+    assert stopped_in < 30, stopped_in
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.5)
+    else:
+        pytest.fail("worker processes were left running after the client stopped")

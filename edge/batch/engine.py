@@ -17,6 +17,11 @@ as :class:`~edge.errors.BatchError` naming the module and the worker).
 
 Every task's CPU and wall time is kept in :attr:`Engine.costs`
 (:class:`TaskCost`), so a run reports what each kind of task cost.
+
+Waits for tasks poll (:data:`POLL_S`) instead of blocking on a lock: the
+client runs Dask's event loop in other threads, and a Ctrl-C that lands in
+one of them would otherwise never reach the waiting main thread.  A stopped
+map cancels its unfinished tasks.
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ from edge.progress import progress
 
 #: Environment variable naming the scheduler of ``--scheduler``'s default.
 SCHEDULER_VARIABLE = "EDGE_DASK_SCHEDULER"
+#: Seconds between looks at unfinished tasks (how soon Ctrl-C stops a wait).
+POLL_S = 0.1
 #: Seconds to wait for a scheduler to answer, and for its first worker.
 CONNECT_TIMEOUT_S = 10.0
 WORKER_TIMEOUT_S = 30.0
@@ -175,6 +182,8 @@ class Engine:
                         futures[j] = self.client.submit(run_task, func, items[j], pure=False,
                                                         key=f"edge-{kind}-{keys[j]}")
                 fut = futures.pop(i)
+                while not fut.done():          # polled: Ctrl-C stops the wait (module docstring)
+                    time.sleep(POLL_S)
                 try:
                     value, cpu, wall, worker = fut.result()
                 except Exception:  # noqa: BLE001 - translated below, with the worker's view
@@ -187,8 +196,6 @@ class Engine:
                 self.client.cancel(list(futures.values()))
 
     def _map_dask(self, kind, func, items, keys, units, desc, unit) -> list:
-        from distributed import as_completed
-
         futures = {}
         size_of = {}
         for item, key, size in zip(items, keys, units, strict=True):
@@ -198,7 +205,7 @@ class Engine:
                 size_of[name] = float(size)
         values = {}
         try:
-            for fut in progress(as_completed(list(futures.values())), total=len(futures),
+            for fut in progress(_as_completed(list(futures.values())), total=len(futures),
                                 desc=desc, unit=unit):
                 if fut.status == "error":
                     raise _task_error(kind, fut)
@@ -233,6 +240,26 @@ class Engine:
     def cost_rows(self) -> list[dict]:
         """Every task's :class:`TaskCost` as a dict (for a JSON ledger)."""
         return [asdict(c) for c in self.costs]
+
+
+def _as_completed(futures: list) -> Iterator:
+    """Yield ``futures`` as they finish, polling every :data:`POLL_S` seconds.
+
+    Not ``distributed.as_completed``: it waits on a lock without a timeout,
+    and a Ctrl-C delivered to another of the client's threads then never
+    wakes the main thread; a short sleep lets the ``KeyboardInterrupt`` in.
+    """
+    pending = list(futures)
+    while pending:
+        still = []
+        for fut in pending:
+            if fut.done():
+                yield fut
+            else:
+                still.append(fut)
+        pending = still
+        if pending:
+            time.sleep(POLL_S)
 
 
 def read_ledger(path: str | Path) -> list[TaskCost]:
