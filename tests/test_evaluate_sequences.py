@@ -149,3 +149,28 @@ def test_cli_refuses_malformed_ground_truth_in_one_line(tmp_path, capsys):
     code = main(["evaluate", "--world", str(tmp_path), "--out", str(tmp_path / "out3"),
                  "--ground-truth", str(bad)])
     assert code == 1 and "--ground-truth belongs to --sequences" in capsys.readouterr().err
+
+
+def test_fast_path_rows_beside_their_exact_row(tmp_path):
+    """--fast-path: the HA / chi2 row through the word cells, and with the projected query."""
+    from edge.evaluate.config import add_fast_rows
+
+    if method_status("sf_gabor") is not None:
+        pytest.skip(method_status("sf_gabor"))
+    a, b = _sequences(tmp_path, n=20)
+    rows = add_fast_rows(select_rows("sf_gabor:ha"), "sf_gabor")
+    assert [r.label for r in rows] == ["SF_GABOR chi2", "SF_GABOR chi2 fast",
+                                       "SF_GABOR chi2 fast+projected"]
+    res_path = evaluate_sequences(a, b, tmp_path / "out", rows, TINY, jobs=1)
+    res = {r["label"]: r for r in json.loads(res_path.read_text())["rows"]}
+    assert set(res) == {r.label for r in rows}
+    exact, fast = res["SF_GABOR chi2"], res["SF_GABOR chi2 fast"]
+    assert all(r["status"] == "ok" for r in res.values())
+    for r in res.values():
+        assert 0 <= r["recall@1"] <= r["recall@5"] <= 1
+    # the same words searched in cells: the same places found, give or take a few
+    assert abs(fast["recall@1"] - exact["recall@1"]) <= 0.25
+    enc = sorted(p.name for p in (tmp_path / "out" / "cache" / "encodings").rglob("*.npy"))
+    assert any("-cells" in n for n in enc), enc
+    text = write_sequence_report(res_path, tmp_path / "out").read_text()
+    assert "| SF_GABOR chi2 fast |" in text and "| SF_GABOR chi2 fast+projected |" in text

@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
                                jobs=args.jobs, seed=args.seed, tolerance=args.tolerance,
                                backend=args.backend, scheduler=args.scheduler,
                                ground_truth=args.ground_truth, vpr_bench=args.vpr_bench,
-                               seqslam_length=args.seqslam_length)
+                               seqslam_length=args.seqslam_length, fast_path=args.fast_path)
     else:
         preset = args.preset or ("mini" if args.synthetic == "mini" else "paper")
         report = run_passes(args.out, synthetic=args.synthetic, world=args.world, rsm=args.rsm,

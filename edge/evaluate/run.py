@@ -170,6 +170,7 @@ def run_sequences(
     k_ha: int | None = None, k_vlad: int | None = None, jobs: int = 1, seed: int = 0,
     tolerance: int = 2, backend: str = "graph", scheduler: str | None = None,
     ground_truth: Path | None = None, vpr_bench: Path | None = None, seqslam_length: int = 10,
+    fast_path: str = "",
 ) -> Path:
     """Place recognition between a reference and a query sequence; returns ``out/report.md``.
 
@@ -177,7 +178,8 @@ def run_sequences(
     :mod:`edge.evaluate.groundtruth`; ``None``: identity within
     ``+-tolerance`` frames); or ``vpr_bench``: a VPR-Bench dataset folder
     (``ref/``, ``query/``, ``ground_truth_new.npy``, unless ``ground_truth``
-    names another file).  ``seqslam_length``: SeqSLAM's ``ds``.
+    names another file).  ``seqslam_length``: SeqSLAM's ``ds``.  ``fast_path``:
+    methods whose HA / chi2 row also gets the real-time fast path's rows.
     """
     from edge.evaluate.sequences import evaluate_sequences, write_sequence_report
 
@@ -188,7 +190,7 @@ def run_sequences(
         ground_truth = shipped if ground_truth is None else ground_truth
     if dir_a is None or dir_b is None:
         raise ConfigError("give the two sequence folders (--sequences A B) or --vpr-bench DIR")
-    rows = select_rows(methods)
+    rows = add_fast_rows(select_rows(methods), fast_path)
     p = make_preset(preset, k_ha, k_vlad)
     results = evaluate_sequences(Path(dir_a), Path(dir_b), Path(out), rows, p, jobs=jobs,
                                  seed=seed, tolerance=tolerance, backend=backend,

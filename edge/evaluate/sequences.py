@@ -33,7 +33,7 @@ import numpy as np
 
 from edge.errors import EvaluationError
 from edge.evaluate import cache
-from edge.evaluate.config import Preset, Row
+from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
 from edge.evaluate.dataset import PassInfo, list_passes
 from edge.evaluate.features import encoding_path, sample_path
 from edge.evaluate.groundtruth import GroundTruth, identity, load_ground_truth
@@ -41,7 +41,7 @@ from edge.evaluate.kernels import kernel
 from edge.evaluate.pipeline import encode_job, method_status, sample_job, task_key
 from edge.evaluate.placerec import average_precision, precision_recall, recall_curve
 from edge.evaluate.seqslam import CONTRAST_WINDOW, SEQUENCE_LENGTH, VELOCITIES, sequence_scores
-from edge.evaluate.vocabularies import train, vocab_ref
+from edge.evaluate.vocabularies import cells_ref, train, vocab_ref
 
 #: The ways each row's similarity matrix is judged, in report order.
 VARIANTS = ("single", "filter", "seqslam")
@@ -206,6 +206,8 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
                                 preset.kmeans_iterations, seed)
                 train(ref, row.method, "sequence", [a.pass_id], smp, k,
                       preset.kmeans_iterations, seed)
+                if row.fast:   # the exact row's words, searched through the fast path's cells
+                    ref = cells_ref(ref, FAST_CELLS, seed, FAST_SPILL, smp)
                 refs = [ref]
             keys = [task_key(*[encoding_path(cdir, s, row.method, v, backend)
                                for v in (refs or [None])]) for s in (a, b)]
@@ -213,7 +215,8 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
                                       [(cdir, a, row.method, refs, backend),
                                        (cdir, b, row.method, refs, backend)], keys,
                                       desc=f"{row.label} encodings", unit="sequence")
-            K = kernel(row.scoring, np.load(enc_b[0]), np.load(enc_a[0]))
+            scoring = "chi2_projected" if row.fast == "cells+projected" else row.scoring
+            K = kernel(scoring, np.load(enc_b[0]), np.load(enc_a[0]), seed=seed)
         results.append(_row_result(row, K, truth, seqslam_length, out))
     from edge.evaluate.seqfilter import FRAME_FILTER_PARAMS
 
