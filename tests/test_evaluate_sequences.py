@@ -174,3 +174,38 @@ def test_fast_path_rows_beside_their_exact_row(tmp_path):
     assert any("-cells" in n for n in enc), enc
     text = write_sequence_report(res_path, tmp_path / "out").read_text()
     assert "| SF_GABOR chi2 fast |" in text and "| SF_GABOR chi2 fast+projected |" in text
+
+
+def test_window_policy_still_describes_each_frame_by_itself(tmp_path):
+    """--window-policy still: a space-time method sees only the frame; its cache is its own."""
+    from edge.descriptors.temporal import window_indices
+    from edge.evaluate.features import frame_windows
+
+    assert window_indices(10, 3, 5, "still").tolist() == [3, 3, 3, 3, 3]
+    assert (frame_windows(6, 3, "st_gauss", "still") == np.arange(6)[:, None]).all()
+    if method_status("st_gauss") is not None:
+        pytest.skip(method_status("st_gauss"))
+    a, b = _sequences(tmp_path, n=12)
+    rows = select_rows("st_gauss:ha")
+    out = tmp_path / "out"
+    both = {}
+    for policy in ("consecutive", "still"):
+        res = json.loads(evaluate_sequences(a, b, out, rows, TINY, window_policy=policy)
+                         .read_text())
+        both[policy] = res
+        assert res["meta"]["window_policy"] == policy and res["meta"]["windows"] == {"st_gauss": 21}
+        text = write_sequence_report(out / "sequence_results.json", out).read_text()
+        assert ("--window-policy still describes" in text) == (policy == "consecutive")
+        assert ("each window is the encoded frame repeated" in text) == (policy == "still")
+    encodings = list((out / "cache" / "encodings" / "st_gauss").rglob("*.npy"))
+    assert len(encodings) == 4, "each policy keeps its own encodings of both sequences"
+    with pytest.raises(Exception, match="--window-policy 'sideways'"):
+        evaluate_sequences(a, b, out, rows, TINY, window_policy="sideways")
+
+
+def test_window_policy_is_refused_for_passes(tmp_path, capsys):
+    from edge.cli import main
+
+    code = main(["evaluate", "--synthetic", "mini", "--out", str(tmp_path / "o"),
+                 "--window-policy", "still"])
+    assert code == 1 and "--window-policy belongs to --sequences" in capsys.readouterr().err

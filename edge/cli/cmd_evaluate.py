@@ -68,6 +68,10 @@ def register(subparsers) -> None:
                    help="comma-separated methods whose HA/chi2 row is also evaluated through the "
                    "real-time fast path (word-cells encoder; and with the projected chi2 query), "
                    "shown beside the exact row (default: sf_gabor; all; none to skip)")
+    p.add_argument("--window-policy", choices=("consecutive", "still"), default=None,
+                   help="--sequences / --vpr-bench: fill a space-time method's window with the "
+                   "neighbouring frames (consecutive, the default, as on the device) or with the "
+                   "frame itself repeated (still: for frames seconds apart)")
     p.add_argument("--no-route-id", action="store_true",
                    help="skip route identification (saves one encoding per other route)")
     p.add_argument("--tolerance", type=int, default=2,
@@ -107,6 +111,9 @@ def run(args: argparse.Namespace) -> int:
     if args.plan and pair:
         raise ConfigError("--plan projects an evaluation of passes; drop it with --sequences "
                           "and --vpr-bench")
+    if args.window_policy and not pair:
+        raise ConfigError("--window-policy belongs to --sequences or --vpr-bench; passes are "
+                          "videos, described with each method's own window")
     if args.ground_truth is not None and not pair:
         raise ConfigError("--ground-truth belongs to --sequences or --vpr-bench; drop it, or "
                           "give the two folders")
@@ -117,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
                                jobs=args.jobs, seed=args.seed, tolerance=args.tolerance,
                                backend=args.backend, scheduler=args.scheduler,
                                ground_truth=args.ground_truth, vpr_bench=args.vpr_bench,
-                               seqslam_length=args.seqslam_length, fast_path=args.fast_path)
+                               seqslam_length=args.seqslam_length, fast_path=args.fast_path,
+                               window_policy=args.window_policy or "consecutive")
     else:
         preset = args.preset or ("mini" if args.synthetic == "mini" else "paper")
         report = run_passes(args.out, synthetic=args.synthetic, world=args.world, rsm=args.rsm,

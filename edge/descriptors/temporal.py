@@ -28,13 +28,20 @@ from edge.errors import ConfigError, InputDataError
 PAD_MODES = ("symmetric", "replicate")
 
 
+#: Not a padding of the device's windows but an evaluation's choice for sparse image
+#: sequences (``edge evaluate --window-policy still``): every position of the window is the
+#: encoded frame itself, as if the camera had stood still.
+STILL = "still"
+
+
 def window_indices(n_frames: int, index: int, window: int, mode: str = "symmetric") -> np.ndarray:
     """``(window,) int64`` frame indices of the window centred on ``index``.
 
     The encoded frame is at position ``window // 2``; indices outside
-    ``0..n_frames-1`` are folded by ``mode`` (:data:`PAD_MODES`).
+    ``0..n_frames-1`` are folded by ``mode`` (:data:`PAD_MODES`); ``mode``
+    :data:`STILL` repeats the encoded frame ``window`` times.
     """
-    if mode not in PAD_MODES:
+    if mode not in PAD_MODES and mode != STILL:
         raise ConfigError(f"temporal padding mode {mode!r}; choose one of {', '.join(PAD_MODES)}")
     if window < 1:
         raise ConfigError(f"descriptor window {window!r} must be >= 1 frame")
@@ -44,6 +51,8 @@ def window_indices(n_frames: int, index: int, window: int, mode: str = "symmetri
         raise InputDataError(
             f"frame index {index} is outside the pass of {n_frames} frames (0..{n_frames - 1})"
         )
+    if mode == STILL:
+        return np.full(window, index, dtype=np.int64)
     start = index - window // 2
     if mode == "replicate":
         return np.clip(np.arange(start, start + window, dtype=np.int64), 0, n_frames - 1)

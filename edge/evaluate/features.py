@@ -54,17 +54,38 @@ def _word_cells(path: str, cells: int, seed: int, spill: float = 0.0, samples: t
 BACKENDS = ("graph", "reference")
 
 
-def frame_windows(n_frames: int, window: int, method: str) -> np.ndarray:
+#: How a space-time method's window is filled (``edge evaluate --window-policy``):
+#: ``consecutive`` (the method's own window of neighbouring frames, as on the device) or
+#: ``still`` (the encoded frame repeated: for sequences whose frames are seconds apart).
+WINDOW_POLICIES = ("consecutive", "still")
+
+
+def window_mode(method: str, policy: str = "consecutive") -> str:
+    """The :func:`edge.descriptors.temporal.window_indices` mode of ``method`` under ``policy``."""
+    from edge.descriptors import temporal_pad_for
+    from edge.descriptors.temporal import STILL
+    from edge.errors import ConfigError
+
+    if policy not in WINDOW_POLICIES:
+        raise ConfigError(f"--window-policy {policy!r}: choose one of {', '.join(WINDOW_POLICIES)}")
+    return STILL if policy == "still" else temporal_pad_for(method)
+
+
+def _policy_key(policy: str) -> dict:
+    """Cache-key part of a window policy (empty for the default, so earlier keys stay)."""
+    return {} if policy == "consecutive" else {"windows": policy}
+
+
+def frame_windows(n_frames: int, window: int, method: str, policy: str = "consecutive") -> np.ndarray:
     """``(n_frames, window)`` frame indices centred on each frame, padded as on the device.
 
     The padding at the pass's ends is the method's
     (:func:`edge.descriptors.temporal_pad_for`, via
     :func:`edge.descriptors.temporal.window_indices`).
     """
-    from edge.descriptors import temporal_pad_for
     from edge.descriptors.temporal import window_indices
 
-    mode = temporal_pad_for(method)
+    mode = window_mode(method, policy)
     return np.stack([window_indices(n_frames, i, window, mode) for i in range(n_frames)])
 
 
@@ -94,9 +115,9 @@ def describer(method: str, backend: str = "graph") -> Describer:
 
 
 def _describe_all(method: str, thumbs: np.ndarray, frames: np.ndarray,
-                  backend: str = "graph") -> Iterator[np.ndarray]:
+                  backend: str = "graph", policy: str = "consecutive") -> Iterator[np.ndarray]:
     describe = describer(method, backend)
-    windows = frame_windows(len(thumbs), describe.window, method)
+    windows = frame_windows(len(thumbs), describe.window, method, policy)
     for i in frames:
         yield describe(thumbs[windows[i]])
 
@@ -123,17 +144,17 @@ def engine_of(backend: str) -> str:
 
 
 def sample_path(out: Path, info: PassInfo, method: str, frames: int, per_frame: int, seed: int,
-                backend: str = "graph") -> Path:
+                backend: str = "graph", policy: str = "consecutive") -> Path:
     """Where :func:`sample_descriptors` keeps its result."""
     k = cache.key(stage="samples", pass_key=info.fingerprint, n=info.n_frames, method=method,
                   frames=frames, per_frame=per_frame, seed=seed, engine=engine_of(backend),
-                  recipe=SAMPLES_FORMAT)
+                  recipe=SAMPLES_FORMAT, **_policy_key(policy))
     return Path(out) / "samples" / method / f"{info.pass_id}-{k}.npy"
 
 
 def sample_descriptors(
     out: Path, info: PassInfo, method: str, frames: int, per_frame: int, seed: int = 0,
-    backend: str = "graph",
+    backend: str = "graph", policy: str = "consecutive",
 ) -> Path:
     """Random training descriptors of one pass: ``(frames * per_frame, DIM) float32``.
 
@@ -143,17 +164,16 @@ def sample_descriptors(
     are kept here and left out when the vocabulary is fitted
     (:func:`edge.vocab.fit.fit_vocabulary`).  Returns the ``.npy`` path (cached).
     """
-    from edge.descriptors import temporal_pad_for
     from edge.passes import open_pass
     from edge.vocab.train import sample_pass
 
-    path = sample_path(out, info, method, frames, per_frame, seed, backend)
+    path = sample_path(out, info, method, frames, per_frame, seed, backend, policy)
     if path.is_file():
         return path
     describe = describer(method, backend)
     with open_pass(info.path) as reader:
         data = sample_pass(reader, describe, describe.window, frames, per_frame, seed,
-                           show_progress=False, temporal_pad=temporal_pad_for(method))
+                           show_progress=False, temporal_pad=window_mode(method, policy))
     with atomic_path(path) as tmp:
         np.save(tmp, np.asarray(data, dtype=np.float32))
     return path
@@ -164,20 +184,21 @@ ENCODER_FORMAT = "edge.graphs.encoders/1"
 
 
 def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None,
-                  backend: str = "graph", stride: int = 1) -> Path:
+                  backend: str = "graph", stride: int = 1, policy: str = "consecutive") -> Path:
     """Where the ``(ceil(N / stride), E) float32`` encodings of a pass under ``vocab`` are kept."""
     if vocab is None:
         k = cache.key(stage="raw", pass_key=info.fingerprint, n=info.n_frames, method=method,
-                      backend=backend, stride=stride)
+                      backend=backend, stride=stride, **_policy_key(policy))
         return Path(out) / "encodings" / method / info.pass_id / f"raw-{k}.npy"
     k = cache.key(stage="enc", pass_key=info.fingerprint, n=info.n_frames, method=method,
-                  vocab=vocab.key, backend=backend, stride=stride, encoder=ENCODER_FORMAT)
+                  vocab=vocab.key, backend=backend, stride=stride, encoder=ENCODER_FORMAT,
+                  **_policy_key(policy))
     return Path(out) / "encodings" / method / info.pass_id / f"{vocab.name}-{k}.npy"
 
 
 def encode_pass(
     out: Path, info: PassInfo, method: str, vocabs: list[VocabRef] | None,
-    backend: str = "graph", stride: int = 1,
+    backend: str = "graph", stride: int = 1, policy: str = "consecutive",
 ) -> list[Path]:
     """Encode every ``stride``-th frame of a pass under each vocabulary (or raw, ``vocabs=None``).
 
@@ -188,14 +209,15 @@ def encode_pass(
     path when raw).
     """
     targets = [None] if vocabs is None else list(vocabs)
-    paths = [encoding_path(out, info, method, v, backend, stride) for v in targets]
+    paths = [encoding_path(out, info, method, v, backend, stride, policy) for v in targets]
     todo = [(v, p) for v, p in zip(targets, paths, strict=True) if not p.is_file()]
     if not todo:
         return paths
     sessions = [(None if v is None else encoder_session(method, v), p) for v, p in todo]
     rows: dict[str, list[np.ndarray]] = {str(p): [] for _, p in todo}
     thumbs = _thumbnails(info)
-    for desc in _describe_all(method, thumbs, np.arange(0, info.n_frames, stride), backend):
+    for desc in _describe_all(method, thumbs, np.arange(0, info.n_frames, stride), backend,
+                              policy):
         desc = np.ascontiguousarray(desc, dtype=np.float32)
         for session, p in sessions:
             if session is None:

@@ -72,10 +72,10 @@ def method_status(method: str, backend: str = "graph") -> str | None:
 
 
 def sample_job(args):
-    """Worker: ``(out, info, method, preset, seed, backend)`` -> descriptor samples path."""
-    out, info, method, preset, seed, backend = args
+    """Worker: ``(out, info, method, preset, seed, backend[, policy])`` -> descriptor samples path."""
+    out, info, method, preset, seed, backend, *policy = args
     return sample_descriptors(out, info, method, preset.frames_per_pass,
-                              preset.descriptors_per_frame, seed, backend)
+                              preset.descriptors_per_frame, seed, backend, *policy)
 
 
 def vocab_job(args):
@@ -85,9 +85,9 @@ def vocab_job(args):
 
 
 def encode_job(args):
-    """Worker: ``(out, info, method, refs, backend[, stride])`` -> encoding paths."""
-    out, info, method, refs, backend, *stride = args
-    return encode_pass(out, info, method, refs, backend, *stride)
+    """Worker: ``(out, info, method, refs, backend[, stride[, policy]])`` -> encoding paths."""
+    out, info, method, refs, backend, *rest = args
+    return encode_pass(out, info, method, refs, backend, *rest)
 
 
 def task_key(*paths) -> str:

@@ -170,7 +170,7 @@ def run_sequences(
     k_ha: int | None = None, k_vlad: int | None = None, jobs: int = 1, seed: int = 0,
     tolerance: int = 2, backend: str = "graph", scheduler: str | None = None,
     ground_truth: Path | None = None, vpr_bench: Path | None = None, seqslam_length: int = 10,
-    fast_path: str = "",
+    fast_path: str = "", window_policy: str = "consecutive",
 ) -> Path:
     """Place recognition between a reference and a query sequence; returns ``out/report.md``.
 
@@ -179,7 +179,8 @@ def run_sequences(
     ``+-tolerance`` frames); or ``vpr_bench``: a VPR-Bench dataset folder
     (``ref/``, ``query/``, ``ground_truth_new.npy``, unless ``ground_truth``
     names another file).  ``seqslam_length``: SeqSLAM's ``ds``.  ``fast_path``:
-    methods whose HA / chi2 row also gets the real-time fast path's rows.
+    methods whose HA / chi2 row also gets the real-time fast path's rows;
+    ``window_policy``: ``consecutive`` or ``still`` space-time windows.
     """
     from edge.evaluate.sequences import evaluate_sequences, write_sequence_report
 
@@ -195,5 +196,5 @@ def run_sequences(
     results = evaluate_sequences(Path(dir_a), Path(dir_b), Path(out), rows, p, jobs=jobs,
                                  seed=seed, tolerance=tolerance, backend=backend,
                                  scheduler=scheduler, ground_truth=ground_truth,
-                                 seqslam_length=seqslam_length)
+                                 seqslam_length=seqslam_length, window_policy=window_policy)
     return write_sequence_report(results, Path(out))

@@ -35,7 +35,7 @@ from edge.errors import EvaluationError
 from edge.evaluate import cache
 from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
 from edge.evaluate.dataset import PassInfo, list_passes
-from edge.evaluate.features import encoding_path, sample_path
+from edge.evaluate.features import encoding_path, sample_path, window_mode
 from edge.evaluate.groundtruth import GroundTruth, identity, load_ground_truth
 from edge.evaluate.kernels import kernel
 from edge.evaluate.pipeline import encode_job, method_status, sample_job, task_key
@@ -151,13 +151,15 @@ def evaluate_sequences(
     dir_a: Path, dir_b: Path, out: Path, rows: list[Row], preset: Preset, jobs: int = 1,
     seed: int = 0, tolerance: int = 2, backend: str = "graph", scheduler: str | None = None,
     ground_truth: Path | None = None, seqslam_length: int = SEQUENCE_LENGTH,
+    window_policy: str = "consecutive",
 ) -> Path:
     """Run every row on the pair; writes and returns ``out/sequence_results.json``.
 
     ``dir_a``: the references, ``dir_b``: the queries; ``ground_truth``: a
     file of :mod:`edge.evaluate.groundtruth` (``None``: identity within
     ``+-tolerance`` frames, which also widens a correspondence CSV);
-    ``seqslam_length``: SeqSLAM's ``ds``.  The ground truth is read and
+    ``seqslam_length``: SeqSLAM's ``ds``; ``window_policy``: how space-time
+    windows are filled (:data:`edge.evaluate.features.WINDOW_POLICIES`).  The ground truth is read and
     checked before any image is imported.  Samples and encodings are tasks
     of the batch engine (:mod:`edge.batch`) of ``jobs`` local workers or of
     ``scheduler``'s cluster.
@@ -166,16 +168,17 @@ def evaluate_sequences(
 
     if int(seqslam_length) != seqslam_length or seqslam_length < 1:
         raise EvaluationError(f"SeqSLAM sequence length {seqslam_length}: give 1 or more frames")
+    window_mode("st_gabor", window_policy)        # an unknown policy is refused first
     truth = sequence_ground_truth(dir_a, dir_b, ground_truth, tolerance)
     out = Path(out).resolve()
     with open_engine(jobs, scheduler, shared=out / "cache") as engine:
         return _sequences_on(engine, dir_a, dir_b, out, rows, preset, seed, tolerance, backend,
-                             truth, int(seqslam_length))
+                             truth, int(seqslam_length), window_policy)
 
 
 def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], preset: Preset,
                   seed: int, tolerance: int, backend: str, truth: GroundTruth,
-                  seqslam_length: int) -> Path:
+                  seqslam_length: int, policy: str = "consecutive") -> Path:
     start = time.perf_counter()
     a, b = import_sequences(dir_a, dir_b, out)
     if (b.n_frames, a.n_frames) != truth.shape:
@@ -197,9 +200,9 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
             refs = None
             if row.encoding in ("ha", "vlad"):
                 spath = sample_path(cdir, a, row.method, preset.frames_per_pass,
-                                    preset.descriptors_per_frame, seed, backend)
+                                    preset.descriptors_per_frame, seed, backend, policy)
                 smp = engine.map("samples", sample_job, [(cdir, a, row.method, preset, seed,
-                                                          backend)], [task_key(spath)],
+                                                          backend, policy)], [task_key(spath)],
                                  desc=f"{row.label} samples", unit="pass")
                 k = preset.k_ha if row.encoding == "ha" else preset.k_vlad
                 ref = vocab_ref(cdir, "sequence", b.pass_id, row.method, row.encoding, k, smp,
@@ -209,11 +212,11 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
                 if row.fast:   # the exact row's words, searched through the fast path's cells
                     ref = cells_ref(ref, FAST_CELLS, seed, FAST_SPILL, smp)
                 refs = [ref]
-            keys = [task_key(*[encoding_path(cdir, s, row.method, v, backend)
+            keys = [task_key(*[encoding_path(cdir, s, row.method, v, backend, 1, policy)
                                for v in (refs or [None])]) for s in (a, b)]
             enc_a, enc_b = engine.map("encodings", encode_job,
-                                      [(cdir, a, row.method, refs, backend),
-                                       (cdir, b, row.method, refs, backend)], keys,
+                                      [(cdir, a, row.method, refs, backend, 1, policy),
+                                       (cdir, b, row.method, refs, backend, 1, policy)], keys,
                                       desc=f"{row.label} encodings", unit="sequence")
             scoring = "chi2_projected" if row.fast == "cells+projected" else row.scoring
             K = kernel(scoring, np.load(enc_b[0]), np.load(enc_a[0]), seed=seed)
@@ -224,8 +227,23 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
             "ground_truth": {**truth.summary(), "pairs": str(pairs)}, "preset": preset.__dict__, "seed": seed,
             "seqslam": {"length": seqslam_length, "velocities": list(VELOCITIES),
                         "contrast_window": CONTRAST_WINDOW},
-            "filter": FRAME_FILTER_PARAMS, "seconds": round(time.perf_counter() - start, 1)}
+            "filter": FRAME_FILTER_PARAMS, "window_policy": policy,
+            "windows": _window_facts(rows, a, backend),
+            "seconds": round(time.perf_counter() - start, 1)}
     return cache.save_json(Path(out) / "sequence_results.json", {"meta": meta, "rows": results})
+
+
+def _window_facts(rows: list[Row], info: PassInfo, backend: str) -> dict[str, int]:
+    """Frames in each space-time method's window (methods of one frame left out)."""
+    from edge.descriptors import get_method
+
+    out = {}
+    for m in sorted({r.method for r in rows} - {"random"}):
+        if method_status(m, backend) is None:
+            window = int(getattr(get_method(m), "WINDOW", 1))
+            if window > 1:
+                out[m] = window
+    return out
 
 
 def _cell(v: dict) -> str:
@@ -252,6 +270,19 @@ def write_sequence_report(results_path: Path, out: Path) -> Path:
         "trained on A only.",
         "",
     ]
+    windows = m.get("windows") or {}
+    if windows:
+        listed = ", ".join(f"{k.upper()} {v}" for k, v in windows.items())
+        if m.get("window_policy", "consecutive") == "still":
+            lines += [f"Space-time methods ({listed} frames): each window is the encoded frame "
+                      "repeated (--window-policy still), so they see no motion; their rows "
+                      "compare appearance only.", ""]
+        else:
+            lines += [f"Space-time methods ({listed} frames) describe each frame with a window of "
+                      "its neighbouring frames in the sequence. Where a dataset's frames are "
+                      "seconds apart, as in many place-recognition datasets, such a window spans "
+                      "that many times the walking time it spans in a video; --window-policy "
+                      "still describes each frame by itself repeated instead.", ""]
     if unmatched:
         lines += [f"{unmatched} of {gt['queries']} queries have no correct reference: they are "
                   "left out of recall@k, and their claims count as false in precision.", ""]
