@@ -209,3 +209,23 @@ def test_window_policy_is_refused_for_passes(tmp_path, capsys):
     code = main(["evaluate", "--synthetic", "mini", "--out", str(tmp_path / "o"),
                  "--window-policy", "still"])
     assert code == 1 and "--window-policy belongs to --sequences" in capsys.readouterr().err
+
+
+def test_ground_truth_given_with_a_vpr_bench_folder_replaces_its_own(tmp_path, capsys):
+    """--ground-truth beside --vpr-bench: the given matrix is the one judged, not the shipped file."""
+    from edge.cli import main
+
+    root = _vpr_bench(tmp_path / "tiny")
+    matrix = np.zeros((10, 12), dtype=np.uint8)
+    matrix[np.arange(10), np.arange(10)] = 1          # another truth: query q at reference q
+    np.save(tmp_path / "other.npy", matrix)
+    code = main(["evaluate", "--vpr-bench", str(root), "--out", str(tmp_path / "out"),
+                 "--methods", "random", "--ground-truth", str(tmp_path / "other.npy"),
+                 "--seqslam-length", "3", "--fast-path", "none"])
+    assert code == 0, capsys.readouterr().err
+    res = json.loads((tmp_path / "out" / "sequence_results.json").read_text())
+    gt = res["meta"]["ground_truth"]
+    assert "other.npy" in gt["source"] and "ground_truth_new" not in gt["source"]
+    pairs = np.load(gt["pairs"])
+    assert pairs["queries"].tolist() == list(range(10))
+    assert pairs["references"].tolist() == list(range(10))
