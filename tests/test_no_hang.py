@@ -122,7 +122,10 @@ def test_ctrl_c_stops_a_map_on_local_workers_and_leaves_no_worker_behind():
     import sys
     import time
 
-    script = ("import time\n"
+    # a shell that starts a job in the background (as CI may) leaves SIGINT ignored in it;
+    # the script restores what an interactive terminal gives
+    script = ("import signal, time\n"
+              "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
               "from edge.batch import open_engine\n"
               "with open_engine(2) as engine:\n"
               "    print('ready', flush=True)\n"
