@@ -207,9 +207,10 @@ class Engine:
         try:
             for fut in progress(_as_completed(list(futures.values())), total=len(futures),
                                 desc=desc, unit=unit):
-                if fut.status == "error":
-                    raise _task_error(kind, fut)
-                value, cpu, wall, worker = fut.result()
+                try:
+                    value, cpu, wall, worker = fut.result()
+                except Exception:  # noqa: BLE001 - translated, with the worker's view
+                    raise _task_error(kind, fut) from None
                 values[fut.key] = value
                 self._keep(TaskCost(kind, str(fut.key).removeprefix(f"edge-{kind}-"),
                                            cpu, wall, size_of[fut.key], worker))
@@ -282,7 +283,14 @@ def read_ledger(path: str | Path) -> list[TaskCost]:
 
 
 def _task_error(kind: str, fut) -> Exception:
-    exc = fut.exception()
+    """The error a failed (or cancelled) task stands for, in ``edge``'s family where it is not."""
+    if fut.status == "cancelled":
+        return BatchError(f"{kind} task {fut.key} was cancelled by the Dask scheduler (it lost "
+                          "its workers, or was shut down); run again: finished tasks are kept")
+    try:
+        exc = fut.exception()
+    except Exception as other:  # noqa: BLE001 - the scheduler is gone
+        return BatchError(f"{kind} task {fut.key}: its result cannot be fetched ({other})")
     if isinstance(exc, EdgeError):
         return exc
     if isinstance(exc, ImportError):
