@@ -133,3 +133,19 @@ def test_paper_preset_runs_plan_first(world, tmp_path, capsys, monkeypatch, extr
     code, _, err = run(capsys, "evaluate", "--world", world, "--out", tmp_path / "o", *extra)
     assert code == 0, err
     assert seen["plan"] == plan
+
+
+def test_a_world_rendered_again_keys_the_same_cache(tmp_path):
+    """Rendering a synthetic world again gives the same passes, fingerprint for fingerprint,
+    so a rerun after the world was regenerated reuses its cache; another seed does not."""
+    from edge.evaluate.dataset import list_passes
+    from edge.synth import generate
+
+    def fingerprints(folder, seed):
+        generate(folder, corridors=1, passes=2, seed=seed, scale="mini", jobs=1,
+                 show_progress=False)
+        return [p.fingerprint for p in list_passes(folder)]
+
+    first = fingerprints(tmp_path / "a", 4)
+    assert fingerprints(tmp_path / "b", 4) == first
+    assert not set(fingerprints(tmp_path / "c", 5)) & set(first)

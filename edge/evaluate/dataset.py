@@ -7,12 +7,8 @@ frame count, corridor length) into :class:`PassInfo` records.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-
-import numpy as np
 
 from edge.errors import EvaluationError
 
@@ -25,9 +21,11 @@ class PassInfo:
     """What the evaluation needs to know about one pass.
 
     ``length_m`` is the largest ground-truth position of the pass, metres;
-    ``fingerprint`` a hash of its identity and content (route, id, device,
-    frame times, ground truth, creation time), which keys the cache instead
-    of the pass's location, so a moved or copied folder keeps its cache.
+    ``fingerprint`` the first 16 hex digits of its content fingerprint
+    (:func:`edge.passes.pass_fingerprint`: identity, creation time, frame
+    times and CRCs, ground truth), which keys the cache instead of the
+    pass's location, so a moved or copied folder keeps its cache, and a
+    synthetic world rendered again into the same frames finds it too.
     """
 
     route: str
@@ -117,7 +115,7 @@ def list_passes(world: Path, routes: list[str] | None = None, warn=_warn) -> lis
     is left out with a warning through ``warn`` naming it and the command
     that finishes it; so is a pass without ground-truth positions.
     """
-    from edge.passes import find_passes, open_pass
+    from edge.passes import find_passes, open_pass, pass_fingerprint
 
     found = []
     present: set[str] = set()
@@ -139,10 +137,7 @@ def list_passes(world: Path, routes: list[str] | None = None, warn=_warn) -> lis
             warn(f"pass {path} has no ground-truth positions and is left out of the evaluation; "
                  f"check it with 'edge pass validate {path}'")
             continue
-        digest = hashlib.sha1(np.asarray(p.times(), np.float64).tobytes())
-        digest.update(np.asarray(pos, np.float64).tobytes())
-        digest.update(json.dumps([route, meta.get("pass_id"), meta.get("device_profile"),
-                                  meta.get("created_wall")], default=str).encode())
+        fingerprint = pass_fingerprint(p)[:16]
         found.append(
             PassInfo(
                 route=route,
@@ -151,7 +146,7 @@ def list_passes(world: Path, routes: list[str] | None = None, warn=_warn) -> lis
                 path=str(path),
                 n_frames=len(pos),
                 length_m=float(max(pos)),
-                fingerprint=digest.hexdigest()[:16],
+                fingerprint=fingerprint,
             )
         )
     if routes:

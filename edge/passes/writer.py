@@ -61,6 +61,9 @@ class PassWriter:
     durable : fsync on every commit (power-cut safe).  ``False`` keeps the
         same crash-consistency against a killed process but not a power cut;
         for generated data that can be regenerated.
+    created_wall : epoch seconds of the pass's creation (default: now); a
+        generator gives its simulated clock's, so a world rendered again is
+        the same passes, fingerprint for fingerprint.
 
     Use as a context manager: leaving the block normally finalises the pass
     (ground truth computed, marked complete); leaving it by an exception
@@ -78,8 +81,12 @@ class PassWriter:
         commit_frames: int = 15,
         commit_interval: float = 0.5,
         durable: bool = True,
+        created_wall: float | None = None,
     ) -> None:
         self.path = Path(path)
+        if created_wall is not None and not (isinstance(created_wall, int | float)
+                                             and math.isfinite(created_wall)):
+            raise ConfigError(f"created_wall={created_wall!r}: expected epoch seconds")
         if self.path.suffix != SUFFIX:
             raise ConfigError(f"pass path {self.path}: must be a directory named '<name>{SUFFIX}'")
         if not (isinstance(jpeg_quality, int) and 1 <= jpeg_quality <= 100):
@@ -116,7 +123,7 @@ class PassWriter:
             "thumb_shape": [117, 208, 3],
             "jpeg_quality": jpeg_quality,
             "commit_frames": commit_frames,
-            "created_wall": time.time(),
+            "created_wall": time.time() if created_wall is None else float(created_wall),
         }
         self._conn.execute("BEGIN")
         write_meta(self._conn, self.meta)

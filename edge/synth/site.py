@@ -208,7 +208,8 @@ def record_pass(job: PassJob) -> tuple[str, int]:
             "camera_backend": "synthetic", "sensor_fps": fps, "frame_stride": job.stride,
             "synthetic": synthetic_meta(su, job.seed, scale_error),
         }
-        with PassWriter(path, meta, durable=False, commit_frames=50, commit_interval=5.0) as writer:
+        with PassWriter(path, meta, durable=False, commit_frames=50, commit_interval=5.0,
+                        created_wall=su.wall0) as writer:
             with wheel:
                 record(camera, wheel, writer, clock)
             save_true_positions(path, writer, camera.true_positions)
