@@ -231,7 +231,7 @@ def index_passes(index_path: str | Path, pass_paths: list[str | Path], model_pat
     with open_index(index_path, create=True) as ix:
         ix.check_for_writing()   # a damaged file is refused before anything is written
         sha = register_model(ix, encoder, model_path)
-        todo = []   # (position, path, frames, where, fingerprint)
+        todo = []   # (position, path, frames, where, fingerprint, frame count)
         items = progress(pass_paths, total=len(pass_paths), desc="checking", unit="pass") \
             if show_progress and len(pass_paths) > 1 and remote else pass_paths
         for n, path in enumerate(items):
