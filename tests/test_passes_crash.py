@@ -15,7 +15,8 @@ import pytest
 
 from edge.errors import PassError
 from edge.passes import PassWriter, open_pass
-from edge.passes.recover import recover_pass, validate_pass
+from edge.passes.recover import recover_pass
+from edge.passes.validate import validate_pass
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -26,7 +26,8 @@ from hypothesis import strategies as st
 from edge.cli import main
 from edge.errors import PassError
 from edge.passes import PassWriter, codec, open_pass
-from edge.passes.recover import JOURNAL_NAME, recover_pass, validate_pass
+from edge.passes.recover import JOURNAL_NAME, recover_pass
+from edge.passes.validate import validate_pass
 from edge.passes.wal import FRAME_HEADER, HEADER, parse_wal
 
 N = 120          # frames committed in the interrupted pass

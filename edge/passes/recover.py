@@ -29,8 +29,8 @@ every committed frame is intact, 3 when the pass could be recovered only in
 part (or damage was found and repaired).  When nothing usable can be
 produced it raises :class:`~edge.errors.PassError` and changes nothing.
 
-:func:`validate_pass` (``edge pass validate``) lists every problem it finds
-(:mod:`edge.passes.validate`).
+:func:`edge.passes.validate.validate_pass` (``edge pass validate``) lists
+every problem it finds.
 """
 
 from __future__ import annotations
@@ -52,7 +52,6 @@ from edge.errors import PassError
 from edge.passes.salvage import Rows, db_page_size, db_pages, frame_row, salvage_rows
 from edge.passes.schema import DB_NAME, FORMAT_VERSION, FRAMES_NAME, SCHEMA, THUMBS_NAME
 from edge.passes.store import WriterLock, finalise, fsync_dir, pass_dir, write_meta
-from edge.passes.validate import validate_pass  # noqa: F401 (still importable from here)
 from edge.passes.wal import parse_wal, read_shm_header
 
 #: Exit status of ``edge pass recover`` when the pass was recovered only in part.
