@@ -155,8 +155,7 @@ def test_fast_path_rows_beside_their_exact_row(tmp_path):
     """--fast-path: the HA / chi2 row through the word cells, and with the projected query."""
     from edge.evaluate.config import add_fast_rows
 
-    if method_status("sf_gabor") is not None:
-        pytest.skip(method_status("sf_gabor"))
+    assert method_status("sf_gabor") is None, "SF_GABOR ships with its graph in every build"
     a, b = _sequences(tmp_path, n=20)
     rows = add_fast_rows(select_rows("sf_gabor:ha"), "sf_gabor")
     assert [r.label for r in rows] == ["SF_GABOR chi2", "SF_GABOR chi2 fast",
@@ -183,8 +182,7 @@ def test_window_policy_still_describes_each_frame_by_itself(tmp_path):
 
     assert window_indices(10, 3, 5, "still").tolist() == [3, 3, 3, 3, 3]
     assert (frame_windows(6, 3, "st_gauss", "still") == np.arange(6)[:, None]).all()
-    if method_status("st_gauss") is not None:
-        pytest.skip(method_status("st_gauss"))
+    assert method_status("st_gauss") is None, "ST_GAUSS ships with its graph in every build"
     a, b = _sequences(tmp_path, n=12)
     rows = select_rows("st_gauss:ha")
     out = tmp_path / "out"
