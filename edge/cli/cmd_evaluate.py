@@ -13,6 +13,8 @@ from pathlib import Path
 
 
 def register(subparsers) -> None:
+    from edge.cli.options import add_batch_args
+
     p = subparsers.add_parser(
         "evaluate",
         help="reproduce the paper's descriptor comparison (Table 4, Figs. 7-9) and more",
@@ -44,11 +46,7 @@ def register(subparsers) -> None:
                    "world and for --sequences, paper otherwise)")
     p.add_argument("--k-ha", type=int, default=None, help="override the HA vocabulary size")
     p.add_argument("--k-vlad", type=int, default=None, help="override the VLAD vocabulary size")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="local Dask worker processes, one thread each (default 1: this process)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                   help="run the tasks on an existing Dask cluster (default: $EDGE_DASK_SCHEDULER; "
-                        "none: --jobs local workers)")
+    add_batch_args(p, "run the stages' tasks")
     p.add_argument("--cache", type=Path, metavar="DIR", default=None,
                    help="the stages' cache (default OUT/cache); with --scheduler, a folder every "
                         "worker sees at the same path")

@@ -80,6 +80,8 @@ Reading a whole index takes about as long as loading it for localization.
 
 
 def register(subparsers) -> None:
+    from edge.cli.options import add_batch_args
+
     p = subparsers.add_parser("index", help="build and inspect the SQLite localization index",
                               description="Build and inspect the site's localization index.")
     sub = p.add_subparsers(dest="index_command", metavar="SUBCOMMAND")
@@ -96,12 +98,8 @@ def register(subparsers) -> None:
     scale.add_argument("--route-length", type=float, metavar="L", default=None,
                        help="a PASS with ground truth in frames: its first frame at 0, its last "
                             "at L metres")
-    a.add_argument("--jobs", type=int, default=1,
-                   help="local Dask workers that encode passes, one thread each; this process "
-                        "alone writes the index (default 1: encode here)")
-    a.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                   help="encode on an existing Dask cluster's workers (default: "
-                        "$EDGE_DASK_SCHEDULER); they must see the passes and MODEL at the same paths")
+    add_batch_args(a, "encode the passes", "this process alone writes the index; the workers "
+                   "must see the passes and MODEL at the same paths")
     a.add_argument("--replace", action="store_true",
                    help="a PASS whose pass_id is indexed with different content replaces the "
                         "indexed pass (all models' encodings of it) instead of being refused")

@@ -38,7 +38,7 @@ Example: edge vocab cells --vocab C1_ha4000.npz --passes passes/C1 --exclude C1_
 
 
 def register(subparsers) -> None:
-    from edge.cli.options import add_method_args
+    from edge.cli.options import add_batch_args, add_method_args
 
     p = subparsers.add_parser("vocab", help="train, import and inspect vocabularies",
                               description="Visual-word vocabularies for HA and VLAD encodings.")
@@ -64,12 +64,8 @@ def register(subparsers) -> None:
     t.add_argument("--init", choices=("random", "k-means++"), default="random",
                    help="k-means initialisation: random samples (default, as VLFeat) or k-means++")
     t.add_argument("--threads", type=int, default=1, help="threads for k-means (default 1)")
-    t.add_argument("--jobs", type=int, default=1,
-                   help="local Dask workers that sample the passes, one thread each (default 1: "
-                        "here); the k-means runs here")
-    t.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                   help="sample on an existing Dask cluster's workers (default: "
-                        "$EDGE_DASK_SCHEDULER); they must see the passes at the same paths")
+    add_batch_args(t, "sample the passes", "the k-means runs here; the workers must see the "
+                   "passes at the same paths")
     t.add_argument("--engine", choices=("reference", "graph"), default="reference",
                    help="compute descriptors with the NumPy reference (default) or the ONNX graph")
     t.add_argument("--out", type=Path, required=True, metavar="FILE", help="output .npz")

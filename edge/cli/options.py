@@ -103,6 +103,20 @@ def check_output(option: str, path: Path | None, folder: bool = False) -> None:
                               str(path))
 
 
+def add_batch_args(parser: argparse.ArgumentParser, work: str, note: str = "") -> None:
+    """``--jobs`` and ``--scheduler`` of a command whose ``work`` runs on :mod:`edge.batch`.
+
+    ``work`` says what the workers do ("encode the passes"); ``note`` what
+    they must see or what stays in this process.
+    """
+    parser.add_argument("--jobs", type=int, default=1,
+                        help=f"local Dask workers that {work}, one thread each (default 1: in "
+                             "this process)" + (f"; {note}" if note else ""))
+    parser.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                        help=f"{work} on an existing Dask cluster's workers (default: "
+                             "$EDGE_DASK_SCHEDULER; none: --jobs local workers)")
+
+
 def add_method_args(parser: argparse.ArgumentParser) -> None:
     """--method and --param, shared by the commands that compute descriptors."""
     parser.add_argument("--method", required=True,
