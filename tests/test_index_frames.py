@@ -45,9 +45,21 @@ def pair(tmp_path_factory):
     return {"root": root, "passes": passes, "model": model}
 
 
+def _index_day(capsys, pair, index, *scale) -> tuple[int, str, str]:
+    """``edge index add`` of the day traversal into ``index`` with the scale options given."""
+    return run(capsys, "index", "add", pair["passes"]["day"], "--index", index,
+               "--model", pair["model"], *scale)
+
+
+def _positions(index) -> list[float]:
+    from edge.index.store import open_index
+
+    with open_index(index) as ix:
+        return [f[0] for f in ix.conn.execute("SELECT position_m FROM frames ORDER BY idx")]
+
+
 def test_index_refuses_frames_without_a_scale_naming_the_options(pair, tmp_path, capsys):
-    code, _, err = run(capsys, "index", "add", pair["passes"]["day"], "--index", tmp_path / "i.sqlite",
-                       "--model", pair["model"])
+    code, _, err = _index_day(capsys, pair, tmp_path / "i.sqlite")
     assert code == 1
     assert "ground truth in 'frame'" in err and "--metres-per-frame" in err and "--route-length" in err
 
@@ -56,13 +68,12 @@ def test_frames_indexed_with_a_scale_and_replayed_in_metres(pair, tmp_path, caps
     from edge.index.store import open_index
 
     index = tmp_path / "site.sqlite"
-    code, out, err = run(capsys, "index", "add", pair["passes"]["day"], "--index", index,
-                         "--model", pair["model"], "--metres-per-frame", "0.5")
+    code, out, err = _index_day(capsys, pair, index, "--metres-per-frame", "0.5")
     assert code == 0, err
     with open_index(index) as ix:
         row = ix.passes("corridor")[0]
         placed = json.loads(row["meta_json"])["positions_from_frames"]
-        pos = [f[0] for f in ix.conn.execute("SELECT position_m FROM frames ORDER BY idx")]
+    pos = _positions(index)
     assert placed == {"metres_per_frame": 0.5, "route_length_m": None}
     assert pos == pytest.approx(np.arange(24) * 0.5)
     # the other traversal replays against it, in metres, with the index's scale
@@ -72,23 +83,17 @@ def test_frames_indexed_with_a_scale_and_replayed_in_metres(pair, tmp_path, caps
     summary = json.loads(out)
     assert summary["frames"] == 24 and summary["mean_m"] < 3.0
     # the same again with another scale is refused; the same scale is skipped
-    code, _, err = run(capsys, "index", "add", pair["passes"]["day"], "--index", index,
-                       "--model", pair["model"], "--metres-per-frame", "0.25")
+    code, _, err = _index_day(capsys, pair, index, "--metres-per-frame", "0.25")
     assert code == 1 and "0.5 metres per frame" in err
-    code, out, _ = run(capsys, "index", "add", pair["passes"]["day"], "--index", index,
-                       "--model", pair["model"], "--metres-per-frame", "0.5")
+    code, out, _ = _index_day(capsys, pair, index, "--metres-per-frame", "0.5")
     assert code == 0 and "already indexed" in out
 
 
 def test_route_length_places_the_last_frame_at_that_length(pair, tmp_path, capsys):
-    from edge.index.store import open_index
-
     index = tmp_path / "len.sqlite"
-    code, _, err = run(capsys, "index", "add", pair["passes"]["day"], "--index", index,
-                       "--model", pair["model"], "--route-length", "46")
+    code, _, err = _index_day(capsys, pair, index, "--route-length", "46")
     assert code == 0, err
-    with open_index(index) as ix:
-        pos = [f[0] for f in ix.conn.execute("SELECT position_m FROM frames ORDER BY idx")]
+    pos = _positions(index)
     assert pos[0] == 0 and pos[-1] == pytest.approx(46.0)
     code, out, err = run(capsys, "replay", pair["passes"]["dusk"], "--index", index,
                          "--model", pair["model"], "--no-filter", "--json")
@@ -97,7 +102,6 @@ def test_route_length_places_the_last_frame_at_that_length(pair, tmp_path, capsy
 
 @pytest.mark.parametrize("value", ["0", "-1", "nan"])
 def test_a_scale_that_is_not_a_positive_number_is_refused(pair, tmp_path, capsys, value):
-    code, _, err = run(capsys, "index", "add", pair["passes"]["day"], "--index", tmp_path / "x.sqlite",
-                       "--model", pair["model"], "--metres-per-frame", value)
+    code, _, err = _index_day(capsys, pair, tmp_path / "x.sqlite", "--metres-per-frame", value)
     assert code == 1 and f"--metres-per-frame {float(value)}" in err
     assert not (tmp_path / "x.sqlite").exists()
