@@ -77,6 +77,8 @@ def test_plan_measures_and_projects_without_running(world, tmp_path, capsys):
     printed = stdout + err
     for word in ("samples", "vocabularies", "encodings", "matching", "total", "sgemm", "64 workers"):
         assert word in printed
+    total_line = next(line for line in printed.splitlines() if line.strip().startswith("total"))
+    assert int(total_line.split()[1]) == sum(s["tasks"] for s in stages.values()) == 36
     assert not (out / "cache").exists() and not (out / "results.json").exists()
 
 

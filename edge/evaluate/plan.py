@@ -49,11 +49,18 @@ PROBE_FRAMES = 4
 
 @dataclass(frozen=True)
 class Task:
-    """One task of a stage: its ``kind`` and rate key, and its size in that kind's unit."""
+    """One task of a stage and its parts: ``(rate key, size in that rate's unit)`` each.
+
+    An encoding task is one pass described and encoded under each vocabulary,
+    e.g. ``(("describe/sf_gabor", 1442), ("encode/sf_gabor/ha", 14420))``.
+    """
 
     stage: str
-    rate: str  # key into the measured rates, e.g. "describe/sf_gabor"
-    units: float
+    parts: tuple[tuple[str, float], ...]
+
+    def cost(self, rates: dict[str, float]) -> float:
+        """CPU seconds of the task at ``rates`` (CPU seconds per unit of each rate key)."""
+        return sum(units * rates.get(rate, 0.0) for rate, units in self.parts)
 
 
 def count_tasks(passes: list[PassInfo], rows: list[Row], preset: Preset, route_id: bool = True,
@@ -73,33 +80,32 @@ def count_tasks(passes: list[PassInfo], rows: list[Row], preset: Preset, route_i
     tasks: list[Task] = []
     for m in coded:
         for _p in passes:
-            tasks.append(Task("samples", f"describe/{m}", preset.frames_per_pass))
+            tasks.append(Task("samples", ((f"describe/{m}", preset.frames_per_pass),)))
     per_pass = preset.frames_per_pass * preset.descriptors_per_frame
     for m in coded:
         for _route, _held, train_ids in splits:
             for enc in encs_of[m]:
                 k = preset.k_ha if enc == "ha" else preset.k_vlad
-                tasks.append(Task("vocabularies", f"kmeans/{m}/{enc}",
-                                  len(train_ids) * per_pass * k * preset.kmeans_iterations))
+                tasks.append(Task("vocabularies", ((
+                    f"kmeans/{m}/{enc}", len(train_ids) * per_pass * k * preset.kmeans_iterations),)))
     others = len(by_route) - 1 if route_id else 0
     for m in coded:
         encs = encs_of[m] + (["ha"] if m in fast else [])   # cells costed as HA
         for p in passes:
             n = frames(p)
-            tasks.append(Task("encodings", f"describe/{m}", n))
-            for enc in encs:
-                vocabs = len(by_route[p.route]) + others
-                tasks.append(Task("encodings", f"encode/{m}/{enc}", n * vocabs))
+            vocabs = len(by_route[p.route]) + others
+            tasks.append(Task("encodings", ((f"describe/{m}", n),) + tuple(
+                (f"encode/{m}/{enc}", n * vocabs) for enc in encs)))
     for m in raw:
         for p in passes:
-            tasks.append(Task("encodings", f"describe/{m}", frames(p)))
+            tasks.append(Task("encodings", ((f"describe/{m}", frames(p)),)))
     for row in rows:
         if row.method == "random":
             continue
         for _route, q, train_ids in splits:
             db = sum(frames(info[t]) for t in train_ids)
-            tasks.append(Task("matching", f"match/{row.method}/{row.encoding}",
-                              frames(info[q]) * db))
+            tasks.append(Task("matching", ((f"match/{row.method}/{row.encoding}",
+                                            frames(info[q]) * db),)))
     return tasks
 
 
@@ -223,14 +229,11 @@ def makespan(costs: list[float], workers: int) -> float:
 def project(tasks: list[Task], rates: dict[str, float], workers: tuple[int, ...]) -> dict:
     """Per stage: tasks, CPU seconds, mean and longest task; wall seconds on each worker count."""
     stage_costs: dict[str, list[float]] = defaultdict(list)
-    # a task is the sum of its parts (an encoding task: describing + each encoder)
     for t in tasks:
-        stage_costs[t.stage].append(t.units * rates.get(t.rate, 0.0))
+        stage_costs[t.stage].append(t.cost(rates))
     stages = {}
     for stage in ("samples", "vocabularies", "encodings", "matching"):
         costs = stage_costs.get(stage, [])
-        if stage == "encodings":
-            costs = _join_encoding_parts(tasks, rates)
         stages[stage] = {
             "tasks": len(costs), "cpu_s": float(sum(costs)),
             "task_s_mean": float(np.mean(costs)) if costs else 0.0,
@@ -240,20 +243,6 @@ def project(tasks: list[Task], rates: dict[str, float], workers: tuple[int, ...]
     total = {str(w): sum(s["wall_s"][str(w)] for s in stages.values()) for w in workers}
     return {"stages": stages, "wall_s": total,
             "cpu_s": float(sum(s["cpu_s"] for s in stages.values()))}
-
-
-def _join_encoding_parts(tasks: list[Task], rates: dict[str, float]) -> list[float]:
-    """Encoding tasks as the pipeline runs them: one per (method, pass), describing + encoders."""
-    out: list[float] = []
-    for t in tasks:
-        if t.stage != "encodings":
-            continue
-        cost = t.units * rates.get(t.rate, 0.0)
-        if t.rate.startswith("describe/"):
-            out.append(cost)
-        else:
-            out[-1] += cost
-    return out
 
 
 def _hours(s: float) -> str:
