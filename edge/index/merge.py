@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import IndexStoreError
+from edge.progress import progress
 
 
 @dataclass(frozen=True)
@@ -142,7 +143,9 @@ def _copy_all(inputs: list[Path], tmp: Path, out: Path, open_index) -> MergeResu
                             f"{first} and of site {site} in {src_path}: merge indexes of one site")
                     sites.setdefault(route["route"], (site, src_path))
                     dst.add_route(route["route"], site, route["spoken_name"], route["length_m"])
-                for row in sorted(src.passes(), key=lambda r: r["pass_id"]):
+                rows = sorted(src.passes(), key=lambda r: r["pass_id"])
+                for row in progress(rows, total=len(rows), desc=f"merging {src_path.name}",
+                                    unit="pass"):
                     pid = row["pass_id"]
                     if pid in seen:
                         fp, first = seen[pid]
