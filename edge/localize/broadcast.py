@@ -13,12 +13,20 @@ every published line to every connected client.  Access control, twice:
 The server never blocks the localization loop: sockets are non-blocking, a
 client's unsent bytes wait in a bounded buffer, and a client that stops
 reading (buffer full) or goes away mid-line is dropped.
+
+Clients may also ask, one JSON object a line: ``{"ask": "where"}`` (where am
+I, said aloud and answered on the socket) or ``{"ask": "repeat"}`` (the last
+message again).  Requests are read each time a line is published (so they
+are answered within one frame) or on :meth:`EstimateServer.poll_requests`;
+the reply goes to the asking client only, as one JSON line
+(``{"answer": "where", ...}``, or ``{"error": "..."}`` for a request it does not know).
 """
 
 from __future__ import annotations
 
 import errno
 import grp
+import json
 import os
 import pwd
 import socket
@@ -30,6 +38,10 @@ from edge.errors import ConfigError, HardwareError
 
 #: Unsent bytes kept per client before it is dropped as too slow.
 MAX_BACKLOG = 256 * 1024
+#: Longest request line a client may send (bytes); longer ones drop the client.
+MAX_REQUEST = 4096
+#: What clients may ask.
+ASKS = ("where", "repeat")
 
 
 def peer_credentials(conn: socket.socket) -> tuple[int, int, int]:
@@ -72,10 +84,14 @@ class EstimateServer:
     path : socket file to create (its directory must exist).
     mode : permission bits of the socket file (default ``0o660``).
     group : group name or gid to own the socket file (default: the process's group).
+    on_request : ``(ask) -> dict`` answering a client's ``{"ask": ask}`` (``ask`` in
+        :data:`ASKS`); ``None``: every request is answered with an error.
     """
 
-    def __init__(self, path: str | Path, mode: int = 0o660, group: str | int | None = None) -> None:
+    def __init__(self, path: str | Path, mode: int = 0o660, group: str | int | None = None,
+                 on_request=None) -> None:
         self.path = Path(path)
+        self.on_request = on_request
         if not self.path.parent.is_dir():
             raise ConfigError(
                 f"socket directory {self.path.parent} does not exist; create it or choose "
@@ -100,6 +116,8 @@ class EstimateServer:
         self.sock.listen(8)
         self.sock.setblocking(False)
         self.clients: dict[socket.socket, bytearray] = {}
+        self.inbox: dict[socket.socket, bytearray] = {}
+        self.requests = 0
         self.refused = 0
         self.dropped = 0
 
@@ -136,32 +154,88 @@ class EstimateServer:
                 conn.close()
                 continue
             conn.setblocking(False)
-            conn.shutdown(socket.SHUT_RD)
             self.clients[conn] = bytearray()
+            self.inbox[conn] = bytearray()
+
+    def poll_requests(self) -> int:
+        """Read and answer the clients' request lines; returns how many were answered."""
+        self.accept_pending()
+        answered = 0
+        for conn in list(self.inbox):
+            answered += self._read_requests(conn)
+        self.requests += answered
+        return answered
+
+    def _read_requests(self, conn: socket.socket) -> int:
+        """Read what ``conn`` sent and answer its complete lines; returns how many."""
+        inbox, answered = self.inbox[conn], 0
+        while True:
+            try:
+                chunk = conn.recv(MAX_REQUEST)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self._drop(conn)
+                return answered
+            if not chunk:               # the client will send no more; it may still read
+                del self.inbox[conn]
+                break
+            inbox += chunk
+            while b"\n" in inbox:
+                raw, _, rest = bytes(inbox).partition(b"\n")
+                inbox[:] = rest
+                self._send(conn, json.dumps(self._answer(raw), separators=(",", ":")))
+                answered += 1
+            if len(inbox) > MAX_REQUEST:
+                self._drop(conn)
+                break
+        return answered
+
+    def _answer(self, raw: bytes) -> dict:
+        try:
+            request = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError):
+            return {"error": "not a JSON line; send {\"ask\": \"where\"}"}
+        ask = request.get("ask") if isinstance(request, dict) else None
+        if ask not in ASKS:
+            return {"error": f"unknown request {request!r}; ask one of {', '.join(ASKS)}"}
+        if self.on_request is None:
+            return {"error": "this localizer does not answer requests (run it with --speak)"}
+        return {"answer": ask, **self.on_request(ask)}
 
     def publish(self, line: str) -> int:
-        """Send ``line`` (a newline is added) to every client; returns how many are connected."""
-        self.accept_pending()
+        """Send ``line`` (a newline is added) to every client, after answering pending
+        requests; returns how many clients are connected."""
+        self.poll_requests()
         data = line.encode("utf-8") + b"\n"
         for conn in list(self.clients):
-            buf = self.clients[conn]
-            buf += data
-            try:
-                sent = conn.send(buf)
-                del buf[:sent]
-            except (BlockingIOError, InterruptedError):
-                pass
-            except OSError as exc:
-                if exc.errno not in (errno.EPIPE, errno.ECONNRESET, errno.ENOTCONN):
-                    raise
-                self._drop(conn)
-                continue
-            if len(buf) > MAX_BACKLOG:
-                self._drop(conn)
+            self._send(conn, data)
         return len(self.clients)
+
+    def _send(self, conn: socket.socket, data: bytes | str) -> None:
+        """Queue ``data`` (a ``str`` gets a newline) for ``conn`` and send what the socket takes."""
+        if isinstance(data, str):
+            data = data.encode("utf-8") + b"\n"
+        buf = self.clients.get(conn)
+        if buf is None:
+            return
+        buf += data
+        try:
+            sent = conn.send(buf)
+            del buf[:sent]
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError as exc:
+            if exc.errno not in (errno.EPIPE, errno.ECONNRESET, errno.ENOTCONN):
+                raise
+            self._drop(conn)
+            return
+        if len(buf) > MAX_BACKLOG:
+            self._drop(conn)
 
     def _drop(self, conn: socket.socket) -> None:
         self.clients.pop(conn, None)
+        self.inbox.pop(conn, None)
         self.dropped += 1
         conn.close()
 
@@ -170,6 +244,7 @@ class EstimateServer:
         for conn in list(self.clients):
             conn.close()
         self.clients.clear()
+        self.inbox.clear()
         if self.sock.fileno() >= 0:
             self.sock.close()
             try:
