@@ -166,6 +166,12 @@ class ControlConfig:
 
 
 @dataclass
+class HttpConfig:
+    address: str = ""  # the live page, "ADDR:PORT" (empty: off; --http overrides)
+    token: str = ""  # the page's token, 16 characters or more (empty: a new random one each start)
+
+
+@dataclass
 class SyntheticConfig:
     corridor: int = 0  # the synthetic world's corridor, from 1; 0: the route's (C<n>), else 1
     length_m: float = 20.0
@@ -186,6 +192,7 @@ class RecordConfig:
     clock: ClockConfig = field(default_factory=ClockConfig)
     checks: ChecksConfig = field(default_factory=ChecksConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
+    http: HttpConfig = field(default_factory=HttpConfig)
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
 
     def passes_dir(self) -> Path:

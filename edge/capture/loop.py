@@ -60,6 +60,7 @@ def record(
     step_detector: StepDetector | None = None,
     stall_s: float | None = None,
     status: RecordingStatus | None = None,
+    on_frame: Callable[[object], None] | None = None,
 ) -> RecordingStatus:
     """Record until the camera ends its stream or ``should_stop()`` is true.
 
@@ -75,6 +76,7 @@ def record(
     step_detector : wall-clock step detector (default: 0.1 s threshold).
     stall_s : a gap between frames longer than this logs ``camera_stall`` (``None``: not watched).
     status : continue counting into this status (a camera restarted mid-pass).
+    on_frame : called with every :class:`~edge.hardware.base.Frame` written (the live page's thumbnail).
 
     Returns the final status.  Wheel edges are drained after the last frame so
     every frame's position can be interpolated.  Exceptions from the camera
@@ -119,6 +121,8 @@ def record(
                 event(last, "camera_stall", {"gap_s": frame.t_mono - last, "seq": frame.seq})
             payload = frame.jpeg if frame.jpeg is not None else frame.image
             writer.add_frame(payload, frame.t_mono, frame.t_wall)
+            if on_frame is not None:
+                on_frame(frame)
             status.frames += 1
             status.dropped = camera.dropped
             if status.first_t_mono is None:

@@ -131,11 +131,15 @@ class Recorder:
     out : where status lines go (default stderr).
     devices : prebuilt :class:`~edge.capture.devices.Devices` (default from ``cfg``).
     disk_free : ``(path) -> free bytes`` (default: ``shutil.disk_usage``).
+    panel : the page's side (:class:`edge.serve.panels.RecordingPanel`): it is shown every
+        status and frame, starts and stops passes through the control channel as the
+        button does (so the recorder waits for a start), and its marks become ``mark`` events.
     """
 
     def __init__(self, cfg: RecordConfig, *, clock=None, pin_factory=None, environ=None, out=None,
-                 devices: Devices | None = None, disk_free=None) -> None:
+                 devices: Devices | None = None, disk_free=None, panel=None) -> None:
         self.cfg = cfg
+        self.panel = panel
         self._disk_free = disk_free
         self.devices = devices if devices is not None else open_devices(cfg, clock, pin_factory)
         self.clock = self.devices.clock
@@ -205,6 +209,8 @@ class Recorder:
             self._say(f"warning: {f.message}")
         control = Control(cfg.control.button_pin, cfg.control.led_pin, self._control_factory, self.clock)
         control.install_signals()
+        if self.panel is not None:
+            self.panel.attach(control)
         try:
             info = d.camera.open()
             d.wheel.start()
@@ -213,7 +219,7 @@ class Recorder:
             if d.simulation is not None:
                 d.simulation.start()
             self.info = info
-            if control.has_button:
+            if control.has_button or self.panel is not None:
                 self.notifier.ready("ready: press the button to record")
                 self._say("ready: press the button to start a pass")
                 while not control.exit.is_set():
@@ -286,6 +292,8 @@ class Recorder:
         run.wheel = _Relative(self.devices.wheel, self.devices.wheel.ticks, run.speed)
         monitor.start()
         control.show("recording")
+        if self.panel is not None:
+            self.panel.started(run.path.name)
         self._say(f"recording {run.path}")
         return run
 
@@ -302,12 +310,14 @@ class Recorder:
         should_stop = self._should_stop(run, monitor, control)
         steps = StepDetector(cfg.clock.step_threshold_s)
         # while waiting for the button the camera's queue held old frames: skip them
-        camera = _Since(d.camera, run.start) if control.has_button else d.camera
+        waited = control.has_button or self.panel is not None
+        camera = _Since(d.camera, run.start) if waited else d.camera
         restarts = cfg.camera.restarts
         while True:
             try:
                 record(camera, run.wheel, writer, self.clock, should_stop, on_status, imu=d.imu,
-                       step_detector=steps, stall_s=cfg.checks.stall_s, status=run.status)
+                       step_detector=steps, stall_s=cfg.checks.stall_s, status=run.status,
+                       on_frame=self.panel.frame if self.panel is not None else None)
                 return None
             except HardwareError as exc:
                 writer.add_event(self.clock.monotonic(), "camera_error", str(exc))
@@ -332,6 +342,9 @@ class Recorder:
         def on_status(st: RecordingStatus) -> None:
             monitor.frame(st.last_t_mono)
             now = self.clock.monotonic()
+            if self.panel is not None:
+                for label in self.panel.take_marks():
+                    writer.add_event(now, "mark", {"label": label})
             if run.next_status is not None and now < run.next_status:
                 return
             run.next_status = now + interval
@@ -347,6 +360,12 @@ class Recorder:
                 ntp=self.clock.ntp().describe(), free_bytes=monitor.disk_free(self.cfg.passes_dir()),
                 warnings=[f.check for f in monitor.active.values()])
             self.notifier.status(line)
+            if self.panel is not None:
+                self.panel.status(
+                    elapsed_s=now - run.start, frames=st.frames, fps=monitor.fps(), drops=st.dropped,
+                    distance_m=st.ticks * mpt if mpt else None, speed_mps=run.speed.speed(now, mpt),
+                    ntp=self.clock.ntp().describe(), disk_free_bytes=monitor.disk_free(self.cfg.passes_dir()),
+                    warnings=[f.message for f in monitor.active.values()])
             if run.tty:
                 print("\r" + line + "\x1b[K", end="", file=self.out, flush=True)
             elif run.prints % 10 == 0:
@@ -395,6 +414,8 @@ class Recorder:
         self.passes.append(path)
         self.statuses.append(status)
         control.show("ready" if control.has_button else "off")
+        if self.panel is not None:
+            self.panel.ended(len(self.passes))
         distance = f", {status.ticks * mpt:.2f} m" if mpt else ""
         self._say(f"wrote {path}: {status.frames} frames{distance} (ended by {ended})")
         if failure is not None:

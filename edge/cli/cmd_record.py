@@ -30,6 +30,10 @@ def register(subparsers) -> None:
     p.add_argument("--source", default=None, metavar="PATH",
                    help="video file or image folder for --camera file (overrides [camera] path)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--http", default=None, metavar="ADDR:PORT",
+                   help="serve the live page (status, thumbnail, start/stop/mark) on ADDR:PORT, "
+                        "with a token; passes then start from the page or the button (docs/SERVE.md; "
+                        "overrides [http] address)")
     p.add_argument("--print-config", action="store_true",
                    help="print the resolved configuration (file + options + defaults) as JSON and exit")
     p.set_defaults(func=run)
@@ -60,6 +64,8 @@ def run(args) -> int:
         overrides.setdefault("camera", {})["path"] = str(args.source)
     if args.seconds is not None:
         overrides.setdefault("control", {})["max_seconds"] = args.seconds
+    if args.http is not None:
+        overrides.setdefault("http", {})["address"] = args.http
     if overrides:
         cfg = config_mod.merge(cfg, overrides, source="command line")
     if args.print_config:
@@ -67,7 +73,14 @@ def run(args) -> int:
 
         print(json.dumps(config_mod.as_dict(cfg), indent=2))
         return 0
-    passes = Recorder(cfg, devices=open_synthetic(cfg)).run()
+    if cfg.http.address:
+        from edge.serve.run import record_page, waits_in_real_time
+
+        with record_page(cfg.http.address, cfg.http.token or None) as panel:
+            devices = waits_in_real_time(open_synthetic(cfg))
+            passes = Recorder(cfg, devices=devices, panel=panel).run()
+    else:
+        passes = Recorder(cfg, devices=open_synthetic(cfg)).run()
     for p in passes:
         print(p)
     return 0
