@@ -6,7 +6,8 @@ STAMP   = $(VENV)/.edge-installed
 WORK   ?= work
 JOBS   ?= 2
 
-.PHONY: setup test test-all replay bench evaluate evaluate-full lint clean scale
+.PHONY: setup test test-all replay bench evaluate evaluate-full lint clean scale \
+        pi-check install-device uninstall-device
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -50,6 +51,23 @@ evaluate-full: $(STAMP)
 	  $(if $(ROUTES),--routes $(ROUTES)) $(if $(METHODS),--methods $(METHODS)) \
 	  $(if $(STRIDE),--frame-stride $(STRIDE)) $(if $(PLAN),--plan) \
 	  $(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(if $(CACHE),--cache $(CACHE))
+
+## edge on emulated Raspberry Pi OS roots (Debian bookworm and trixie, arm64): installs it as
+## install-device does, runs edge doctor and the device tests, replays frames against a model
+## and index built here and compares them with the same replay on this machine (docs/DEVICE.md).
+## Needs root, binfmt_misc, qemu-user-static and debootstrap (installed with apt when missing);
+## roots are cached in $(WORK)/pi-check/roots.   Cut down: make pi-check SUITES=bookworm FRAMES=5
+pi-check: $(STAMP)
+	PYTHONPATH=tools $(BIN)/python -m pi_check --work $(WORK)/pi-check \
+	  $(if $(SUITES),--suites $(SUITES)) $(if $(FRAMES),--frames $(FRAMES))
+
+## On the Pi, from this checkout: user edge, /opt/edge/venv, udev rules, /etc/edge, systemd units.
+install-device:
+	$(PYTHON) tools/install_device.py install
+
+## Removes what install-device installed; data under /var/lib stays unless PURGE=1.
+uninstall-device:
+	$(PYTHON) tools/install_device.py uninstall $(if $(PURGE),--purge)
 
 lint: $(STAMP)
 	$(BIN)/ruff check edge tests tools

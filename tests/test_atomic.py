@@ -11,6 +11,8 @@ import pytest
 
 from edge.atomic import atomic_open, atomic_path, remove_stale_temporaries, write_bytes, write_text
 
+pytestmark = pytest.mark.device
+
 
 def _temporaries(directory):
     return sorted(p.name for p in directory.iterdir() if ".tmp" in p.name)

@@ -13,6 +13,8 @@ from edge.hardware.clock import ManualClock
 from edge.hardware.gpio_mock import ClockedMockFactory, QuadratureDriver
 from edge.hardware.wheel_gpio import GpioWheel
 
+pytestmark = pytest.mark.device
+
 FORWARD = (0b01, 0b11, 0b10, 0b00)
 
 

@@ -10,6 +10,8 @@ from edge.errors import HardwareError
 from edge.hardware.clock import ManualClock
 from edge.hardware.ntp import NtpState
 
+pytestmark = pytest.mark.device
+
 
 def _monitor(**kw):
     clock = ManualClock(start=0.0)

@@ -9,6 +9,8 @@ import pytest
 from edge.capture.config import RecordConfig, from_dict, load, merge
 from edge.errors import ConfigError
 
+pytestmark = pytest.mark.device
+
 
 def test_defaults_and_state_directory(monkeypatch):
     monkeypatch.setenv("STATE_DIRECTORY", "/var/lib/edge")

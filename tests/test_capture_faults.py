@@ -19,6 +19,8 @@ from edge.hardware.gpio_mock import ClockedMockFactory
 from edge.hardware.wheel_gpio import GpioWheel
 from edge.passes import PassWriter, open_pass
 
+pytestmark = pytest.mark.device
+
 
 def _devices(camera_factory, clock=None):
     clock = clock or ManualClock(start=300.0)

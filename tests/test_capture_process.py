@@ -13,6 +13,8 @@ import pytest
 from edge.capture.status import Speedometer, clock_hms, status_line
 from edge.passes import open_pass
 
+pytestmark = pytest.mark.device
+
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_finishes_the_pass(tmp_path, sig):

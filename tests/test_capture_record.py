@@ -20,6 +20,8 @@ from edge.synth import true_positions
 from edge.synth.devices import synthetic_devices
 from edge.synth.wheel import METRES_PER_TICK
 
+pytestmark = pytest.mark.device
+
 
 def synthetic_cfg(tmp_path, **extra):
     data = {

@@ -5,8 +5,12 @@ from __future__ import annotations
 import json
 import os
 
+import pytest
+
 from edge.cli import main
 from edge.doctor import probe, report
+
+pytestmark = pytest.mark.device
 
 
 def _tree(root):

@@ -10,6 +10,8 @@ from edge.errors import ConfigError, ModelError
 from edge.index import Matcher, open_index
 from edge.index.fast import ProjectedMatcher, fit_projection
 
+pytestmark = pytest.mark.device
+
 
 def place_histograms(rng, n, k=400, m=300, places=30):
     """``(n, k)`` histograms of ``m`` words along a route of ``places`` places, rows of one

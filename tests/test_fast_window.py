@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.device
+
 K, PLACES, PASSES, STEP_M, DRAWS = 300, 200, 3, 0.1, 800
 
 

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from edge.frames import THUMB_SHAPE, to_grey, to_thumbnail
+
+pytestmark = pytest.mark.device
 
 
 def test_thumbnail_shape_and_dtype():

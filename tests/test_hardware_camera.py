@@ -13,6 +13,8 @@ from edge.hardware.camera_mock import FaultyCamera, MockCamera
 from edge.hardware.camera_v4l2 import DropCounter, V4L2Camera
 from edge.hardware.clock import ManualClock
 
+pytestmark = pytest.mark.device
+
 
 def _jpeg(seq, w=64, h=48):
     img = MockCamera(width=w, height=h).image(seq)

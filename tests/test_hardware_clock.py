@@ -7,6 +7,8 @@ import pytest
 from edge.hardware.clock import ManualClock, StepDetector, SystemClock, WallMapper, sample_offset
 from edge.hardware.ntp import NtpState, read_adjtimex
 
+pytestmark = pytest.mark.device
+
 
 def test_adjtimex_reads_this_kernel():
     s = read_adjtimex()

@@ -10,6 +10,8 @@ from edge.errors import HardwareError
 from edge.hardware.clock import ManualClock
 from edge.hardware.wheel_evdev import EV_ABS, EV_REL, EV_SYN, EvdevWheel, pack_event
 
+pytestmark = pytest.mark.device
+
 
 @pytest.fixture
 def node(tmp_path):

@@ -16,6 +16,8 @@ from edge.hardware.imu_mock import G, MockI2CBus, MockLsm6ds3, MockMpu6050
 from edge.hardware.wheel_none import NoWheel
 from edge.passes import PassWriter, open_pass
 
+pytestmark = pytest.mark.device
+
 
 def swing(t):
     """Turning about Z at 0.5 rad/s with a sideways acceleration."""

@@ -13,6 +13,8 @@ from edge.index.query import (
     top_k,
 )
 
+pytestmark = pytest.mark.device
+
 
 def test_top_k_is_best_first_and_breaks_ties_like_argmax():
     s = np.array([0.5, 0.9, 0.1, 0.9, 0.7, 0.9])

@@ -9,6 +9,8 @@ from edge import scoring
 from edge.errors import ConfigError, ModelError
 from edge.index import Matcher, likelihoods, open_index
 
+pytestmark = pytest.mark.device
+
 
 def make_index(path, kind, n_passes=3, n_frames=40, dim=300, seed=0):
     """An index of ``n_passes`` passes over two routes with random encodings."""

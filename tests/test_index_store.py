@@ -12,6 +12,8 @@ import sqlite_utils
 from edge.errors import IndexStoreError
 from edge.index import open_index, schema
 
+pytestmark = pytest.mark.device
+
 SHA = "ab" * 32
 
 

@@ -7,6 +7,8 @@ import pytest
 
 from edge.localize.cadence import step_cadence
 
+pytestmark = pytest.mark.device
+
 
 def walking(hz: float, seconds: float = 10.0, rate: float = 100.0, noise: float = 0.3, seed=0):
     rng = np.random.default_rng(seed)

@@ -8,6 +8,8 @@ import pytest
 from edge.errors import ConfigError
 from edge.localize.filter import FilterConfig, GridFilter
 
+pytestmark = pytest.mark.device
+
 
 def database(routes=("C1", "C2"), n_passes=3, length=40.0, spacing=0.2):
     r, p = [], []

@@ -15,6 +15,8 @@ import pytest
 from edge.errors import ConfigError, HardwareError
 from edge.localize.broadcast import EstimateServer, peer_allowed, peer_credentials
 
+pytestmark = pytest.mark.device
+
 
 @pytest.fixture
 def sock_dir():

@@ -8,6 +8,8 @@ import pytest
 from edge.errors import ConfigError, EdgeError
 from edge.localize.sources import open_source
 
+pytestmark = pytest.mark.device
+
 
 def images(n=6, shape=(240, 320, 3)):
     rng = np.random.default_rng(0)

@@ -11,6 +11,8 @@ from edge.hardware.clock import ManualClock
 from edge.localize.pipeline import Estimate
 from edge.localize.speech import Announcer, espeak_command, find_espeak, phrase
 
+pytestmark = pytest.mark.device
+
 
 def est(route="C3", pos=21.3, converged=True, confidence=0.9):
     return Estimate(0, 0.0, route, pos, 0.5, converged, confidence, route, pos, 1.0, 0.01)

@@ -10,6 +10,8 @@ import pytest
 from edge.cli import main
 from edge.passes import PassWriter, open_pass
 
+pytestmark = pytest.mark.device
+
 
 @pytest.fixture(autouse=True)
 def _quiet(monkeypatch):

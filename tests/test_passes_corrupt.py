@@ -13,6 +13,8 @@ from edge.passes import PassWriter, open_pass
 from edge.passes.recover import recover_pass
 from edge.passes.validate import validate_pass
 
+pytestmark = pytest.mark.device
+
 
 @pytest.fixture
 def good(tmp_path):

@@ -11,6 +11,8 @@ import pytest
 from edge.passes import PassWriter, open_pass
 from edge.passes import writer as writer_module
 
+pytestmark = pytest.mark.device
+
 
 def _frame(rng):
     return rng.integers(0, 255, (60, 80, 3), dtype=np.uint8)

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import re
 
+import pytest
+
 from edge.progress import done, progress, step
+
+pytestmark = pytest.mark.device
 
 
 def test_progress_yields_every_item_and_can_be_silenced(monkeypatch, capsys):

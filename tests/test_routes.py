@@ -20,6 +20,8 @@ from edge.routes import (
     spoken_route_name,
 )
 
+pytestmark = pytest.mark.device
+
 
 @pytest.mark.parametrize("route, number", [("C1", 1), ("C3", 3), ("c3", 3), ("C12", 12), ("C03", 3)])
 def test_route_number_of_corridor_routes(route, number):
