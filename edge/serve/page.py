@@ -26,14 +26,16 @@ PAGE = """<!doctype html>
   header h1 { font-size: 20px; margin: 0; }
   #link { font-size: 14px; color: var(--dim); }
   #link.down { color: var(--bad); }
-  main { display: grid; gap: 12px; padding: 0 12px 16px; grid-template-columns: 1fr; }
-  @media (min-width: 900px) { main { grid-template-columns: 1fr 1fr; } }
+  main { display: grid; gap: 12px; padding: 0 12px 16px; grid-template-columns: minmax(0, 1fr); }
+  @media (min-width: 900px) { main { grid-template-columns: minmax(0, 1fr) minmax(0, 1fr); } }
   section { background: var(--card); border-radius: 10px; padding: 12px 14px; }
   section h2 { font-size: 16px; margin: 0 0 8px; color: var(--dim); text-transform: uppercase; letter-spacing: .05em; }
   dl { display: grid; grid-template-columns: auto 1fr; gap: 4px 12px; margin: 0; }
   dt { color: var(--dim); }
   dd { margin: 0; font-variant-numeric: tabular-nums; font-weight: 600; }
-  .big { font-size: 30px; font-weight: 700; margin: 4px 0 10px; }
+  .big { font-size: 30px; font-weight: 700; margin: 4px 0 10px; overflow-wrap: anywhere; }
+  .name { font-size: 16px; color: var(--dim); overflow-wrap: anywhere; margin: -6px 0 10px; }
+  dd { overflow-wrap: anywhere; }
   #thumb { width: 100%; aspect-ratio: 16 / 9; object-fit: cover; background: #000; border-radius: 6px; display: block; }
   .buttons { display: flex; gap: 10px; margin-top: 12px; }
   button { flex: 1; font: inherit; font-weight: 700; padding: 14px 0; border-radius: 8px; border: 0; color: #111; background: var(--hi); }
@@ -52,7 +54,8 @@ PAGE = """<!doctype html>
 <section id="surveyor">
   <h2>Recording</h2>
   <img id="thumb" alt="camera">
-  <p class="big"><span data-field="surveyor.state">waiting</span> <span data-field="surveyor.pass_name"></span></p>
+  <p class="big" data-field="surveyor.state">waiting</p>
+  <p class="name" data-field="surveyor.pass_name"></p>
   <dl>
     <dt>time</dt><dd data-field="surveyor.elapsed_s" data-format="clock">-</dd>
     <dt>frames</dt><dd data-field="surveyor.frames">-</dd>
@@ -63,6 +66,7 @@ PAGE = """<!doctype html>
     <dt>clock</dt><dd data-field="surveyor.ntp">-</dd>
     <dt>disk</dt><dd data-field="surveyor.disk_free_bytes" data-format="gb">-</dd>
     <dt>marks</dt><dd data-field="surveyor.marks">0</dd>
+    <dt>passes</dt><dd data-field="surveyor.passes">0</dd>
     <dt>warnings</dt><dd class="faults" data-field="surveyor.warnings" data-format="list"></dd>
   </dl>
   <div class="buttons">
