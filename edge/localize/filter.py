@@ -130,11 +130,21 @@ class GridFilter:
     routes : ``(N,)`` route of each database row (the matcher's rows).
     positions : ``(N,)`` ground-truth position of each row, metres.
     config : :class:`FilterConfig`.
+    row_weights : ``(N,)`` weight of each row's likelihood in ``(0, 1]`` (``None``: all 1);
+        a site's grown passes weigh less than its surveyed ones (``docs/SITE.md``).
     """
 
     def __init__(self, routes: np.ndarray, positions: np.ndarray,
-                 config: FilterConfig | None = None) -> None:
+                 config: FilterConfig | None = None,
+                 row_weights: np.ndarray | None = None) -> None:
         self.config = cfg = config or FilterConfig()
+        self._weights = None
+        if row_weights is not None:
+            w = np.asarray(row_weights, np.float64)
+            if w.shape != np.shape(positions) or not np.all((w > 0) & (w <= 1)):
+                raise ConfigError(f"row weights of shape {w.shape}: need one weight in (0, 1] "
+                                  f"per database row ({np.shape(positions)})")
+            self._weights = None if np.all(w == 1) else w
         routes = np.asarray(routes, dtype=object)
         positions = np.asarray(positions, dtype=np.float64)
         self.route_names = sorted(set(routes))
@@ -239,10 +249,22 @@ class GridFilter:
 
     def predict(self, dt: float, step_hz: float | None = None) -> None:
         """Move the belief forward by ``dt`` seconds of walking (and weigh by a cadence)."""
+        out = self.transition(self.belief, dt, step_hz, total=1.0)
+        self.belief = out / out.sum()
+
+    def transition(self, b: np.ndarray, dt: float, step_hz: float | None = None,
+                   total: float | None = None) -> np.ndarray:
+        """The motion model of :meth:`predict` applied to ``b (C, S)``, not normalised.
+
+        A linear map of ``b``: the speed transition, the move along each route,
+        the route switches, the re-initialisation (a share of ``b``'s total mass
+        spread uniformly) and the cadence weights.  :meth:`transition_adjoint`
+        is its transpose.  ``total`` is ``b``'s sum when known (``None``: summed here).
+        """
         cfg = self.config
         dt = max(0.0, float(dt))
         trans, kernels, k_back = self._motion(dt)
-        b = self.belief @ trans
+        b = b @ trans
         out = np.empty_like(b)
         for off, n in zip(self._offsets, self._sizes, strict=True):
             for s_i, kernel in enumerate(kernels):
@@ -261,12 +283,50 @@ class GridFilter:
             incoming = (leaving.sum() - leaving) / (n_routes - 1)
             out = out * (1 - p) + (incoming / sizes)[self.cell_route][:, None]
         e = 1.0 - math.exp(-cfg.reinit_per_s * dt)
-        out = (1.0 - e) * out + (e / self.n_cells) * self.speed_prior[None, :]
-        if step_hz is not None:
-            measured = float(step_hz) * cfg.step_length_m
-            w = np.exp(-0.5 * ((self.speeds - measured) / cfg.speed_sigma) ** 2) + 1e-3
-            out = out * w[None, :]
-        self.belief = out / out.sum()
+        mass = out.sum() if total is None else total
+        out = (1.0 - e) * out + (e * mass / self.n_cells) * self.speed_prior[None, :]
+        w = self._cadence_weights(step_hz)
+        return out if w is None else out * w[None, :]
+
+    def transition_adjoint(self, y: np.ndarray, dt: float,
+                           step_hz: float | None = None) -> np.ndarray:
+        """The transpose of :meth:`transition` applied to ``y (C, S)``.
+
+        ``<transition(x), y> = <x, transition_adjoint(y)>`` for every ``x``:
+        the backward step of forward-backward smoothing
+        (:mod:`edge.localize.smoother`).
+        """
+        cfg = self.config
+        dt = max(0.0, float(dt))
+        trans, kernels, k_back = self._motion(dt)
+        w = self._cadence_weights(step_hz)
+        z = np.asarray(y, np.float64) if w is None else y * w[None, :]
+        e = 1.0 - math.exp(-cfg.reinit_per_s * dt)
+        spread = float((z * self.speed_prior[None, :]).sum()) * e / self.n_cells
+        z = (1.0 - e) * z
+        n_routes = len(self._sizes)
+        if n_routes > 1 and cfg.route_switch_per_s > 0:
+            p = 1.0 - math.exp(-cfg.route_switch_per_s * dt)
+            sizes = np.asarray(self._sizes, dtype=np.float64) * z.shape[1]
+            mean = np.bincount(self.cell_route, weights=z.sum(axis=1), minlength=n_routes) / sizes
+            others = (mean.sum() - mean) * p / (n_routes - 1)
+            z = z * (1 - p) + others[self.cell_route][:, None]
+        back = np.empty_like(z)
+        for off, n in zip(self._offsets, self._sizes, strict=True):
+            for s_i, kernel in enumerate(kernels):
+                col = z[off:off + n, s_i]
+                ext = np.concatenate([np.full(k_back, col[0]), col,
+                                      np.full(kernel.size - 1 - k_back, col[-1])])
+                back[off:off + n, s_i] = np.correlate(ext, kernel, mode="valid")
+        return back @ trans.T + spread
+
+    def _cadence_weights(self, step_hz: float | None) -> np.ndarray | None:
+        """``(S,)`` weights of the speeds given a step frequency (``None`` without one)."""
+        if step_hz is None:
+            return None
+        cfg = self.config
+        measured = float(step_hz) * cfg.step_length_m
+        return np.exp(-0.5 * ((self.speeds - measured) / cfg.speed_sigma) ** 2) + 1e-3
 
     # -- measurement -----------------------------------------------------
     def cell_likelihoods(self, scores: np.ndarray, rows: np.ndarray | None = None,
@@ -289,10 +349,14 @@ class GridFilter:
         sharp = self.config.sharpness
         if rows is None:
             s = np.asarray(scores, np.float64)
-            best = np.full(self.n_cells, -np.inf)
-            best[self._seg_cells] = np.maximum.reduceat(s[self._order], self._seg_starts)
             ref = float(np.median(s)) if reference is None else float(reference)
             spread = float(s.max()) - ref if spread is None else float(spread)
+            if self._weights is not None and likelihood_spread_ok(spread) and sharp > 0:
+                # a weight w on a row's likelihood is a shift of log(w) / sharpness in its
+                # normalised score, so the cells' best rows are still found on the scores
+                s = s + np.log(self._weights) * (spread / sharp)
+            best = np.full(self.n_cells, -np.inf)
+            best[self._seg_cells] = np.maximum.reduceat(s[self._order], self._seg_starts)
             if likelihood_spread_ok(spread):
                 per_cell = likelihoods(best, sharp, ref, spread)
                 per_cell[~np.isfinite(best)] = 0.0  # cells without rows, rows not scored
@@ -309,6 +373,8 @@ class GridFilter:
             spread = s.max() - reference if spread is None else spread
             lik = likelihoods(s, sharp, reference, spread)
             background = math.exp(-sharp) if likelihood_spread_ok(spread) else 1.0
+        if self._weights is not None:
+            lik = lik * self._weights[rows]
         per_cell = np.zeros(self.n_cells)
         per_cell[self._seg_cells] = background
         cells = self._row_cell[rows]
