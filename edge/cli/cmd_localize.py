@@ -55,9 +55,15 @@ def register(subparsers) -> None:
                         "$RUNTIME_DIRECTORY/localize.sock)")
     p.add_argument("--socket-group", metavar="GROUP", help="group that may read the socket")
     p.add_argument("--speak", action="store_true", help="spoken announcements through espeak-ng")
-    p.add_argument("--announce-interval", type=float, default=8.0, metavar="SECONDS",
-                   help="least time between announcements (default 8)")
-    p.add_argument("--voice", default="en", help="espeak-ng voice (default en)")
+    p.add_argument("--announce-interval", type=float, default=None, metavar="SECONDS",
+                   help="least time between position announcements (overrides [speech] min_gap_s, "
+                        "default 6)")
+    p.add_argument("--voice", default=None, help="espeak-ng voice (overrides [speech] voice, default en)")
+    p.add_argument("--config", type=Path, metavar="FILE",
+                   help="TOML of [speech], [earcons], [mute], [button] and [http] (docs/SPEECH.md)")
+    p.add_argument("--http", metavar="ADDR:PORT",
+                   help="serve the wearer's helper page (route, metres, certainty, what was said, "
+                        "faults) on ADDR:PORT with a token (docs/SERVE.md)")
     p.add_argument("--fps", type=float, default=15.0, help="frame rate of image folders and synthetic walks")
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     p.add_argument("--realtime", action="store_true",
@@ -68,27 +74,37 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from edge.index.store import open_index
+    from edge.errors import EdgeError
     from edge.localize.broadcast import EstimateServer
     from edge.localize.live import StopFlag, run_live
     from edge.localize.pipeline import Localizer
     from edge.localize.sources import open_source
-    from edge.localize.speech import Announcer
+    from edge.localize.speech import open_voice
 
     check_localize_options(args)
-    source = open_source(args.camera, fps=args.fps, pace=args.realtime)
-    localizer = Localizer.from_index(args.index, args.model, route=args.route,
-                                     use_filter=not args.no_filter, threads=args.threads,
-                                     query=args.query)
+    # speech first, so that a damaged index or a missing camera is said as what it is
+    voice = open_voice(args.config, speak=args.speak, http=args.http, voice=args.voice,
+                       min_gap_s=args.announce_interval, log=sys.stderr) \
+        if args.speak or args.http or args.config else None
+    try:
+        source = open_source(args.camera, fps=args.fps, pace=args.realtime)
+        localizer = Localizer.from_index(args.index, args.model, route=args.route,
+                                         use_filter=not args.no_filter, threads=args.threads,
+                                         query=args.query)
+        if voice is not None:
+            source = voice.attach(args.index, localizer, source)
+    except EdgeError as exc:
+        if voice is not None:
+            voice.failed(exc)
+            voice.close()
+        raise
     socket_path = args.socket
     if socket_path is None and os.environ.get("RUNTIME_DIRECTORY"):
         socket_path = Path(os.environ["RUNTIME_DIRECTORY"].split(":")[0]) / "localize.sock"
-    announcer = None
-    if args.speak:
-        with open_index(args.index) as ix:
-            names = {r["route"]: r["spoken_name"] for r in ix.routes()}
-        announcer = Announcer(names, min_interval_s=args.announce_interval, voice=args.voice)
-    server = EstimateServer(socket_path, group=args.socket_group) if socket_path else None
+    announcer = voice
+    server = EstimateServer(socket_path, group=args.socket_group,
+                            on_request=voice.answer if voice is not None else None) \
+        if socket_path else None
     stop = StopFlag().install()
     try:
         n = run_live(source, localizer, out=None if args.quiet else sys.stdout, server=server,

@@ -119,3 +119,126 @@ class Announcer:
                 self._proc.wait(timeout=5)
             except subprocess.TimeoutExpired:
                 self._proc.kill()
+
+
+class LiveVoice:
+    """What ``edge localize --speak`` and ``--http`` add to the live loop (its ``announcer``).
+
+    ``service`` an :class:`edge.speech.service.SpeechService` (``None``: silent);
+    ``panel`` an :class:`edge.serve.panels.WearerPanel` (``None``: no page).
+    It takes every estimate, answers the socket's and the page's "where am I",
+    and turns a failure at start or a camera that stops into a spoken fault
+    (never into "not sure where you are").
+    """
+
+    #: Which failure is which fault (checked in order).
+    FAULTS = (("IndexStoreError", "index_damaged"), ("ModelError", "model_damaged"),
+              ("HardwareError", "camera_stopped"))
+
+    def __init__(self, service=None, panel=None, server=None) -> None:
+        self.service, self.panel, self.server = service, panel, server
+        if service is not None and panel is not None:
+            service.listeners.append(panel.said)
+
+    def attach(self, index_path, localizer, source):
+        """Route names (the index's) and lengths (its rows' furthest position, metres);
+        returns ``source`` watched for a camera that fails."""
+        import numpy as np
+
+        from edge.index.store import open_index
+
+        with open_index(index_path) as ix:
+            names = {r["route"]: r["spoken_name"] for r in ix.routes()}
+        db = localizer.matcher.db
+        routes, positions = np.asarray(db.routes), np.asarray(db.positions, dtype=float)
+        lengths = {str(r): float(positions[routes == r].max()) for r in np.unique(routes)}
+        if self.service is not None:
+            self.service.policy.names.update(names)
+        if self.panel is not None:
+            self.panel.names.update(names)
+            self.panel.lengths.update(lengths)
+        return self._watch(source)
+
+    def _watch(self, source):
+        try:
+            yield from source
+        except Exception as exc:
+            self.failed(exc)
+            raise
+
+    def offer(self, estimate) -> str | None:
+        said = self.service.offer(estimate) if self.service is not None else None
+        if self.panel is not None:
+            self.panel.estimate(estimate, self.service.policy.faults if self.service else None)
+        return said
+
+    def answer(self, ask: str = "where") -> dict:
+        """The socket's ``{"ask": ...}`` and the page's button: said aloud, and returned."""
+        if self.service is None:
+            return {"text": None}
+        message = self.service.repeat() if ask == "repeat" else self.service.ask(ask)
+        if message is None:
+            return {"text": None}
+        return {"text": message.text, "route": message.detail.get("route"),
+                "position_m": message.detail.get("position_m")}
+
+    def failed(self, exc: BaseException) -> str | None:
+        """Say the fault ``exc`` is (an index, a model, the camera); returns its code."""
+        names = {cls.__name__ for cls in type(exc).__mro__}
+        code = next((c for name, c in self.FAULTS if name in names), None)
+        if code is None:
+            return None
+        if self.service is not None:
+            self.service.fault(code)
+        if self.panel is not None:
+            self.panel.faults([code])
+        return code
+
+    def close(self) -> None:
+        if self.service is not None:
+            button = getattr(self.service, "button", None)
+            if button is not None:
+                button.close()
+            self.service.close()
+        if self.server is not None:
+            self.server.close()
+
+
+def open_voice(config_path=None, speak: bool = False, http: str | None = None, voice: str | None = None,
+               min_gap_s: float | None = None, log=None) -> LiveVoice:
+    """Speech and the helper's page as ``edge localize`` asks: ``config_path`` the TOML of
+    ``[speech]`` ... ``[http]`` (``docs/SPEECH.md``), the options overriding it."""
+    from edge.speech import config as speech_config
+
+    cfg = speech_config.load(config_path)
+    if voice is not None:
+        cfg.speech.voice = voice
+    if min_gap_s is not None:
+        cfg.speech.min_gap_s = float(min_gap_s)
+    address = http or cfg.http.address
+    service = panel = server = None
+    if speak:
+        from edge.speech.build import open_speech
+
+        service = open_speech(cfg)
+    try:
+        if address:
+            from edge.serve.panels import WearerPanel
+            from edge.serve.run import announce
+            from edge.serve.server import PanelServer, parse_address
+            from edge.serve.state import LiveState
+
+            host, port = parse_address(address)
+            state = LiveState("localize")
+            panel = WearerPanel(state)
+            live = LiveVoice(service, panel)
+            server = PanelServer(state, host, port, cfg.http.token or None,
+                                 ask=lambda what: {"answer": what, **live.answer(what)}).start()
+            live.server = server
+            announce("localize", server, log)
+            return live
+    except BaseException:
+        if service is not None:
+            service.close(0)
+        raise
+    return LiveVoice(service, panel, server)

@@ -1,7 +1,7 @@
 """The speech, earcon, mute and button settings: TOML tables with documented defaults.
 
 Read by ``edge localize --config FILE`` (tables ``[speech]``, ``[earcons]``,
-``[mute]``, ``[button]``; other tables of the file belong to other parts and
+``[mute]``, ``[button]``, ``[http]``; other tables of the file belong to other parts and
 are left alone).  An unknown key is an error naming it and the known ones.
 The defaults, and the trackers' reports they answer, are in ``docs/SPEECH.md``.
 """
@@ -63,11 +63,20 @@ class ButtonConfig:
 
 
 @dataclass
+class HttpConfig:
+    """The wearer's helper page of ``edge localize`` (``--http`` overrides ``address``)."""
+
+    address: str = ""              # "ADDR:PORT"; "" = off
+    token: str = ""                # 16 characters or more; "" = a new random one at each start
+
+
+@dataclass
 class VoiceConfig:
     speech: SpeechConfig = field(default_factory=SpeechConfig)
     earcons: EarconConfig = field(default_factory=EarconConfig)
     mute: MuteConfig = field(default_factory=MuteConfig)
     button: ButtonConfig = field(default_factory=ButtonConfig)
+    http: HttpConfig = field(default_factory=HttpConfig)
 
 
 CHOICES = {("mute", "source"): ("auto", "pulse", "gpio", "off")}

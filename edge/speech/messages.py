@@ -29,6 +29,7 @@ PRIORITY = {FAULT: 3, ANSWER: 2, UNSURE: 1, POSITION: 0}
 #: What each fault says: short, distinct, about the device and never about the position.
 FAULT_WORDS = {
     "camera_stopped": "camera stopped",
+    "camera_missing": "no camera",
     "camera_restarted": "camera working again",
     "index_damaged": "index damaged",
     "model_damaged": "model damaged",
