@@ -51,6 +51,7 @@ import numpy as np
 from edge import scoring
 from edge.errors import ConfigError, ModelError
 from edge.index.query import Matcher, QueryResult, confidence, likelihoods, top_k
+from edge.index.sidecar import inverse_row_norms
 from edge.index.store import EncodingSet
 
 
@@ -67,17 +68,14 @@ def _csr(db: EncodingSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return indptr, np.nonzero(nz)[1].astype(np.int64), db.dense[nz].astype(np.float32)
 
 
-def _normalised_rows(indptr: np.ndarray, values: np.ndarray) -> np.ndarray:
+def _normalised_rows(indptr: np.ndarray, values: np.ndarray,
+                     inv: np.ndarray | None = None) -> np.ndarray:
     """``values (nnz,)`` of the sparse rows scaled to unit L2 norm per row, float32
-    (norms summed in float64; rows of norm 0 stay 0)."""
-    lens = np.diff(indptr)
-    if not values.size:
-        return np.asarray(values, np.float32)
-    starts = np.minimum(indptr[:-1], values.size - 1)
-    sq = np.add.reduceat(np.square(values, dtype=np.float64), starts)
-    sq[lens == 0] = 0.0
-    inv = np.divide(1.0, np.sqrt(sq), out=np.zeros_like(sq), where=sq > 0).astype(np.float32)
-    return np.multiply(values, np.repeat(inv, lens), dtype=np.float32)
+    (norms summed in float64; rows of norm 0 stay 0); ``inv``: the rows' inverse norms
+    (:func:`edge.index.sidecar.inverse_row_norms`) when known."""
+    if inv is None:
+        inv = inverse_row_norms(indptr, values)
+    return np.multiply(values, np.repeat(inv, np.diff(indptr)), dtype=np.float32)
 
 
 def _block_dense(indptr, words, values, r0: int, r1: int, dim: int) -> np.ndarray:
@@ -146,10 +144,17 @@ CACHE_FORMAT = "edge-projection/1"
 
 def projection_fingerprint(db: EncodingSet, **params) -> str:
     """sha256 over the rows of ``db`` (model, sparse layout and values, as stored) and
-    the projection's ``params``: a cache file is used only for exactly these rows."""
+    the projection's ``params``: a cache file is used only for exactly these rows.
+
+    Rows that carry a ``content_key`` (rows of the index's sidecar, whose key names the
+    checksummed passes they hold, :mod:`edge.index.sidecar`) are named by it instead of
+    being hashed: no row is read."""
     h = hashlib.sha256()
     h.update(repr((CACHE_FORMAT, db.model.get("sha256"), db.kind, db.dim, len(db),
                    sorted(params.items()))).encode())
+    if db.sidecar is not None:
+        h.update(b"content-key " + db.sidecar.content_key.encode())
+        return h.hexdigest()
     arrays = (db.indptr, db.words, db.values) if db.kind == "sparse" else (db.dense,)
     for a in arrays:
         a = np.ascontiguousarray(a)
@@ -279,9 +284,15 @@ class ProjectedMatcher(Matcher):
         self._route_code = np.array([code[r] for r in db.routes], dtype=np.int32)
         self._positions = np.asarray(db.positions, np.float64)
         indptr, words, values = _csr(db)
-        if values.size and values.min() < 0:
+        facts = db.sidecar if db.kind == "sparse" else None  # edge.index.sidecar.RowFacts
+        lowest = facts.value_min if facts is not None else \
+            (float(values.min()) if values.size else None)
+        if lowest is not None and lowest < 0:
             raise ModelError("chi2 scoring needs non-negative histograms; use hellinger for VLAD")
-        values = _normalised_rows(indptr, values)
+        # the rows as stored and their inverse norms: normalised where they are read (the
+        # re-ranked rows), so the stored values are neither copied nor all read at start
+        self._inv = facts.inv_norms if facts is not None else inverse_row_norms(indptr, values)
+        self._read_rows = facts.read_rows if facts is not None else None
         self._indptr, self._words, self._values = indptr, words, values
         self.feature = feature
         self._ref_rows = np.linspace(0, self.n - 1, int(min(self.n, max(1, reference_rows))))\
@@ -297,8 +308,9 @@ class ProjectedMatcher(Matcher):
                 self.dims = self.projection.shape[1]
                 self.cache_status = "loaded"
                 return
-        self.projection, self._z = _fit(indptr, words, values, self.dim, int(dims),
-                                        int(fit_rows), int(seed), feature)
+        self.projection, self._z = _fit(indptr, words,
+                                        _normalised_rows(indptr, values, self._inv), self.dim,
+                                        int(dims), int(fit_rows), int(seed), feature)
         self.dims = self.projection.shape[1]
         if cache is not None:
             self.cache_status = _save_projection(Path(cache), key, self.projection, self._z)
@@ -317,14 +329,21 @@ class ProjectedMatcher(Matcher):
         """``(len(rows),) float64`` exact chi2 kernel of ``q`` against ``rows``."""
         return self._exact(self._query(q).astype(np.float32), np.asarray(rows, np.int64))
 
-    def _exact(self, a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    def _row_values(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(lengths (R,), words, values)`` of ``rows``, concatenated in their order (from
+        the rows sidecar's file when the rows came from one)."""
+        if self._read_rows is not None:
+            return self._read_rows(rows)
         lo = self._indptr[rows]
         lens = self._indptr[rows + 1] - lo
-        ends = np.cumsum(lens)
-        starts = ends - lens
-        idx = np.arange(int(ends[-1]) if ends.size else 0) + np.repeat(lo - starts, lens)
-        b = self._values[idx]
-        aw = a[self._words[idx]]
+        idx = np.arange(int(lens.sum())) + np.repeat(lo - (np.cumsum(lens) - lens), lens)
+        return lens, self._words[idx], self._values[idx]
+
+    def _exact(self, a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        lens, words, values = self._row_values(rows)
+        starts = np.cumsum(lens) - lens
+        b = np.multiply(values, np.repeat(self._inv[rows], lens), dtype=np.float32)
+        aw = a[words]
         # stored values are > 0, so aw + b > 0 and aw = 0 gives a zero term
         terms = (2.0 * aw * b) / (aw + b)
         out = np.zeros(rows.size, np.float64)

@@ -65,7 +65,11 @@ class EncodingSet:
     positions : ``(N,) float64`` ground truth, metres.
     dense : ``(N, E) float32`` (dense kind), else ``None``.
     indptr, words, values : CSR arrays (sparse kind): row ``i`` has words
-        ``words[indptr[i]:indptr[i+1]]`` (``uint32``) with ``values`` (``float32``).
+        ``words[indptr[i]:indptr[i+1]]`` (``uint32``; ``uint16`` from a rows sidecar)
+        with ``values`` (``float32``; read-only arrays mapped from the sidecar there).
+    sidecar : what the index's rows sidecar knows of these rows
+        (:class:`edge.index.sidecar.RowFacts`: their content key, inverse norms,
+        smallest value and a reader of chosen rows), or ``None``.
     """
 
     model: dict
@@ -80,6 +84,7 @@ class EncodingSet:
     indptr: np.ndarray | None = None
     words: np.ndarray | None = None
     values: np.ndarray | None = None
+    sidecar: object | None = None
 
     def __len__(self) -> int:
         return int(self.frame_ids.size)
@@ -125,9 +130,10 @@ def _damage_message(path, problems: list[str]) -> str:
 class Index:
     """An open site index; use :func:`open_index` to get one.  A context manager."""
 
-    def __init__(self, path: Path, conn: sqlite3.Connection) -> None:
+    def __init__(self, path: Path, conn: sqlite3.Connection, checked: str = "file") -> None:
         self.path = path
         self.conn = conn
+        self.checked = checked  # what quick_check covered on open: "file" or "catalog"
         self._depth = 0
 
     # -- lifecycle -------------------------------------------------------
@@ -157,6 +163,7 @@ class Index:
             finally:
                 self._depth -= 1
             return
+        self.quick_check()  # an index opened for reading with check="catalog"
         self.conn.execute("BEGIN IMMEDIATE")
         self._depth = 1
         try:
@@ -560,7 +567,8 @@ class Index:
             "ORDER BY pass_id")]
 
     def load_encodings(self, model_sha256: str, routes: list[str] | None = None,
-                       exclude_passes: list[str] | tuple = ()) -> EncodingSet:
+                       exclude_passes: list[str] | tuple = (), sidecar: bool = False
+                       ) -> EncodingSet:
         """Every encoding by ``model_sha256`` of completely indexed passes, in memory.
 
         ``routes`` restricts to those routes; ``exclude_passes`` leaves passes out
@@ -568,11 +576,56 @@ class Index:
         the catalog's checksum, and per pass the number of rows and their
         checksum against the ones stored when the pass was indexed; a damaged
         index raises :class:`~edge.errors.IndexStoreError` naming the file.
+
+        ``sidecar``: take sparse rows from the rows sidecar beside the index
+        (:mod:`edge.index.sidecar`: mapped, not copied), written first from the
+        checked rows of every pass when it is missing, stale or damaged; the
+        rows are the same either way.  Off when ``EDGE_INDEX_SIDECAR=off``.
         """
         try:
+            if sidecar and self._sidecar_serves(model_sha256):
+                return self._load_from_sidecar(model_sha256, routes, exclude_passes)
+            self.quick_check()
             return self._load_encodings(model_sha256, routes, exclude_passes)
         except sqlite3.DatabaseError as exc:
             raise IndexStoreError(_damage_message(self.path, [f"SQLite: {exc}"])) from exc
+
+    def _sidecar_serves(self, model_sha256: str) -> bool:
+        from edge.index.sidecar import sidecar_enabled
+
+        model = self.model(model_sha256)
+        return sidecar_enabled() and codec.kind_for(model["encoding"]) == "sparse"
+
+    def _load_from_sidecar(self, model_sha256, routes, exclude_passes) -> EncodingSet:
+        from edge.index import sidecar
+
+        problem = self.catalog_problem()
+        if problem:
+            raise IndexStoreError(_damage_message(self.path, [problem]))
+        model = self.model(model_sha256)
+
+        def every_row() -> EncodingSet:
+            self.quick_check()
+            return self._load_encodings(model_sha256, None, ())
+
+        db = sidecar.load_encodings(self, model, routes, exclude_passes, every_row)
+        if db is None:
+            raise self._no_rows_error(model_sha256, routes)
+        return db
+
+    def quick_check(self) -> None:
+        """``PRAGMA quick_check`` of the whole file, if :func:`open_index` checked only the
+        catalog's tables (``check="catalog"``); an :class:`IndexStoreError` when damaged."""
+        if self.checked == "file":
+            return
+        _quick_check(self.conn, self.path)
+        self.checked = "file"
+
+    def _no_rows_error(self, model_sha256: str, routes) -> IndexStoreError:
+        return IndexStoreError(
+            f"index {self.path} has no complete passes encoded by model {model_sha256[:12]}"
+            + (f" on routes {', '.join(routes)}" if routes else "")
+            + "; add some with 'edge index add'")
 
     def _load_encodings(self, model_sha256, routes, exclude_passes) -> EncodingSet:
         problem = self.catalog_problem()
@@ -667,11 +720,7 @@ class Index:
         if problems:
             raise IndexStoreError(_damage_message(self.path, problems))
         if not meta_rows:
-            raise IndexStoreError(
-                f"index {self.path} has no complete passes encoded by model {model_sha256[:12]}"
-                + (f" on routes {', '.join(routes)}" if routes else "")
-                + "; add some with 'edge index add'"
-            )
+            raise self._no_rows_error(model_sha256, routes)
         out = EncodingSet(
             model=model, kind=kind, dim=dim,
             frame_ids=np.array([r[0] for r in meta_rows], dtype=np.int64),
@@ -1078,15 +1127,41 @@ def verify_index(path: str | Path, pass_dirs=()) -> tuple[list[str], list[str]]:
             conn.close()
 
 
-def open_index(path: str | Path, create: bool = False) -> Index:
+def _quick_check(conn: sqlite3.Connection, path: Path, tables=None) -> None:
+    """``PRAGMA quick_check`` of the file, or of ``tables`` only (and their indexes);
+    an :class:`IndexStoreError` naming ``path`` when it finds damage."""
+    check = []
+    for table in tables or (None,):
+        check += conn.execute("PRAGMA quick_check" + (f"({table})" if table else "")).fetchall()
+    check = [r for r in check if r != ("ok",)]
+    if check:
+        lines = [ln for r in check for ln in str(r[0]).splitlines() if "***" not in ln]
+        detail = "; ".join(lines[:2]) + (f"; ... {len(lines) - 2} more" if len(lines) > 2 else "")
+        raise IndexStoreError(
+            f"index file {path} is damaged (quick_check: {detail}); rebuild it with "
+            f"'edge index add' or restore a backup"
+        )
+
+
+def open_index(path: str | Path, create: bool = False, check: str = "file") -> Index:
     """Open (or with ``create=True`` create) the index file ``path``.
 
     Raises :class:`~edge.errors.IndexStoreError` naming the file when it is
     missing, not SQLite, damaged (``PRAGMA quick_check``; ``integrity_check``
     before a migration, which computes checksums from the stored rows), not
     an edge index, or of a newer schema.
+
+    ``check="catalog"`` runs ``quick_check`` on the catalog's tables only
+    (``edge.index.schema.CATALOG_TABLES``: milliseconds instead of reading the
+    whole file, 0.8 s for 100,000 HA-4000 frames), for a reader of the rows
+    sidecar; :meth:`Index.quick_check` checks the rest before any row is read
+    from SQLite.  A file to be migrated or written is always checked whole.
     """
+    if check not in ("file", "catalog"):
+        raise ValueError(f"open_index: check must be 'file' or 'catalog', not {check!r}")
     path = Path(path)
+    if create:
+        check = "file"
     if not path.exists() and not create:
         raise IndexStoreError(
             f"index file {path} does not exist; build it with 'edge index add PASS... "
@@ -1110,14 +1185,7 @@ def open_index(path: str | Path, create: bool = False) -> Index:
     conn = None
     try:
         conn = _connect(path)
-        check = conn.execute("PRAGMA quick_check").fetchall()
-        if check != [("ok",)]:
-            lines = [ln for r in check for ln in str(r[0]).splitlines() if "***" not in ln]
-            detail = "; ".join(lines[:2]) + (f"; ... {len(lines) - 2} more" if len(lines) > 2 else "")
-            raise IndexStoreError(
-                f"index file {path} is damaged (quick_check: {detail}); rebuild it with "
-                f"'edge index add' or restore a backup"
-            )
+        _quick_check(conn, path, schema.CATALOG_TABLES if check == "catalog" else None)
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         version = schema.user_version(conn)
         if version == 0 and tables:
@@ -1135,6 +1203,9 @@ def open_index(path: str | Path, create: bool = False) -> Index:
             conn.execute("PRAGMA page_size = 16384")
             conn.execute("VACUUM")
         elif version < schema.SCHEMA_VERSION:
+            if check == "catalog":
+                _quick_check(conn, path)
+                check = "file"
             damage = integrity_problems(conn, limit=2)
             if damage:
                 raise IndexStoreError(
@@ -1160,7 +1231,7 @@ def open_index(path: str | Path, create: bool = False) -> Index:
         if conn is not None:
             conn.close()
         raise
-    return Index(path, conn)
+    return Index(path, conn, checked=check)
 
 
 def _create_new(path: Path) -> None:

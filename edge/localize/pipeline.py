@@ -31,6 +31,9 @@ from edge.errors import IndexStoreError
 from edge.index.query import Matcher
 from edge.localize.filter import FilterConfig, GridFilter
 
+#: The filter's weight on rows of grown passes against surveyed ones (docs/SITE.md).
+GROWN_WEIGHT = 0.8
+
 
 @dataclass(frozen=True)
 class Estimate:
@@ -95,11 +98,12 @@ class Localizer:
     filter_config : :class:`FilterConfig` of the filter.
     route : restrict queries to one route (``None``: which route am I on?).
     k : matches kept per query.
+    row_weights : ``(N,)`` the filter's weight on each row's likelihood (``None``: all 1).
     """
 
     def __init__(self, encoder, matcher: Matcher, use_filter: bool = True,
                  filter_config: FilterConfig | None = None, route: str | None = None,
-                 k: int = 5) -> None:
+                 k: int = 5, row_weights: np.ndarray | None = None) -> None:
         from edge.graphs.stream import StreamEncoder
 
         self.encoder = encoder
@@ -107,8 +111,8 @@ class Localizer:
         self.route = route
         self.k = k
         self.stream = StreamEncoder(encoder)
-        self.filter = GridFilter(matcher.db.routes, matcher.db.positions, filter_config) \
-            if use_filter else None
+        self.filter = GridFilter(matcher.db.routes, matcher.db.positions, filter_config,
+                                 row_weights=row_weights) if use_filter else None
         self._times: dict[int, tuple[float, float, float | None]] = {}
         self._pushed = 0
         self._last_t: float | None = None
@@ -117,7 +121,9 @@ class Localizer:
     def from_index(cls, index_path: str | Path, model, route: str | None = None,
                    use_filter: bool = True, filter_config: FilterConfig | None = None,
                    exclude_passes: tuple | list = (), threads: int = 1, k: int = 5,
-                   query: str = "exact", query_options: dict | None = None) -> Localizer:
+                   query: str = "exact", query_options: dict | None = None,
+                   sidecar: bool = True,
+                   grown_weight: float | None = GROWN_WEIGHT) -> Localizer:
         """Load the encoder ``model`` (a path, or a loaded encoder with ``.path``) and the index.
 
         ``query`` names the matcher (:func:`edge.index.choose.make_matcher`):
@@ -128,7 +134,13 @@ class Localizer:
         constructors.  A query that cannot serve the model is refused before the
         index is read.  The fast queries keep their fitted projection beside the
         index (:func:`projection_cache_path`) unless ``query_options`` name another
-        ``cache`` (``None``: fit at every start).
+        ``cache`` (``None``: fit at every start).  ``sidecar``: read the rows of a
+        histogram model from the index's rows sidecar (:mod:`edge.index.sidecar`;
+        only the catalog's tables are read from SQLite while it is sound); ``False``
+        or ``EDGE_INDEX_SIDECAR=off`` reads every row from SQLite.
+        ``grown_weight``: the filter's weight on the likelihood of rows of grown
+        passes (``edge site grow``, docs/SITE.md), in (0, 1]; ``None`` or 1
+        weighs them as surveyed ones.
         """
         from edge.graphs.runtime import load_encoder
         from edge.index.build import model_sha256
@@ -140,7 +152,7 @@ class Localizer:
         check_query(query, meta.get("scoring"), meta.get("encoding"), meta.get("method"),
                     use_filter=use_filter, model=getattr(encoder, "path", None))
         sha = model_sha256(encoder.path)
-        with open_index(index_path) as ix:
+        with open_index(index_path, check="catalog" if sidecar else "file") as ix:
             if ix.model(sha, missing_ok=True) is None:
                 known = ", ".join(f"{m['sha256'][:12]} ({m['method']}/{m['encoding']})"
                                   for m in ix.models()) or "none"
@@ -151,13 +163,20 @@ class Localizer:
                     f"{encoder.path}') or use the model the index was built with"
                 )
             db = ix.load_encodings(sha, routes=[route] if route else None,
-                                   exclude_passes=list(exclude_passes))
+                                   exclude_passes=list(exclude_passes), sidecar=sidecar)
+            weights = None
+            if grown_weight is not None and use_filter:
+                from edge.site.provenance import grown_passes
+
+                grown = set(grown_passes(ix))
+                if grown:
+                    weights = np.where([p in grown for p in db.pass_ids], float(grown_weight), 1.0)
         options = dict(query_options or {})
         if query != "exact":
             options.setdefault("cache", projection_cache_path(index_path, sha, route))
         matcher = make_matcher(db, query, use_filter=use_filter, copy=False, **options)
         return cls(encoder, matcher, use_filter=use_filter, filter_config=filter_config,
-                   route=route, k=k)
+                   route=route, k=k, row_weights=weights)
 
     @property
     def query(self) -> str:
