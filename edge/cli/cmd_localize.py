@@ -70,6 +70,10 @@ def register(subparsers) -> None:
                    help="play video files and image folders at their own pace (default: as fast as possible)")
     p.add_argument("--quiet", action="store_true", help="no JSON lines on standard output")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
+    p.add_argument("--record", type=Path, metavar="DIR",
+                   help="keep this walk as a pass without a wheel (thumbnails, times, every "
+                        "estimate) in DIR/W<date>_<time>.pass, or in DIR itself when it ends in "
+                        ".pass; 'edge site grow' adds it to the site later (docs/SITE.md)")
     p.set_defaults(func=run)
 
 
@@ -105,11 +109,24 @@ def run(args) -> int:
     server = EstimateServer(socket_path, group=args.socket_group,
                             on_request=voice.answer if voice is not None else None) \
         if socket_path else None
+    walk = _walk_recorder(args) if getattr(args, "record", None) else None
     stop = StopFlag().install()
     try:
         n = run_live(source, localizer, out=None if args.quiet else sys.stdout, server=server,
                      announcer=announcer, max_frames=args.max_frames, should_stop=lambda: stop.stop,
-                     log=sys.stderr)
+                     log=sys.stderr, on_frame=walk.add_frame if walk is not None else None,
+                     on_estimate=walk.add_estimate if walk is not None else None)
+    except BaseException:
+        if walk is not None:
+            walk.abandon()
+            print(f"edge localize: the walk so far is kept in {walk.path} "
+                  f"('edge pass recover {walk.path}' finalises it)", file=sys.stderr)
+        raise
+    else:
+        if walk is not None:
+            kept = walk.close()
+            print(f"edge localize: walk of {len(walk)} frames recorded in {kept}"
+                  if kept else "edge localize: no frames, no walk recorded", file=sys.stderr)
     finally:
         stop.restore()
         if server is not None:
@@ -119,6 +136,17 @@ def run(args) -> int:
     print(f"edge localize: {n} frames localized, query {localizer.query}"
           + _searches(localizer.matcher), file=sys.stderr)
     return 0
+
+
+def _walk_recorder(args):
+    """The :class:`~edge.localize.record.WalkRecorder` of ``--record``, named after the index's site."""
+    from edge.index.store import open_index
+    from edge.localize.record import WalkRecorder
+
+    with open_index(args.index) as ix:
+        sites = sorted({r["site"] for r in ix.routes() if r["site"]})
+    return WalkRecorder(args.record, site=sites[0] if len(sites) == 1 else None,
+                        index=args.index.resolve(), model=args.model.resolve(), fps=args.fps)
 
 
 def check_localize_options(args) -> None:

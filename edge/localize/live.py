@@ -58,12 +58,14 @@ class StopFlag:
 
 def run_live(source: Iterable, localizer: Localizer, out=None, server=None, announcer=None,
              max_frames: int | None = None, should_stop: Callable[[], bool] = lambda: False,
-             on_estimate: Callable[[Estimate], None] | None = None, log=None) -> int:
+             on_estimate: Callable[[Estimate], None] | None = None, log=None,
+             on_frame: Callable[[float, object], None] | None = None) -> int:
     """Localize every frame of ``source`` until it ends, ``max_frames`` or ``should_stop()``.
 
     ``out`` (a text stream) gets one JSON line per estimate, flushed; ``server``
     and ``announcer`` are optional sinks; ``log`` (a text stream) is told what
-    was announced.  Returns the number of estimates.
+    was announced; ``on_frame(t_mono, thumbnail)`` sees every frame before it is
+    localized (``edge localize --record``).  Returns the number of estimates.
     """
     count = 0
 
@@ -87,6 +89,8 @@ def run_live(source: Iterable, localizer: Localizer, out=None, server=None, anno
     sd_notify("READY=1")
     frames = 0
     for t_mono, thumb in source:
+        if on_frame is not None:
+            on_frame(t_mono, thumb)
         emit(localizer.push(thumb, t_mono))
         frames += 1
         if should_stop() or (max_frames is not None and frames >= max_frames):
