@@ -61,6 +61,24 @@ def test_conditions_vary_between_passes(spec):
     assert pass_conditions(spec, 2, 3, 20.0, lambda t: 0.7 * t) == conds[2]
 
 
+def test_a_pass_lighting_can_be_chosen(spec):
+    from edge.errors import ConfigError
+    from edge.synth.site import planned_passes, resolve
+
+    for lighting in ("day", "night_lights_off"):
+        cond = pass_conditions(spec, 2, 3, 20.0, lambda t: 0.7 * t, lighting=lighting)
+        assert cond.lighting == lighting
+    dark = pass_conditions(spec, 2, 3, 20.0, lambda t: 0.7 * t, lighting="night_lights_off")
+    assert not all(dark.lights_on)
+    with pytest.raises(ConfigError, match="lighting 'dusk'"):
+        pass_conditions(spec, 2, 3, 20.0, lambda t: 0.7 * t, lighting="dusk")
+    with pytest.raises(ConfigError, match="for each of the 2 passes"):
+        resolve(1, 2, 0, "mini", None, None, None, ["day"])
+    assert resolve(1, 2, 0, "mini", None, None, None, ["day", "night"])["lighting"] == ["day", "night"]
+    assert "lighting" not in resolve(1, 2, 0, "mini", None, None, None)
+    assert len(planned_passes(1, 2, 0, lighting=["day", "night"])) == 2
+
+
 @pytest.mark.parametrize("yaw, pitch, expect_surface, expect_t", [
     (-np.pi / 2, 0.0, "left", "hw"),        # facing the left wall
     (np.pi / 2, 0.0, "right", "hw"),        # facing the right wall

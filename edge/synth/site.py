@@ -58,6 +58,7 @@ class PassJob:
     height: int
     stride: int
     site: str
+    lighting: str | None = None
 
 
 def pass_id(corridor: int, pass_index: int) -> str:
@@ -76,7 +77,7 @@ def _check_int(name: str, value, lo: int, hi: int) -> int:
     return int(value)
 
 
-def resolve(corridors, passes, seed, scale, size, stride, lengths) -> dict:
+def resolve(corridors, passes, seed, scale, size, stride, lengths, lighting=None) -> dict:
     """Validate the arguments of :func:`generate`; return the site's parameters."""
     from edge.synth.world import RSM_LENGTHS
 
@@ -99,8 +100,17 @@ def resolve(corridors, passes, seed, scale, size, stride, lengths) -> dict:
     for i, x in enumerate(lengths):
         if not (np.isfinite(x) and 3.0 <= x <= 500.0):
             raise ConfigError(f"length of corridor {route_name(i + 1)} = {x!r} m: expected 3 to 500 metres")
-    return {"corridors": corridors, "passes": passes, "seed": seed, "scale": scale,
-            "width": int(w), "height": int(h), "stride": int(stride), "lengths": lengths}
+    params = {"corridors": corridors, "passes": passes, "seed": seed, "scale": scale,
+              "width": int(w), "height": int(h), "stride": int(stride), "lengths": lengths}
+    if lighting is not None:
+        from edge.synth.world import LIGHTINGS
+
+        lighting = [str(x) for x in lighting]
+        if len(lighting) != passes or any(x not in LIGHTINGS for x in lighting):
+            raise ConfigError(f"lighting {lighting!r}: give one of {', '.join(LIGHTINGS)} for "
+                              f"each of the {passes} passes of a corridor")
+        params["lighting"] = lighting
+    return params
 
 
 @dataclass
@@ -130,13 +140,15 @@ def pass_seed(seed: int, corridor: int, pass_index: int) -> np.random.SeedSequen
     return np.random.SeedSequence([seed, PASS_STREAM, corridor, pass_index])
 
 
-def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed: int) -> PassSetup:
+def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed: int,
+               lighting: str | None = None) -> PassSetup:
     """Corridor, walk, conditions, scene and timing of pass ``pass_index`` (0-based) of ``corridor``.
 
     Exactly what :func:`record_pass` records, so other tools (live demos,
     the recorder's synthetic backend :mod:`edge.synth.devices`) replay the same
     pass.  ``rng`` is the pass's own stream (:func:`pass_seed`), never the
-    corridor layout's.
+    corridor layout's.  ``lighting`` replaces the schedule's
+    (:func:`edge.synth.world.pass_conditions`).
     """
     from edge.synth.motion import frame_times, walk
     from edge.synth.profiles import PROFILES
@@ -148,7 +160,7 @@ def pass_setup(corridor: int, length: float, pass_index: int, profile: str, seed
     rng = np.random.default_rng(pass_seed(seed, corridor, pass_index))
     spec = build_corridor(corridor, length, seed)
     traj = walk(spec.length, prof, rng)
-    cond = pass_conditions(spec, pass_index, seed, traj.duration, traj.position)
+    cond = pass_conditions(spec, pass_index, seed, traj.duration, traj.position, lighting)
     scene = build_scene(spec, cond)
     fps = float(rng.uniform(*prof.fps))
     captures = frame_times(traj.duration, fps, rng)
@@ -188,7 +200,8 @@ def record_pass(job: PassJob) -> tuple[str, int]:
     from edge.synth.wheel import SimulatedWheel
 
     cv2.setNumThreads(1)
-    su = pass_setup(job.corridor, job.length, job.pass_index, job.profile, job.seed)
+    su = pass_setup(job.corridor, job.length, job.pass_index, job.profile, job.seed,
+                    job.lighting)
     spec, profile, traj, fps, t0 = su.spec, su.profile, su.trajectory, su.fps, su.t0
     scale_error = su.scale_error
     clock = ManualClock(start=t0, wall_offset=su.wall0 - t0)
@@ -254,7 +267,7 @@ def _is_complete(path: Path) -> bool:
 
 
 def planned_passes(corridors: int = 6, passes: int = 10, seed: int = 0, scale: str = "mini", *,
-                   stride: int | None = None, lengths=None) -> list[dict]:
+                   stride: int | None = None, lengths=None, lighting=None) -> list[dict]:
     """The passes :func:`generate` would write, without rendering them.
 
     One dict per pass, in route then pass order: ``route``, ``pass_id``,
@@ -262,12 +275,13 @@ def planned_passes(corridors: int = 6, passes: int = 10, seed: int = 0, scale: s
     camera captures, every ``stride``-th) and ``length_m``; what a cost
     projection needs (``edge evaluate --plan``).  About a second per pass.
     """
-    params = resolve(corridors, passes, seed, scale, None, stride, lengths)
+    params = resolve(corridors, passes, seed, scale, None, stride, lengths, lighting)
+    lights = params.get("lighting") or [None] * params["passes"]
     out = []
     for c in range(params["corridors"]):
         for p in range(params["passes"]):
             profile = profile_for(p, params["passes"])
-            su = pass_setup(c, params["lengths"][c], p, profile, params["seed"])
+            su = pass_setup(c, params["lengths"][c], p, profile, params["seed"], lights[p])
             out.append({"route": route_name(c + 1), "pass_id": pass_id(c, p),
                         "device_profile": profile,
                         "n_frames": len(su.captures[::params["stride"]]),
@@ -277,7 +291,8 @@ def planned_passes(corridors: int = 6, passes: int = 10, seed: int = 0, scale: s
 
 def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: str = "mini", *,
              jobs: int | None = None, size: tuple[int, int] | None = None, stride: int | None = None,
-             lengths=None, overwrite: bool = False, show_progress: bool = True) -> list[Path]:
+             lengths=None, overwrite: bool = False, show_progress: bool = True,
+             lighting=None) -> list[Path]:
     """Write a synthetic site to ``out``; return the pass directories, sorted.
 
     Parameters
@@ -290,6 +305,8 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
     size : ``(width, height)`` overriding the scale's image size (e.g. ``(1280, 720)``).
     stride : keep every ``stride``-th camera frame, overriding the scale's.
     lengths : corridor lengths in metres (default: the RSM corridors', then random 30-60 m).
+    lighting : the lighting of each pass index of every corridor (one of
+        :data:`edge.synth.world.LIGHTINGS` per pass; default: each session's schedule).
     overwrite : replace a site in ``out`` made with other parameters (otherwise an error).
     show_progress : show a progress line per finished pass.
 
@@ -297,7 +314,8 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
     """
     from edge.progress import progress
 
-    params = resolve(corridors, passes, seed, scale, size, stride, lengths)
+    params = resolve(corridors, passes, seed, scale, size, stride, lengths, lighting)
+    lights = params.get("lighting") or [None] * params["passes"]
     params["generator"] = generator_fingerprint()
     jobs = (os.cpu_count() or 1) if jobs is None else _check_int("jobs", jobs, 1, 256)
     out = Path(out)
@@ -333,7 +351,8 @@ def generate(out, corridors: int = 6, passes: int = 10, seed: int = 0, scale: st
             ids.append(pass_id(c, p))
             if not (reuse and _is_complete(path)):
                 todo.append(PassJob(str(path), c, params["lengths"][c], p, profile_for(p, params["passes"]),
-                                    params["seed"], params["width"], params["height"], params["stride"], site))
+                                    params["seed"], params["width"], params["height"], params["stride"], site,
+                                    lights[p]))
         routes.append({"route": route_name(c + 1), "length_m": params["lengths"][c], "passes": ids})
     # Longest first keeps both workers busy to the end.
     todo.sort(key=lambda j: (-j.length, j.corridor, j.pass_index))

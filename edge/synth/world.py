@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from edge.errors import ConfigError
 from edge.routes import route_name
 
 #: Lengths (metres) of the six RSM corridors, C1..C6 (paper, Table 1).
@@ -388,7 +389,7 @@ def build_corridor(index: int, length: float, seed: int) -> CorridorSpec:
 
 
 def pass_conditions(spec: CorridorSpec, pass_index: int, seed: int, duration: float,
-                    z_of_t) -> PassConditions:
+                    z_of_t, lighting: str | None = None) -> PassConditions:
     """Draw the conditions of pass ``pass_index`` (0-based) through ``spec``.
 
     Lighting follows :data:`LIGHTING_SCHEDULE` within each session of five
@@ -396,6 +397,8 @@ def pass_conditions(spec: CorridorSpec, pass_index: int, seed: int, duration: fl
 
     ``duration`` is the pass's length in seconds and ``z_of_t`` maps pass time
     (s) to the walker's position (m), so people cross where the camera sees them.
+    ``lighting`` (one of :data:`LIGHTINGS`) replaces the schedule's; everything
+    else is drawn as without it.
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, CONDITIONS_STREAM, spec.index, pass_index]))
     # Passes come in sessions of five (one device each, as in RSM); each session
@@ -403,8 +406,14 @@ def pass_conditions(spec: CorridorSpec, pass_index: int, seed: int, duration: fl
     session = np.random.default_rng(np.random.SeedSequence([seed, SESSION_STREAM, spec.index, pass_index // 5]))
     slot = LIGHTING_SCHEDULE[int(session.permutation(5)[pass_index % 5])]
     r = rng.random()
-    lighting = {"day": "day", "night": "night", "day?": "day_lights_off" if r < 0.5 else "day",
-                "night?": "night_lights_off" if r < 0.6 else "night"}[slot]
+    drawn = {"day": "day", "night": "night", "day?": "day_lights_off" if r < 0.5 else "day",
+             "night?": "night_lights_off" if r < 0.6 else "night"}[slot]
+    if lighting is None:
+        lighting = drawn
+    else:
+        if lighting not in LIGHTINGS:
+            raise ConfigError(f"lighting {lighting!r}: expected one of {', '.join(LIGHTINGS)}")
+        lighting = str(lighting)
     n = len(spec.light_z)
     on = np.ones(n, bool)
     if lighting.endswith("lights_off"):
