@@ -115,3 +115,48 @@ def test_the_page_follows_a_recording_and_starts_and_stops_it(tmp_path, browser_
         driver.get(f"{rec.base}/api/state")
         assert "needs its token" in driver.find_element(By.TAG_NAME, "body").text
     assert rec.error is None and len(rec.passes) == 1
+
+
+def test_the_helper_sees_the_wearer_move_along_the_strip(browser_factory):
+    import threading
+    import time
+
+    from edge.localize.pipeline import Estimate
+    from edge.serve.panels import WearerPanel
+    from edge.serve.server import PanelServer
+    from edge.serve.state import LiveState
+    from edge.speech.service import Said
+
+    state = LiveState("localize")
+    panel = WearerPanel(state, {"C3": "corridor 3"}, {"C3": 40.0})
+    stop = threading.Event()
+
+    def walk():
+        frame = 0
+        while not stop.wait(0.05):
+            pos = min(40.0, 0.25 * frame)
+            panel.estimate(Estimate(frame, time.monotonic(), "C3", pos, 1.4, True, 0.9, "C3", pos, 1.0, 0.01),
+                           faults=["camera_stopped"] if frame > 60 else [])
+            if frame % 40 == 0:
+                panel.said(Said(time.monotonic(), "position", f"corridor 3, {round(pos)} metres", frame, None, None))
+            frame += 1
+
+    with PanelServer(state, "127.0.0.1", 0, TOKEN) as server:
+        t = threading.Thread(target=walk, daemon=True)
+        t.start()
+        try:
+            driver = browser_factory(*VIEWPORTS["phone"])
+            wait = WebDriverWait(driver, 20, poll_frequency=0.1)
+            driver.get(f"http://127.0.0.1:{server.port}/?token={TOKEN}")
+            wait.until(lambda d: text(d, "wearer.route_name") == "corridor 3")
+            assert not driver.find_element(By.ID, "surveyor").is_displayed()
+            left = driver.execute_script("return document.getElementById('marker').style.left")
+            wait.until(lambda d: d.execute_script("return document.getElementById('marker').style.left") != left)
+            wait.until(lambda d: text(d, "wearer.faults") == "camera stopped")
+            assert text(d := driver, "wearer.certainty") == "within 1 metre"
+            assert text(d, "wearer.last_spoken.text").startswith("corridor 3, ")
+            if SHOTS:
+                driver.save_screenshot(str(Path(SHOTS) / "serve_wearer_phone.png"))
+        finally:
+            stop.set()
+            t.join(timeout=5)

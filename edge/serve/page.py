@@ -104,7 +104,7 @@ function format(v, how) {
   if (v === undefined || v === null) return "-";
   if (how === "clock") { const s = Math.floor(v); return [s / 3600, s / 60 % 60, s % 60].map(n => String(Math.floor(n)).padStart(2, "0")).join(":"); }
   if (how === "gb") return (v / 1e9).toFixed(1) + " GB";
-  if (how === "list") return v.length ? v.join("; ") : "none";
+  if (how === "list") return v.length ? v.map(x => String(x).replace(/_/g, " ")).join("; ") : "none";
   if (how !== undefined && /^[0-9]$/.test(how)) return Number(v).toFixed(Number(how));
   return String(v);
 }
