@@ -98,6 +98,7 @@ def test_the_page_follows_a_recording_and_starts_and_stops_it(tmp_path, browser_
         wait.until(lambda d: text(d, "surveyor.marks") == "1")
         if SHOTS:
             Path(SHOTS).mkdir(parents=True, exist_ok=True)
+            driver.execute_script("window.scrollTo(0, 0)")
             driver.save_screenshot(str(Path(SHOTS) / f"serve_{viewport}.png"))
         driver.find_element(By.ID, "stop").click()
         wait.until(lambda d: text(d, "surveyor.passes") == "1")

@@ -21,13 +21,24 @@ PAGE = """<!doctype html>
 <style>
   :root { color-scheme: dark; --fg: #f4f4f4; --dim: #a8a8a8; --bg: #111; --card: #1d1d1d; --hi: #ffd23f; --bad: #ff6b6b; }
   * { box-sizing: border-box; }
+  [hidden] { display: none !important; }
   body { margin: 0; font: 18px/1.35 system-ui, sans-serif; background: var(--bg); color: var(--fg); }
   header { padding: 10px 14px; display: flex; justify-content: space-between; align-items: baseline; }
   header h1 { font-size: 20px; margin: 0; }
   #link { font-size: 14px; color: var(--dim); }
   #link.down { color: var(--bad); }
   main { display: grid; gap: 12px; padding: 0 12px 16px; grid-template-columns: minmax(0, 1fr); }
-  @media (min-width: 900px) { main { grid-template-columns: minmax(0, 1fr) minmax(0, 1fr); } }
+  @media (min-width: 900px) {
+    main { max-width: 1200px; margin: 0 auto; }
+    section { display: grid; grid-template-columns: minmax(0, 1.2fr) minmax(0, 1fr); gap: 0 24px; align-content: start; }
+    section > * { grid-column: 2; }
+    section > h2 { grid-column: 1 / -1; }
+    #thumb, .strip, .ends { grid-column: 1; }
+    #thumb { grid-row: 2 / span 6; }
+    .strip { grid-row: 2; align-self: center; }
+    .ends { grid-row: 3; }
+    #wearer .big { grid-row: 2; }
+  }
   section { background: var(--card); border-radius: 10px; padding: 12px 14px; }
   section h2 { font-size: 16px; margin: 0 0 8px; color: var(--dim); text-transform: uppercase; letter-spacing: .05em; }
   dl { display: grid; grid-template-columns: auto 1fr; gap: 4px 12px; margin: 0; }
@@ -44,7 +55,7 @@ PAGE = """<!doctype html>
   .strip { position: relative; height: 34px; margin: 10px 0 4px; background: #333; border-radius: 17px; }
   .strip .marker { position: absolute; top: 3px; width: 28px; height: 28px; margin-left: -14px; border-radius: 50%; background: var(--hi); left: 0%; }
   .ends { display: flex; justify-content: space-between; font-size: 14px; color: var(--dim); }
-  .faults { color: var(--bad); font-weight: 700; }
+  .faults.on { color: var(--bad); }
   #result { min-height: 1.4em; color: var(--dim); font-size: 15px; }
 </style>
 </head>
@@ -110,7 +121,9 @@ function format(v, how) {
 }
 function render(state) {
   document.querySelectorAll("[data-field]").forEach(el => {
-    el.textContent = format(get(state, el.dataset.field), el.dataset.format);
+    const v = get(state, el.dataset.field);
+    el.textContent = format(v, el.dataset.format);
+    if (el.classList.contains("faults")) el.classList.toggle("on", Array.isArray(v) && v.length > 0);
   });
   document.getElementById("surveyor").hidden = state.mode !== "record";
   document.getElementById("wearer").hidden = state.mode !== "localize";
