@@ -191,7 +191,24 @@ class Matcher:
             self._x = x
 
     # -- construction ----------------------------------------------------
+    #: Version of the inverted file's construction: names the one kept beside a rows sidecar.
+    POSTINGS_VERSION = "postings/1"
+
     def _build_inverted_file(self) -> None:
+        """The inverted file of the rows; rows from the index's rows sidecar
+        (:mod:`edge.index.sidecar`) keep it beside it, mapped at the next start."""
+        facts = getattr(self.db, "sidecar", None)
+        if facts is not None and facts.keep is not None:
+            arrays = facts.keep("postings", self.POSTINGS_VERSION, self._inverted_file)
+        else:
+            arrays = self._inverted_file()
+        self._post_ptr, self._post_rows = arrays["ptr"], arrays["rows"]
+        self._post_vals = arrays["vals"]
+        self.nnz = int(self._post_vals.size)
+
+    def _inverted_file(self) -> dict[str, np.ndarray]:
+        """``{"ptr": (E+1,) int64, "rows": (nnz,) row ids, "vals": (nnz,) float32}``:
+        per word, the rows holding it (ascending) and their L2-normalised values."""
         db = self.db
         if db.kind == "sparse":
             indptr, words, values = db.indptr, db.words, db.values
@@ -205,10 +222,10 @@ class Matcher:
         n, nnz = self.n, int(values.size)
         row_dtype = np.uint32 if n < 2**32 else np.int64
         counts = np.bincount(words, minlength=self.dim)
-        self._post_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        self._post_rows = np.empty(nnz, dtype=row_dtype)
-        self._post_vals = np.empty(nnz, dtype=np.float32)
-        fill = self._post_ptr[:-1].copy()
+        post_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        post_rows = np.empty(nnz, dtype=row_dtype)
+        post_vals = np.empty(nnz, dtype=np.float32)
+        fill = post_ptr[:-1].copy()
         # Blocked counting sort by word: rows stay in order within each posting list,
         # and temporary memory is bounded by the block, not by the index.
         block = 4096
@@ -230,10 +247,10 @@ class Matcher:
             group_len = np.diff(np.r_[group_start, ws.size])
             rank = np.arange(ws.size) - np.repeat(group_start, group_len)
             dest = fill[ws] + rank
-            self._post_rows[dest] = rows[order]
-            self._post_vals[dest] = v[order]
+            post_rows[dest] = rows[order]
+            post_vals[dest] = v[order]
             fill[ws[group_start]] += group_len
-        self.nnz = nnz
+        return {"ptr": post_ptr, "rows": post_rows, "vals": post_vals}
 
     # -- queries -----------------------------------------------------------
     def query_vector(self, q: np.ndarray) -> np.ndarray:

@@ -25,16 +25,8 @@ and the sidecar is written again from them (a temporary file renamed over
 it, :mod:`edge.atomic`).  A folder that cannot take it costs a warning and
 the slow load at every start, never an answer.
 
-Layout (all little-endian)::
-
-    16 bytes   magic b"edge-index-rows\\n"
-     8 bytes   header length H, uint64
-     H bytes   header, JSON: format, key, model_sha256, kind, dim, rows,
-               passes [[pass_id, route, first row, rows], ...] in row order,
-               value_min, block, arrays {name: {dtype, shape, offset, crc32: [per block]}}
-     4 bytes   CRC-32 of the header
-     ...       the arrays, each at a 64-byte aligned offset
-
+The file is an :mod:`edge.index.arrayfile` (a JSON header holding the key and
+the passes' row spans, then the arrays, every 4 MiB block under a CRC-32).
 Arrays: ``frame_ids, frame_idx (N,) int64``, ``positions (N,) float64``,
 ``inv_norms (N,) float32`` (:func:`inverse_row_norms`), ``indptr (N+1,)
 int64``, ``words (nnz,)`` (``uint16`` when the model has at most 65,536
@@ -46,24 +38,17 @@ from __future__ import annotations
 
 import hashlib
 import json
-import mmap
 import os
 import sys
-import threading
-import weakref
-import zlib
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from edge.index.arrayfile import ArrayFile, open_array_file, pread_into, write_array_file
 from edge.index.store import EncodingSet
 
 FORMAT = "edge-index-rows/1"
-MAGIC = b"edge-index-rows\n"
-BLOCK = 1 << 22  # bytes per CRC-32 block
-ALIGN = 64
 #: Environment variable that switches the sidecar off (``off``): every start reads SQLite.
 ENV_SWITCH = "EDGE_INDEX_SIDECAR"
 
@@ -142,12 +127,16 @@ class RowFacts:
         words and values of those rows, concatenated in the order given, read from the
         file (``os.pread``) rather than through the mapping, so a query's few rows do not
         make the pages around them resident in the process.
+    keep : ``keep(name, version, build) -> dict of arrays``: arrays a matcher derives from
+        exactly these rows (``build()`` makes them), kept beside the sidecar
+        (:func:`keep_derived`) and mapped from there at the next start.
     """
 
     content_key: str
     inv_norms: np.ndarray
     value_min: float | None
     read_rows: object
+    keep: object = None
 
 
 class Rows:
@@ -155,18 +144,16 @@ class Rows:
 
     ``arrays``: ``frame_ids, frame_idx, positions, inv_norms, indptr, words, values``
     (``words`` and ``values`` mapped read-only from a sidecar, the others copied; or all
-    in memory); ``passes``: :class:`PassSpan` s; ``fd``/``offsets``: the open sidecar and
-    where its ``words`` and ``values`` start (``None`` for rows in memory).
+    in memory); ``passes``: :class:`PassSpan` s; ``file``: the opened sidecar
+    (:class:`edge.index.arrayfile.ArrayFile`) and ``path``, ``None`` for rows in memory.
     """
 
     def __init__(self, key: str, kind: str, dim: int, passes: list[PassSpan],
                  value_min: float | None, arrays: dict[str, np.ndarray],
-                 fd: int | None = None, offsets: tuple[int, int] | None = None) -> None:
+                 file: ArrayFile | None = None, path: Path | None = None) -> None:
         self.key, self.kind, self.dim = key, kind, dim
         self.passes, self.value_min, self.arrays = passes, value_min, arrays
-        self.fd, self.offsets = fd, offsets
-        if fd is not None:
-            weakref.finalize(self, os.close, fd)
+        self.file, self.path = file, path
 
     @classmethod
     def from_encodings(cls, key: str, db: EncodingSet) -> Rows:
@@ -194,20 +181,20 @@ class Rows:
         lo, hi = ptr[rows], ptr[rows + 1]
         lens = hi - lo
         words, values = self.arrays["words"], self.arrays["values"]
-        if self.fd is None:
+        if self.file is None:
             idx = np.arange(int(lens.sum())) + np.repeat(lo - (np.cumsum(lens) - lens), lens)
             return lens, words[idx], values[idx]
         w_out = np.empty(int(lens.sum()), words.dtype)
         v_out = np.empty(w_out.size, values.dtype)
-        w_off, v_off = self.offsets
+        fd, w_off, v_off = self.file.fd, self.file.offsets["words"], self.file.offsets["values"]
         wb, vb = memoryview(w_out).cast("B"), memoryview(v_out).cast("B")
         ws, vs = words.dtype.itemsize, values.dtype.itemsize
         at = 0
         for a, b in zip(lo.tolist(), hi.tolist(), strict=True):
             n = b - a
             if n:
-                _pread_into(self.fd, wb[at * ws:(at + n) * ws], w_off + a * ws)
-                _pread_into(self.fd, vb[at * vs:(at + n) * vs], v_off + a * vs)
+                pread_into(fd, wb[at * ws:(at + n) * ws], w_off + a * ws)
+                pread_into(fd, vb[at * vs:(at + n) * vs], v_off + a * vs)
             at += n
         return lens, w_out, v_out
 
@@ -246,8 +233,11 @@ class Rows:
         pass_ids = np.repeat(np.array([p.pass_id for p in keep], dtype=object), counts)
         route_of = np.repeat(np.array([p.route for p in keep], dtype=object), counts)
         key = hashlib.sha256(json.dumps([self.key, [p.pass_id for p in keep]]).encode())
-        facts = RowFacts(key.hexdigest(), take["inv_norms"], self.value_min,
-                         lambda rows: self.read(chosen[np.asarray(rows, np.int64)]))
+        content = key.hexdigest()
+        facts = RowFacts(content, take["inv_norms"], self.value_min,
+                         lambda rows: self.read(chosen[np.asarray(rows, np.int64)]),
+                         lambda name, version, build: keep_derived(
+                             self.path, name, f"{content}/{version}", build))
         return EncodingSet(
             model=model, kind=self.kind, dim=self.dim, frame_ids=take["frame_ids"],
             frame_idx=take["frame_idx"], pass_ids=pass_ids, routes=route_of,
@@ -255,21 +245,12 @@ class Rows:
             sidecar=facts)
 
 
-def _pread_into(fd: int, buf: memoryview, offset: int) -> None:
-    while len(buf):
-        got = os.preadv(fd, [buf], offset)
-        if got <= 0:
-            raise OSError(f"the rows sidecar ended early (at byte {offset})")
-        buf, offset = buf[got:], offset + got
-
-
 def _word_dtype(dim: int) -> np.dtype:
     return np.dtype("<u2") if dim <= 1 << 16 else np.dtype("<u4")
 
 
-# -- writing --------------------------------------------------------------------
-def _block_crcs(buf: memoryview) -> list[int]:
-    return [zlib.crc32(buf[i:i + BLOCK]) for i in range(0, len(buf), BLOCK)] or [0]
+# -- writing and reading --------------------------------------------------------
+_NAMES = ("frame_ids", "frame_idx", "positions", "inv_norms", "indptr", "words", "values")
 
 
 def write_sidecar(path: str | Path, rows: Rows, model_sha256: str) -> None:
@@ -277,125 +258,69 @@ def write_sidecar(path: str | Path, rows: Rows, model_sha256: str) -> None:
 
     Raises :class:`OSError` as the filesystem does (the caller warns and goes on).
     """
-    from edge.atomic import atomic_open
-
-    names = ("frame_ids", "frame_idx", "positions", "inv_norms", "indptr", "words", "values")
-    bufs = {n: np.ascontiguousarray(rows.arrays[n]) for n in names}
-    specs, offset = {}, 0
-    for n in names:
-        b = bufs[n]
-        specs[n] = {"dtype": b.dtype.str, "shape": list(b.shape), "offset": offset,
-                    "crc32": _block_crcs(memoryview(b).cast("B"))}
-        offset += -(-b.nbytes // ALIGN) * ALIGN
-    header = {"format": FORMAT, "key": rows.key, "model_sha256": model_sha256,
-              "kind": rows.kind, "dim": rows.dim, "rows": int(bufs["frame_ids"].size),
+    header = {"key": rows.key, "model_sha256": model_sha256, "kind": rows.kind,
+              "dim": rows.dim, "rows": int(rows.arrays["frame_ids"].size),
               "passes": [[p.pass_id, p.route, p.first, p.count] for p in rows.passes],
-              "value_min": rows.value_min, "block": BLOCK, "arrays": specs}
-    # offsets above are relative to the data start, which depends on the header's length
-    text = json.dumps(header, separators=(",", ":")).encode("utf-8", "surrogatepass")
-    start = -(-(len(MAGIC) + 8 + len(text) + 4) // ALIGN) * ALIGN
-    with atomic_open(path, "wb") as fh:
-        fh.write(MAGIC + len(text).to_bytes(8, "little") + text
-                 + zlib.crc32(text).to_bytes(4, "little"))
-        fh.write(b"\0" * (start - fh.tell()))
-        for n in names:
-            b = memoryview(bufs[n]).cast("B")
-            fh.write(b)
-            fh.write(b"\0" * (-len(b) % ALIGN))
+              "value_min": rows.value_min}
+    write_array_file(path, FORMAT, header, {n: rows.arrays[n] for n in _NAMES})
 
 
-# -- reading --------------------------------------------------------------------
 def open_sidecar(path: str | Path, key: str) -> tuple[Rows | None, str]:
     """``(rows, "ok")`` when ``path`` holds the rows of ``key``, whole and undamaged;
     otherwise ``(None, why)`` with ``why`` ``"missing"``, ``"stale"`` (another key or
     format) or ``"damaged: ..."``.  Never raises for the file's content."""
-    path = Path(path)
+    f, why = open_array_file(path, FORMAT, key)
+    if f is None:
+        return None, why
     try:
-        fd = os.open(path, os.O_RDONLY)
-    except FileNotFoundError:
-        return None, "missing"
-    except OSError as exc:
-        return None, f"damaged: it cannot be read ({exc.strerror})"
-    try:
-        return _open(fd, key)
-    except (OSError, ValueError, KeyError, TypeError, IndexError, OverflowError) as exc:
+        header, arrays = f.header, dict(f.arrays)
+        for name in _NAMES[:5]:
+            arrays[name] = np.array(arrays[name])  # small: in memory, writable
+        n = int(header["rows"])
+        passes = [PassSpan(str(p), str(r), int(a), int(c)) for p, r, a, c in header["passes"]]
+        if set(arrays) != set(_NAMES) or sum(p.count for p in passes) != n or \
+                arrays["indptr"].shape != (n + 1,) or \
+                not int(arrays["indptr"][-1]) == arrays["words"].size == arrays["values"].size:
+            return None, "damaged: its arrays do not fit together"
+        vmin = header["value_min"]
+        return Rows(key, str(header["kind"]), int(header["dim"]), passes,
+                    None if vmin is None else float(vmin), arrays, file=f,
+                    path=Path(path)), "ok"
+    except (KeyError, TypeError, ValueError) as exc:
         return None, f"damaged: {type(exc).__name__}: {exc}"
-    finally:
-        os.close(fd)
 
 
-def _open(fd: int, key: str) -> tuple[Rows | None, str]:
-    size = os.fstat(fd).st_size
-    head = os.pread(fd, len(MAGIC) + 8, 0)
-    if len(head) < len(MAGIC) + 8 or head[:len(MAGIC)] != MAGIC:
-        return None, "damaged: not a rows sidecar (no magic)"
-    length = int.from_bytes(head[len(MAGIC):], "little")
-    if length > size:
-        return None, "damaged: its header is cut short"
-    text = os.pread(fd, length + 4, len(head))
-    if len(text) != length + 4 or zlib.crc32(text[:length]) != int.from_bytes(text[length:], "little"):
-        return None, "damaged: its header does not match its CRC-32"
-    header = json.loads(text[:length])
-    if header.get("format") != FORMAT or header.get("key") != key:
-        return None, "stale"
-    start = -(-(len(head) + length + 4) // ALIGN) * ALIGN
-    block = int(header["block"])
-    layout, jobs, end = {}, [], start
-    for name, spec in header["arrays"].items():
-        dtype = np.dtype(spec["dtype"])
-        shape = tuple(int(x) for x in spec["shape"])
-        nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-        offset = start + int(spec["offset"])
-        crcs = [int(c) for c in spec["crc32"]]
-        if len(crcs) != max(1, -(-nbytes // block)):
-            return None, f"damaged: array {name} has {len(crcs)} CRC blocks for {nbytes} bytes"
-        layout[name] = (dtype, shape, offset)
-        jobs += [(offset + i * block, min(block, nbytes - i * block), c)
-                 for i, c in enumerate(crcs) if nbytes]
-        end = max(end, offset + nbytes)
-    if size < end:
-        return None, f"damaged: truncated ({size} bytes, its arrays end at {end})"
-    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-        bad = [off for off, ok in zip((j[0] for j in jobs), pool.map(lambda j: _block_ok(fd, *j),
-                                                                     jobs), strict=True) if not ok]
-    if bad:
-        return None, f"damaged: {len(bad)} block(s) do not match their CRC-32 (first at byte {bad[0]})"
-    mm = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
-    if hasattr(mm, "madvise") and hasattr(mmap, "MADV_RANDOM"):
-        # queries read a few rows here and there: no read-ahead around them (nor, on
-        # Linux 6.4 and later, mapping of the cached pages around them)
-        mm.madvise(mmap.MADV_RANDOM)
-    arrays = {name: np.frombuffer(mm, dtype=dtype, count=int(np.prod(shape, dtype=np.int64)),
-                                  offset=offset).reshape(shape)
-              for name, (dtype, shape, offset) in layout.items()}
-    for name in ("frame_ids", "frame_idx", "positions", "inv_norms", "indptr"):
-        arrays[name] = np.array(arrays[name])  # small: in memory, writable
-    n = int(header["rows"])
-    passes = [PassSpan(str(p), str(r), int(f), int(c)) for p, r, f, c in header["passes"]]
-    if sum(p.count for p in passes) != n or arrays["indptr"].shape != (n + 1,) or \
-            not int(arrays["indptr"][-1]) == arrays["words"].size == arrays["values"].size:
-        return None, "damaged: its arrays do not fit together"
-    vmin = header["value_min"]
-    return Rows(key, str(header["kind"]), int(header["dim"]), passes,
-                None if vmin is None else float(vmin), arrays, fd=os.dup(fd),
-                offsets=(layout["words"][2], layout["values"][2])), "ok"
+DERIVED_FORMAT = "edge-index-derived/1"
 
 
-_buffers = threading.local()
+def derived_path(rows_path: Path, name: str) -> Path:
+    """``<index>.<sha12>.<name>`` beside the rows sidecar ``<index>.<sha12>.rows``."""
+    return rows_path.with_suffix(f".{name}")
 
 
-def _block_ok(fd: int, offset: int, size: int, crc: int) -> bool:
-    """Whether ``size`` bytes at ``offset`` have the CRC-32 ``crc`` (read into a buffer kept
-    per thread: the check does not grow the process by what it reads)."""
-    buf = getattr(_buffers, "buf", None)
-    if buf is None or len(buf) < size:
-        buf = _buffers.buf = bytearray(max(size, BLOCK))
-    view = memoryview(buf)[:size]
+def keep_derived(rows_path: Path | None, name: str, key: str, build) -> dict[str, np.ndarray]:
+    """The arrays ``build()`` makes from the rows of a sidecar, kept in
+    :func:`derived_path` under ``key`` (the rows' content key and the builder's version):
+    mapped from there when the file is whole and of this key, else built and written
+    (atomically; a folder that cannot take it costs a warning).  Rows in memory
+    (``rows_path`` ``None``) are built every time."""
+    if rows_path is None:
+        return build()
+    path = derived_path(rows_path, name)
+    f, why = open_array_file(path, DERIVED_FORMAT, key)
+    if f is not None:
+        return dict(f.arrays)
+    if why.startswith("damaged"):
+        print(f"edge: warning: {path} is {why}; it is built again", file=sys.stderr)
+    arrays = build()
     try:
-        _pread_into(fd, view, offset)
-    except OSError:
-        return False
-    return zlib.crc32(view) == crc
+        write_array_file(path, DERIVED_FORMAT, {"key": key}, arrays)
+    except OSError as exc:
+        print(f"edge: warning: cannot keep {path} ({exc.strerror or exc}); it will be built "
+              "again at the next start", file=sys.stderr)
+        return arrays
+    f, _ = open_array_file(path, DERIVED_FORMAT, key)
+    return dict(f.arrays) if f is not None else arrays
 
 
 # -- the index's loading path ------------------------------------------------------
