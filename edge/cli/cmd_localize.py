@@ -15,9 +15,12 @@ on standard output ({"frame", "t_mono", "route", "position_m",
 "uncertainty_m", "converged", "confidence", "match_route",
 "match_position_m", "score", "latency_s"}), and on a local UNIX socket for
 other programs on the wearable (--socket; mode 0660, peers of other users
-are refused by their SO_PEERCRED credentials).  --speak announces
-"corridor 3, 21 metres" through espeak-ng when the estimate is trustworthy,
-at most every --announce-interval seconds.
+are refused by their SO_PEERCRED credentials; a client may send {"ask":
+"where"} for an answer).  --speak announces "corridor 3, 21 metres" through
+espeak-ng by a policy (a fresh fix, a new route, every 10 metres walked;
+"not sure where you are" after 10 s without a fix; faults in their own
+words), configurable with --config FILE (docs/SPEECH.md); --http ADDR:PORT
+serves the wearer's helper page with a token (docs/SERVE.md).
 
 --camera accepts /dev/videoN (V4L2), a video file, a folder of images, a
 recorded .pass, or synthetic:ROUTE[:PNN][:seed=N] (a walk of the synthetic
