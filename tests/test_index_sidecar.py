@@ -282,3 +282,23 @@ def test_dense_encodings_are_not_kept_in_a_sidecar(tmp_path):
     db = load(index, sha, sidecar=True)
     assert db.kind == "dense" and db.sidecar is None and len(db) == 5
     assert not list(tmp_path.glob("*.rows"))
+
+
+def test_the_exact_query_keeps_its_inverted_file_and_never_trusts_a_damaged_one(site, tmp_path,
+                                                                                capsys):
+    from edge.index.sidecar import derived_path
+
+    index = copy_site(site, tmp_path)
+    want = estimates(site, index, "exact", sidecar=False)
+    assert estimates(site, index, "exact") == want
+    postings = derived_path(sidecar_of(index, site), "postings")
+    assert postings.is_file()
+    assert estimates(site, index, "exact") == want                  # mapped
+    data = bytearray(postings.read_bytes())
+    data[len(data) // 2] ^= 0x04
+    postings.write_bytes(bytes(data))
+    capsys.readouterr()
+    assert estimates(site, index, "exact") == want
+    assert f"{postings} is damaged" in capsys.readouterr().err
+    postings.write_bytes(postings.read_bytes()[:100])                # cut short
+    assert estimates(site, index, "exact") == want
