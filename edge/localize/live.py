@@ -4,9 +4,10 @@
 (:func:`edge.localize.sources.open_source`), pushes them through a
 :class:`~edge.localize.pipeline.Localizer`, and hands every estimate to its
 sinks: a text stream (one JSON line per frame), an
-:class:`~edge.localize.broadcast.EstimateServer`, an
-:class:`~edge.localize.speech.Announcer`.  Under systemd (``Type=notify``)
-it tells the service manager when it is ready and when it stops.
+:class:`~edge.localize.broadcast.EstimateServer`, a
+:class:`~edge.localize.speech.LiveVoice` (speech and the helper's page).
+Under systemd (``Type=notify``) it tells the service manager when it is
+ready and when it stops.
 """
 
 from __future__ import annotations

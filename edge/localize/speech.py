@@ -1,41 +1,27 @@
-"""Spoken announcements ("corridor 3, 21 metres") through espeak-ng, rate-limited.
+"""What ``edge localize`` says, and the helper's page beside it.
 
-For a visually impaired wearer the estimate is spoken, but not every frame:
-:class:`Announcer` speaks when the estimate is trustworthy (the filter has
-converged, or without a filter the query's confidence is high enough), at
-most once per ``min_interval_s`` seconds, and only when something changed
-(another route, or moved at least ``min_move_m`` metres since the last
-announcement).  espeak-ng runs as a separate process so speaking never
-blocks localization; while it still speaks, new announcements are skipped.
+:class:`LiveVoice` (made by :func:`open_voice`) is the live loop's
+announcer: it hands every estimate to the speech policy of
+:mod:`edge.speech` (``docs/SPEECH.md``) and to the wearer's helper page
+(:mod:`edge.serve`), answers "where am I" for the socket and the page, and
+says a failure (a damaged index, a camera that stops) as the fault it is.
+
+:class:`Announcer` is the plain rate limit it replaced (speak a trusted
+estimate at most every ``min_interval_s`` seconds, after a move of
+``min_move_m`` or another route), kept for programs that want no more.
+The words and the espeak-ng command line are :mod:`edge.speech`'s.
 """
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 from collections.abc import Callable
 
 from edge.errors import ConfigError, HardwareError
+from edge.speech.audio import espeak_command, find_espeak
+from edge.speech.messages import position_words as phrase
 
-
-def phrase(route_name: str, position_m: float) -> str:
-    """The words for a position: ``phrase("corridor 3", 21.4) == "corridor 3, 21 metres"``."""
-    metres = int(round(max(position_m, 0.0)))
-    return f"{route_name}, {metres} {'metre' if metres == 1 else 'metres'}"
-
-
-def espeak_command(text: str, voice: str = "en", words_per_minute: int = 160,
-                   wav: str | None = None, executable: str = "espeak-ng") -> list[str]:
-    """The espeak-ng command line that says ``text`` (or writes it to ``wav``)."""
-    cmd = [executable, "-v", voice, "-s", str(int(words_per_minute))]
-    if wav is not None:
-        cmd += ["-w", str(wav)]
-    return [*cmd, "--", text]
-
-
-def find_espeak() -> str | None:
-    """Path of espeak-ng (or espeak) where installed, else ``None``."""
-    return shutil.which("espeak-ng") or shutil.which("espeak")
+__all__ = ["Announcer", "LiveVoice", "espeak_command", "find_espeak", "open_voice", "phrase"]
 
 
 class Announcer:
