@@ -98,3 +98,27 @@ def test_a_recording_from_the_api_start_mark_stop(tmp_path):
     with open_pass(rec.passes[0]) as p:
         assert p.meta["ended_by"] == "button"
         assert [e for e in p.events() if e[1] == "mark"]
+
+
+def test_edge_record_http_prints_the_address_and_records_from_the_page(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "edge", "record", "--camera", "synthetic", "--route", "C1",
+                             "--out", str(tmp_path / "passes"), "--http", "127.0.0.1:0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**__import__("os").environ, "EDGE_CONFIG": ""})
+    try:
+        line = proc.stderr.readline()
+        url = re.search(r"edge record: live page at (http://127\.0\.0\.1:\d+/\?token=[\w-]+)", line).group(1)
+        base, token = url.split("/?token=")
+        wait_for(lambda: get_json(f"{base}/api/state", token)[1]["surveyor"]["state"] == "waiting")
+        assert http("GET", f"{base}/api/state", token=None)[0] == 401
+        assert http("POST", f"{base}/api/control/start", token)[0] == 200
+        wait_for(lambda: get_json(f"{base}/api/state", token)[1]["surveyor"]["passes"] == 1, timeout=60)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert out.strip().endswith(".pass")

@@ -78,7 +78,7 @@ def test_the_page_follows_a_recording_and_starts_and_stops_it(tmp_path, browser_
         driver.get(f"{rec.base}/?token={TOKEN}")
         wait.until(lambda d: d.find_element(By.ID, "link").text == "live")
         assert driver.execute_script("return window.innerWidth") == width
-        assert text(driver, "surveyor.state") == "waiting"
+        wait.until(lambda d: text(d, "surveyor.state") == "waiting")
         assert not driver.find_element(By.ID, "wearer").is_displayed()
 
         driver.find_element(By.ID, "start").click()

@@ -65,7 +65,7 @@ PAGE = """<!doctype html>
 <section id="surveyor">
   <h2>Recording</h2>
   <img id="thumb" alt="camera">
-  <p class="big" data-field="surveyor.state">waiting</p>
+  <p class="big" data-field="surveyor.state">starting</p>
   <p class="name" data-field="surveyor.pass_name"></p>
   <dl>
     <dt>time</dt><dd data-field="surveyor.elapsed_s" data-format="clock">-</dd>
@@ -128,7 +128,7 @@ function render(state) {
   document.getElementById("surveyor").hidden = state.mode !== "record";
   document.getElementById("wearer").hidden = state.mode !== "localize";
   const s = state.surveyor, w = state.wearer;
-  document.getElementById("start").disabled = s.state === "recording";
+  document.getElementById("start").disabled = s.state !== "waiting";
   document.getElementById("stop").disabled = s.state !== "recording";
   document.getElementById("mark").disabled = s.state !== "recording";
   if (w.position_m != null && w.route_length_m) {

@@ -26,12 +26,13 @@ class RecordingPanel:
         self._marks: list[str] = []
         self._lock = threading.Lock()
         self.marks = 0
-        state.update("surveyor", state="waiting", marks=0, passes=0, warnings=[])
+        state.update("surveyor", state="starting", marks=0, passes=0, warnings=[])
 
     # -- the recorder's side ------------------------------------------------------
     def attach(self, control) -> None:
         """The recorder's :class:`~edge.capture.control.Control` (its ``toggle`` starts and stops)."""
         self.control = control
+        self.state.update("surveyor", state="waiting")
 
     def started(self, pass_name: str) -> None:
         self.recording = True

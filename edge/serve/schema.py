@@ -18,7 +18,8 @@ SURVEYOR = {
     "type": "object",
     "description": "A recording (edge record): counters of the pass being recorded.",
     "properties": {
-        "state": {"enum": ["waiting", "recording", "stopping", "ended"]},
+        "state": {"enum": ["starting", "waiting", "recording", "stopping"],
+                  "description": "starting: devices opening; waiting: ready for Start"},
         "pass_name": STR,
         "elapsed_s": NUM,
         "frames": INT,
