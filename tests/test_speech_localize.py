@@ -100,3 +100,13 @@ def test_bad_http_address_is_one_error_line(site):
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 1 and p.stderr.strip().startswith("edge: error: --http 'nowhere'")
     assert "Traceback" not in p.stderr
+
+
+def test_a_camera_that_never_gives_a_frame_is_said_as_no_camera(site, tmp_path):
+    said_before = site["said"].read_text().splitlines() if site["said"].exists() else []
+    p = subprocess.run(EDGE + ["localize", "--camera", "/dev/video63", "--index", str(site["index"]),
+                               "--model", str(site["model"]), "--speak", "--config", str(site["config"])],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 1 and p.stderr.startswith("edge: error:"), p.stderr
+    new = site["said"].read_text().splitlines()[len(said_before):]
+    assert new == ["no camera"]

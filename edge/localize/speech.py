@@ -146,10 +146,13 @@ class LiveVoice:
         return self._watch(source)
 
     def _watch(self, source):
+        frames = 0
         try:
-            yield from source
+            for item in source:
+                frames += 1
+                yield item
         except Exception as exc:
-            self.failed(exc)
+            self.failed(exc, first_frame=frames == 0)
             raise
 
     def offer(self, estimate) -> str | None:
@@ -168,10 +171,13 @@ class LiveVoice:
         return {"text": message.text, "route": message.detail.get("route"),
                 "position_m": message.detail.get("position_m")}
 
-    def failed(self, exc: BaseException) -> str | None:
-        """Say the fault ``exc`` is (an index, a model, the camera); returns its code."""
+    def failed(self, exc: BaseException, first_frame: bool = False) -> str | None:
+        """Say the fault ``exc`` is (an index, a model, the camera: ``"no camera"`` when it
+        failed before its ``first_frame``); returns its code."""
         names = {cls.__name__ for cls in type(exc).__mro__}
         code = next((c for name, c in self.FAULTS if name in names), None)
+        if code == "camera_stopped" and first_frame:
+            code = "camera_missing"
         if code is None:
             return None
         if self.service is not None:

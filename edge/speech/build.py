@@ -37,7 +37,7 @@ def open_speech(cfg: VoiceConfig, names: dict[str, str] | None = None,
                       wav_dir=wav_dir)
     mute = open_mute(cfg.mute, pin_factory if pin_factory is not None
                      else gpio_factory(cfg.mute.pin_factory))
-    service = SpeechService(cfg, speaker, names, mute)
+    service = SpeechService(cfg, speaker, names, mute, camera_stall_s=cfg.speech.camera_stall_s)
     service.button = None
     if cfg.button.pin:
         factory = pin_factory if pin_factory is not None else gpio_factory(cfg.button.pin_factory)

@@ -27,6 +27,7 @@ class SpeechConfig:
     route_confirm_s: float = 2.0   # a new route must hold this long before it is said
     unsure_after_s: float = 10.0   # untrusted this long: "not sure where you are" (once)
     stale_s: float = 2.0           # a position not begun within this time is dropped
+    camera_stall_s: float = 3.0    # no frame this long: "camera stopped"
     min_confidence: float = 0.5    # without a filter, the query confidence that is trusted
     voice: str = "en"              # espeak-ng -v
     words_per_minute: int = 175    # espeak-ng -s
@@ -89,6 +90,7 @@ RANGES = (
     ("speech", "route_confirm_s", 0.0, 60.0),
     ("speech", "unsure_after_s", 0.0, 3600.0),
     ("speech", "stale_s", 0.1, 60.0),
+    ("speech", "camera_stall_s", 0.5, 600.0),
     ("speech", "min_confidence", 0.0, 1.0),
     ("speech", "words_per_minute", 80, 450),
     ("earcons", "volume", 0.0, 1.0),

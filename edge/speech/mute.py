@@ -57,7 +57,12 @@ def other_streams(pactl_output: str, own_programs=OWN_PROGRAMS) -> list[dict]:
 
 
 class PulseMute:
-    """Muted while PulseAudio/PipeWire plays another stream; asked at most every ``poll_s`` s."""
+    """Muted while PulseAudio/PipeWire plays another stream; asked at most every ``poll_s`` s.
+
+    After :meth:`start` a thread asks ``pactl`` and :meth:`muted` only reads
+    its latest answer, so the localization loop never waits for ``pactl``;
+    without it, :meth:`muted` asks when the last answer is ``poll_s`` old.
+    """
 
     source = "pulse"
 
@@ -70,21 +75,43 @@ class PulseMute:
         self._next = None
         self._muted = False
         self.streams: list[dict] = []
+        self._stop = None
+
+    def refresh(self) -> bool:
+        """Ask ``pactl`` now; whether another stream plays."""
+        try:
+            done = self.run([self.pactl, "list", "sink-inputs"])
+            self.streams = other_streams(done.stdout) if done.returncode == 0 else []
+        except (OSError, subprocess.TimeoutExpired):
+            self.streams = []
+        self._muted = bool(self.streams)
+        return self._muted
+
+    def start(self) -> PulseMute:
+        import threading
+
+        self._stop = threading.Event()
+        self.refresh()
+
+        def loop():
+            while not self._stop.wait(self.poll_s):
+                self.refresh()
+
+        threading.Thread(target=loop, name="edge-mute", daemon=True).start()
+        return self
 
     def muted(self) -> bool:
+        if self._stop is not None:
+            return self._muted
         now = self.clock()
         if self._next is None or now >= self._next:
             self._next = now + self.poll_s
-            try:
-                done = self.run([self.pactl, "list", "sink-inputs"])
-                self.streams = other_streams(done.stdout) if done.returncode == 0 else []
-            except (OSError, subprocess.TimeoutExpired):
-                self.streams = []
-            self._muted = bool(self.streams)
+            self.refresh()
         return self._muted
 
     def close(self) -> None:
-        pass
+        if self._stop is not None:
+            self._stop.set()
 
 
 class GpioMute:
@@ -131,9 +158,9 @@ def open_mute(cfg, pin_factory=None):
         if not pulse_available(pactl):
             raise HardwareError("[mute] source = 'pulse' but no PulseAudio/PipeWire server answers "
                                 "'pactl info'; start one, or set source = 'gpio' or 'off'")
-        return PulseMute(pactl, cfg.poll_s)
+        return PulseMute(pactl, cfg.poll_s).start()
     if cfg.source == "gpio" or (cfg.source == "auto" and cfg.pin and not pulse_available(pactl)):
         return GpioMute(cfg.pin, cfg.active_low, pin_factory)
     if cfg.source == "auto" and pulse_available(pactl):
-        return PulseMute(pactl, cfg.poll_s)
+        return PulseMute(pactl, cfg.poll_s).start()
     return NoMute()
