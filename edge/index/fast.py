@@ -29,14 +29,18 @@ restriction, confidence) with routes held as integer codes, which avoids
 comparing ``N`` strings per query.
 
 Memory: ``N * dims * 4`` bytes for the projections (12 MB for 90,000 rows
-at the default 32 dims) besides the sparse rows.  Load: ``F`` dense
-``(rows, K) @ (K, dims)`` products per block of rows (``F`` = 3 values a
-word for the chi2 map; about 7 s of one x86 core for 90,000 rows, most of
-it the feature map of every stored value).  With ``cache=PATH`` the
-projection and the projected rows are kept in ``PATH`` (``.npz``) under a
-fingerprint of the rows and the parameters, so the next start with the same
-index loads them instead (:func:`projection_fingerprint`).  NumPy only
-(device side).
+at the default 32 dims) and ``N * 4`` for the rows' inverse norms besides
+the sparse rows, which are used as stored (normalised where they are read:
+the re-ranked rows) and, from the index's rows sidecar
+(:mod:`edge.index.sidecar`), read from its file row by row, so they need not
+be resident at all.  Fit: ``F`` dense ``(rows, K) @ (K, dims)`` products per
+block of rows (``F`` = 3 values a word for the chi2 map; about 7 s of one
+x86 core for 90,000 rows, most of it the feature map of every stored
+value).  With ``cache=PATH`` the projection and the projected rows are kept
+in ``PATH`` (``.npz``) under a fingerprint of the rows and the parameters
+(:func:`projection_fingerprint`: the sidecar's content key, or a hash of
+every row), so the next start with the same index loads them instead.
+NumPy only (device side).
 """
 
 from __future__ import annotations
