@@ -182,9 +182,10 @@ class Installer:
         self._state()
         self._save_manifest()
         self._reload(changed_units, changed_rules)
-        log(f"installed into {self.root}; next: put site.sqlite, model.onnx and model.onnx.json in "
-            "/var/lib/edge-localize/, then 'sudo systemctl enable --now edge-localize' "
-            "(or 'edge-record' on a recording device, configured in /etc/edge/record.toml)")
+        log(f"installed into {self.root}; next, on the wearable: 'sudo install -o edge -g "
+            "edge-localize -m 0640 site.sqlite model.onnx model.onnx.json /var/lib/edge-localize/' "
+            "and 'sudo systemctl enable --now edge-localize'; on a recording device: edit "
+            "/etc/edge/record.toml and 'sudo systemctl enable --now edge-record'")
 
     def _check_source(self) -> None:
         for need in ("pyproject.toml", "firmware/pi/99-edge.rules", "firmware/pi/record.toml",

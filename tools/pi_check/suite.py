@@ -68,6 +68,7 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
                             text=True)
         result["python"] = py.stdout.strip().split()[-1] if py.returncode == 0 else "?"
         out.append(f"{result['os']}, Python {result['python']}")
+        root.inside("opt/edge-check").mkdir(parents=True, exist_ok=True)
 
     with step(f"{suite}: install-device (user edge, /opt/edge/venv, udev, /etc/edge, units)",
               timings) as out:
@@ -107,7 +108,7 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
                                "fix systemd/*.service or tools/install_device.py")
 
     with step(f"{suite}: edge doctor", timings) as out:
-        root.run(["/opt/edge/venv/bin/edge", "doctor"], log, echo=True,
+        root.run(["/opt/edge/venv/bin/edge", "doctor"], log, echo=quiet_cpuinfo,
                  check="edge doctor failed inside the root")
         root.run(["sh", "-c", "/opt/edge/venv/bin/edge doctor --json > /opt/edge-check/doctor.json"],
                  log, check="edge doctor --json failed inside the root")
@@ -140,7 +141,8 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
         root.run([VENV_PY, f"{SRC}/tools/pi_check/frames.py",
                   "--pass", f"{DATA}/{fixture.pass_path.name}", "--model", f"{DATA}/{fixture.model.name}",
                   "--index", f"{DATA}/{fixture.index.name}", "--frames", str(frames), "--out", OUT],
-                 log, env={"OMP_NUM_THREADS": "1"}, echo=True, check="the replay failed inside the root")
+                 log, env={"OMP_NUM_THREADS": "1"}, echo=quiet_cpuinfo,
+                 check="the replay failed inside the root")
         keep = logs.parent / "replays" / suite
         if keep.exists():
             shutil.rmtree(keep)
@@ -153,12 +155,19 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
     return result
 
 
+def quiet_cpuinfo(line: str) -> bool:
+    """Echo a line unless it is onnxruntime's warning about the CPU list it cannot read without
+    /sys (kept in the log)."""
+    return "cpuinfo" not in line
+
+
 def verify_units(root: Root, log: Path) -> dict:
     """``systemd-analyze verify`` of the installed units: inside the root if it runs there,
     else the host's with ``--root=``.  Clean means exit 0 and no message."""
+    # --man=no: a minbase root has no man pages to check the units' Documentation= against
     inside = subprocess.run(["unshare", "--mount", "--fork", "sh", "-c",
                              f'mount -t proc proc "{root.path}/proc" && exec chroot "{root.path}" '
-                             f'systemd-analyze verify {" ".join(UNITS)}'],
+                             f'systemd-analyze verify --man=no {" ".join(UNITS)}'],
                             capture_output=True, text=True)
     text = (inside.stdout + inside.stderr).strip()
     with log.open("a") as f:
@@ -166,8 +175,8 @@ def verify_units(root: Root, log: Path) -> dict:
     if inside.returncode == 0 and not text:
         version = subprocess.run(["chroot", str(root.path), "systemd-analyze", "--version"],
                                  capture_output=True, text=True).stdout.split("\n")[0]
-        return {"where": "inside the root", "clean": True, "output": "",
-                "summary": f"clean inside the root ({version})"}
+        return {"where": "inside the root (--man=no)", "clean": True, "output": "",
+                "summary": f"clean inside the root ({version}, --man=no)"}
     host = subprocess.run(["systemd-analyze", f"--root={root.path}", "verify",
                            *(f"{root.path}{u}" for u in UNITS)], capture_output=True, text=True)
     host_text = (host.stdout + host.stderr).strip()
