@@ -116,6 +116,8 @@ def test_edge_record_http_prints_the_address_and_records_from_the_page(tmp_path)
         wait_for(lambda: get_json(f"{base}/api/state", token)[1]["surveyor"]["state"] == "waiting")
         assert http("GET", f"{base}/api/state", token=None)[0] == 401
         assert http("POST", f"{base}/api/control/start", token)[0] == 200
+        wait_for(lambda: (get_json(f"{base}/api/state", token)[1]["surveyor"].get("frames") or 0) > 0)
+        http("POST", f"{base}/api/control/stop", token)   # 409 if the short walk already ended
         wait_for(lambda: get_json(f"{base}/api/state", token)[1]["surveyor"]["passes"] == 1, timeout=60)
     finally:
         proc.send_signal(signal.SIGINT)
