@@ -84,13 +84,13 @@ class PanelServer:
         self.ask = ask
         self.closing = threading.Event()
         handler = type("Handler", (_Handler,), {"panel": self})
+        server = type("Server", (ThreadingHTTPServer,), {"address_family": _family(host),
+                                                         "daemon_threads": True})
         try:
-            ThreadingHTTPServer.address_family = _family(host)
-            self.httpd = ThreadingHTTPServer((host, port), handler)
+            self.httpd = server((host, port), handler)
         except OSError as exc:
             raise HardwareError(f"cannot serve the page on {host}:{port}: {exc.strerror}; choose "
                                 "another --http ADDR:PORT") from None
-        self.httpd.daemon_threads = True
         self.host, self.port = host, self.httpd.server_address[1]
         self._thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2},
                                         name="edge-serve", daemon=True)
@@ -142,8 +142,7 @@ class _Handler(BaseHTTPRequestHandler):
         for k, v in {**SECURITY_HEADERS, **(extra or {})}.items():
             self.send_header(k, v)
         self.end_headers()
-        if self.command != "HEAD":
-            self.wfile.write(body)
+        self.wfile.write(body)
 
     def _json(self, status: int, obj: dict, extra: dict | None = None) -> None:
         self._send(status, json.dumps(obj).encode(), "application/json", extra)
@@ -195,8 +194,6 @@ class _Handler(BaseHTTPRequestHandler):
             self._events()
         else:
             self._error(404, "not found")
-
-    do_HEAD = do_GET
 
     def do_POST(self) -> None:  # noqa: N802
         path, query = self._path()
