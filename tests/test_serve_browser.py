@@ -142,7 +142,13 @@ def test_the_helper_sees_the_wearer_move_along_the_strip(browser_factory):
                 panel.said(Said(time.monotonic(), "position", f"corridor 3, {round(pos)} metres", frame, None, None))
             frame += 1
 
-    with PanelServer(state, "127.0.0.1", 0, TOKEN) as server:
+    asked = []
+
+    def ask(what):
+        asked.append(what)
+        return {"answer": what, "text": "corridor 3, 12 metres, within 1 metre"}
+
+    with PanelServer(state, "127.0.0.1", 0, TOKEN, ask=ask) as server:
         t = threading.Thread(target=walk, daemon=True)
         t.start()
         try:
@@ -156,6 +162,8 @@ def test_the_helper_sees_the_wearer_move_along_the_strip(browser_factory):
             wait.until(lambda d: text(d, "wearer.faults") == "camera stopped")
             assert text(d := driver, "wearer.certainty") == "within 1 metre"
             assert text(d, "wearer.last_spoken.text").startswith("corridor 3, ")
+            driver.find_element(By.ID, "ask").click()
+            wait.until(lambda d: asked == ["where"])
             if SHOTS:
                 driver.save_screenshot(str(Path(SHOTS) / "serve_wearer_phone.png"))
         finally:
