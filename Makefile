@@ -6,7 +6,7 @@ STAMP   = $(VENV)/.edge-installed
 WORK   ?= work
 JOBS   ?= 2
 
-.PHONY: setup test test-all replay bench evaluate evaluate-full lint clean scale \
+.PHONY: setup test test-all replay bench evaluate evaluate-full lint clean scale grow \
         pi-check install-device uninstall-device
 
 $(STAMP): pyproject.toml
@@ -28,6 +28,11 @@ test-all: $(STAMP)
 ## The main job: synthetic world -> vocabulary -> graph -> index -> replay of a held-out pass.
 replay: $(STAMP)
 	$(BIN)/python tools/replay_demo.py --work $(WORK)/replay
+
+## A site surveyed by day grows from its wearers' walks at night (docs/SITE.md; about 6 minutes).
+## Another condition: make grow CONDITION=night_lights_off
+grow: $(STAMP)
+	$(BIN)/python tools/grow_demo.py --work $(WORK)/grow $(if $(CONDITION),--condition $(CONDITION))
 
 ## Speed and memory figures of every stage on this machine.
 bench: $(STAMP)

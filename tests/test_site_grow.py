@@ -71,7 +71,7 @@ def test_walks_of_the_site_grow_it_and_foreign_walks_are_refused(site, tmp_path,
     assert reports["W7"]["status"] == "grown" and reports["W8"]["status"] == "grown"
     assert reports["W_other"]["status"] == "refused" and reports["W_dark"]["status"] == "refused"
     from edge.index.store import open_index
-    from edge.site.provenance import grown_passes
+    from edge.index.provenance import grown_passes
 
     with open_index(index) as ix:
         grown = grown_passes(ix)
@@ -91,6 +91,22 @@ def test_walks_of_the_site_grow_it_and_foreign_walks_are_refused(site, tmp_path,
     assert main(["site", "status", "--index", str(index), "--json"]) == 0
     status = json.loads(capsys.readouterr().out)
     assert len(status["surveyed"]) == 4 and len(status["grown"]) == len(grown)
+    # grown passes are verified against the walks they came from
+    assert main(["index", "verify", "--index", str(index)]) == 0
+    assert "6 pass fingerprint(s) checked" in capsys.readouterr().out
+
+
+def test_an_unfinished_walk_is_refused_with_what_to_do(site, tmp_path, capsys):
+    from edge.passes import PassWriter
+
+    walk = tmp_path / "W_cut.pass"
+    w = PassWriter(walk, {"route": "unplaced", "source": "localized"}, durable=False)
+    w.add_frame(np.zeros((117, 208, 3), np.uint8), 1.0, 2.0)
+    w.abandon()
+    index = tmp_path / "site.sqlite"
+    shutil.copy(site["index"], index)
+    assert _grow(site, index, walk) == 0
+    assert "edge pass recover" in capsys.readouterr().out
 
 
 def test_shrink_restores_the_index_exactly(site, tmp_path, capsys):

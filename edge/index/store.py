@@ -932,6 +932,7 @@ class Index:
     def _check_fingerprints(self, passes: dict, pass_dirs, problems: list, notes: list) -> list:
         from edge.errors import EdgeError
         from edge.passes import open_pass, pass_fingerprint
+        from edge.index.provenance import provenance
 
         given = {}
         for d in pass_dirs:
@@ -961,7 +962,15 @@ class Index:
                 problems.append(f"pass {pass_id}: its directory {d} cannot be read ({exc})")
                 continue
             checked += 1
-            if row["fingerprint"] and fp != row["fingerprint"]:
+            walk = provenance(row)
+            if walk is not None:   # a grown pass: its directory is the walk it was cut from
+                if fp != walk.get("from_fingerprint"):
+                    problems.append(
+                        f"pass {pass_id}: the walk it was grown from, {d}, has fingerprint "
+                        f"{fp[:12]}, the index holds {str(walk.get('from_fingerprint'))[:12]} (the "
+                        f"walk changed since it was grown); remove it with 'edge site shrink "
+                        f"--pass {pass_id}' and grow the walk again")
+            elif row["fingerprint"] and fp != row["fingerprint"]:
                 problems.append(
                     f"pass {pass_id}: its directory {d} has fingerprint {fp[:12]}, the index "
                     f"holds {row['fingerprint'][:12]} (the pass changed or was recorded again "

@@ -166,7 +166,7 @@ class Localizer:
                                    exclude_passes=list(exclude_passes), sidecar=sidecar)
             weights = None
             if grown_weight is not None and use_filter:
-                from edge.site.provenance import grown_passes
+                from edge.index.provenance import grown_passes
 
                 grown = set(grown_passes(ix))
                 if grown:

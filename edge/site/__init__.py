@@ -14,5 +14,5 @@ reference passes of the site's index, without letting them drift:
   and says why anything else was refused;
 - :mod:`edge.site.grow` adds the accepted stretches to the index with their
   provenance, lists them (``status``) and removes them exactly (``shrink``);
-- :mod:`edge.site.provenance` reads and writes what is kept about each grown pass.
+- :mod:`edge.index.provenance` reads and writes what is kept about each grown pass.
 """

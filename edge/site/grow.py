@@ -4,7 +4,7 @@
 (:func:`grow_site`) places each walk against the surveyed passes
 (:mod:`edge.site.place`), judges its stretches (:mod:`edge.site.accept`)
 and adds every accepted stretch as a pass of the index, with its provenance
-(:mod:`edge.site.provenance`).  All stretches of one walk are added in one
+(:mod:`edge.index.provenance`).  All stretches of one walk are added in one
 transaction: a walk is in the index whole or not at all.  Surveyed passes
 are never changed: the grown pass's rows are new rows, and a grown pass
 never places another walk.
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.errors import ConfigError, IndexStoreError
+from edge.errors import ConfigError, IndexStoreError, PassError
 from edge.site.accept import AcceptPolicy, Stretch, judge
-from edge.site.provenance import GROWN, grown_passes, provenance
+from edge.index.provenance import GROWN, grown_passes, provenance
 
 #: ``meta.source`` of a walk recorded by ``edge localize --record``.
 LOCALIZED = "localized"
@@ -129,7 +129,12 @@ def grow_site(index_path: str | Path, model_path: str | Path, walks: list[str | 
         if localizer is None:
             localizer = surveyed_localizer(index_path, model_path, sorted(grown), threads=threads)
         t0 = time.monotonic()
-        placement = place_walk(walk, localizer, sha)
+        try:
+            placement = place_walk(walk, localizer, sha)
+        except PassError as exc:   # cut off, or empty: say so and go on with the others
+            results.append(WalkResult(walk, walk_id, "refused", reason=str(exc)))
+            _say(log, f"[{n}/{len(walks)}] {walk_id}: refused: {exc}")
+            continue
         walk_id = str(placement.meta.get("pass_id") or walk.stem)
         stretches = judge(placement, policy)
         accepted = [s for s in stretches if s.accepted]
