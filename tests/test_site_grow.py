@@ -70,8 +70,8 @@ def test_walks_of_the_site_grow_it_and_foreign_walks_are_refused(site, tmp_path,
     reports = {p.stem: json.loads(p.read_text()) for p in (tmp_path / "reports").glob("*.json")}
     assert reports["W7"]["status"] == "grown" and reports["W8"]["status"] == "grown"
     assert reports["W_other"]["status"] == "refused" and reports["W_dark"]["status"] == "refused"
-    from edge.index.store import open_index
     from edge.index.provenance import grown_passes
+    from edge.index.store import open_index
 
     with open_index(index) as ix:
         grown = grown_passes(ix)

@@ -151,10 +151,10 @@ def _errors(result, source: Path, length_m: float) -> np.ndarray:
 def run(args) -> int:
     from edge.cli import main as edge_main
     from edge.index.build import index_passes
+    from edge.index.provenance import grown_passes
     from edge.index.store import open_index
     from edge.replay import replay
     from edge.site.measure import plot_error_cdfs
-    from edge.index.provenance import grown_passes
     from edge.synth import true_positions
 
     start = time.perf_counter()

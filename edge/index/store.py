@@ -931,8 +931,8 @@ class Index:
 
     def _check_fingerprints(self, passes: dict, pass_dirs, problems: list, notes: list) -> list:
         from edge.errors import EdgeError
-        from edge.passes import open_pass, pass_fingerprint
         from edge.index.provenance import provenance
+        from edge.passes import open_pass, pass_fingerprint
 
         given = {}
         for d in pass_dirs:

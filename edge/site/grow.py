@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import ConfigError, IndexStoreError, PassError
-from edge.site.accept import AcceptPolicy, Stretch, judge
 from edge.index.provenance import GROWN, grown_passes, provenance
+from edge.site.accept import AcceptPolicy, Stretch, judge
 
 #: ``meta.source`` of a walk recorded by ``edge localize --record``.
 LOCALIZED = "localized"
