@@ -155,26 +155,55 @@ def damage(path, how: str) -> None:
 
 @pytest.mark.parametrize("how", ["header", "rows", "words", "truncated", "empty", "garbage"])
 def test_a_damaged_sidecar_never_changes_an_estimate(site, tmp_path, capsys, how):
+    """Damage found on open rebuilds the sidecar; damage in the word ids or values, found
+    when a row is read (or before the arrays are used whole), is read from the index."""
     from edge.index.build import model_sha256
     from edge.index.sidecar import content_key, open_sidecar
 
     index = copy_site(site, tmp_path)
+    sha = model_sha256(site["model"])
     want = estimates(site, index, sidecar=False, query_options={"cache": None})
     estimates(site, index, query_options={"cache": None})
     side = sidecar_of(index, site)
     damage(side, how)
     capsys.readouterr()
     assert estimates(site, index, query_options={"cache": None}) == want
+    got, truth = load(index, sha, sidecar=True), load(index, sha, sidecar=False)
+    np.testing.assert_array_equal(got.values, truth.values)      # checked whole
+    np.testing.assert_array_equal(got.words.astype(np.int64), truth.words.astype(np.int64))
     err = capsys.readouterr().err
     assert f"edge: warning: the rows sidecar {side} is damaged" in err
-    assert "built again from the index" in err
+    assert "built again from the index" in err or "read from the index instead" in err
+    assert estimates(site, index, query_options={"cache": None}) == want
     from edge.index import open_index
 
     with open_index(index) as ix:  # and it was written again, whole
-        key, _ = content_key(ix.conn, ix.model(model_sha256(site["model"])))
+        key, _ = content_key(ix.conn, ix.model(sha))
     rows, why = open_sidecar(side, key)
     assert why == "ok" and rows is not None
     assert not list(tmp_path.glob(".*.tmp*"))
+
+
+def test_a_damaged_row_met_while_localizing_is_read_from_the_index(site, tmp_path, capsys):
+    from edge.localize.pipeline import Localizer
+
+    index = copy_site(site, tmp_path)
+    want = estimates(site, index, "projected", sidecar=False, query_options={"cache": None})
+    estimates(site, index, "projected")     # writes the sidecar and the projection cache
+    loc = Localizer.from_index(index, site["encoder"], query="projected")
+    assert loc.matcher.cache_status == "loaded" and loc.matcher.db.sidecar is not None
+    side = sidecar_of(index, site)
+    with open(side, "r+b") as fh:           # the last rows' values, after it was opened
+        fh.seek(-4000, 2)
+        tail = fh.read(3992)
+        fh.seek(-4000, 2)
+        fh.write(bytes(b ^ 0x10 for b in tail))
+    capsys.readouterr()
+    got = [e for t, th in site["frames"] for e in loc.push(th, t)] + loc.flush()
+    got = [{k: v for k, v in dataclasses.asdict(e).items() if k != "latency_s"} for e in got]
+    assert got == want
+    assert "read from the index instead" in capsys.readouterr().err
+    assert not side.exists()                # the next start writes it again
 
 
 def test_a_stale_sidecar_is_rebuilt_when_a_pass_is_added_or_replaced(site, tmp_path, capsys):

@@ -42,12 +42,26 @@ ALIGN = 64
 class ArrayFile:
     """An opened, checked array file: ``header`` (dict), ``arrays`` (name -> read-only
     array mapped from the file), ``offsets`` (name -> byte offset of the array in the
-    file) and ``fd`` (open while this object lives; for :func:`pread_into`)."""
+    file) and ``fd`` (open while this object lives; for :func:`pread_into`).
+
+    The arrays named in ``deferred`` were not checked when the file was opened;
+    :meth:`bad_blocks` checks one of them.
+    """
 
     def __init__(self, header: dict, arrays: dict[str, np.ndarray], offsets: dict[str, int],
-                 fd: int) -> None:
+                 fd: int, deferred: dict[str, list] | None = None) -> None:
         self.header, self.arrays, self.offsets, self.fd = header, arrays, offsets, fd
+        self.deferred = dict(deferred or {})
         weakref.finalize(self, os.close, fd)
+
+    def bad_blocks(self, name: str) -> list[tuple[int, int]]:
+        """``[(first byte, size), ...]`` within array ``name`` of its blocks that do not
+        match their CRC-32 (``[]`` for an array checked on open or before)."""
+        jobs = self.deferred.pop(name, [])
+        with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+            oks = list(pool.map(lambda job: _block_ok(self.fd, *job), jobs))
+        base = self.offsets[name]
+        return [(job[0] - base, job[1]) for job, ok in zip(jobs, oks, strict=True) if not ok]
 
 
 def _block_crcs(buf: memoryview) -> list[int]:
@@ -83,10 +97,14 @@ def _data_start(header_length: int) -> int:
     return -(-(len(MAGIC) + 8 + header_length + 4) // ALIGN) * ALIGN
 
 
-def open_array_file(path: str | Path, fmt: str, key: str) -> tuple[ArrayFile | None, str]:
+def open_array_file(path: str | Path, fmt: str, key: str, defer: tuple[str, ...] = ()
+                    ) -> tuple[ArrayFile | None, str]:
     """``(file, "ok")`` when ``path`` is a whole, undamaged array file of format ``fmt``
     and key ``key``; otherwise ``(None, why)``, ``why`` one of ``"missing"``, ``"stale"``
-    (another format or key) or ``"damaged: ..."``.  Never raises for the file's content."""
+    (another format or key) or ``"damaged: ..."``.  Never raises for the file's content.
+
+    The arrays named in ``defer`` are not read: their blocks are checked by
+    :meth:`ArrayFile.bad_blocks` when the caller needs them whole."""
     try:
         fd = os.open(path, os.O_RDONLY)
     except FileNotFoundError:
@@ -94,14 +112,14 @@ def open_array_file(path: str | Path, fmt: str, key: str) -> tuple[ArrayFile | N
     except OSError as exc:
         return None, f"damaged: it cannot be read ({exc.strerror})"
     try:
-        return _open(fd, fmt, key)
+        return _open(fd, fmt, key, defer)
     except (OSError, ValueError, KeyError, TypeError, IndexError, OverflowError) as exc:
         return None, f"damaged: {type(exc).__name__}: {exc}"
     finally:
         os.close(fd)
 
 
-def _open(fd: int, fmt: str, key: str) -> tuple[ArrayFile | None, str]:
+def _open(fd: int, fmt: str, key: str, defer=()) -> tuple[ArrayFile | None, str]:
     size = os.fstat(fd).st_size
     head = os.pread(fd, len(MAGIC) + 8, 0)
     if len(head) < len(MAGIC) + 8 or head[:len(MAGIC)] != MAGIC:
@@ -117,7 +135,7 @@ def _open(fd: int, fmt: str, key: str) -> tuple[ArrayFile | None, str]:
     if header.get("format") != fmt or header.get("key") != key:
         return None, "stale"
     start, block = _data_start(length), int(header["block"])
-    layout, jobs, end = {}, [], start
+    layout, jobs, end, deferred = {}, [], start, {}
     for name, spec in header["arrays"].items():
         dtype = np.dtype(spec["dtype"])
         shape = tuple(int(x) for x in spec["shape"])
@@ -128,8 +146,12 @@ def _open(fd: int, fmt: str, key: str) -> tuple[ArrayFile | None, str]:
         if len(crcs) != max(1, -(-nbytes // block)) or offset % ALIGN:
             return None, f"damaged: array {name} has {len(crcs)} CRC blocks for {nbytes} bytes"
         layout[name] = (dtype, shape, count, offset)
-        jobs += [(offset + i * block, min(block, nbytes - i * block), c)
-                 for i, c in enumerate(crcs) if nbytes]
+        mine = [(offset + i * block, min(block, nbytes - i * block), c)
+                for i, c in enumerate(crcs) if nbytes]
+        if name in defer:
+            deferred[name] = mine
+        else:
+            jobs += mine
         end = max(end, offset + nbytes)
     if size < end:
         return None, f"damaged: truncated ({size} bytes, its arrays end at byte {end})"
@@ -146,7 +168,7 @@ def _open(fd: int, fmt: str, key: str) -> tuple[ArrayFile | None, str]:
                      else np.zeros(0, dtype)).reshape(shape)
               for name, (dtype, shape, count, offset) in layout.items()}
     offsets = {name: lay[3] for name, lay in layout.items()}
-    return ArrayFile(header, arrays, offsets, os.dup(fd)), "ok"
+    return ArrayFile(header, arrays, offsets, os.dup(fd), deferred), "ok"
 
 
 _buffers = threading.local()

@@ -54,8 +54,8 @@ import numpy as np
 
 from edge import scoring
 from edge.errors import ConfigError, ModelError
+from edge.index.mapped_rows import inverse_row_norms
 from edge.index.query import Matcher, QueryResult, confidence, likelihoods, top_k
-from edge.index.sidecar import inverse_row_norms
 from edge.index.store import EncodingSet
 
 
@@ -76,7 +76,7 @@ def _normalised_rows(indptr: np.ndarray, values: np.ndarray,
                      inv: np.ndarray | None = None) -> np.ndarray:
     """``values (nnz,)`` of the sparse rows scaled to unit L2 norm per row, float32
     (norms summed in float64; rows of norm 0 stay 0); ``inv``: the rows' inverse norms
-    (:func:`edge.index.sidecar.inverse_row_norms`) when known."""
+    (:func:`edge.index.mapped_rows.inverse_row_norms`) when known."""
     if inv is None:
         inv = inverse_row_norms(indptr, values)
     return np.multiply(values, np.repeat(inv, np.diff(indptr)), dtype=np.float32)
@@ -287,16 +287,23 @@ class ProjectedMatcher(Matcher):
         code = {r: i for i, r in enumerate(self.route_names)}
         self._route_code = np.array([code[r] for r in db.routes], dtype=np.int32)
         self._positions = np.asarray(db.positions, np.float64)
-        indptr, words, values = _csr(db)
-        facts = db.sidecar if db.kind == "sparse" else None  # edge.index.sidecar.RowFacts
-        lowest = facts.value_min if facts is not None else \
-            (float(values.min()) if values.size else None)
+        facts = db.sidecar if db.kind == "sparse" else None  # edge.index.mapped_rows.RowFacts
+        if facts is not None:
+            # rows of the index's sidecar: their words and values stay in its file (read
+            # row by row when re-ranked; whole only for a fit)
+            indptr, words, values = np.asarray(db.indptr, np.int64), None, None
+            lowest, self._inv = facts.value_min, facts.inv_norms
+            self._read_rows = facts.read_rows
+        else:
+            indptr, words, values = _csr(db)
+            lowest = float(values.min()) if values.size else None
+            self._read_rows = None
         if lowest is not None and lowest < 0:
             raise ModelError("chi2 scoring needs non-negative histograms; use hellinger for VLAD")
-        # the rows as stored and their inverse norms: normalised where they are read (the
-        # re-ranked rows), so the stored values are neither copied nor all read at start
-        self._inv = facts.inv_norms if facts is not None else inverse_row_norms(indptr, values)
-        self._read_rows = facts.read_rows if facts is not None else None
+        if facts is None:
+            # the rows as stored and their inverse norms: normalised where they are read
+            # (the re-ranked rows), so the stored values are neither copied nor all read
+            self._inv = inverse_row_norms(indptr, values)
         self._indptr, self._words, self._values = indptr, words, values
         self.feature = feature
         self._ref_rows = np.linspace(0, self.n - 1, int(min(self.n, max(1, reference_rows))))\
@@ -312,6 +319,8 @@ class ProjectedMatcher(Matcher):
                 self.dims = self.projection.shape[1]
                 self.cache_status = "loaded"
                 return
+        if words is None:
+            indptr, words, values = _csr(db)
         self.projection, self._z = _fit(indptr, words,
                                         _normalised_rows(indptr, values, self._inv), self.dim,
                                         int(dims), int(fit_rows), int(seed), feature)
