@@ -254,9 +254,9 @@ class Rows:
                     r0 = max(0, int(np.searchsorted(ptr, start // size, side="right")) - 1)
                     r1 = int(np.searchsorted(ptr, -(-(start + length) // size), side="left"))
                     suspects.update(range(r0, min(r1 + 1, len(self.checked))))
-            crc = self.arrays["row_crc"]
+            crc, patched = self.arrays["row_crc"], self._patched_rows()
             bad = [g for g in sorted(suspects)
-                   if g not in self._patched_rows() and zlib.crc32(
+                   if g not in patched and zlib.crc32(
                        memoryview(values[ptr[g]:ptr[g + 1]]).cast("B"),
                        zlib.crc32(memoryview(words[ptr[g]:ptr[g + 1]]).cast("B"))) != int(crc[g])]
             if bad:
