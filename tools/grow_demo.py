@@ -5,15 +5,15 @@ three corridors of twelve passes each: passes 1-6 by day (lights on),
 7-12 under ``--condition`` (default ``night``: no daylight, only the
 ceiling lights; ``night_lights_off`` and ``day_lights_off`` are harder).
 
-- surveyed: day passes 1-5 of C1 and C2 (with their wheels) make the index
-  ``surveyed.sqlite``; the SF_GABOR HA vocabulary is trained on C1's;
-- wearers: passes 7-9 of C1 and C2 are walked through ``edge localize
-  --record`` (so they keep no wheel: only thumbnails, times and estimates);
-- foreign walks, which must all be refused: passes 7 and 8 of C3 (a
-  corridor the site does not have), a corridor of another building (another
-  seed), and a walk with the lens covered;
-- held out: passes 10-12 of C1 and C2 (the unsurveyed condition) and day
-  pass 6 of each (the surveyed condition).
+- surveyed: day passes 1-5 of C1 (with their wheels) make the index
+  ``surveyed.sqlite``; the SF_GABOR HA vocabulary is trained on them;
+- wearers: passes 7-9 of C1 are walked through ``edge localize --record``
+  (so they keep no wheel: only thumbnails, times and estimates);
+- foreign walks, which must all be refused: passes 7 and 8 of C2 and of C3
+  (corridors the site does not have), a corridor of another building
+  (another seed), and a walk with the lens covered;
+- held out: passes 10-12 of C1 (the unsurveyed condition) and its day pass
+  6 (the surveyed condition).
 
 ``edge site grow`` then adds the wearers' walks to a copy of the index
 (``grown.sqlite``), and every held-out pass is replayed through the live
@@ -119,12 +119,12 @@ def _vocab_and_model(args, train: list[Path]):
     return vocab, model
 
 
-def _record_walk(source: Path, walks: Path, index: Path, model: Path) -> Path:
-    """Walk ``source`` through ``edge localize --record``: a pass without a wheel."""
+def _record_walk(source: Path, walks: Path, index: Path, model: Path, name: str) -> Path:
+    """Walk ``source`` through ``edge localize --record`` into ``walks/W_<name>.pass``."""
     from edge.cli import main as edge_main
     from edge.passes import open_pass
 
-    walk = walks / f"W_{source.stem}.pass"
+    walk = walks / f"W_{name}.pass"
     if walk.exists():
         try:
             with open_pass(walk) as r:
@@ -164,21 +164,26 @@ def run(args) -> int:
               f"'{args.condition}', in {work / 'world'}")
     by_route, elsewhere = _world(args)
     done(t0)
-    site_routes = ("C1", "C2")
+    site_routes = ("C1",)
     surveyed = [by_route[r][i] for r in site_routes for i in SURVEYED]
     day_tests = [by_route[r][len(DAY) - 1] for r in site_routes]
     wearers = [by_route[r][i] for r in site_routes for i in WEARERS]
     tests = [by_route[r][i] for r in site_routes for i in TESTS]
-    foreign = [by_route["C3"][i] for i in WEARERS[:2]] + list(elsewhere) + \
+    foreign = [by_route[r][i] for r in ("C2", "C3") for i in WEARERS[:2]] + list(elsewhere) + \
         [_dark_source(work / "pocket" / "lens_covered.pass")]
     lengths = {r: max(float(true_positions(p).max()) for p in surveyed if p.parent.name == r)
                for r in site_routes}
 
-    t0 = step(f"vocabulary SF_GABOR K={args.k} on {len(SURVEYED)} day passes of C1, HA graph")
+    t0 = step(f"vocabulary SF_GABOR K={args.k} on the {len(SURVEYED)} surveyed passes, HA graph")
     _, model = _vocab_and_model(args, [p for p in surveyed if p.parent.name == "C1"])
     done(t0)
     index = work / "surveyed.sqlite"
-    t0 = step(f"surveyed index: {len(surveyed)} day passes of C1 and C2 -> {index}")
+    listed = work / "surveyed.json"
+    if not listed.exists() or json.loads(listed.read_text()) != [p.stem for p in surveyed]:
+        index.unlink(missing_ok=True)   # another site than this one: index and walks again
+        shutil.rmtree(work / "walks", ignore_errors=True)
+        write_text(listed, json.dumps([p.stem for p in surveyed]) + "\n")
+    t0 = step(f"surveyed index: {len(surveyed)} day passes of {', '.join(site_routes)} -> {index}")
     index_passes(index, surveyed, model, show_progress=False)
     done(t0)
 
@@ -187,7 +192,8 @@ def run(args) -> int:
               f"'{args.condition}', {len(foreign)} foreign -> {walks}")
     walk_of = {}
     for source in wearers + foreign:
-        walk_of[_record_walk(source, walks, index, model)] = source
+        name = f"elsewhere_{source.stem}" if source in elsewhere else source.stem
+        walk_of[_record_walk(source, walks, index, model, name)] = source
     done(t0)
 
     grown_index = work / "grown.sqlite"

@@ -19,7 +19,8 @@ and a confidence (the smoothed mass within ``converge_radius_m`` of the
 position, 0..1), read off the belief as the live filter reads its own
 (:func:`read_belief`).
 
-Memory: the forward beliefs are kept, ``4 * C * S * T`` bytes for ``C``
+Memory: the forward beliefs are kept in float64 (a walk that starts lost carries
+probabilities far below float32's range), ``8 * C * S * T`` bytes for ``C``
 cells, ``S`` speeds and ``T`` frames (about 9 MB for two 60 m corridors and
 a thousand frames).
 """
@@ -102,12 +103,12 @@ def smooth(flt: GridFilter, likelihoods: np.ndarray, t: np.ndarray,
     hz = [None] * n if step_hz is None else [
         None if not np.isfinite(h) else float(h) for h in np.asarray(step_hz, np.float64)]
     n_speeds = flt.belief.shape[1]
-    need = 4 * flt.n_cells * n_speeds * n
+    need = 8 * flt.n_cells * n_speeds * n
     if need > MAX_STORE_BYTES:
         raise ConfigError(f"a walk of {n} frames over {flt.n_cells} cells needs "
                           f"{need / 2**20:.0f} MB to smooth; split it into shorter walks")
     prior = np.tile(flt.speed_prior / flt.n_cells, (flt.n_cells, 1))
-    alphas = np.empty((n, flt.n_cells, n_speeds), np.float32)
+    alphas = np.empty((n, flt.n_cells, n_speeds))
     forward = []
     a = prior
     for i in range(n):

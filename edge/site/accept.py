@@ -20,6 +20,13 @@ being trustworthy, and each remaining stretch must pass every check of
 6. **a plausible walk**: its median speed between ``min_walk_mps`` and
    ``max_walk_mps``.
 
+An accepted stretch is then **extended** along the walk's continuous
+placement (:mod:`edge.site.place`, a walk without jumps) to the frames
+before and after it, as long as that placement stays on its route,
+confident, at a walker's speed, and agrees with the stretch itself (median
+difference at most ``max_track_gap_m``): the stretch's evidence places them.
+The extended stretch takes the continuous placement's positions.
+
 Every refusal names the check and the figures.  Defaults were set on the
 synthetic grow site (``make grow``, docs/SITE.md), with margin.
 """
@@ -44,9 +51,10 @@ class AcceptPolicy:
     min_frames: int = 20
     min_length_m: float = 8.0
     agree_m: float = 2.0
-    min_agreement: float = 0.5
+    min_agreement: float = 0.6
     min_walk_mps: float = 0.3
     max_walk_mps: float = 2.0
+    max_track_gap_m: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -62,7 +70,10 @@ class AcceptPolicy:
 
 @dataclass(frozen=True)
 class Stretch:
-    """Frames ``first..last`` (inclusive) of a walk on ``route``, accepted or not."""
+    """Frames ``first..last`` (inclusive) of a walk on ``route``, accepted or not.
+
+    ``positions_m`` ``(last - first + 1,)``: the placement it keeps, metres.
+    """
 
     first: int
     last: int
@@ -70,6 +81,7 @@ class Stretch:
     accepted: bool
     reason: str
     figures: dict = field(default_factory=dict)
+    positions_m: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @property
     def frames(self) -> int:
@@ -135,11 +147,52 @@ def judge(placement, policy: AcceptPolicy | None = None) -> list[Stretch]:
                       f"{policy.min_walk_mps:g} to {policy.max_walk_mps:g} m/s)")
         else:
             reason = "accepted"
-        out.append(Stretch(int(lo), int(hi), route, reason == "accepted", reason, figures))
+        out.append(Stretch(int(lo), int(hi), route, reason == "accepted", reason, figures,
+                           np.asarray(pos, np.float64)))
+    out = _extend(placement, out, policy)
     if not out:
         best = float(sm.confidence.max()) if n else 0.0
         out.append(Stretch(0, n - 1, str(sm.route[0]) if n else "", False,
                            f"never confident: the smoothed confidence reaches at most {best:.2f} "
                            f"(needs {policy.min_confidence:g}) with uncertainty at most "
                            f"{policy.max_uncertainty_m:g} m", {"frames": int(n)}))
+    return out
+
+
+def _plausible(placement, track, i: int, j: int, policy: AcceptPolicy) -> bool:
+    """Whether frame ``j`` of ``track`` may follow or precede frame ``i`` (checks 1-3)."""
+    if track.route[j] != track.route[i] or track.confidence[j] < policy.min_confidence \
+            or track.uncertainty_m[j] > policy.max_uncertainty_m:
+        return False
+    a, b = min(i, j), max(i, j)
+    dt = max(float(placement.t_mono[b] - placement.t_mono[a]), 1e-3)
+    step = float(track.position_m[b] - track.position_m[a])
+    return step <= policy.max_speed_mps * dt and -step <= policy.max_back_mps * dt + 0.5
+
+
+def _extend(placement, stretches: list[Stretch], policy: AcceptPolicy) -> list[Stretch]:
+    """Accepted stretches grown along the continuous placement (see the module's text)."""
+    track = getattr(placement, "continuous", None)
+    if track is None:
+        return stretches
+    out = []
+    for k, s in enumerate(stretches):
+        sel = slice(s.first, s.last + 1)
+        if not s.accepted or np.any(track.route[sel] != s.route) or \
+                np.median(np.abs(track.position_m[sel] - s.positions_m)) > policy.max_track_gap_m:
+            out.append(s)
+            continue
+        floor = out[-1].last + 1 if out else 0
+        ceiling = stretches[k + 1].first - 1 if k + 1 < len(stretches) else len(placement) - 1
+        lo, hi = s.first, s.last
+        while lo - 1 >= floor and _plausible(placement, track, lo, lo - 1, policy):
+            lo -= 1
+        while hi + 1 <= ceiling and _plausible(placement, track, hi, hi + 1, policy):
+            hi += 1
+        if (lo, hi) == (s.first, s.last):
+            out.append(s)
+            continue
+        figures = dict(s.figures, frames=int(hi - lo + 1), extended_from=[s.first, s.last])
+        out.append(Stretch(int(lo), int(hi), s.route, True, s.reason, figures,
+                           np.asarray(track.position_m[lo:hi + 1], np.float64)))
     return out

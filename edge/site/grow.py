@@ -162,12 +162,11 @@ def _add_stretches(index_path: Path, placement, accepted: list[Stretch], walk_id
     from edge import __version__
     from edge.index.store import open_index
 
-    sm = placement.smoothed
     added = []
     with open_index(index_path) as ix, ix.transaction():
         for s in accepted:
             sel = slice(s.first, s.last + 1)
-            positions = np.asarray(sm.position_m[sel], np.float64)
+            positions = np.asarray(s.positions_m, np.float64)
             pid = grown_id(walk_id, s)
             meta = {k: v for k, v in placement.meta.items()
                     if k not in ("frames", "complete", "pass_id", "route")}

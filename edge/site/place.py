@@ -6,18 +6,29 @@ against the *surveyed* passes only (grown passes never place other walks,
 so errors cannot compound from walk to walk), turns each frame's scores into
 the filter's cell likelihoods (:meth:`edge.localize.filter.GridFilter.cell_likelihoods`)
 and smooths the whole walk forward and backward
-(:func:`edge.localize.smoother.smooth`).  Where the walk has IMU samples,
-their cadence measures the walking speed, as in ``edge replay``.
+(:func:`edge.localize.smoother.smooth`) twice:
+
+- with the live filter's motion model (``smoothed``), which lets a belief
+  jump (a wrong lock is escaped, a corridor may change): its confident
+  stretches are the anchors :mod:`edge.site.accept` judges;
+- as one continuous walk (``continuous``: no jumps, no change of corridor),
+  which carries an anchor's placement to the frames before and after it
+  that the first could not place alone (the dark start of a corridor a
+  walker entered at a steady pace).
+
+Where the walk has IMU samples, their cadence measures the walking speed,
+as in ``edge replay``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from edge.errors import PassError
+from edge.localize.filter import GridFilter
 from edge.localize.smoother import Smoothed, smooth
 
 
@@ -26,7 +37,8 @@ class Placement:
     """A walk placed on the site (arrays ``(T,)`` unless noted).
 
     ``t_mono``/``t_wall`` frame times (seconds); ``encodings`` ``(T, E)`` by
-    the model; ``smoothed`` the forward-backward answer per frame;
+    the model; ``smoothed`` the forward-backward answer per frame, and
+    ``continuous`` the same for a walk without jumps;
     ``match_route``/``match_position_m`` each frame's own best match
     (single-frame); ``placed_against`` the surveyed pass_ids searched;
     ``model_sha256`` the model.
@@ -39,6 +51,7 @@ class Placement:
     t_wall: np.ndarray
     encodings: np.ndarray
     smoothed: Smoothed
+    continuous: Smoothed
     match_route: np.ndarray
     match_position_m: np.ndarray
     placed_against: list[str]
@@ -88,6 +101,9 @@ def place_walk(path: str | Path, localizer, model_sha256: str) -> Placement:
         liks[i] = flt.cell_likelihoods(res.scores)
         match_route[i], match_pos[i] = res.route, res.position_m
     smoothed = smooth(flt, liks, t_mono, cadence)
+    walk = GridFilter(matcher.db.routes, matcher.db.positions,
+                      replace(flt.config, reinit_per_s=0.0, route_switch_per_s=0.0))
+    continuous = smooth(walk, liks, t_mono, cadence)
     against = sorted(set(str(p) for p in matcher.db.pass_ids))
-    return Placement(path, meta, fingerprint, t_mono, t_wall, encodings, smoothed,
+    return Placement(path, meta, fingerprint, t_mono, t_wall, encodings, smoothed, continuous,
                      match_route, match_pos, against, model_sha256)
