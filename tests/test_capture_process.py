@@ -13,8 +13,6 @@ import pytest
 from edge.capture.status import Speedometer, clock_hms, status_line
 from edge.passes import open_pass
 
-pytestmark = pytest.mark.device
-
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_finishes_the_pass(tmp_path, sig):
@@ -39,6 +37,7 @@ def test_signal_finishes_the_pass(tmp_path, sig):
     assert "Traceback" not in err
 
 
+@pytest.mark.device  # the signal test above wants real-time frames, too slow under emulation
 def test_speedometer_and_status_line():
     s = Speedometer(window_s=2.0)
     for k in range(30):

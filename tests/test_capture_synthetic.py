@@ -14,8 +14,6 @@ from edge.synth.devices import synthetic_devices
 from edge.synth.site import pass_seed, pass_setup
 from edge.synth.world import build_corridor, layout_seed
 
-pytestmark = pytest.mark.device
-
 SEED = 3
 LENGTHS = [5.0, 6.0]
 

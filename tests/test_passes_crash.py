@@ -18,8 +18,6 @@ from edge.passes import PassWriter, open_pass
 from edge.passes.recover import recover_pass
 from edge.passes.validate import validate_pass
 
-pytestmark = pytest.mark.device
-
 REPO = Path(__file__).resolve().parent.parent
 
 # The child records small frames as fast as it can and reports every commit

@@ -204,8 +204,8 @@ def run_device_tests(root: Root, log: Path, checkout: Path) -> dict:
     root.run([VENV_PY, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "device",
               "--timeout", "1200", "-o", "faulthandler_timeout=1190", f"--junitxml={junit}",
               *(f"{SRC}/tests/{f}" for f in files)], log, cwd="/tmp",
-             env={"OMP_NUM_THREADS": "1"},
-             echo=lambda line: bool(re.search(r"(passed|failed|error|FAILED|ERROR)", line)))
+             env={"OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1", "COLUMNS": "100"},
+             echo=lambda line: bool(re.search(r"(%\]|passed|failed|error|FAILED|ERROR)", line)))
     counts = {"files": len(files), "passed": 0, "failed": 0, "errors": 0, "skipped": 0,
               "failures": [], "seconds": 0.0}
     path = root.inside(junit)
