@@ -72,21 +72,14 @@ def _csr(db: EncodingSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return indptr, np.nonzero(nz)[1].astype(np.int64), db.dense[nz].astype(np.float32)
 
 
-def _normalised_rows(indptr: np.ndarray, values: np.ndarray,
-                     inv: np.ndarray | None = None) -> np.ndarray:
-    """``values (nnz,)`` of the sparse rows scaled to unit L2 norm per row, float32
-    (norms summed in float64; rows of norm 0 stay 0); ``inv``: the rows' inverse norms
-    (:func:`edge.index.mapped_rows.inverse_row_norms`) when known."""
-    if inv is None:
-        inv = inverse_row_norms(indptr, values)
-    return np.multiply(values, np.repeat(inv, np.diff(indptr)), dtype=np.float32)
-
-
-def _block_dense(indptr, words, values, r0: int, r1: int, dim: int) -> np.ndarray:
+def _block_dense(indptr, words, values, r0: int, r1: int, dim: int, base: int = 0
+                 ) -> np.ndarray:
+    """Rows ``r0:r1`` as a dense ``(r1 - r0, dim) float32`` block; ``values`` are indexed
+    like ``words`` less ``base`` (the block's own values when ``base = indptr[r0]``)."""
     lo, hi = int(indptr[r0]), int(indptr[r1])
     out = np.zeros((r1 - r0, dim), np.float32)
     rows = np.repeat(np.arange(r1 - r0), np.diff(indptr[r0:r1 + 1]))
-    out[rows, words[lo:hi]] = values[lo:hi]
+    out[rows, words[lo:hi]] = values[lo - base:hi - base]
     return out
 
 
@@ -198,27 +191,34 @@ def _save_projection(path: Path, key: str, projection: np.ndarray, z: np.ndarray
         return "unwritable"
 
 
-def _fit(indptr, words, values, dim: int, dims: int, fit_rows: int, seed: int,
+def _fit(indptr, words, values, inv, dim: int, dims: int, fit_rows: int, seed: int,
          feature: str) -> tuple[np.ndarray, np.ndarray]:
-    """``(projection (F * K, d), z (N, d))`` of the normalised sparse rows (module docstring)."""
+    """``(projection (F * K, d), z (N, d))`` of the sparse rows ``values`` scaled by their
+    inverse norms ``inv`` (module docstring).  The rows are normalised and feature-mapped
+    a block at a time, so temporary memory is bounded by the block, not the index."""
     n = indptr.size - 1
-    feats = feature_map(values, feature)  # (nnz, F)
-    f = feats.shape[1]
     rng = np.random.default_rng(seed)
     pick = np.sort(rng.choice(n, size=min(n, int(fit_rows)), replace=False))
     lens = indptr[pick + 1] - indptr[pick]
     at = np.repeat(indptr[pick] - np.cumsum(np.r_[0, lens[:-1]]), lens) + np.arange(lens.sum())
+    feats = feature_map(np.multiply(values[at], np.repeat(inv[pick], lens), dtype=np.float32),
+                        feature)  # (sampled nnz, F)
+    f = feats.shape[1]
     sample = np.zeros((pick.size, dim * f), np.float32)
     cols = (words[at, None] * f + np.arange(f)).ravel()
-    sample[np.repeat(np.arange(pick.size), lens * f), cols] = feats[at].ravel()
+    sample[np.repeat(np.arange(pick.size), lens * f), cols] = feats.ravel()
     projection = fit_projection(sample, int(dims), seed)  # (F * K, d)
-    del sample
+    del sample, feats
     z = np.zeros((n, projection.shape[1]), np.float32)
-    for j in range(f):  # one (rows, K) block per feature: bounded temporary memory
-        pj = np.ascontiguousarray(projection[j::f])
-        for r0 in range(0, n, 2048):
-            r1 = min(n, r0 + 2048)
-            z[r0:r1] += _block_dense(indptr, words, feats[:, j], r0, r1, dim) @ pj
+    parts = [np.ascontiguousarray(projection[j::f]) for j in range(f)]
+    for r0 in range(0, n, 2048):  # one (rows, K) block per feature
+        r1 = min(n, r0 + 2048)
+        lo, hi = int(indptr[r0]), int(indptr[r1])
+        block = np.multiply(values[lo:hi], np.repeat(inv[r0:r1], np.diff(indptr[r0:r1 + 1])),
+                            dtype=np.float32)
+        feats = feature_map(block, feature)  # (block nnz, F)
+        for j, pj in enumerate(parts):
+            z[r0:r1] += _block_dense(indptr, words, feats[:, j], r0, r1, dim, lo) @ pj
     return projection, z
 
 
@@ -321,8 +321,7 @@ class ProjectedMatcher(Matcher):
                 return
         if words is None:
             indptr, words, values = _csr(db)
-        self.projection, self._z = _fit(indptr, words,
-                                        _normalised_rows(indptr, values, self._inv), self.dim,
+        self.projection, self._z = _fit(indptr, words, values, self._inv, self.dim,
                                         int(dims), int(fit_rows), int(seed), feature)
         self.dims = self.projection.shape[1]
         if cache is not None:
