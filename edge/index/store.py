@@ -734,8 +734,8 @@ class Index:
         else:
             lengths = np.array([len(w) // 4 for w in words], dtype=np.int64)
             out.indptr = np.concatenate([[0], np.cumsum(lengths)])
-            out.words = np.frombuffer(b"".join(words), dtype=codec.WORD_DTYPE).copy()
-            out.values = np.frombuffer(b"".join(values), dtype=codec.VALUE_DTYPE).copy()
+            out.words = _blobs_end_to_end(words, codec.WORD_DTYPE)
+            out.values = _blobs_end_to_end(values, codec.VALUE_DTYPE)
             if out.words.size != out.values.size or (out.words.size and out.words.max() >= dim):
                 raise IndexStoreError(
                     f"index {self.path}: sparse encodings of model {model_sha256[:12]} are "
@@ -988,6 +988,19 @@ class Index:
         for pass_id, d in sorted(given.items()):
             notes.append(f"{d}: pass {pass_id} is not in the index")
         return fill
+
+
+def _blobs_end_to_end(blobs: list[bytes], dtype: np.dtype) -> np.ndarray:
+    """The values of ``blobs`` end to end as one writable array; the list is emptied on the
+    way (each blob freed once copied), so the rows are never held twice."""
+    out = np.empty(sum(len(b) for b in blobs) // dtype.itemsize, dtype)
+    view = memoryview(out).cast("B")
+    at = view.nbytes
+    while blobs:
+        blob = blobs.pop()
+        view[at - len(blob):at] = blob
+        at -= len(blob)
+    return out
 
 
 def _row_problem(kind, dim, ekind, nnz, words, counts, vector) -> str | None:
