@@ -39,6 +39,14 @@ def compare(host: Path, device: Path) -> dict:
         })
     diff = np.abs(ea.astype(np.float64) - eb.astype(np.float64))
     scale = float(np.abs(ea).max()) or 1.0
+    descriptors = {}
+    if (host / "descriptors.npy").exists() and (device / "descriptors.npy").exists():
+        da, db = np.load(host / "descriptors.npy"), np.load(device / "descriptors.npy")
+        if da.shape == db.shape:
+            dd = np.abs(da.astype(np.float64) - db.astype(np.float64))
+            descriptors = {"descriptor_frames": int(da.shape[0]),
+                           "descriptors_max_abs_diff": float(dd.max()),
+                           "descriptors_bitwise_identical": bool(np.array_equal(da, db))}
     return {
         "comparable": True,
         "frames": len(frames),
@@ -48,6 +56,7 @@ def compare(host: Path, device: Path) -> dict:
         "encodings_max_abs_diff": float(diff.max()),
         "encodings_max_abs_value": scale,
         "encodings_bitwise_identical_frames": int(np.sum(np.all(ea == eb, axis=1))),
+        **descriptors,
         "best_score_max_diff": max(f["score_diff"] for f in frames),
         "filtered_position_max_diff_m": max(f["filtered_diff_m"] for f in frames),
         "host_seconds_per_frame": a["seconds_per_frame"],

@@ -7,6 +7,9 @@ vocabulary of :data:`K` words trained on every pass but the held-out one,
 its HA encoder graph and an index of the training passes.  Built with the
 workstation extras (``.[build]``) into ``work/pi-check/host`` and reused by
 later runs while the world's parameters and the vocabulary are unchanged.
+The SF_GABOR descriptor graph alone (``descriptors.onnx``) goes with them, so
+the comparison also sees the descriptors' floats before the HA stage turns
+them into word counts.
 """
 
 from __future__ import annotations
@@ -29,10 +32,12 @@ class Fixture:
     pass_path: Path
     model: Path
     index: Path
+    descriptors: Path
     trained_on: list[str]
 
     def files(self) -> list[Path]:
-        return [self.model, self.model.with_name(self.model.name + ".json"), self.index]
+        return [self.model, self.model.with_name(self.model.name + ".json"), self.index,
+                self.descriptors]
 
 
 def build(work: Path) -> Fixture:
@@ -65,5 +70,12 @@ def build(work: Path) -> Fixture:
         save_model(build_model("sf_gabor", "ha", vocab), model)
         index.unlink(missing_ok=True)
     index_passes(index, train, model, show_progress=False)
+    descriptors = work / "descriptors.onnx"
+    if not descriptors.exists():
+        import onnx
+
+        from edge.graphs import desc_sf_gabor
+
+        onnx.save(desc_sf_gabor.build(), str(descriptors))
     stamp.write_text(json.dumps(want) + "\n")
-    return Fixture(held, model, index, ids)
+    return Fixture(held, model, index, descriptors, ids)

@@ -13,7 +13,10 @@ encoder, the exact query and the temporal filter, as ``edge replay`` and
 gets, per frame, the best match (pass, frame, route, position, score), the
 top five matches and the filtered estimate; ``DIR/encodings.npy`` the
 ``(frames, E)`` float32 encodings the query saw; and the versions of Python,
-NumPy, OpenCV, onnxruntime and edge that produced them.
+NumPy, OpenCV, onnxruntime and edge that produced them.  With
+``--descriptors GRAPH`` (a descriptor graph alone: thumbnail in, ``(N, D)``
+float32 descriptors out), ``DIR/descriptors.npy`` also gets the descriptors of
+the first ``--descriptor-frames`` frames.
 """
 
 from __future__ import annotations
@@ -101,6 +104,20 @@ def replay_frames(pass_path: Path, model: Path, index: Path, frames: int) -> tup
     return record, encodings
 
 
+def describe_frames(pass_path: Path, graph: Path, frames: int):
+    """``(frames, N, D)`` float32 descriptors of the first ``frames`` frames by ``graph``."""
+    import numpy as np
+
+    from edge.graphs.runtime import make_session
+    from edge.passes import open_pass
+
+    session = make_session(graph, threads=1)
+    name = session.get_inputs()[0].name
+    with open_pass(pass_path) as reader:
+        thumbs = reader.thumbnails(np.arange(min(frames, len(reader))))
+    return np.stack([session.run(None, {name: np.ascontiguousarray(t[None])})[0] for t in thumbs])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pass", dest="pass_path", type=Path, required=True)
@@ -108,12 +125,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--index", type=Path, required=True)
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--descriptors", type=Path, help="a descriptor graph to run as well")
+    parser.add_argument("--descriptor-frames", type=int, default=3)
     args = parser.parse_args(argv)
     import numpy as np
 
     record, encodings = replay_frames(args.pass_path, args.model, args.index, args.frames)
     args.out.mkdir(parents=True, exist_ok=True)
     np.save(args.out / "encodings.npy", encodings)
+    if args.descriptors:
+        np.save(args.out / "descriptors.npy",
+                describe_frames(args.pass_path, args.descriptors, args.descriptor_frames))
     (args.out / "replay.json").write_text(json.dumps(record, indent=1) + "\n")
     print(f"{record['frames']} frames of {record['pass']} on {record['versions']['machine']}: "
           f"{record['seconds_per_frame']:.2f} s a frame")

@@ -87,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
     with step(f"host: replay of {args.frames} frames of {fix.pass_path.stem}", timings) as out:
         r = subprocess.run([sys.executable, str(FRAMES_SCRIPT), "--pass", str(fix.pass_path),
                             "--model", str(fix.model), "--index", str(fix.index),
-                            "--frames", str(args.frames), "--out", str(host_replay)],
+                            "--frames", str(args.frames), "--out", str(host_replay),
+                            "--descriptors", str(fix.descriptors)],
                            env=dict(os.environ, OMP_NUM_THREADS="1"), capture_output=True, text=True)
         if r.returncode != 0:
             raise PiCheckError(f"the host's replay failed: {(r.stderr or r.stdout).strip()[-300:]}")
@@ -135,5 +136,6 @@ def summary(results: dict) -> None:
               f"units {r['units']['where']}, clean; device tests {t['passed']} passed, "
               f"{t['skipped']} skipped in {t['seconds']:.0f} s; replay of {rp['frames']} frames: "
               f"best match identical on {rp['same_best_match_frames']}/{rp['frames']}, "
-              f"encodings max abs diff {rp['encodings_max_abs_diff']:.3g}, filtered position "
+              f"encodings max abs diff {rp['encodings_max_abs_diff']:.3g} (descriptors "
+              f"{rp.get('descriptors_max_abs_diff', float('nan')):.3g}), filtered position "
               f"max diff {rp['filtered_position_max_diff_m']:.3g} m")

@@ -140,7 +140,8 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
             shutil.rmtree(outdir)
         root.run([VENV_PY, f"{SRC}/tools/pi_check/frames.py",
                   "--pass", f"{DATA}/{fixture.pass_path.name}", "--model", f"{DATA}/{fixture.model.name}",
-                  "--index", f"{DATA}/{fixture.index.name}", "--frames", str(frames), "--out", OUT],
+                  "--index", f"{DATA}/{fixture.index.name}", "--frames", str(frames), "--out", OUT,
+                  "--descriptors", f"{DATA}/{fixture.descriptors.name}"],
                  log, env={"OMP_NUM_THREADS": "1"}, echo=quiet_cpuinfo,
                  check="the replay failed inside the root")
         keep = logs.parent / "replays" / suite
@@ -150,7 +151,8 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
         result["replay"] = compare(host_replay, keep)
         r = result["replay"]
         out.append(f"best matches identical on {r['same_best_match_frames']}/{r['frames']} frames, "
-                   f"encodings max abs diff {r['encodings_max_abs_diff']:.3g}, "
+                   f"encodings max abs diff {r['encodings_max_abs_diff']:.3g}, descriptors "
+                   f"{r.get('descriptors_max_abs_diff', float('nan')):.3g}, "
                    f"{r['device_seconds_per_frame']:.1f} s a frame emulated")
     return result
 
