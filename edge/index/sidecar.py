@@ -1,7 +1,7 @@
 """The rows sidecar: one model's sparse encodings of an index as flat arrays, mapped at start.
 
 Loading an index's rows from SQLite means reading every blob through Python
-(about 10 s and 700 MB for 100,000 HA-4000 frames).  The sidecar keeps the
+(about 11 s and a 1.5 GB peak for 100,000 HA-4000 frames).  The sidecar keeps the
 same rows, already flattened, in one file beside the index::
 
     <index>.<model sha256, 12 digits>.rows
@@ -124,7 +124,8 @@ def open_sidecar(path: str | Path, key: str, source: tuple[Path, str] | None = N
         passes = [PassSpan(str(p), str(r), int(a), int(c)) for p, r, a, c in header["passes"]]
         ptr = arrays["indptr"]
         if set(arrays) != set(_NAMES) or sum(p.count for p in passes) != n or \
-                ptr.shape != (n + 1,) or arrays["row_crc"].shape != (n,) or \
+                ptr.shape != (n + 1,) or \
+                any(arrays[name].shape != (n,) for name in _SMALL if name != "indptr") or \
                 not int(ptr[-1]) == arrays["words"].size == arrays["values"].size or \
                 (n and (int(ptr[0]) != 0 or bool((np.diff(ptr) < 0).any()))) or \
                 [p.first for p in passes] != list(np.cumsum([0] + [p.count for p in passes])[:-1]):
