@@ -140,6 +140,14 @@ def _record_walk(source: Path, walks: Path, index: Path, model: Path, name: str)
     return walk
 
 
+def _wheel(path: Path) -> np.ndarray:
+    """A pass's wheel ground truth, metres."""
+    from edge.passes import open_pass
+
+    with open_pass(path) as reader:
+        return reader.positions()
+
+
 def _errors(result, source: Path, length_m: float) -> np.ndarray:
     from edge.site.measure import frame_errors
     from edge.synth import true_positions
@@ -153,6 +161,7 @@ def run(args) -> int:
     from edge.index.build import index_passes
     from edge.index.provenance import grown_passes
     from edge.index.store import open_index
+    from edge.passes import open_pass
     from edge.replay import replay
     from edge.site.measure import plot_error_cdfs
     from edge.synth import true_positions
@@ -214,18 +223,24 @@ def run(args) -> int:
     refused = sum(decisions[w]["status"] == "refused" for w in foreign_ids)
     with open_index(grown_index) as ix:
         grown = grown_passes(ix)
-        placed_err = []
+        placed_err, wheel_err = [], []
         for pid, entry in grown.items():
             source = source_of[entry["from_pass"]]
             first, last = entry["frames"]
             pos = np.array([r[0] for r in ix.conn.execute(
                 "SELECT position_m FROM frames WHERE pass_id = ? ORDER BY idx", (pid,))])
             truth = true_positions(source)[first:last + 1]
+            with open_pass(source) as reader:   # the wheel the walk did not keep
+                wheel = reader.positions()[first:last + 1]
             if ix.pass_row(pid)["route"] == source.parent.name:
                 placed_err.append(np.abs(pos - truth))
+                wheel_err.append(np.abs(pos - wheel))
             else:  # placed on the wrong corridor
                 placed_err.append(np.full(pos.size, lengths.get(source.parent.name, 100.0)))
+                wheel_err.append(placed_err[-1])
     placed_err = np.concatenate(placed_err) if placed_err else np.empty(0)
+    wheel_err = np.concatenate(wheel_err) if wheel_err else np.empty(0)
+    survey_err = np.concatenate([np.abs(_wheel(p) - true_positions(p)) for p in surveyed])
     grown_frames = int(placed_err.size)
 
     t0 = step(f"replays of {len(tests)} held-out '{args.condition}' passes and "
@@ -263,6 +278,9 @@ def run(args) -> int:
         "surveyed_after_single_mean_m": mean("surveyed after single-frame"),
         "grown_position_median_err_m": float(np.median(placed_err)) if grown_frames else None,
         "grown_position_p90_err_m": float(np.percentile(placed_err, 90)) if grown_frames else None,
+        "grown_position_median_err_vs_wheel_m":
+            float(np.median(wheel_err)) if grown_frames else None,
+        "surveyed_wheel_median_err_m": float(np.median(survey_err)),
         "grown_passes": len(grown), "grown_frames": grown_frames,
         "wearer_walks_offered": len(wearers),
         "wearer_walks_grown": sum(decisions[w.stem]["status"] == "grown"
@@ -299,6 +317,10 @@ def _print(s: dict, png: Path, work: Path) -> None:
     print(f"\ngrown: {s['wearer_walks_grown']} of {s['wearer_walks_offered']} wearers' walks, "
           f"{s['grown_passes']} passes, {s['grown_frames']} frames; their positions against the "
           f"simulated truth: median {med if med is None else round(med, 2)} m")
+    if med is not None:
+        print(f"  (against the wheel those walks did not keep: median "
+              f"{s['grown_position_median_err_vs_wheel_m']:.2f} m; the surveyed passes' own wheels "
+              f"are off the simulated truth by median {s['surveyed_wheel_median_err_m']:.2f} m)")
     print(f"foreign walks refused: {s['foreign_passes_refused']} of {s['foreign_passes_offered']}")
     goals = [("held-out error cut >= 20 %", s["cut_filtered"] >= 0.2),
              ("grown positions median < 1 m", med is not None and med < 1.0),

@@ -60,7 +60,7 @@ def register(subparsers) -> None:
                    help="least smoothed confidence of a kept frame, 0..1 (default 0.6)")
     g.add_argument("--min-agreement", type=float, metavar="P",
                    help="least share of a stretch's frames whose own best match agrees with "
-                        "it, 0..1 (default 0.5)")
+                        "it, 0..1 (default 0.5, within 1 m)")
     g.add_argument("--min-frames", type=int, metavar="N", help="least frames of a stretch (default 20)")
     g.add_argument("--min-length", type=float, metavar="M", help="least metres of a stretch (default 8)")
     g.set_defaults(func=run_grow)

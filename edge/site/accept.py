@@ -50,8 +50,8 @@ class AcceptPolicy:
     max_back_mps: float = 0.5
     min_frames: int = 20
     min_length_m: float = 8.0
-    agree_m: float = 2.0
-    min_agreement: float = 0.6
+    agree_m: float = 1.0
+    min_agreement: float = 0.5
     min_walk_mps: float = 0.3
     max_walk_mps: float = 2.0
     max_track_gap_m: float = 0.5
