@@ -8,14 +8,15 @@ measures, in one run:
 
 - the core's single-thread sgemm rate (``bench_realtime.sgemm_gflops``);
 - **open**: ``Localizer.from_index`` in a fresh process (index open, load,
-  matcher built), wall seconds and peak resident memory (``VmHWM``), with
-  the rows sidecar bypassed (``EDGE_INDEX_SIDECAR=off``: the path before
-  the sidecar, every row read from SQLite) and with it (built by the
-  first start, then opened);
+  matcher built), wall seconds and peak resident memory (``VmHWM``): with
+  the code before the sidecar (:data:`BASELINE`, extracted with ``git
+  archive`` into ``work/baseline`` and put first on ``PYTHONPATH``), with
+  this code and the sidecar bypassed (``EDGE_INDEX_SIDECAR=off``: every row
+  read from SQLite), and with the sidecar (written by a first start, then
+  opened);
 - **first estimate**: ``edge localize --camera FOLDER --max-frames 3`` as
   a real subprocess, from its start to its first JSON line on standard
-  output, and its peak resident memory (``ru_maxrss`` of ``os.wait4``),
-  before (sidecar off) and after.
+  output, and its peak resident memory (``ru_maxrss`` of ``os.wait4``).
 
 for the queries ``windowed`` and ``exact``.  The machine's load average is
 printed with the figures: on a shared machine wall times vary by 2x.
@@ -121,10 +122,35 @@ print(json.dumps({"encoder_s": t1 - t0, "open_s": t2 - t1, "n": loc.matcher.n, *
 """
 
 
-def _env(sidecar: bool) -> dict:
+#: The last commit before the rows sidecar: its code is measured as "original" when git has it.
+BASELINE = "b6ac4f6"
+
+
+def baseline_tree(work: Path) -> Path | None:
+    """``work/baseline``: the source tree of :data:`BASELINE` (``git archive``), or ``None``
+    when this is not a git checkout that has it."""
+    import io
+    import tarfile
+
+    tree = work / "baseline"
+    if (tree / "edge" / "__init__.py").is_file():
+        return tree
+    root = HERE.parent.parent
+    out = subprocess.run(["git", "-C", str(root), "archive", "--format=tar", BASELINE],
+                         capture_output=True)
+    if out.returncode != 0:
+        return None
+    with tarfile.open(fileobj=io.BytesIO(out.stdout)) as tar:
+        tar.extractall(tree, filter="data")
+    return tree
+
+
+def _env(sidecar: bool, tree: Path | None = None) -> dict:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1"}
     env["EDGE_INDEX_SIDECAR"] = "on" if sidecar else "off"
+    if tree is not None:  # the baseline's edge first on the path
+        env["PYTHONPATH"] = str(tree)
     return env
 
 
@@ -157,24 +183,27 @@ class ProjectionCaches:
             shutil.copyfile(self.path, self.stash(which))
 
 
-def measure_open(index: Path, model: Path, query: str, sidecar: bool) -> dict:
-    """``Localizer.from_index`` in a fresh process: seconds and ``/proc`` memory (kB)."""
+def measure_open(index: Path, model: Path, query: str, sidecar: bool,
+                 tree: Path | None = None) -> dict:
+    """``Localizer.from_index`` in a fresh process (of the code in ``tree``, when given):
+    seconds and ``/proc`` memory (kB)."""
     out = subprocess.run([sys.executable, "-c", _OPEN, str(index), str(model), query],
-                         env=_env(sidecar), capture_output=True, text=True)
+                         env=_env(sidecar, tree), capture_output=True, text=True,
+                         cwd=tree)
     if out.returncode != 0:
         raise RuntimeError(f"Localizer.from_index failed: {out.stderr.strip()[-800:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def measure_first_estimate(index: Path, model: Path, frames: Path, query: str,
-                           sidecar: bool) -> dict:
+                           sidecar: bool, tree: Path | None = None) -> dict:
     """``edge localize`` as a subprocess: seconds from its start to its first JSON line,
     to its exit, and its peak resident memory (``ru_maxrss`` of ``os.wait4``, kB)."""
     argv = [sys.executable, "-m", "edge", "localize", "--camera", str(frames), "--index",
             str(index), "--model", str(model), "--query", query, "--max-frames", "3"]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(argv, env=_env(sidecar), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(argv, env=_env(sidecar, tree), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=tree)
     first = proc.stdout.readline()
     t1 = time.perf_counter()
     rest = proc.stdout.read()
@@ -199,11 +228,13 @@ def _files(index: Path) -> str:
 def run(work: Path, sizes=SIZES) -> None:
     from bench_realtime import sgemm_gflops
 
-    work = Path(work)
+    work = Path(work).resolve()  # the original code runs in its own folder
     work.mkdir(parents=True, exist_ok=True)
     model = make_model(work)
     frames = make_frames(work)
     indexes = {n: make_index(work, n, model) for n in sizes}
+    tree = baseline_tree(work)
+    print(f"original code: {tree or 'not measured (no git checkout with ' + BASELINE + ')'}")
     print(f"core: sgemm {sgemm_gflops():.1f} GFLOPS (float32 1024^3, 1 thread, CPU time); "
           f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}; {os.cpu_count()} cores")
     head = (f"{'frames':>7} {'query':<9} {'path':<22} {'open s':>7} {'open HWM MB':>12} "
@@ -214,11 +245,17 @@ def run(work: Path, sizes=SIZES) -> None:
         caches = ProjectionCaches(index, model)
         for query in QUERIES:
             rows = []
-            # before: every row from SQLite (its projection cache warmed first)
+            if tree is not None:  # the code before the sidecar (its cache is "before"'s)
+                caches.use("before")
+                measure_open(index, model, query, False, tree)
+                rows.append((f"original ({BASELINE})", measure_open(index, model, query, False, tree),
+                             measure_first_estimate(index, model, frames, query, False, tree)))
+                caches.keep("before")
+            # before: this code, every row from SQLite (its projection cache warmed first)
             caches.use("before")
             measure_open(index, model, query, False)
             caches.keep("before")
-            rows.append(("before (SQLite rows)", measure_open(index, model, query, False),
+            rows.append(("sidecar off", measure_open(index, model, query, False),
                          measure_first_estimate(index, model, frames, query, False)))
             # after, first start: the sidecar (and exact's postings) written, projection fitted
             caches.use("none")
