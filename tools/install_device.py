@@ -246,7 +246,7 @@ class Installer:
             copy = Path(tmp) / "edge"
             shutil.copytree(self.source, copy, ignore=COPY_IGNORE)
             log(f"{VENV}: installing edge and its runtime dependencies (pip)")
-            r = subprocess.run([str(python), "-m", "pip", "install", "--quiet",
+            r = subprocess.run([str(python), "-m", "pip", "install", "--progress-bar", "off",
                                 "--disable-pip-version-check", str(copy)], text=True)
             if r.returncode != 0:
                 raise InstallError(f"pip could not install edge into {VENV} (its messages are above); "

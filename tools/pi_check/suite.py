@@ -77,7 +77,8 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
             shutil.rmtree(src)
         shutil.copytree(checkout, src, ignore=COPY_IGNORE)
         root.run(["python3", f"{SRC}/tools/install_device.py", "install", "--source", SRC], log,
-                 echo=lambda line: line.startswith("install-device"),
+                 echo=lambda line: line.startswith(("install-device", "Collecting",
+                                                    "Successfully installed", "ERROR")),
                  check="install-device failed inside the root")
         listed = subprocess.run(["chroot", str(root.path), VENV_PY, "-m", "pip", "list",
                                  "--format=json", "--disable-pip-version-check"],
