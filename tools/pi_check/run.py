@@ -26,7 +26,7 @@ from pathlib import Path
 
 from pi_check import host
 from pi_check.rootfs import SUITES
-from pi_check.steps import PiCheckError, fail, say, step
+from pi_check.steps import PiCheckError, fail, one_line, say, step
 
 CHECKOUT = Path(__file__).resolve().parent.parent.parent
 FRAMES_SCRIPT = Path(__file__).resolve().parent / "frames.py"
@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         except PiCheckError as exc:
             failed.append(suite)
             results["suites"][suite] = {"suite": suite, "ok": False, "error": str(exc)}
-            print(f"pi-check: error: {suite}: {exc}", file=sys.stderr, flush=True)
+            fail(f"{suite}: {exc}")
         write(work, results, start)
 
     results = write(work, results, start)
@@ -129,7 +129,7 @@ def summary(results: dict) -> None:
     say(f"pi-check finished in {results['wall_s']:.0f} s; results in results.json")
     for suite, r in results["suites"].items():
         if not r.get("ok"):
-            print(f"  {suite}: FAILED: {r.get('error')}")
+            print(f"  {suite}: FAILED: {one_line(r.get('error', ''))}")
             continue
         rp, t = r["replay"], r["tests"]
         print(f"  {suite} ({r['os']}, Python {r['python']}, root {r['root']}): "

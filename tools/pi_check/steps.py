@@ -45,7 +45,13 @@ def step(title: str, timings: dict | None = None):
     say(f"{title}: {'; '.join(outcome) + ', ' if outcome else ''}done in {seconds:.1f} s")
 
 
+def one_line(message: str, limit: int = 400) -> str:
+    """``message`` on one line (its lines joined by ``; ``), at most ``limit`` characters."""
+    text = "; ".join(part.strip() for part in str(message).splitlines() if part.strip())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def fail(message: str) -> int:
     """Print the error line; the exit status."""
-    print(f"pi-check: error: {message}", file=sys.stderr, flush=True)
+    print(f"pi-check: error: {one_line(message)}", file=sys.stderr, flush=True)
     return 1

@@ -105,7 +105,8 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
         result["units"] = verify_units(root, log)
         out.append(result["units"]["summary"])
         if not result["units"]["clean"]:
-            raise PiCheckError(f"the installed units do not verify: {result['units']['output']}; "
+            first = (result["units"]["output"] or "?").splitlines()[0]
+            raise PiCheckError(f"the installed units do not verify ({first}; all of it in {log}): "
                                "fix systemd/*.service or tools/install_device.py")
 
     with step(f"{suite}: edge doctor", timings) as out:
