@@ -41,7 +41,7 @@ import numpy as np
 
 from edge.errors import IndexStoreError
 from edge.index.arrayfile import ArrayFile, pread_into
-from edge.index.store import EncodingSet
+from edge.index.encoding_set import EncodingSet
 
 
 def inverse_row_norms(indptr: np.ndarray, values: np.ndarray, block: int = 8192) -> np.ndarray:
@@ -151,14 +151,14 @@ class Rows:
     ``arrays``: the per-row arrays, ``words`` and ``values``; ``passes``:
     :class:`PassSpan` s; ``file``: the opened sidecar (its ``words`` and ``values``
     not checked yet) or ``None`` for rows in memory (checked as they were loaded);
-    ``source``: ``(index path, model sha256)`` to read a damaged row's pass again,
+    ``source``: ``(index path, model sha256, open_index)`` to read a damaged row's pass again,
     ``path``: the sidecar's path (removed when a row of it is found damaged).
     """
 
     def __init__(self, key: str, kind: str, dim: int, passes: list[PassSpan],
                  value_min: float | None, arrays: dict[str, np.ndarray],
                  file: ArrayFile | None = None, path: Path | None = None,
-                 source: tuple[Path, str] | None = None) -> None:
+                 source: tuple | None = None) -> None:
         self.key, self.kind, self.dim = key, kind, dim
         self.passes, self.value_min, self.arrays = passes, value_min, arrays
         self.file, self.path, self.source = file, path, source
@@ -279,15 +279,13 @@ class Rows:
     def _repair(self, bad_rows: list[int]) -> None:
         """Read the passes of ``bad_rows`` from the index, check them against the sidecar's
         row CRCs, serve them from memory from now on, and remove the damaged sidecar."""
-        from edge.index.store import open_index
-
         which = sorted({self._pass_index(g) for g in bad_rows} - set(self._patched))
         names = [self.passes[i].pass_id for i in which]
         print(f"edge: warning: the rows sidecar {self.path} is damaged (row {bad_rows[0]} of "
               f"pass {names[0]} does not match its CRC-32); "
               f"pass(es) {', '.join(names)} are read from the index instead, and the sidecar "
               f"is removed (the next start writes it again)", file=sys.stderr)
-        index_path, sha = self.source
+        index_path, sha, open_index = self.source
         others = [p.pass_id for p in self.passes if p.pass_id not in names]
         with open_index(index_path) as ix:
             db = ix.load_encodings(sha, exclude_passes=others)

@@ -50,8 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from edge.index.arrayfile import open_array_file, write_array_file
+from edge.index.encoding_set import EncodingSet
 from edge.index.mapped_rows import PassSpan, Rows
-from edge.index.store import EncodingSet
 
 FORMAT = "edge-index-rows/2"
 #: Environment variable that switches the sidecar off (``off``): every start reads SQLite.
@@ -106,12 +106,13 @@ def write_sidecar(path: str | Path, rows: Rows, model_sha256: str) -> None:
     write_array_file(path, FORMAT, header, {n: rows.arrays[n] for n in _NAMES})
 
 
-def open_sidecar(path: str | Path, key: str, source: tuple[Path, str] | None = None
+def open_sidecar(path: str | Path, key: str, source: tuple | None = None
                  ) -> tuple[Rows | None, str]:
     """``(rows, "ok")`` when ``path`` holds the rows of ``key`` with sound per-row arrays
     (the word ids and values are checked as they are read); otherwise ``(None, why)``
     with ``why`` ``"missing"``, ``"stale"`` (another key or format) or ``"damaged: ..."``.
-    ``source``: ``(index path, model sha256)`` to read a damaged row's pass from.
+    ``source``: ``(index path, model sha256, open_index)`` to read a damaged row's pass from
+    (the opener is handed down by :mod:`edge.index.store`, which imports this module).
     Never raises for the file's content."""
     f, why = open_array_file(path, FORMAT, key, defer=("words", "values"))
     if f is None:
@@ -172,16 +173,19 @@ def keep_derived(rows_path: Path | None, name: str, key: str, build) -> dict[str
 
 
 # -- the index's loading path ------------------------------------------------------
-def load_encodings(ix, model: dict, routes, exclude_passes, load_all) -> EncodingSet | None:
+def load_encodings(ix, model: dict, routes, exclude_passes, load_all,
+                   reopen=None) -> EncodingSet | None:
     """The rows of ``model`` from its sidecar beside ``ix.path`` (written first when missing,
     stale or damaged, from ``load_all()``: every pass's rows, loaded and checked from SQLite).
+    ``reopen``: :func:`edge.index.store.open_index`, to read a pass again whose rows turn out
+    damaged while a localizer runs.
 
     Returns ``None`` when no pass is selected (the caller raises its error).  Sparse
     encodings only (the caller loads dense ones from SQLite).
     """
     key, sound = content_key(ix.conn, model)
     path = sidecar_path(ix.path, model["sha256"])
-    source = (Path(ix.path), model["sha256"])
+    source = (Path(ix.path), model["sha256"], reopen)
     rows, why = open_sidecar(path, key, source) if sound else (None, "unsound")
     if rows is None:
         if why.startswith("damaged"):
