@@ -270,6 +270,18 @@ def test_a_flipped_bit_in_a_ground_truth_position_is_refused_on_load(site, tmp_p
     assert all("C1_P02" in r[1] for r in got["load"])
 
 
+def test_a_flipped_key_in_a_catalog_row_behind_its_index_is_reported(site, tmp_path):
+    # 'C1_P03' -> 'C1_P02' in the indexed_passes table row itself: the key columns that a
+    # covering index would answer from are read from the table by the catalog's checksum
+    raw = copy_index(site, tmp_path).read_bytes()
+    pages = site["pages"]["indexed_passes"]
+    hits = [i for i in range(len(raw)) if raw.startswith(b"C1_P03", i)
+            and (i // site["page_size"] + 1) in pages]
+    assert hits
+    got = check_damaged_copy(site, raw, hits[0] + 5, 0)
+    assert got["info"][0] == 1 and "checksum" in got["info"][2]
+
+
 def edited(site, tmp_path, *statements) -> Path:
     path = copy_index(site, tmp_path)
     conn = sqlite3.connect(path)

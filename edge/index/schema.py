@@ -149,8 +149,11 @@ def catalog_digest(conn: sqlite3.Connection) -> str:
         cols = sorted(r[1] for r in info if r[1] not in excluded)
         pk = [r[1] for r in sorted(info, key=lambda r: r[5]) if r[5]] or cols
         where = f" WHERE key != '{CATALOG_KEY}'" if table == "meta" else ""
+        # NOT INDEXED: the values come from the table itself, never from an index b-tree
+        # that covers the key columns (a damaged table row would hide behind its index)
         rows = conn.execute(
-            f"SELECT {', '.join(cols)} FROM {table}{where} ORDER BY {', '.join(pk)}").fetchall()
+            f"SELECT {', '.join(cols)} FROM {table} NOT INDEXED{where} "
+            f"ORDER BY {', '.join(pk)}").fetchall()
         digest.update(json.dumps([table, cols, rows], default=_json_bytes,
                                  separators=(",", ":")).encode("utf-8", "surrogatepass"))
     return digest.hexdigest()

@@ -688,6 +688,20 @@ class Index:
         return out
 
     # -- checking --------------------------------------------------------
+    def _catalog_index_problems(self) -> list[str]:
+        """The catalog's small tables read through each of their indexes against the table."""
+        out = []
+        for table in schema.CATALOG_TABLES:
+            info = self.conn.execute(f"PRAGMA table_info({table})").fetchall()
+            cols = ", ".join(r[1] for r in sorted(info, key=lambda r: r[5]) if r[5]) or "rowid"
+            plain = sorted(self.conn.execute(f"SELECT rowid, {cols} FROM {table} NOT INDEXED"))
+            for name in self._indexes(table):
+                through = sorted(self.conn.execute(
+                    f"SELECT rowid, {cols} FROM {table} INDEXED BY {name}"))
+                if through != plain:
+                    out.append(f"the index {name} does not match the table {table}")
+        return out
+
     def count_problems(self) -> tuple[list[str], list[str]]:
         """The cheap checks of ``edge index info``: ``(problems, notes)``.
 
@@ -703,6 +717,7 @@ class Index:
         if problem:
             problems.append(problem)
         passes = {r["pass_id"]: r["n_frames"] for r in self.passes()}
+        problems += self._catalog_index_problems()
         # every frame counted (and its id and number summed) through the table and
         # through each of its indexes: a damaged index b-tree disagrees
         sums = "SELECT pass_id, count(*), sum(id), sum(idx) FROM frames {} GROUP BY pass_id"
