@@ -24,7 +24,19 @@ and writes what the device needs to know into its ``metadata_props``:
                             ``"replicate"`` or ``"symmetric"`` (edge.descriptors.temporal)
 ``edge.input_shape``        JSON shape of input ``frames``
 ``edge.software_version``   edge version that built the model
+``edge.ring``               ring models only: JSON ``{"span", "maps", "slots",
+                            "channels"}`` (:mod:`edge.graphs.ring_build`)
 ==========================  ====================================================
+
+A space-time method whose graph module has the two halves ``build_frame``
+and ``build_window`` (ST_GABOR, ST_GAUSS, HOG3D) is built as a **ring
+model** by default (``ring=True``): inputs ``frames (F, 117, 208, 3)``,
+``ring`` and ``slots``, outputs ``channels`` and ``encoding``,
+``edge.format`` = ``"edge-encoder/2"``, so a stream computes each frame's
+channels once (:class:`edge.graphs.stream.StreamEncoder`).  Its encodings
+equal the whole-window model's (``ring=False``, ``"edge-encoder/1"``) up to
+float32 rounding; the two are different files with different sha256, so an
+index records which one encoded it.
 
 :func:`save_model` writes the ``.onnx`` and its sha256 manifest
 (:mod:`edge.graphs.artifact`).  Building needs the ``onnx`` package.
@@ -39,9 +51,12 @@ from pathlib import Path
 from edge.descriptors import canonical_method, temporal_pad_for
 from edge.encodings import ENCODINGS, SCORING
 from edge.errors import ConfigError, ModelError
+from edge.graphs import ring_build
 from edge.graphs.encoders import encoder_model
 
 FORMAT = "edge-encoder/1"
+#: The format of ring models (two halves in one graph, :mod:`edge.graphs.ring_build`).
+RING_FORMAT = "edge-encoder/2"
 
 
 def descriptor_graph(method: str, **params):
@@ -82,7 +97,8 @@ def _io_shapes(desc) -> tuple[list, list]:
 
 
 def build_model(method: str, encoding: str, vocabulary=None, params: dict | None = None,
-                count_zero: bool = False, descriptor=None, temporal_pad: str | None = None):
+                count_zero: bool = False, descriptor=None, temporal_pad: str | None = None,
+                ring: bool = True):
     """One ``onnx.ModelProto`` mapping ``frames (WINDOW, 117, 208, 3) uint8`` to ``encoding (E,)``.
 
     Parameters
@@ -98,6 +114,8 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
     temporal_pad : ``"replicate"`` or ``"symmetric"``; default the method module's
         ``TEMPORAL_PAD`` (:func:`edge.descriptors.temporal_pad_for`).  Irrelevant for a
         window of one frame.
+    ring : build a ring model when the method has one (module docstring); ignored
+        with ``descriptor`` (a given whole-window graph).
     """
     from onnx import compose
 
@@ -147,10 +165,16 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
     enc = compose.add_prefix(enc, "enc/", rename_inputs=False, rename_outputs=False)
     if opset < 16:
         raise ModelError(f"the {method} descriptor graph uses opset {opset}; edge encoders need >= 16")
-    model = compose.merge_models(desc, enc, io_map=[("descriptors", "descriptors")])
+    halves = ring_build.parts(method, **params) if ring and descriptor is None else None
+    if halves is not None:
+        model, ring_info = ring_build.ring_model(*halves, enc)
+        in_shape = _dims(model.graph.input[0])
+        in_shape[0] = ring_info["span"]
+    else:
+        model = compose.merge_models(desc, enc, io_map=[("descriptors", "descriptors")])
     e = int(enc.graph.output[0].type.tensor_type.shape.dim[0].dim_value)
     meta = {
-        "edge.format": FORMAT,
+        "edge.format": FORMAT if halves is None else RING_FORMAT,
         "edge.method": method,
         "edge.encoding": encoding,
         "edge.scoring": SCORING[encoding],
@@ -167,6 +191,8 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
         "edge.input_shape": json.dumps(in_shape),
         "edge.software_version": __version__,
     }
+    if halves is not None:
+        meta["edge.ring"] = ring_build.ring_meta(ring_info)
     return finish_model(model, meta, f"edge_{method}_{encoding}",
                         f"edge {method} descriptors with {encoding} encoding "
                         f"({SCORING[encoding]} scoring)")

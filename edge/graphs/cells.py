@@ -8,7 +8,9 @@ stand-alone model ``descriptors (N, D) float32 -> encoding (K,) float32``
 encoding (K,) float32``, metadata ``edge.encoding`` = :data:`ENCODING`,
 ``edge.scoring`` = ``"chi2"`` and ``edge.tree`` = ``{"kind": "cells",
 "sizes": [C, largest cell]}``), so :func:`edge.graphs.runtime.load_encoder`,
-the index and the live pipeline take it as they take an HA model.
+the index and the live pipeline take it as they take an HA model.  A
+space-time method's model is a ring model, as :func:`edge.graphs.build.build_model`
+makes it (:mod:`edge.graphs.ring_build`).
 
 :func:`build_cells_model` checks what a user gives (``edge graph build
 --method M --encoding ha --cells CELLS.npz [--vocab V.npz]``).  The cells
@@ -160,17 +162,23 @@ def _join(method: str, cells, count_zero: bool, temporal_pad: str | None, descri
     """The descriptor graph of ``method`` (cells' parameters) followed by the cells stage."""
     from onnx import compose
 
+    from edge.graphs import ring_build
     from edge.graphs.build import build_model, descriptor_graph, finish_model
 
     desc = descriptor if descriptor is not None else descriptor_graph(method, **cells.params)
+    # a space-time method becomes a ring model, as build_model makes it
+    halves = ring_build.parts(method, **cells.params) if descriptor is None else None
     # The flat model gives the checks and the metadata; its HA stage is then replaced
     # by the cells'.
-    flat = build_model(method, "ha", cells.vocabulary, count_zero=count_zero, descriptor=desc,
-                       temporal_pad=temporal_pad)
+    flat = build_model(method, "ha", cells.vocabulary, count_zero=count_zero,
+                       descriptor=None if halves else desc, temporal_pad=temporal_pad)
     opset = next((o.version for o in desc.opset_import if o.domain in ("", "ai.onnx")), 17)
     enc = cells_model(cells, count_zero, opset=opset, prefix="enc/")
     enc.ir_version = desc.ir_version
-    model = compose.merge_models(desc, enc, io_map=[("descriptors", "descriptors")])
+    if halves is not None:
+        model, _ = ring_build.ring_model(*halves, enc)
+    else:
+        model = compose.merge_models(desc, enc, io_map=[("descriptors", "descriptors")])
     meta = {p.key: p.value for p in flat.metadata_props}
     meta["edge.encoding"] = ENCODING
     meta["edge.scoring"] = SCORING

@@ -212,7 +212,7 @@ class Plan(NamedTuple):
 
 
 def start(ref, height: int, width: int, *, border: int, stride: int, lobe_form: str,
-          filter_radius: int):
+          filter_radius: int, window: int | None = None):
     """The beginning of the graph of the lobe-pooled method module ``ref``.
 
     Returns ``(g, x, plan)``: a :class:`~edge.graphs.builder.GraphBuilder`
@@ -220,7 +220,9 @@ def start(ref, height: int, width: int, *, border: int, stride: int, lobe_form: 
     their grey levels ``(WINDOW, plan.h + 2 r, plan.w + 2 r)`` on the span
     the grid's pooling needs, widened by the filter's reach ``r =
     filter_radius`` and folded symmetrically past the frame; and the
-    :class:`Plan`.
+    :class:`Plan`.  ``window`` frames instead of ``ref.WINDOW`` make the
+    input of a part of the window (the per-frame half of a ring model,
+    :mod:`edge.graphs.ring_build`).
     """
     from onnx import TensorProto
 
@@ -231,8 +233,9 @@ def start(ref, height: int, width: int, *, border: int, stride: int, lobe_form: 
     in_rows, chan_rows = axis_plan(height, border, stride, LOBE_SIZE // 2, filter_radius)
     in_cols, chan_cols = axis_plan(width, border, stride, LOBE_SIZE // 2, filter_radius)
     g = GraphBuilder(ref.NAME)
-    frames = g.input("frames", TensorProto.UINT8, [ref.WINDOW, height, width, 3])
-    x = grey(g, frames)  # (WINDOW, H, W)
+    n = ref.WINDOW if window is None else int(window)
+    frames = g.input("frames", TensorProto.UINT8, [n, height, width, 3])
+    x = grey(g, frames)  # (n, H, W)
     x = take(g, take(g, x, 1, in_rows), 2, in_cols)
     plan = Plan(grid, lobes, chan_rows, chan_cols,
                 len(in_rows) - 2 * filter_radius, len(in_cols) - 2 * filter_radius)

@@ -80,7 +80,7 @@ def make_session(path_or_bytes, threads: int = 1, optimisation: str = "all", war
         session = ort.InferenceSession(source, so, providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnxruntime raises its own exception types
         raise ModelError(f"onnxruntime cannot load model {name}: {exc}") from None
-    if warmup:
+    if warmup and session.get_inputs():  # a ring model's inputs all have defaults: its Encoder warms it
         feeds = {}
         for arg in session.get_inputs():
             shape = [d if isinstance(d, int) and d > 0 else 1 for d in arg.shape]
@@ -110,6 +110,7 @@ def _parse_meta(raw: dict, name: str) -> dict:
             "count_zero": raw.get("edge.count_zero", "false") == "true",
             "temporal_pad": raw.get("edge.temporal_pad", "replicate"),
             "software_version": raw.get("edge.software_version"),
+            "ring": json.loads(raw["edge.ring"]) if "edge.ring" in raw else None,
         }
     except (KeyError, ValueError) as exc:
         raise ModelError(f"{name} has incomplete or malformed edge metadata ({exc}); rebuild it") from None
@@ -123,13 +124,20 @@ class Encoder:
     meta : dict of the graph's edge metadata (method, encoding, scoring,
         window, dim, descriptor_dim, words, params, vocabulary provenance, ...).
     path : the model file, or None when made from bytes.
+
+    A *ring* model (``meta["ring"]`` not None, :mod:`edge.graphs.ring_build`)
+    has two halves: :meth:`channels` (one window position's channel map) and
+    :meth:`encode_ring` (the encoding from a ring of maps); :meth:`encode` of a
+    whole window runs both, and :class:`edge.graphs.stream.StreamEncoder`
+    keeps the ring so that each frame's maps are computed once.
     """
 
     def __init__(self, session, meta: dict, path: Path | None = None) -> None:
         self.session = session
         self.meta = meta
         self.path = path
-        self._input = session.get_inputs()[0].name
+        self.ring = meta.get("ring")
+        self._input = "frames" if self.ring else session.get_inputs()[0].name
         self._shape = (self.window, *THUMB_SHAPE)
 
     method = property(lambda self: self.meta["method"], doc="descriptor method name")
@@ -161,7 +169,28 @@ class Encoder:
                 f"{self.method} encoder takes frames of shape {self._shape} uint8, got "
                 f"{frames.shape} {frames.dtype}; make thumbnails with edge.frames.to_thumbnail"
             )
+        if self.ring:
+            from edge.graphs.ring import ChannelRing
+
+            return ChannelRing(self).encode(range(self.window), lambda i: frames[i])
         return self.session.run(None, {self._input: np.ascontiguousarray(frames)})[0]
+
+    def channels(self, frames: np.ndarray) -> np.ndarray:
+        """A ring model's per-frame half: ``(F, 117, 208, 3) uint8`` -> ``(C, h, w) float32``.
+
+        ``F = ring["span"]`` consecutive window frames ``j .. j + F - 1`` give the
+        channel map of window position ``j`` (:mod:`edge.graphs.ring_build`).
+        """
+        return self.session.run(["channels"], {"frames": np.ascontiguousarray(frames)})[0]
+
+    def encode_ring(self, ring: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        """A ring model's window half: ``ring (S, C, h, w)``, one-hot ``slots (R, S)`` -> ``(E,)``."""
+        return self.session.run(["encoding"], {"ring": ring, "slots": slots})[0]
+
+    def warm(self) -> None:
+        """Run a ring model's two halves once on zeros (the first real frame is not slow)."""
+        if self.ring:
+            self.encode(np.zeros(self._shape, np.uint8))
 
     def __repr__(self) -> str:
         return (f"Encoder({self.method}/{self.encoding}, window={self.window}, dim={self.dim}, "
@@ -182,10 +211,15 @@ def load_encoder(path, threads: int = 1, optimisation: str = "all", warmup: bool
     if raw != manifest.get("metadata"):
         raise ModelError(f"{path}: the model's metadata differs from its manifest's; rebuild it")
     meta = _parse_meta(raw, str(path))
-    out = session.get_outputs()
-    if [o.name for o in out] != ["encoding"]:
-        raise ModelError(f"{path}: an encoder has one output 'encoding', found {[o.name for o in out]}")
-    return Encoder(session, meta, path)
+    names = [o.name for o in session.get_outputs()]
+    want = ["channels", "encoding"] if meta["ring"] else ["encoding"]
+    if names != want:
+        raise ModelError(f"{path}: an encoder{' ring' if meta['ring'] else ''} has outputs "
+                         f"{want}, found {names}; rebuild it with 'edge graph build'")
+    encoder = Encoder(session, meta, path)
+    if warmup:
+        encoder.warm()
+    return encoder
 
 
 def __getattr__(name: str):

@@ -12,6 +12,13 @@ gives exactly ``N`` encodings, the same online (:class:`StreamEncoder`) and
 offline (:func:`encode_frames`, :func:`encode_pass`).  For spatial methods
 (``W = 1``) every frame is encoded alone.
 
+With a ring model (an encoder whose ``ring`` is not None, built by
+:mod:`edge.graphs.ring_build`) the three keep a :class:`edge.graphs.ring.ChannelRing`:
+each window position's channel map is computed once, when its last frame
+has arrived, and reused by the next windows (ST_GABOR: one 9-frame map a
+frame instead of eleven); the encodings are the whole-window model's up to
+float32 rounding, at the ends of a stream too.
+
 Only NumPy and the standard library: this runs on the device.
 """
 
@@ -24,6 +31,7 @@ import numpy as np
 from edge.descriptors.temporal import window_indices
 from edge.errors import InputDataError
 from edge.frames import THUMB_SHAPE
+from edge.graphs.ring import ChannelRing
 from edge.progress import progress
 
 __all__ = ["StreamEncoder", "encode_frames", "encode_pass", "window_indices"]
@@ -31,6 +39,11 @@ __all__ = ["StreamEncoder", "encode_frames", "encode_pass", "window_indices"]
 
 def _pad(encoder) -> str:
     return getattr(encoder, "temporal_pad", "replicate")
+
+
+def _ring(encoder) -> ChannelRing | None:
+    """A fresh ring for a ring encoder, None for any other."""
+    return ChannelRing(encoder) if getattr(encoder, "ring", None) else None
 
 
 def _check_thumbnail(frame) -> np.ndarray:
@@ -69,10 +82,13 @@ class StreamEncoder:
         self._before = self.window // 2
         self._after = self.window - 1 - self._before
         self.mode = _pad(encoder)
+        self.ring = _ring(encoder)
         self.reset()
 
     def reset(self) -> None:
         """Forget the stream: the next pushed frame is frame 0."""
+        if self.ring is not None:
+            self.ring.reset()
         self._buffer: deque = deque(maxlen=self.window)
         self._count = 0  # frames pushed
         self._next = 0  # next frame index to encode
@@ -85,6 +101,8 @@ class StreamEncoder:
     def _encode(self, centre: int) -> tuple[int, np.ndarray]:
         first = self._count - len(self._buffer)  # index of the oldest buffered frame
         idx = window_indices(self._count, centre, self.window, self.mode)
+        if self.ring is not None:
+            return centre, self.ring.encode(idx, lambda i: self._buffer[i - first])
         frames = np.stack([self._buffer[i - first] for i in idx])
         return centre, self.encoder.encode(frames)
 
@@ -130,8 +148,10 @@ def encode_frames(encoder, thumbnails, show_progress: bool = True, desc: str = "
     items = range(n)
     if show_progress:
         items = progress(items, total=n, desc=desc, unit="frame")
+    ring = _ring(encoder)
     for i in items:
-        out[i] = encoder.encode(thumbs[window_indices(n, i, encoder.window, mode)])
+        idx = window_indices(n, i, encoder.window, mode)
+        out[i] = encoder.encode(thumbs[idx]) if ring is None else ring.encode(idx, thumbs.__getitem__)
     return out
 
 
@@ -148,6 +168,7 @@ def encode_pass(encoder, reader, chunk: int = 256, show_progress: bool = True) -
     n, mode = len(reader), _pad(encoder)
     out = np.empty((n, encoder.dim), dtype=np.float32)
     label = str(reader.meta.get("pass_id", "pass")) if hasattr(reader, "meta") else "pass"
+    ring = _ring(encoder)
     starts = range(0, n, chunk)
     if show_progress:
         starts = progress(starts, total=len(starts), desc=f"encoding {label}", unit="chunk")
@@ -158,5 +179,8 @@ def encode_pass(encoder, reader, chunk: int = 256, show_progress: bool = True) -
         hi = max(int(w.max()) for w in windows)
         thumbs = reader.thumbnails(np.arange(lo, hi + 1))
         for i, w in zip(range(start, stop), windows, strict=True):
-            out[i] = encoder.encode(thumbs[w - lo])
+            if ring is None:
+                out[i] = encoder.encode(thumbs[w - lo])
+            else:
+                out[i] = ring.encode(w, lambda j, thumbs=thumbs, lo=lo: thumbs[j - lo])
     return out
