@@ -62,9 +62,10 @@ evaluate-full: $(STAMP)
 ## and index built here and compares them with the same replay on this machine (docs/DEVICE.md).
 ## Needs root, binfmt_misc, qemu-user-static and debootstrap (installed with apt when missing);
 ## roots are cached in $(WORK)/pi-check/roots.   Cut down: make pi-check SUITES=bookworm FRAMES=5
+## The emulated CPU is a Pi 4's Cortex-A72; a Pi 5's: make pi-check CPU=cortex-a76
 pi-check: $(STAMP)
 	PYTHONPATH=tools $(BIN)/python -m pi_check --work $(WORK)/pi-check \
-	  $(if $(SUITES),--suites $(SUITES)) $(if $(FRAMES),--frames $(FRAMES))
+	  $(if $(SUITES),--suites $(SUITES)) $(if $(FRAMES),--frames $(FRAMES)) $(if $(CPU),--cpu $(CPU))
 
 ## On the Pi, from this checkout: user edge, /opt/edge/venv, udev rules, /etc/edge, systemd units.
 install-device:

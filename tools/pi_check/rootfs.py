@@ -16,6 +16,7 @@ nothing stays mounted on the host when it ends (or is killed).  The host's
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import time
@@ -27,6 +28,11 @@ MIRROR = "http://deb.debian.org/debian"
 #: What every root gets: edge's install (python3-venv), TLS for PyPI, systemd for
 #: systemd-analyze verify, passwd for the installer's useradd.
 PACKAGES = ("python3", "python3-venv", "ca-certificates", "systemd", "passwd")
+#: The CPU qemu emulates (``QEMU_CPU``): a Raspberry Pi 4's Cortex-A72 by default, so NumPy's
+#: OpenBLAS and onnxruntime pick the kernels a Pi runs.  qemu's default ("max") CPU offers SVE,
+#: which no Pi has, and OpenBLAS's SVE kernels there gave NaNs and non-converging SVDs.
+#: ``cortex-a76`` is a Pi 5, ``cortex-a53`` a Pi 3 or Zero 2 W.
+DEFAULT_CPU = "cortex-a72"
 #: The suites checked, with the Python each ships.
 SUITES = {"bookworm": "3.11", "trixie": "3.13"}
 PATH = "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin"
@@ -39,9 +45,11 @@ ROOT_CA = "/etc/pi-check/host-ca-certificates.crt"
 class Root:
     """One Debian arm64 root under ``roots``."""
 
-    def __init__(self, roots: Path, suite: str, mirror: str = MIRROR) -> None:
+    def __init__(self, roots: Path, suite: str, mirror: str = MIRROR,
+                 cpu: str = DEFAULT_CPU) -> None:
         self.suite = suite
         self.mirror = mirror
+        self.cpu = cpu
         self.path = (roots / suite).resolve()
         self.stamp = roots / f"{suite}.json"
 
@@ -93,7 +101,7 @@ class Root:
         tls = {}
         if HOST_CA.exists():
             tls = {"PIP_CERT": ROOT_CA, "SSL_CERT_FILE": ROOT_CA, "REQUESTS_CA_BUNDLE": ROOT_CA}
-        inner_env = {**tls, "PATH": PATH, "HOME": "/root", "LANG": "C.UTF-8", "TERM": "dumb",
+        inner_env = {**tls, "QEMU_CPU": self.cpu, "PATH": PATH, "HOME": "/root", "LANG": "C.UTF-8", "TERM": "dumb",
                      "PYTHONDONTWRITEBYTECODE": "1", "PIP_DISABLE_PIP_VERSION_CHECK": "1",
                      "PIP_ROOT_USER_ACTION": "ignore", **(env or {})}
         script = ('set -e; r="$1"; shift; mount -t proc proc "$r/proc"; '
@@ -102,7 +110,7 @@ class Root:
                "pi-check", str(self.path), "/usr/bin/env", "-i",
                *(f"{k}={v}" for k, v in inner_env.items()),
                "/bin/sh", "-c", 'cd "$0" && exec "$@"', cwd, *argv]
-        code = stream(cmd, log, echo=echo, timeout=timeout)
+        code = stream(cmd, log, echo=echo, timeout=timeout, env={"QEMU_CPU": self.cpu})
         if code != 0 and check:
             raise PiCheckError(f"{check} ({self.suite}: '{' '.join(argv)}' exited {code}: "
                                f"{_tail(log)}; log {log})")
@@ -124,16 +132,19 @@ class Root:
         return self.path / path.lstrip("/")
 
 
-def stream(cmd: list[str], log: Path, echo=None, timeout: float | None = None) -> int:
-    """Run ``cmd``, appending its output to ``log``; lines for which ``echo(line)`` holds
-    (or every line, for ``echo=True``) are printed too.  The exit status."""
+def stream(cmd: list[str], log: Path, echo=None, timeout: float | None = None,
+           env: dict | None = None) -> int:
+    """Run ``cmd`` (with ``env`` added to this process's environment), appending its output
+    to ``log``; lines for which ``echo(line)`` holds (or every line, for ``echo=True``) are
+    printed too.  The exit status."""
     log.parent.mkdir(parents=True, exist_ok=True)
     deadline = time.monotonic() + timeout if timeout else None
     with log.open("a") as out:
         out.write(f"\n$ {' '.join(cmd)}\n")
         out.flush()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                errors="replace", bufsize=1)
+                                errors="replace", bufsize=1,
+                                env={**os.environ, **env} if env else None)
         assert proc.stdout is not None
         for line in proc.stdout:
             out.write(line)

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from pi_check import host
-from pi_check.rootfs import SUITES
+from pi_check.rootfs import DEFAULT_CPU, SUITES
 from pi_check.steps import PiCheckError, fail, one_line, say, step
 
 CHECKOUT = Path(__file__).resolve().parent.parent.parent
@@ -41,6 +41,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--frames", type=int, default=20,
                         help="frames of the held-out pass to replay (default 20; about 5 s each "
                              "under emulation)")
+    parser.add_argument("--cpu", default=DEFAULT_CPU,
+                        help=f"the CPU qemu emulates (default {DEFAULT_CPU}, a Raspberry Pi 4; "
+                             "cortex-a76 is a Pi 5, cortex-a53 a Pi 3)")
     parser.add_argument("--rebuild", action="store_true", help="make the roots again")
     args = parser.parse_args(argv)
     args.suites = [s.strip() for s in args.suites.split(",") if s.strip()]
@@ -69,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     logs.mkdir(parents=True, exist_ok=True)
     timings: dict = {}
     results: dict = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                     "frames": args.frames, "suites": {}, "timings_s": timings}
+                     "frames": args.frames, "cpu": args.cpu, "suites": {}, "timings_s": timings}
 
     with step("host: root, binfmt_misc, qemu-user-static, debootstrap", timings) as out:
         out.extend(host.prepare())
@@ -100,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     for suite in args.suites:
         try:
             results["suites"][suite] = check_suite(suite, roots, logs, CHECKOUT, fix, host_replay,
-                                                   args.frames, timings)
+                                                   args.frames, timings, args.cpu)
             results["suites"][suite]["ok"] = True
         except PiCheckError as exc:
             failed.append(suite)
@@ -132,7 +135,7 @@ def summary(results: dict) -> None:
             print(f"  {suite}: FAILED: {one_line(r.get('error', ''))}")
             continue
         rp, t = r["replay"], r["tests"]
-        print(f"  {suite} ({r['os']}, Python {r['python']}, root {r['root']}): "
+        print(f"  {suite} ({r['os']}, Python {r['python']}, {r['cpu']}, root {r['root']}): "
               f"units {r['units']['where']}, clean; device tests {t['passed']} passed, "
               f"{t['skipped']} skipped in {t['seconds']:.0f} s; replay of {rp['frames']} frames: "
               f"best match identical on {rp['same_best_match_frames']}/{rp['frames']}, "

@@ -47,10 +47,11 @@ def device_test_files(checkout: Path) -> list[str]:
 
 
 def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, host_replay: Path,
-                frames: int, timings: dict) -> dict:
-    """Run every step in the root of ``suite``; what each found (a JSON-ready dict)."""
-    root = Root(roots, suite)
-    result: dict = {"suite": suite}
+                frames: int, timings: dict, cpu: str) -> dict:
+    """Run every step in the root of ``suite`` on the emulated ``cpu``; what each found (a
+    JSON-ready dict)."""
+    root = Root(roots, suite, cpu=cpu)
+    result: dict = {"suite": suite, "cpu": cpu}
     log = logs / f"{suite}.log"
     log.unlink(missing_ok=True)
 
