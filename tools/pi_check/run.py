@@ -107,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
             results["suites"][suite]["ok"] = True
         except PiCheckError as exc:
             failed.append(suite)
-            results["suites"][suite] = {"suite": suite, "ok": False, "error": str(exc)}
+            found = getattr(exc, "result", None) or {"suite": suite}
+            results["suites"][suite] = {**found, "ok": False, "error": str(exc)}
             fail(f"{suite}: {exc}")
         write(work, results, start)
 
@@ -131,13 +132,16 @@ def summary(results: dict) -> None:
     print()
     say(f"pi-check finished in {results['wall_s']:.0f} s; results in results.json")
     for suite, r in results["suites"].items():
-        if not r.get("ok"):
+        if "replay" not in r:
             print(f"  {suite}: FAILED: {one_line(r.get('error', ''))}")
             continue
+        if not r.get("ok"):
+            print(f"  {suite}: FAILED: {one_line(r.get('error', ''))}")
         rp, t = r["replay"], r["tests"]
         print(f"  {suite} ({r['os']}, Python {r['python']}, {r['cpu']}, root {r['root']}): "
               f"units {r['units']['where']}, clean; device tests {t['passed']} passed, "
-              f"{t['skipped']} skipped in {t['seconds']:.0f} s; replay of {rp['frames']} frames: "
+              f"{t['failed'] + t['errors']} failed, {t['skipped']} skipped in {t['seconds']:.0f} s; "
+              f"replay of {rp['frames']} frames: "
               f"best match identical on {rp['same_best_match_frames']}/{rp['frames']}, "
               f"encodings max abs diff {rp['encodings_max_abs_diff']:.3g} (descriptors "
               f"{rp.get('descriptors_max_abs_diff', float('nan')):.3g}), filtered position "

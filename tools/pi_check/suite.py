@@ -125,9 +125,8 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
         t = result["tests"]
         out.append(f"{t['passed']} passed, {t['failed']} failed, {t['errors']} errors, "
                    f"{t['skipped']} skipped of {t['files']} files")
-        if t["failed"] or t["errors"]:
-            raise PiCheckError(f"{t['failed'] + t['errors']} device tests failed in {suite} "
-                               f"({', '.join(t['failures'][:3])}); see {log}")
+    # a failed test is reported after the replay, which still runs
+    failed_tests = result["tests"]["failed"] + result["tests"]["errors"]
 
     with step(f"{suite}: replay of {frames} frames of {fixture.pass_path.stem} "
               "(host's model and index)", timings) as out:
@@ -157,7 +156,22 @@ def check_suite(suite: str, roots: Path, logs: Path, checkout: Path, fixture, ho
                    f"encodings max abs diff {r['encodings_max_abs_diff']:.3g}, descriptors "
                    f"{r.get('descriptors_max_abs_diff', float('nan')):.3g}, "
                    f"{r['device_seconds_per_frame']:.1f} s a frame emulated")
+    if failed_tests:
+        raise SuiteFailed(f"{failed_tests} device tests failed in {suite} "
+                          f"({', '.join(result['tests']['failures'][:3])}); see {log}", result)
+    if not result["replay"].get("identical_best_matches"):
+        raise SuiteFailed(f"the replay in {suite} differs from the host's on "
+                          f"{r['frames'] - r['same_best_match_frames']} of {r['frames']} frames' "
+                          f"best matches; see {keep}", result)
     return result
+
+
+class SuiteFailed(PiCheckError):
+    """A suite that ran to its end with a failure; ``result`` holds everything it found."""
+
+    def __init__(self, message: str, result: dict) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 def quiet_cpuinfo(line: str) -> bool:
