@@ -111,3 +111,11 @@ def test_unknown_suites_are_refused(capsys):
         parse(["--suites", "buster"])
     assert "unknown suite 'buster'" in capsys.readouterr().err
     assert parse(["--suites", "trixie", "--frames", "5"]).suites == ["trixie"]
+
+
+def test_without_root_it_says_to_use_sudo(monkeypatch):
+    from pi_check import host
+
+    monkeypatch.setattr(host.os, "geteuid", lambda: 1000)
+    with pytest.raises(steps.PiCheckError, match="sudo make pi-check"):
+        host.prepare()
