@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 
 import numpy as np
@@ -133,7 +134,9 @@ def test_quick_check_failure_names_the_file_and_the_damage(tmp_path):
     with pytest.raises(IndexStoreError) as exc:
         open_index(path)
     msg = str(exc.value)
-    assert "site.sqlite is damaged (quick_check:" in msg and "tree page" in msg
+    # SQLite's own words: "... tree page 16 ..." (3.40), "Tree 16 page 16 cell 198" (3.46)
+    assert "site.sqlite is damaged (quick_check:" in msg
+    assert re.search(r"tree (\d+ )?page", msg, re.IGNORECASE), msg
     assert "more" in msg and len(msg) < 400
 
 
