@@ -96,6 +96,18 @@ def test_walks_of_the_site_grow_it_and_foreign_walks_are_refused(site, tmp_path,
     assert "6 pass fingerprint(s) checked" in capsys.readouterr().out
 
 
+def test_another_walk_of_the_same_name_is_refused(site, tmp_path, capsys):
+    index = tmp_path / "site.sqlite"
+    shutil.copy(site["index"], index)
+    assert _grow(site, index, site["walks"] / "W7.pass") == 0
+    again = tmp_path / "again" / "W7.pass"
+    _walk(again, strip(13.0, 5), 21, 0.75)
+    before = dump(index)
+    assert _grow(site, index, again) == 0
+    assert "from another walk of the same name" in capsys.readouterr().out
+    assert dump(index) == before
+
+
 def test_an_unfinished_walk_is_refused_with_what_to_do(site, tmp_path, capsys):
     from edge.passes import PassWriter
 

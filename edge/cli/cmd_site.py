@@ -101,9 +101,12 @@ def run_grow(args) -> int:
     results = grow_site(args.index, args.model, walks, policy, dry_run=args.dry_run,
                         threads=args.threads, log=sys.stderr)
     for r in results:
+        added = r.status in ("grown", "would grow")
         for s in r.stretches:
-            mark = "kept   " if s.accepted else "refused"
-            print(f"{r.pass_id}  frames {s.first}-{s.last}  route {s.route}  {mark}  {s.reason}")
+            kept = s.accepted and added
+            why = s.reason if kept or not s.accepted else r.reason   # a walk refused whole
+            print(f"{r.pass_id}  frames {s.first}-{s.last}  route {s.route}  "
+                  f"{'kept   ' if kept else 'refused'}  {why}")
         if not r.stretches:
             print(f"{r.pass_id}  {r.status}: {r.reason}")
         if args.report:

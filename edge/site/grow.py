@@ -139,8 +139,12 @@ def grow_site(index_path: str | Path, model_path: str | Path, walks: list[str | 
         stretches = judge(placement, policy)
         accepted = [s for s in stretches if s.accepted]
         result = WalkResult(walk, walk_id, "refused", stretches, placement=placement)
+        taken = _taken_ids(index_path, [grown_id(walk_id, s) for s in accepted])
         if not accepted:
             result.reason = "; ".join(sorted({s.reason for s in stretches}))
+        elif taken:
+            result.reason = (f"the index already holds {', '.join(taken)} from another walk of "
+                             f"the same name; give this walk another pass_id (another name)")
         elif dry_run:
             result.status = "would grow"
             result.added = [grown_id(walk_id, s) for s in accepted]
@@ -154,6 +158,14 @@ def grow_site(index_path: str | Path, model_path: str | Path, walks: list[str | 
                   + (f": {result.reason}" if result.reason else ""))
         results.append(result)
     return results
+
+
+def _taken_ids(index_path: Path, ids: list[str]) -> list[str]:
+    """Which of ``ids`` the index holds already (a walk of the same name grown before)."""
+    from edge.index.store import open_index
+
+    with open_index(index_path) as ix:
+        return [i for i in ids if ix.pass_row(i) is not None]
 
 
 def _add_stretches(index_path: Path, placement, accepted: list[Stretch], walk_id: str,
