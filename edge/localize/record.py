@@ -66,7 +66,7 @@ class WalkRecorder:
         from edge.passes import PassWriter
 
         self.path = walk_path(target)
-        if self.path.exists() and any(self.path.iterdir()):
+        if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise ConfigError(f"--record {self.path}: it exists already and is not empty; "
                               "choose a new pass name or a folder for the walks")
         meta = {"route": "unplaced", "pass_id": self.path.stem, "device_profile": device_profile,
