@@ -161,6 +161,23 @@ def test_grown_passes_weigh_less_in_the_filter(site, tmp_path):
     assert grown.any() and np.all(weights[grown] == 0.8) and np.all(weights[~grown] == 1.0)
     flat = Localizer.from_index(index, site["models"]["ha"], grown_weight=None)
     assert flat.filter._weights is None
+    # frame by frame, a grown row answers only by a margin over the surveyed rows
+    from edge.passes import open_pass
+
+    with open_pass(site["walks"] / "W8.pass") as r:
+        thumbs = r.thumbnails(np.arange(len(r)))
+    answers = {}
+    for weight in (None, 1e-6):
+        single = Localizer.from_index(index, site["models"]["ha"], use_filter=False,
+                                      grown_weight=weight)
+        answers[weight] = [e.position_m for i, t in enumerate(thumbs)
+                           for e in single.push(t, float(i))]
+        rows = single.matcher.db.pass_ids
+    assert len(answers[None]) == len(thumbs)
+    positions = single.matcher.db.positions
+    surveyed = {float(x) for x, p in zip(positions, rows, strict=True) if not p.startswith("W7+")}
+    assert set(answers[1e-6]) <= surveyed            # never a grown row when it weighs nothing
+    assert not set(answers[None]) <= surveyed        # unweighted, grown rows do answer
 
 
 def test_localize_record_keeps_the_walk_and_its_estimates(site, tmp_path, capsys):

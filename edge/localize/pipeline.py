@@ -31,8 +31,11 @@ from edge.errors import IndexStoreError
 from edge.index.query import Matcher
 from edge.localize.filter import FilterConfig, GridFilter
 
-#: The filter's weight on rows of grown passes against surveyed ones (docs/SITE.md).
+#: The weight on rows of grown passes against surveyed ones (docs/SITE.md): the filter's
+#: likelihoods, and the single-frame query's scores (a shift of ``log(w) / sharpness`` of
+#: the spread, with the query's own sharpness :data:`SINGLE_FRAME_SHARPNESS`).
 GROWN_WEIGHT = 0.8
+SINGLE_FRAME_SHARPNESS = 8.0
 
 
 @dataclass(frozen=True)
@@ -98,7 +101,8 @@ class Localizer:
     filter_config : :class:`FilterConfig` of the filter.
     route : restrict queries to one route (``None``: which route am I on?).
     k : matches kept per query.
-    row_weights : ``(N,)`` the filter's weight on each row's likelihood (``None``: all 1).
+    row_weights : ``(N,)`` each row's weight in (0, 1] (``None``: all 1): on the filter's
+        likelihoods, and on the single-frame answer among the ``k`` best matches.
     """
 
     def __init__(self, encoder, matcher: Matcher, use_filter: bool = True,
@@ -113,6 +117,9 @@ class Localizer:
         self.stream = StreamEncoder(encoder)
         self.filter = GridFilter(matcher.db.routes, matcher.db.positions, filter_config,
                                  row_weights=row_weights) if use_filter else None
+        # a grown row answers a single-frame query only by a margin (docs/SITE.md)
+        self._log_weights = None if row_weights is None or np.all(np.asarray(row_weights) == 1) \
+            else np.log(np.asarray(row_weights, np.float64))
         self._times: dict[int, tuple[float, float, float | None]] = {}
         self._pushed = 0
         self._last_t: float | None = None
@@ -138,9 +145,9 @@ class Localizer:
         histogram model from the index's rows sidecar (:mod:`edge.index.sidecar`;
         only the catalog's tables are read from SQLite while it is sound); ``False``
         or ``EDGE_INDEX_SIDECAR=off`` reads every row from SQLite.
-        ``grown_weight``: the filter's weight on the likelihood of rows of grown
-        passes (``edge site grow``, docs/SITE.md), in (0, 1]; ``None`` or 1
-        weighs them as surveyed ones.
+        ``grown_weight``: the weight of rows of grown passes (``edge site grow``,
+        docs/SITE.md) in (0, 1], on the filter's likelihoods and on the
+        single-frame answer; ``None`` or 1 weighs them as surveyed ones.
         """
         from edge.graphs.runtime import load_encoder
         from edge.index.build import model_sha256
@@ -165,7 +172,7 @@ class Localizer:
             db = ix.load_encodings(sha, routes=[route] if route else None,
                                    exclude_passes=list(exclude_passes), sidecar=sidecar)
             weights = None
-            if grown_weight is not None and use_filter:
+            if grown_weight is not None:
                 from edge.index.provenance import grown_passes
 
                 grown = set(grown_passes(ix))
@@ -213,6 +220,25 @@ class Localizer:
         self._pushed = 0
         return out
 
+    def _weighted_best(self, res) -> int | None:
+        """Of the query's ``k`` best matches, the best once each row's score is shifted by
+        ``log(weight) / SINGLE_FRAME_SHARPNESS`` of the spread (best minus median score), as
+        the filter weighs likelihoods; ``None`` when nothing stands out."""
+        if not res.matches:
+            return None
+        s = np.asarray(res.scores, np.float64)
+        finite = s[np.isfinite(s)]
+        median = getattr(res, "reference", None)
+        median = float(np.median(finite)) if median is None and finite.size else median
+        if median is None:
+            return None
+        spread = float(res.matches[0].score) - float(median)
+        if not spread > 0:
+            return None
+        shifted = [m.score + self._log_weights[m.row] * (spread / SINGLE_FRAME_SHARPNESS)
+                   for m in res.matches]
+        return int(res.matches[int(np.argmax(shifted))].row)
+
     def _localize(self, index: int, encoding: np.ndarray) -> Estimate:
         t_mono, arrived, step_hz = self._times.pop(index)
         plan = getattr(self.matcher, "plan", None)  # a windowed matcher (edge.index.windowed)
@@ -227,6 +253,9 @@ class Localizer:
         speed = None
         if self.filter is None:
             route, pos, unc, conv = res.route, res.position_m, None, None
+            best = self._weighted_best(res) if self._log_weights is not None else None
+            if best is not None:
+                route, pos = str(self.matcher.db.routes[best]), float(self.matcher.db.positions[best])
         else:
             dt = None if self._last_t is None else max(0.0, t_mono - self._last_t)
             scores = res.scores
