@@ -32,6 +32,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from edge.config_values import scalar
 from edge.errors import ConfigError
 from edge.routes import NAME_MAX, check_name, route_name, route_number
 
@@ -224,35 +225,15 @@ CHOICES = {
 
 def _coerce(section: str, key: str, value, default):
     where = f"[{section}] {key}"
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} = {value!r}: expected true or false")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where} = {value!r}: expected an integer")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where} = {value!r}: expected a number")
-        try:
-            number = float(value)
-        except OverflowError:  # an integer too large for a float
-            number = math.inf
-        if not math.isfinite(number):
-            raise ConfigError(f"{where} = {value!r}: expected a finite number "
-                              "(not inf or nan; is the exponent a typo?)")
-        return number
     if isinstance(default, str):
         if key in PIN_KEYS:
             return check_pin(where, value)  # BCM numbers may be given bare
-        if not isinstance(value, str):
-            raise ConfigError(f"{where} = {value!r}: expected a string")
+        value = scalar(where, value, default)
         choices = CHOICES.get((section, key))
         if choices and value not in choices:
             raise ConfigError(f"{where} = {value!r}: expected one of {', '.join(choices)}")
         return value
-    raise ConfigError(f"{where}: unsupported type")  # pragma: no cover
+    return scalar(where, value, default)
 
 
 def from_dict(data: dict, source: str = "configuration") -> RecordConfig:

@@ -9,11 +9,11 @@ The defaults, and the trackers' reports they answer, are in ``docs/SPEECH.md``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from edge.config_values import scalar
 from edge.errors import ConfigError
 
 
@@ -100,23 +100,10 @@ RANGES = (
 
 
 def _coerce(where: str, value, default):
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} = {value!r}: expected true or false")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where} = {value!r}: expected an integer")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigError(f"{where} = {value!r}: expected a finite number")
-        return float(value)
-    if where.endswith(" pin") and isinstance(value, int) and not isinstance(value, bool):
-        value = str(value)
-    if not isinstance(value, str):
-        raise ConfigError(f"{where} = {value!r}: expected a string")
-    return value
+    if isinstance(default, str) and where.endswith(" pin") and isinstance(value, int) \
+            and not isinstance(value, bool):
+        value = str(value)  # BCM numbers may be given bare
+    return scalar(where, value, default)
 
 
 def from_dict(data: dict, source: str = "configuration") -> VoiceConfig:
