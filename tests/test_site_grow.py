@@ -119,6 +119,15 @@ def test_an_unfinished_walk_is_refused_with_what_to_do(site, tmp_path, capsys):
     shutil.copy(site["index"], index)
     assert _grow(site, index, walk) == 0
     assert "edge pass recover" in capsys.readouterr().out
+    # a walk whose database is damaged is refused by name; the others still grow
+    broken = tmp_path / "W_broken.pass"
+    shutil.copytree(site["walks"] / "W8.pass", broken)
+    (broken / "pass.sqlite").write_bytes(b"not a database" * 100)
+    before = dump(index)
+    assert _grow(site, index, broken, site["walks"] / "W7.pass") == 0
+    out = capsys.readouterr().out
+    assert "W_broken  refused" in out and "1 of 2 walk(s) added" in out
+    assert dump(index) != before
 
 
 def test_shrink_restores_the_index_exactly(site, tmp_path, capsys):

@@ -83,9 +83,12 @@ def _refusal_before_placing(path: Path, known: dict[str, str]) -> str | None:
     """Why a pass is not a walk to grow from (it has a wheel, or is in the index already)."""
     from edge.passes import open_pass, pass_fingerprint
 
-    with open_pass(path) as reader:
-        meta = reader.meta
-        fp = pass_fingerprint(reader) if reader.complete else None
+    try:
+        with open_pass(path) as reader:
+            meta = reader.meta
+            fp = pass_fingerprint(reader) if reader.complete else None
+    except PassError as exc:   # damaged or not a pass: this walk is refused, the others go on
+        return str(exc)
     if meta.get("gt_source") not in (None, "none") or meta.get("source") not in (LOCALIZED, None):
         return (f"it has its own ground truth ({meta.get('gt_source')}, source "
                 f"{meta.get('source')!r}): a surveyed pass joins the site with 'edge index add'")
