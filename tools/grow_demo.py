@@ -96,24 +96,12 @@ def _dark_source(path: Path, frames: int = 120, fps: float = 15.0) -> Path:
 
 
 def _vocab_and_model(args, train: list[Path]):
-    from edge.graphs.build import build_model, save_model
-    from edge.vocab import Vocabulary, train_vocabulary
+    from demo_models import current_model, current_vocabulary
 
-    vocab_path = args.work / f"vocab_sf_gabor_k{args.k}.npz"
-    ids = sorted(p.stem for p in train)
-    vocab = Vocabulary.load(vocab_path) if vocab_path.exists() else None
-    if vocab is None or sorted(vocab.trained_on or []) != ids or vocab.k != args.k:
-        vocab = train_vocabulary(train, "sf_gabor", k=args.k, seed=args.seed, frames_per_pass=130,
-                                 descriptors_per_frame=100, engine="graph")
-        vocab.save(vocab_path)
+    vocab, _ = current_vocabulary(args.work / f"vocab_sf_gabor_k{args.k}.npz", train, args.k,
+                                  args.seed)
     model = args.work / "model.onnx"
-    manifest = model.with_name(model.name + ".json")
-    current = None
-    if manifest.exists():
-        meta = json.loads(manifest.read_text()).get("metadata", {})
-        current = json.loads(meta.get("edge.vocabulary", "null"))
-    if current is None or current.get("words_sha256") != vocab.words_sha256():
-        save_model(build_model("sf_gabor", "ha", vocab), model)
+    if current_model(model, vocab):   # what the old model encoded goes
         (args.work / "surveyed.sqlite").unlink(missing_ok=True)
         shutil.rmtree(args.work / "walks", ignore_errors=True)
     return vocab, model

@@ -67,12 +67,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args) -> int:
     import numpy as np
+    from demo_models import current_model, current_vocabulary
 
-    from edge.graphs.build import build_model, save_model
     from edge.index.build import index_passes
     from edge.replay import format_table, plot_replays, replay
     from edge.synth import generate
-    from edge.vocab import Vocabulary, train_vocabulary
 
     start = time.perf_counter()
     work = args.work
@@ -96,31 +95,13 @@ def run(args) -> int:
     vocab_path = work / f"vocab_sf_gabor_k{args.k}.npz"
     ids = sorted(p.stem for p in train)
     t0 = step(f"vocabulary: SF_GABOR, K={args.k}, trained on {len(train)} passes (not {held.stem})")
-    vocab = None
-    if vocab_path.exists():
-        vocab = Vocabulary.load(vocab_path)
-        if sorted(vocab.trained_on or []) != ids or vocab.k != args.k:
-            vocab = None
-    if vocab is None:
-        vocab = train_vocabulary(train, "sf_gabor", k=args.k, seed=args.seed, frames_per_pass=130,
-                                 descriptors_per_frame=100, engine="graph")
-        vocab.save(vocab_path)
-        done(t0, f"trained, {vocab.sampling.get('n_samples')} descriptors ")
-    else:
-        done(t0, "reused ")
+    vocab, trained = current_vocabulary(vocab_path, train, args.k, args.seed)
+    done(t0, f"trained, {vocab.sampling.get('n_samples')} descriptors " if trained else "reused ")
 
     model = work / "model.onnx"
     t0 = step(f"graph: sf_gabor + HA-{args.k} -> {model}")
-    manifest = model.with_name(model.name + ".json")
-    current = None
-    if manifest.exists():
-        meta = json.loads(manifest.read_text()).get("metadata", {})
-        current = json.loads(meta.get("edge.vocabulary", "null"))
-    if current is None or current.get("words_sha256") != vocab.words_sha256():
-        save_model(build_model("sf_gabor", "ha", vocab), model)
-        index_file = work / "site.sqlite"
-        if index_file.exists():
-            index_file.unlink()  # encodings of an older model
+    if current_model(model, vocab):
+        (work / "site.sqlite").unlink(missing_ok=True)  # encodings of an older model
         done(t0, "built ")
     else:
         done(t0, "reused ")
