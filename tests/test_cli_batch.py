@@ -69,7 +69,8 @@ def test_plan_measures_and_projects_without_running(world, tmp_path, capsys):
     assert stages["samples"]["tasks"] == 6
     assert stages["vocabularies"]["tasks"] == 6 * 2        # 6 held-out passes x (ha, vlad)
     assert stages["encodings"]["tasks"] == 6
-    assert stages["matching"]["tasks"] == 6 * 2
+    # 6 query passes x (ha, vlad, and the fast path's two rows of ha: --fast-path all by default)
+    assert stages["matching"]["tasks"] == 6 * 4
     walls = plan["projection"]["wall_s"]
     assert walls["1"] >= walls["2"] >= walls["8"] >= walls["64"] > 0
     assert plan["sgemm_gflops"] > 0
@@ -78,7 +79,7 @@ def test_plan_measures_and_projects_without_running(world, tmp_path, capsys):
     for word in ("samples", "vocabularies", "encodings", "matching", "total", "sgemm", "64 workers"):
         assert word in printed
     total_line = next(line for line in printed.splitlines() if line.strip().startswith("total"))
-    assert int(total_line.split()[1]) == sum(s["tasks"] for s in stages.values()) == 36
+    assert int(total_line.split()[1]) == sum(s["tasks"] for s in stages.values()) == 48
     assert not (out / "cache").exists() and not (out / "results.json").exists()
 
 

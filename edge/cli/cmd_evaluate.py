@@ -62,10 +62,11 @@ def register(subparsers) -> None:
                    help="descriptors from the device's ONNX graphs (graph, the default and faster; "
                    "'onnx' is its earlier name) or from the NumPy reference implementations, as "
                    "edge vocab train --engine")
-    p.add_argument("--fast-path", default="sf_gabor", metavar="METHODS",
+    p.add_argument("--fast-path", default=None, metavar="METHODS",
                    help="comma-separated methods whose HA/chi2 row is also evaluated through the "
                    "real-time fast path (word-cells encoder; and with the projected chi2 query), "
-                   "shown beside the exact row (default: sf_gabor; all; none to skip)")
+                   "shown beside the exact row (default: all, every HA/chi2 row selected; "
+                   "none to skip)")
     p.add_argument("--window-policy", choices=("consecutive", "still"), default=None,
                    help="--sequences / --vpr-bench: fill a space-time method's window with the "
                    "neighbouring frames (consecutive, the default, as on the device) or with the "
@@ -90,6 +91,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from edge.cli.options import check_count, check_output
     from edge.errors import ConfigError
+    from edge.evaluate.config import DEFAULT_FAST_PATH
     from edge.evaluate.run import run_passes, run_sequences
 
     if args.jobs < 1:
@@ -105,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
     check_output("--out", args.out, folder=True)
     if args.cache is not None:
         check_output("--cache", args.cache, folder=True)
+    if args.fast_path is None:
+        args.fast_path = DEFAULT_FAST_PATH
     pair = args.sequences or args.vpr_bench
     if args.plan and pair:
         raise ConfigError("--plan projects an evaluation of passes; drop it with --sequences "

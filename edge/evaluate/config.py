@@ -64,6 +64,9 @@ class Row:
 
 #: Fast-path variants of an HA / chi2 row (:attr:`Row.fast`), in table order.
 FAST_VARIANTS = ("cells", "cells+projected")
+#: ``edge evaluate --fast-path`` by default: the fast rows of every HA / chi2 row selected,
+#: so a report measures the fast path of every method the wearable can run.
+DEFAULT_FAST_PATH = "all"
 #: Cells and spill of the fast encoder's two-stage word search (docs/REALTIME.md's choice),
 #: FAST_CELLS and FAST_SPILL of edge.vocab.cells.
 

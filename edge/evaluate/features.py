@@ -22,6 +22,17 @@ Descriptors come from the device's ONNX descriptor graphs by default
 Space-time methods need ``WINDOW`` frames around the encoded one; at the
 ends of a pass the window is padded exactly as on the device
 (:func:`frame_windows`).
+
+The encodings of a space-time method whose device model is a ring model
+(ST_GABOR, ST_GAUSS, HOG3D: :mod:`edge.graphs.ring_build`) are described
+the way the device describes a stream: the method's two ring halves, each
+window position's channel map computed once and kept in an
+:class:`edge.graphs.ring.ChannelRing` (:class:`RingDescriber`).  The
+descriptor samples of the vocabularies are drawn as ``edge vocab train``
+draws them, with the whole-window descriptor graph (random frames share
+no maps).  The cache key of every graph-made encoding carries a digest of
+the graphs that described it (:func:`graph_key`), so an encoding described
+by another graph is never reused as this one's.
 """
 
 from __future__ import annotations
@@ -114,8 +125,117 @@ def describer(method: str, backend: str = "graph") -> Describer:
     return Describer(method, backend)
 
 
+@lru_cache(maxsize=8)
+def _ring_halves(method: str):
+    """``(frame, window)`` ModelProtos of ``method``'s ring halves, or None (no ring model)."""
+    from edge.descriptors import canonical_method
+    from edge.graphs import ring_build
+
+    return ring_build.parts(canonical_method(method))
+
+
+def uses_ring(method: str, backend: str = "graph") -> bool:
+    """Whether ``method``'s encodings are described through the device's ring (graph backend)."""
+    return engine_of(backend) == "graph" and method != "random" and _ring_halves(method) is not None
+
+
+def _descriptor_stage(opset_import, dim: int):
+    """``descriptors (N, dim) -> encoding (N, dim)``: the encoder slot of a ring model, left
+    as the descriptors (the evaluation encodes them under many vocabularies)."""
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph(
+        [helper.make_node("Identity", ["descriptors"], ["encoding"])], "descriptors",
+        [helper.make_tensor_value_info("descriptors", TensorProto.FLOAT, ["N", dim])],
+        [helper.make_tensor_value_info("encoding", TensorProto.FLOAT, ["N", dim])])
+    return helper.make_model(graph, opset_imports=list(opset_import))
+
+
+class RingDescriber:
+    """The descriptors of a stream's windows, as the device's ring model computes them.
+
+    :func:`edge.graphs.ring_build.ring_model` of ``method``'s two halves
+    (``build_frame``, ``build_window`` of ``edge.graphs.desc_<method>``) with
+    the descriptors in the encoder's place, run as an
+    :class:`edge.graphs.runtime.Encoder` through an
+    :class:`edge.graphs.ring.ChannelRing`, the ring of
+    :class:`edge.graphs.stream.StreamEncoder`: a window's channel maps are
+    named by their frames and each is computed once.  :meth:`stream` gives a
+    fresh ring (one per pass); ``ring.encode(indices, frame)`` returns the
+    ``(N, D)`` descriptors of the window of frame ``indices``.
+    """
+
+    def __init__(self, method: str) -> None:
+        from edge.graphs import ring_build
+        from edge.graphs.runtime import Encoder, make_session
+
+        halves = _ring_halves(method)
+        if halves is None:
+            from edge.errors import ConfigError
+
+            raise ConfigError(f"descriptor method {method!r} has no ring model; describe it "
+                              "with its whole-window graph")
+        frame, window = halves
+        dim = int(window.graph.output[0].type.tensor_type.shape.dim[-1].dim_value)
+        model, ring = ring_build.ring_model(frame, window, _descriptor_stage(window.opset_import, dim))
+        session = make_session(model.SerializeToString(), threads=1, warmup=False)
+        from edge.descriptors import get_method
+
+        meta = {"method": method, "encoding": "none", "scoring": "none", "dim": dim,
+                "window": int(get_method(method).WINDOW), "ring": ring}
+        self.method, self.window, self.dim = method, meta["window"], dim
+        self.encoder = Encoder(session, meta)
+
+    def stream(self):
+        """A fresh :class:`edge.graphs.ring.ChannelRing` over this describer (no maps held)."""
+        from edge.graphs.ring import ChannelRing
+
+        return ChannelRing(self.encoder)
+
+
+@lru_cache(maxsize=8)
+def ring_describer(method: str) -> RingDescriber:
+    """The :class:`RingDescriber` of ``method``, built once per process."""
+    return RingDescriber(method)
+
+
+@lru_cache(maxsize=16)
+def graph_key(method: str, backend: str = "graph") -> dict:
+    """Cache-key part naming the graphs that describe ``method``'s encodings.
+
+    ``{"graph": "ring:<digest>"}`` for a ring method (its two halves' graphs),
+    ``{"graph": "window:<digest>"}`` for a whole-window graph; the digest is a
+    sha256 of the graphs' nodes and weights (``GraphProto`` bytes, not the
+    onnx release that wrote them).  Empty for the NumPy reference and RANDOM.
+    """
+    import hashlib
+
+    if engine_of(backend) != "graph" or method == "random":
+        return {}
+    halves = _ring_halves(method)
+    if halves is not None:
+        kind, graphs = "ring", list(halves)
+    else:
+        from edge.graphs.build import descriptor_graph
+
+        kind, graphs = "window", [descriptor_graph(method)]
+    digest = hashlib.sha256()
+    for g in graphs:
+        digest.update(g.graph.SerializeToString())
+    return {"graph": f"{kind}:{digest.hexdigest()[:16]}"}
+
+
 def _describe_all(method: str, thumbs: np.ndarray, frames: np.ndarray,
                   backend: str = "graph", policy: str = "consecutive") -> Iterator[np.ndarray]:
+    """The descriptors of ``frames`` of a pass in order: through the device's ring for a ring
+    method (graph backend), else one window at a time."""
+    if uses_ring(method, backend):
+        rd = ring_describer(method)
+        ring = rd.stream()
+        windows = frame_windows(len(thumbs), rd.window, method, policy)
+        for i in frames:
+            yield ring.encode(windows[i], thumbs.__getitem__)
+        return
     describe = describer(method, backend)
     windows = frame_windows(len(thumbs), describe.window, method, policy)
     for i in frames:
@@ -185,14 +305,19 @@ ENCODER_FORMAT = "edge.graphs.encoders/1"
 
 def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None,
                   backend: str = "graph", stride: int = 1, policy: str = "consecutive") -> Path:
-    """Where the ``(ceil(N / stride), E) float32`` encodings of a pass under ``vocab`` are kept."""
+    """Where the ``(ceil(N / stride), E) float32`` encodings of a pass under ``vocab`` are kept.
+
+    The key holds the pass, the method, the vocabulary, the encoder recipe and
+    the graphs that describe the frames (:func:`graph_key`).
+    """
+    graph = graph_key(method, backend)
     if vocab is None:
         k = cache.key(stage="raw", pass_key=info.fingerprint, n=info.n_frames, method=method,
-                      backend=backend, stride=stride, **_policy_key(policy))
+                      backend=backend, stride=stride, **graph, **_policy_key(policy))
         return Path(out) / "encodings" / method / info.pass_id / f"raw-{k}.npy"
     k = cache.key(stage="enc", pass_key=info.fingerprint, n=info.n_frames, method=method,
                   vocab=vocab.key, backend=backend, stride=stride, encoder=ENCODER_FORMAT,
-                  **_policy_key(policy))
+                  **graph, **_policy_key(policy))
     return Path(out) / "encodings" / method / info.pass_id / f"{vocab.name}-{k}.npy"
 
 
@@ -203,7 +328,8 @@ def encode_pass(
     """Encode every ``stride``-th frame of a pass under each vocabulary (or raw, ``vocabs=None``).
 
     Describes each of those frames once (space-time windows still read the
-    pass's consecutive frames) and runs each vocabulary's encoder graph on
+    pass's consecutive frames; a ring method's through the device's ring,
+    each channel map once, :class:`RingDescriber`) and runs each vocabulary's encoder graph on
     the descriptors (:func:`encoder_session`); the encodings already on disk
     are skipped.  Returns the ``.npy`` paths in the order of ``vocabs`` (one
     path when raw).

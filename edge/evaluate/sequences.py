@@ -188,38 +188,54 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
     cdir = Path(out) / "cache"
     pairs = cache.save_npz(Path(out) / "curves" / "ground_truth.npz",
                            **dict(zip(("queries", "references"), truth.pairs(), strict=True)))
+    status = {row.method: method_status(row.method, backend) for row in rows}
+    refs_of: dict[Row, list | None] = {}
+    for row in rows:
+        if status[row.method] or row.method == "random":
+            continue
+        refs_of[row] = None
+        if row.encoding in ("ha", "vlad"):
+            spath = sample_path(cdir, a, row.method, preset.frames_per_pass,
+                                preset.descriptors_per_frame, seed, backend, policy)
+            smp = engine.map("samples", sample_job, [(cdir, a, row.method, preset, seed,
+                                                      backend, policy)], [task_key(spath)],
+                             desc=f"{row.label} samples", unit="pass")
+            k = preset.k_ha if row.encoding == "ha" else preset.k_vlad
+            ref = vocab_ref(cdir, "sequence", b.pass_id, row.method, row.encoding, k, smp,
+                            preset.kmeans_iterations, seed)
+            train(ref, row.method, "sequence", [a.pass_id], smp, k,
+                  preset.kmeans_iterations, seed)
+            if row.fast:   # the exact row's words, searched through the fast path's cells
+                ref = cells_ref(ref, FAST_CELLS, seed, FAST_SPILL, smp)
+            refs_of[row] = [ref]
+    # each sequence is described once per method, and encoded under all of its rows' vocabularies
+    encoded: dict[tuple[str, str], str] = {}
+    for method in dict.fromkeys(r.method for r in refs_of):
+        mine = [r for r in refs_of if r.method == method]
+        refs = list(dict.fromkeys(v for r in mine for v in (refs_of[r] or [])))
+        vrefs = refs or None
+        keys = [task_key(*[encoding_path(cdir, s, method, v, backend, 1, policy)
+                           for v in (vrefs or [None])]) for s in (a, b)]
+        label = "/".join(r.label for r in mine)
+        enc_a, enc_b = engine.map("encodings", encode_job,
+                                  [(cdir, a, method, vrefs, backend, 1, policy),
+                                   (cdir, b, method, vrefs, backend, 1, policy)], keys,
+                                  desc=f"{label} encodings", unit="sequence")
+        for i, v in enumerate(vrefs or [None]):
+            name = v.name if v is not None else "raw"
+            encoded[(method, name, "a")], encoded[(method, name, "b")] = enc_a[i], enc_b[i]
     results = []
     for row in rows:
-        why = method_status(row.method, backend)
-        if why:
-            results.append({"label": row.label, "status": why})
+        if status[row.method]:
+            results.append({"label": row.label, "status": status[row.method]})
             continue
         if row.method == "random":
             K = kernel("random", np.zeros((b.n_frames, 1)), np.zeros((a.n_frames, 1)), seed=seed)
         else:
-            refs = None
-            if row.encoding in ("ha", "vlad"):
-                spath = sample_path(cdir, a, row.method, preset.frames_per_pass,
-                                    preset.descriptors_per_frame, seed, backend, policy)
-                smp = engine.map("samples", sample_job, [(cdir, a, row.method, preset, seed,
-                                                          backend, policy)], [task_key(spath)],
-                                 desc=f"{row.label} samples", unit="pass")
-                k = preset.k_ha if row.encoding == "ha" else preset.k_vlad
-                ref = vocab_ref(cdir, "sequence", b.pass_id, row.method, row.encoding, k, smp,
-                                preset.kmeans_iterations, seed)
-                train(ref, row.method, "sequence", [a.pass_id], smp, k,
-                      preset.kmeans_iterations, seed)
-                if row.fast:   # the exact row's words, searched through the fast path's cells
-                    ref = cells_ref(ref, FAST_CELLS, seed, FAST_SPILL, smp)
-                refs = [ref]
-            keys = [task_key(*[encoding_path(cdir, s, row.method, v, backend, 1, policy)
-                               for v in (refs or [None])]) for s in (a, b)]
-            enc_a, enc_b = engine.map("encodings", encode_job,
-                                      [(cdir, a, row.method, refs, backend, 1, policy),
-                                       (cdir, b, row.method, refs, backend, 1, policy)], keys,
-                                      desc=f"{row.label} encodings", unit="sequence")
+            name = refs_of[row][0].name if refs_of[row] else "raw"
             scoring = "chi2_projected" if row.fast == "cells+projected" else row.scoring
-            K = kernel(scoring, np.load(enc_b[0]), np.load(enc_a[0]), seed=seed)
+            K = kernel(scoring, np.load(encoded[(row.method, name, "b")]),
+                       np.load(encoded[(row.method, name, "a")]), seed=seed)
         results.append(_row_result(row, K, truth, seqslam_length, out))
     from edge.evaluate.seqfilter import FRAME_FILTER_PARAMS
 
