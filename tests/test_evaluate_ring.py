@@ -132,3 +132,22 @@ def test_fast_path_default_is_every_ha_chi2_method(tmp_path, capsys, monkeypatch
     rows = add_fast_rows(select_rows(""), seen["fast_path"])
     fast = {(r.method, r.fast) for r in rows if r.fast}
     assert fast == {(m, f) for m in PATCH_METHODS for f in ("cells", "cells+projected")}
+
+
+def test_the_plan_costs_ring_encodings_at_the_ring_rate(one_pass):
+    from edge.evaluate.config import select_rows
+    from edge.evaluate.plan import _stream_rate, count_tasks
+    from edge.evaluate.run import make_preset
+
+    rows = select_rows("hog3d:ha,sf_gabor:ha")
+    import dataclasses
+
+    other = dataclasses.replace(one_pass, pass_id="C1_P02")
+    tasks = count_tasks([one_pass, other], rows, make_preset("mini"), route_id=False)
+    keys = {t.stage: set() for t in tasks}
+    for t in tasks:
+        keys[t.stage].update(k for k, _ in t.parts if k.split("/")[0] in ("describe", "stream"))
+    assert keys["samples"] == {"describe/hog3d", "describe/sf_gabor"}
+    assert keys["encodings"] == {"stream/hog3d", "describe/sf_gabor"}
+    thumbs = _synthetic("scene", 16, seed=7)
+    assert _stream_rate("hog3d", thumbs, 2) > 0

@@ -10,7 +10,9 @@ printed first by every ``--preset paper`` run and by ``make evaluate-full``):
    (matching);
 2. :func:`measure_rates` runs a small piece of real work of every kind on this
    machine, on one thread, and takes its CPU time per unit: each method's
-   descriptor graph on a few frames of the first pass, each encoder graph of
+   descriptor graph on a few frames of the first pass (a ring method's
+   encodings, ST_GABOR, ST_GAUSS and HOG3D: a few frames through the
+   device's ring after its first window), each encoder graph of
    the preset's vocabulary sizes on those descriptors (words drawn from them,
    as the k-means starts), the Lloyd iterations of the k-means on samples of
    them, and the matching kernel with a real encoding as the query (chi2
@@ -64,8 +66,16 @@ class Task:
 
 
 def count_tasks(passes: list[PassInfo], rows: list[Row], preset: Preset, route_id: bool = True,
-                frame_stride: int = 1) -> list[Task]:
-    """Every task of stages 1-4, with sizes (see the module docstring)."""
+                frame_stride: int = 1, backend: str = "graph") -> list[Task]:
+    """Every task of stages 1-4, with sizes (see the module docstring).
+
+    A ring method's encodings (graph backend) are described through the
+    device's ring, rate key ``stream/<method>`` (a frame at ``frame_stride``);
+    its samples, like every other method's, one whole window a frame
+    (``describe/<method>``).
+    """
+    from edge.evaluate.features import uses_ring
+
     by_route: dict[str, list[PassInfo]] = defaultdict(list)
     for p in passes:
         by_route[p.route].append(p)
@@ -91,10 +101,11 @@ def count_tasks(passes: list[PassInfo], rows: list[Row], preset: Preset, route_i
     others = len(by_route) - 1 if route_id else 0
     for m in coded:
         encs = encs_of[m] + (["ha"] if m in fast else [])   # cells costed as HA
+        describe = f"stream/{m}" if uses_ring(m, backend) else f"describe/{m}"
         for p in passes:
             n = frames(p)
             vocabs = len(by_route[p.route]) + others
-            tasks.append(Task("encodings", ((f"describe/{m}", n),) + tuple(
+            tasks.append(Task("encodings", ((describe, n),) + tuple(
                 (f"encode/{m}/{enc}", n * vocabs) for enc in encs)))
     for m in raw:
         for p in passes:
@@ -133,11 +144,17 @@ def _cpu(fn, *args) -> float:
 
 
 def measure_rates(passes: list[PassInfo], rows: list[Row], preset: Preset,
-                  backend: str = "graph", log=print) -> dict[str, float]:
+                  backend: str = "graph", log=print, frame_stride: int = 1) -> dict[str, float]:
     """CPU seconds per unit of every rate key :func:`count_tasks` uses, measured here now."""
     from threadpoolctl import threadpool_limits
 
-    from edge.evaluate.features import _descriptor_facts, _thumbnails, describer, frame_windows
+    from edge.evaluate.features import (
+        _descriptor_facts,
+        _thumbnails,
+        describer,
+        frame_windows,
+        uses_ring,
+    )
     from edge.evaluate.kernels import kernel
     from edge.graphs.encoders import encoder_model
     from edge.graphs.runtime import make_session
@@ -157,6 +174,8 @@ def measure_rates(passes: list[PassInfo], rows: list[Row], preset: Preset,
             for i in picks[1:]:
                 parts.append(describe(thumbs[windows[i]]))
             rates[f"describe/{m}"] = (time.process_time() - t0) / PROBE_FRAMES
+            if uses_ring(m, backend):
+                rates[f"stream/{m}"] = _stream_rate(m, thumbs, frame_stride)
             real = np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)
             real = real[np.linalg.norm(real, axis=1) > 0]
             desc = np.ascontiguousarray(parts[-1], dtype=np.float32)
@@ -183,6 +202,22 @@ def measure_rates(passes: list[PassInfo], rows: list[Row], preset: Preset,
                 db = rng.standard_normal((1024, desc.size)).astype(np.float32)
                 rates[f"match/{m}/none"] = _cpu(kernel, "euclidean", q, db) / (32 * 1024)
     return rates
+
+
+def _stream_rate(method: str, thumbs: np.ndarray, stride: int) -> float:
+    """CPU seconds a frame of a ring method's encodings: every ``stride``-th frame of a run of
+    consecutive frames through the device's ring, after its first window filled it."""
+    from edge.evaluate.features import frame_windows, ring_describer
+
+    rd = ring_describer(method)
+    ring = rd.stream()
+    windows = frame_windows(len(thumbs), rd.window, method)
+    picks = [min(len(thumbs) - 1, len(thumbs) // 2 + j * stride) for j in range(PROBE_FRAMES + 1)]
+    ring.encode(windows[picks[0]], thumbs.__getitem__)       # warm-up: session and first maps
+    t0 = time.process_time()
+    for i in picks[1:]:
+        ring.encode(windows[i], thumbs.__getitem__)
+    return (time.process_time() - t0) / PROBE_FRAMES
 
 
 def _lloyd_rate(descriptors: np.ndarray, k: int, rng) -> float:
@@ -260,9 +295,9 @@ def plan_evaluation(out: Path, passes: list[PassInfo], rows: list[Row], preset: 
         raise_empty(rows, passes)
     t0 = time.perf_counter()
     gflops = sgemm_gflops()
-    rates = measure_rates(passes, live, preset, backend, log)
+    rates = measure_rates(passes, live, preset, backend, log, frame_stride)
     probe_s = time.perf_counter() - t0
-    tasks = count_tasks(passes, live, preset, route_id, frame_stride)
+    tasks = count_tasks(passes, live, preset, route_id, frame_stride, backend)
     workers = tuple(sorted({*WORKERS, jobs}))
     proj = project(tasks, rates, workers)
     routes = sorted({p.route for p in passes})
