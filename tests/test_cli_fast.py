@@ -269,13 +269,17 @@ def test_query_refusals(site, capsys, tmp_path):
     code, _, err = run(capsys, *loc, "--model", site["models"]["lw"], "--query", "projected")
     assert code == 1
     assert err.startswith("edge: error: --query projected serves chi2-scored histograms")
+    assert "and Hellinger-scored VLAD" in err
     assert "lw_color/none with euclidean scoring" in err and "--query exact" in err
 
     rep = ["replay", site["query"], "--index", site["index"]]
-    code, _, err = run(capsys, *rep, "--model", site["models"]["vlad"], "--query", "windowed")
-    assert code == 1 and "sf_gabor/vlad with hellinger scoring" in err and "vlad.onnx" in err
-    # the exact query serves the same models
-    code, _, err = run(capsys, *rep, "--model", site["models"]["vlad"], "--no-filter", "--json")
+    code, _, err = run(capsys, *rep, "--model", site["models"]["lw"], "--query", "windowed")
+    assert code == 1 and "lw_color/none with euclidean scoring" in err and "lw.onnx" in err
+    # the exact query serves the same models; VLAD (Hellinger) has the fast queries too
+    code, _, err = run(capsys, *rep, "--model", site["models"]["lw"], "--no-filter", "--json")
+    assert code == 0, err
+    code, _, err = run(capsys, *rep, "--model", site["models"]["vlad"], "--query", "windowed",
+                       "--json")
     assert code == 0, err
 
     code, _, err = run(capsys, *rep, "--model", site["models"]["fast"], "--query", "windowed",
@@ -307,6 +311,7 @@ def test_make_matcher_by_name(site):
     with open_index(site["index"]) as ix:
         fast = ix.load_encodings(model_sha256(site["models"]["fast"]))
         vlad = ix.load_encodings(model_sha256(site["models"]["vlad"]))
+        lw = ix.load_encodings(model_sha256(site["models"]["lw"]))
     made = {q: make_matcher(fast, q) for q in ("exact", "projected", "windowed")}
     assert type(made["exact"]) is Matcher
     assert type(made["projected"]) is ProjectedMatcher
@@ -315,8 +320,12 @@ def test_make_matcher_by_name(site):
     assert make_matcher(fast, "projected", dims=4).dims == 4
     q = fast.row(5)
     assert made["projected"].query(q).position_m == made["exact"].query(q).position_m
-    with pytest.raises(ConfigError, match="serves chi2-scored.*sf_gabor/vlad with hellinger"):
-        make_matcher(vlad, "projected")
+    from edge.index.vlad_compact import CompactVladMatcher, WindowedCompactVladMatcher
+
+    assert type(make_matcher(vlad, "projected", dims=8)) is CompactVladMatcher
+    assert type(make_matcher(vlad, "windowed", dims=8)) is WindowedCompactVladMatcher
+    with pytest.raises(ConfigError, match="serves chi2-scored.*lw_color/none with euclidean"):
+        make_matcher(lw, "projected")
     with pytest.raises(ConfigError, match="needs the filter"):
         make_matcher(fast, "windowed", use_filter=False)
     with pytest.raises(ConfigError, match="unknown query 'fast'"):

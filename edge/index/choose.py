@@ -6,12 +6,16 @@ frame?) at different costs:
 - ``exact``: :class:`edge.index.query.Matcher`, every row scored exactly
   (chi2 inverted file, Hellinger or Euclidean); any model.  The paper's
   protocol.
-- ``projected``: :class:`edge.index.fast.ProjectedMatcher`, compact
-  projections of every row and the exact chi2 of the 100 best; chi2-scored
-  histograms only (encodings ``ha`` and ``ha_cells``).
-- ``windowed``: :class:`edge.index.windowed.WindowedMatcher`, the projected
-  query restricted to the temporal filter's window between periodic full
-  searches; chi2-scored histograms only, and only with the filter.
+- ``projected``: compact projections of every row and the exact score of
+  the 100 best: :class:`edge.index.fast.ProjectedMatcher` for chi2-scored
+  histograms (encodings ``ha`` and ``ha_cells``),
+  :class:`edge.index.vlad_compact.CompactVladMatcher` (PCA-reduced rows,
+  exact Hellinger re-ranking) for Hellinger-scored VLAD; not for
+  Euclidean-scored LW_COLOR, whose exact query is already cheap.
+- ``windowed``: :class:`edge.index.windowed.WindowedMatcher` (chi2) or
+  :class:`edge.index.vlad_compact.WindowedCompactVladMatcher` (Hellinger),
+  the projected query restricted to the temporal filter's window between
+  periodic full searches; the same models, and only with the filter.
 
 :func:`make_matcher` builds one from a loaded
 :class:`~edge.index.store.EncodingSet`; :func:`check_query` refuses a
@@ -29,8 +33,8 @@ from edge.index.query import Matcher, QueryMatcher
 from edge.index.store import EncodingSet
 from edge.queries import QUERIES
 
-#: Scoring the fast queries serve.
-FAST_SCORING = "chi2"
+#: Scorings the fast queries serve: chi2 (HA histograms) and Hellinger (VLAD).
+FAST_SCORINGS = ("chi2", "hellinger")
 
 
 def check_query(query: str, scoring: str, encoding: str | None = None, method: str | None = None,
@@ -48,20 +52,21 @@ def check_query(query: str, scoring: str, encoding: str | None = None, method: s
     ------
     ConfigError
         for an unknown name, ``projected``/``windowed`` with a model whose
-        scoring is not chi2 (VLAD, LW_COLOR), ``windowed`` without the filter.
+        scoring is neither chi2 nor Hellinger (LW_COLOR), ``windowed`` without the filter.
     """
     if query not in QUERIES:
         raise ConfigError(f"unknown query {query!r}; choose one of {', '.join(QUERIES)}")
     if query == "exact":
         return
-    if scoring != FAST_SCORING:
+    if scoring not in FAST_SCORINGS:
         what = f"model {model}" if model else "the model"
         kind = "/".join(x for x in (method, encoding) if x) or "its encodings"
         raise ConfigError(
-            f"--query {query} serves chi2-scored histograms (encodings ha and ha_cells), but "
-            f"{what} encodes {kind} with {scoring} scoring; use --query exact with this model, "
-            "or build and index an HA model ('edge graph build --encoding ha', with --cells for "
-            "the fast encoder)"
+            f"--query {query} serves chi2-scored histograms (encodings ha and ha_cells) and "
+            f"Hellinger-scored VLAD, but {what} encodes {kind} with {scoring} scoring; use "
+            "--query exact with this model (its exact query is one pass over short rows), or "
+            "build and index an HA or VLAD model ('edge graph build --encoding ha', with "
+            "--cells for the fast encoder, or '--encoding vlad')"
         )
     if query == "windowed" and not use_filter:
         raise ConfigError(
@@ -75,10 +80,13 @@ def make_matcher(db: EncodingSet, query: str = "exact", use_filter: bool = True,
     """The matcher named ``query`` over the encodings ``db``.
 
     ``options`` go to :class:`~edge.index.fast.ProjectedMatcher` or
-    :class:`~edge.index.windowed.WindowedMatcher` (``dims``, ``rerank``,
-    ``full_every``, ...); ``copy`` to :class:`Matcher` (``False``: a Hellinger
-    model's rows are normalised in place, half the memory).  Refusals as
-    :func:`check_query`, with the model row of ``db``.
+    :class:`~edge.index.windowed.WindowedMatcher` for a chi2 model, to
+    :class:`~edge.index.vlad_compact.CompactVladMatcher` or
+    :class:`~edge.index.vlad_compact.WindowedCompactVladMatcher` for a
+    Hellinger one (``dims``, ``rerank``, ``full_every``, ``cache``, ...);
+    ``copy`` to :class:`Matcher` (``False``: a Hellinger model's rows are
+    normalised in place, half the memory).  Refusals as :func:`check_query`,
+    with the model row of ``db``.
     """
     m = db.model
     check_query(query, m.get("scoring"), m.get("encoding"), m.get("method"), use_filter,
@@ -87,6 +95,11 @@ def make_matcher(db: EncodingSet, query: str = "exact", use_filter: bool = True,
         if options:
             raise ConfigError(f"the exact query takes no options, got {', '.join(sorted(options))}")
         return Matcher(db, copy=copy)
+    if m.get("scoring") == "hellinger":
+        from edge.index.vlad_compact import CompactVladMatcher, WindowedCompactVladMatcher
+
+        cls = CompactVladMatcher if query == "projected" else WindowedCompactVladMatcher
+        return cls(db, **options)
     if query == "projected":
         from edge.index.fast import ProjectedMatcher
 
