@@ -139,3 +139,34 @@ def test_cell_likelihood_is_the_best_rows_and_takes_a_known_reference():
     assert not np.allclose(other, want + f.config.floor)
     flat = f.cell_likelihoods(np.zeros(500))  # no row better than another: no evidence
     assert np.all(flat[f._row_cell] == 1.0 + f.config.floor)
+
+
+def _move_by_convolution(f, b, kernels, k_back):
+    """The motion step one route and one speed at a time (np.convolve), as a reference."""
+    out = np.empty_like(b)
+    for off, n in zip(f._offsets, f._sizes, strict=True):
+        for s_i, kernel in enumerate(kernels):
+            full = np.convolve(b[off:off + n, s_i], kernel)
+            moved = full[k_back:k_back + n].copy()
+            moved[0] += full[:k_back].sum()
+            moved[-1] += full[k_back + n:].sum()
+            out[off:off + n, s_i] = moved
+    return out
+
+
+@pytest.mark.parametrize("dt", [0.0, 1 / 30, 1 / 15, 0.5, 3.0])
+def test_vectorised_motion_step_equals_per_route_convolution(dt):
+    # routes of 1, 2 and many cells: a kernel longer than a route piles its mass on the ends
+    routes = np.array(["a"] * 3 + ["b"] * 2 + ["c"] * 40 + ["d"], dtype=object)
+    positions = np.r_[0.0, 0.1, 0.2, 0.0, 0.6, np.linspace(0, 19.5, 40), 0.0]
+    f = GridFilter(routes, positions)
+    rng = np.random.default_rng(3)
+    b = rng.random((f.n_cells, f.speeds.size))
+    _, kernels, k_back = f._motion(dt)
+    np.testing.assert_allclose(f._move(b, kernels, k_back),
+                               _move_by_convolution(f, b, kernels, k_back), rtol=1e-12, atol=1e-15)
+    assert f._move(b, kernels, k_back).sum() == pytest.approx(b.sum(), rel=1e-12)  # nothing lost
+    y = rng.random(b.shape)
+    lhs = float((f._move(b, kernels, k_back) * y).sum())
+    rhs = float((b * f._move_adjoint(y, kernels, k_back)).sum())
+    assert lhs == pytest.approx(rhs, rel=1e-12)

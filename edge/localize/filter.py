@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -122,6 +123,17 @@ def _phi(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + _erf(x / math.sqrt(2.0)).astype(np.float64))
 
 
+class _Layout(NamedTuple):
+    """Rows of the padded ``(length, S)`` array in which :meth:`GridFilter._move` moves mass."""
+
+    length: int  #: rows, pads and margins included
+    rows: np.ndarray  #: ``(C,)`` the row of each cell
+    left: np.ndarray  #: ``(R, k_back)`` the pad rows before each route
+    right: np.ndarray  #: ``(R, L - 1 - k_back)`` the pad rows after each route
+    first: np.ndarray  #: ``(R,)`` each route's first cell
+    last: np.ndarray  #: ``(R,)`` and its last
+
+
 class GridFilter:
     """HMM forward filter on a grid of cells along every route.
 
@@ -174,6 +186,7 @@ class GridFilter:
         self._cell_seg = np.full(self.n_cells, -1, np.int64)
         self._cell_seg[self._seg_cells] = np.arange(starts.size)
         self._kernels: dict = {}
+        self._layouts: dict = {}
         self.reset()
 
     @property
@@ -197,16 +210,17 @@ class GridFilter:
         self.frames = 0
 
     # -- motion model ----------------------------------------------------
-    def _motion(self, dt: float) -> tuple[np.ndarray, list[np.ndarray], int]:
-        """For ``dt``: the speed transition ``(S, S)`` and one position kernel per speed.
+    def _motion(self, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
+        """For ``dt``: the speed transition ``(S, S)`` and the position kernels ``(S, L)``.
 
-        ``kernels[s][j]`` is the probability of moving ``j - k_back`` cells at speed ``s``.
+        ``kernels[s, j]`` is the probability of moving ``j - k_back`` cells at speed ``s``.
         """
         key = round(dt, 3)
         if key in self._kernels:
             return self._kernels[key]
-        if len(self._kernels) >= 512:  # frame intervals jitter: keep the cache bounded
+        if len(self._kernels) >= 512:  # frame intervals jitter: keep the caches bounded
             self._kernels.clear()
+            self._layouts.clear()
         cfg, v, c = self.config, self.speeds, self.config.cell_m
         dv = v[1] - v[0]
         sd = max(cfg.accel_sigma * math.sqrt(dt), 1e-3 * dv)
@@ -235,7 +249,7 @@ class GridFilter:
             if frac > 0:
                 k[lo + 1:lo + 1 + blur.size] += frac * blur
             kernels.append(k)
-        self._kernels[key] = (trans, kernels, k_back)
+        self._kernels[key] = (trans, np.stack(kernels), k_back)
         return self._kernels[key]
 
     def motion_kernel(self, dt: float) -> tuple[np.ndarray, int]:
@@ -264,15 +278,7 @@ class GridFilter:
         cfg = self.config
         dt = max(0.0, float(dt))
         trans, kernels, k_back = self._motion(dt)
-        b = b @ trans
-        out = np.empty_like(b)
-        for off, n in zip(self._offsets, self._sizes, strict=True):
-            for s_i, kernel in enumerate(kernels):
-                full = np.convolve(b[off:off + n, s_i], kernel)
-                moved = full[k_back:k_back + n].copy()
-                moved[0] += full[:k_back].sum()
-                moved[-1] += full[k_back + n:].sum()
-                out[off:off + n, s_i] = moved
+        out = self._move(b @ trans, kernels, k_back)
         n_routes = len(self._sizes)
         if n_routes > 1 and cfg.route_switch_per_s > 0:
             p = 1.0 - math.exp(-cfg.route_switch_per_s * dt)
@@ -311,14 +317,60 @@ class GridFilter:
             mean = np.bincount(self.cell_route, weights=z.sum(axis=1), minlength=n_routes) / sizes
             others = (mean.sum() - mean) * p / (n_routes - 1)
             z = z * (1 - p) + others[self.cell_route][:, None]
-        back = np.empty_like(z)
-        for off, n in zip(self._offsets, self._sizes, strict=True):
-            for s_i, kernel in enumerate(kernels):
-                col = z[off:off + n, s_i]
-                ext = np.concatenate([np.full(k_back, col[0]), col,
-                                      np.full(kernel.size - 1 - k_back, col[-1])])
-                back[off:off + n, s_i] = np.correlate(ext, kernel, mode="valid")
+        back = self._move_adjoint(z, kernels, k_back)
         return back @ trans.T + spread
+
+    def _layout(self, k_back: int, span: int) -> _Layout:
+        """Where :meth:`_move` puts each route's cells for kernels of ``span + 1`` taps."""
+        key = (k_back, span)
+        if key not in self._layouts:
+            sizes = np.asarray(self._sizes, np.int64)
+            base = span + np.r_[0, np.cumsum(sizes + span)[:-1]]  # each route's first pad row
+            rows = np.concatenate([b + k_back + np.arange(n) for b, n in zip(base, sizes, strict=True)])
+            left = base[:, None] + np.arange(k_back)[None, :]
+            right = (base + k_back + sizes)[:, None] + np.arange(span - k_back)[None, :]
+            first = np.asarray(self._offsets, np.int64)
+            self._layouts[key] = _Layout(int(base[-1] + sizes[-1] + 2 * span), rows, left, right,
+                                         first, first + sizes - 1)
+        return self._layouts[key]
+
+    def _move(self, b: np.ndarray, kernels: np.ndarray, k_back: int) -> np.ndarray:
+        """``b (C, S)`` with each speed's mass moved along its route by ``kernels (S, L)``.
+
+        Cell ``i`` at speed ``s`` sends ``kernels[s, j]`` of its mass to cell
+        ``i + j - k_back`` of its route; mass past a route's ends stays in its
+        end cells.  In the padded layout (:meth:`_layout`: ``k_back`` empty rows
+        before each route, ``L - 1 - k_back`` after it) the ``L`` shifted
+        products never reach another route's cells; the pads then hold what
+        moved past the ends.
+        """
+        span = kernels.shape[1] - 1
+        lay = self._layout(k_back, span)
+        x = np.zeros((lay.length, b.shape[1]))
+        x[lay.rows] = b
+        y = np.zeros_like(x)
+        n = lay.length - 2 * span
+        for j in range(span + 1):  # y[p] = sum_j kernels[:, j] * x[p + k_back - j]
+            y[span:span + n] += x[span + k_back - j:span + k_back - j + n] * kernels[:, j]
+        out = y[lay.rows]
+        out[lay.first] += y[lay.left].sum(axis=1)
+        out[lay.last] += y[lay.right].sum(axis=1)
+        return out
+
+    def _move_adjoint(self, z: np.ndarray, kernels: np.ndarray, k_back: int) -> np.ndarray:
+        """The transpose of :meth:`_move`: ``out[i, s] = sum_j kernels[s, j] z[clip(i + j - k_back), s]``
+        along each route (``z (C, S)``; the pads repeat a route's end cells)."""
+        span = kernels.shape[1] - 1
+        lay = self._layout(k_back, span)
+        x = np.zeros((lay.length, z.shape[1]))
+        x[lay.rows] = z
+        x[lay.left] = z[lay.first][:, None, :]
+        x[lay.right] = z[lay.last][:, None, :]
+        y = np.zeros_like(x)
+        n = lay.length - 2 * span
+        for j in range(span + 1):
+            y[span:span + n] += x[span - k_back + j:span - k_back + j + n] * kernels[:, j]
+        return y[lay.rows]
 
     def _cadence_weights(self, step_hz: float | None) -> np.ndarray | None:
         """``(S,)`` weights of the speeds given a step frequency (``None`` without one)."""
