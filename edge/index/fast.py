@@ -55,7 +55,7 @@ import numpy as np
 from edge import scoring
 from edge.errors import ConfigError, ModelError
 from edge.index.mapped_rows import inverse_row_norms
-from edge.index.query import Matcher, QueryResult, confidence, likelihoods, top_k
+from edge.index.query import Matcher, QueryResult, likelihood_spread_ok, likelihoods, top_k
 from edge.index.store import EncodingSet
 
 
@@ -237,6 +237,28 @@ def calibration_line(compact: np.ndarray, exact: np.ndarray) -> tuple[float, flo
     return slope, float(y.mean() - slope * x.mean())
 
 
+def top_rows(c: np.ndarray, r: int, stride: int = 16) -> np.ndarray:
+    """Indices of the ``r`` largest of ``c (N,)`` (in no order), as ``np.argpartition``'s.
+
+    A threshold from every ``stride``-th score (the ``2 r / stride``-th best of them)
+    keeps the scores that can be among the ``r`` best, usually a few times ``r``; one
+    comparison of every score and a partition of the kept ones replace a partition of
+    all ``N`` (about four times cheaper at 90,000).  When fewer than ``r`` pass the
+    threshold, all ``N`` are partitioned.
+    """
+    n = c.size
+    if r >= n:
+        return np.arange(n)
+    if n >= 64 * r and stride > 1:
+        sub = c[::stride]
+        m = min(sub.size, 2 * -(-r // stride) + 2)
+        cut = np.partition(sub, sub.size - m)[sub.size - m]
+        keep = np.flatnonzero(c >= cut)
+        if keep.size >= r:
+            return keep[np.argpartition(c[keep], keep.size - r)[keep.size - r:]]
+    return np.argpartition(c, n - r)[n - r:]
+
+
 class ProjectedMatcher(Matcher):
     """chi2 queries by compact projections and exact re-ranking (module docstring).
 
@@ -310,9 +332,12 @@ class ProjectedMatcher(Matcher):
             .astype(np.int64)
         key = None
         self.cache_status = "off"
+        self._cache_path = None if cache is None else Path(cache)
         if cache is not None:
             key = projection_fingerprint(db, dims=int(dims), fit_rows=int(fit_rows),
                                          seed=int(seed), feature=feature)
+        self._cache_key = key  # names these rows and this projection (None: no cache)
+        if cache is not None:
             loaded = _load_projection(Path(cache), key, self.n)
             if loaded is not None:
                 self.projection, self._z = loaded
@@ -328,14 +353,21 @@ class ProjectedMatcher(Matcher):
             self.cache_status = _save_projection(Path(cache), key, self.projection, self._z)
 
     # -- scores ------------------------------------------------------------
+    def prepare(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(a, v)`` of the ``(K,)`` query ``q``: ``a (K,) float32`` the L2-normalised
+        histogram and ``v (dims,) float32`` its projected feature map (``z @ v`` are the
+        compact scores).  The feature map goes into a dense ``(K, F)`` vector first: one
+        ``(F * K, dims)`` product instead of a gather of the query's rows of the projection."""
+        a = self._query(q).astype(np.float32)
+        nz = np.flatnonzero(a)
+        feats = feature_map(a[nz], self.feature)
+        phi = np.zeros((self.dim, feats.shape[1]), np.float32)
+        phi[nz] = feats
+        return a, phi.ravel() @ self.projection
+
     def compact_scores(self, q: np.ndarray) -> np.ndarray:
         """``(N,) float32`` projected feature-map scores of the ``(K,)`` query ``q``."""
-        a = self._query(q)
-        nz = np.flatnonzero(a > 0)
-        feats = feature_map(a[nz].astype(np.float32), self.feature)
-        f = feats.shape[1]
-        rows = (nz[:, None] * f + np.arange(f)).ravel()
-        return self._z @ (feats.ravel() @ self.projection[rows])
+        return self._z @ self.prepare(q)[1]
 
     def exact_scores(self, q: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(len(rows),) float64`` exact chi2 kernel of ``q`` against ``rows``."""
@@ -346,22 +378,27 @@ class ProjectedMatcher(Matcher):
         the rows sidecar's file when the rows came from one)."""
         if self._read_rows is not None:
             return self._read_rows(rows)
-        lo = self._indptr[rows]
-        lens = self._indptr[rows + 1] - lo
-        idx = np.arange(int(lens.sum())) + np.repeat(lo - (np.cumsum(lens) - lens), lens)
-        return lens, self._words[idx], self._values[idx]
+        lo, hi = self._indptr[rows], self._indptr[rows + 1]
+        if rows.size == 0:
+            return hi - lo, self._words[:0], self._values[:0]
+        spans = list(zip(lo.tolist(), hi.tolist(), strict=True))  # R slices: no index arrays
+        return (hi - lo, np.concatenate([self._words[a:b] for a, b in spans]),
+                np.concatenate([self._values[a:b] for a, b in spans]))
 
     def _exact(self, a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``(R,) float64`` exact chi2 of the normalised ``a (K,) float32`` against ``rows``:
+        the terms ``a b / (a + b)`` in float32, summed per row in float64, times 2."""
         lens, words, values = self._row_values(rows)
-        starts = np.cumsum(lens) - lens
         b = np.multiply(values, np.repeat(self._inv[rows], lens), dtype=np.float32)
         aw = a[words]
-        # stored values are > 0, so aw + b > 0 and aw = 0 gives a zero term
-        terms = (2.0 * aw * b) / (aw + b)
+        terms = aw * b
+        b += aw  # stored values are > 0, so aw + b > 0 and aw = 0 gives a zero term
+        np.divide(terms, b, out=terms)
         out = np.zeros(rows.size, np.float64)
         nz = lens > 0
         if terms.size:
-            out[nz] = np.add.reduceat(terms.astype(np.float64), starts[nz])
+            out[nz] = np.add.reduceat(terms, (np.cumsum(lens) - lens)[nz], dtype=np.float64)
+        out *= 2.0
         return out
 
     def _query(self, q: np.ndarray) -> np.ndarray:
@@ -372,11 +409,13 @@ class ProjectedMatcher(Matcher):
 
     def candidates(self, q: np.ndarray, mask: np.ndarray | None = None):
         """``(rows, compact)``: the ``rerank`` best rows by compact score, and all compact scores."""
-        c = self.compact_scores(q)
+        return self._candidates(self.prepare(q)[1], mask)
+
+    def _candidates(self, v: np.ndarray, mask: np.ndarray | None):
+        c = self._z @ v
         if mask is not None:
             c = np.where(mask, c, -np.inf).astype(np.float32)
-        r = self.rerank
-        top = np.argpartition(c, self.n - r)[self.n - r:] if r < self.n else np.arange(self.n)
+        top = top_rows(c, self.rerank)
         if mask is not None:
             top = top[np.isfinite(c[top])]
         return top, c
@@ -386,17 +425,24 @@ class ProjectedMatcher(Matcher):
         return self._scores(q, mask)[0]
 
     def _scores(self, q: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        top, c = self.candidates(q, mask)
-        exact = self._exact(self._query(q).astype(np.float32), top)
+        return self._scored(*self.prepare(q), mask)[:2]
+
+    def _scored(self, a: np.ndarray, v: np.ndarray, mask: np.ndarray | None):
+        """``(scores (N,) float64, candidates (R,), compact (N,) float32, (slope, intercept,
+        lowest exact score))`` of the prepared query (:meth:`prepare`)."""
+        top, c = self._candidates(v, mask)
+        exact = self._exact(a, top)
         slope, icpt = calibration_line(c[top], exact)
-        s = np.multiply(c, max(float(slope), 0.0), dtype=np.float64)
+        slope = max(float(slope), 0.0)
+        low = exact.min() if exact.size else -np.inf
+        s = np.multiply(c, slope, dtype=np.float64)
         s += icpt
         if mask is not None:
             s[~mask] = -np.inf
         # never rank a non-candidate above a re-ranked row it was below
-        np.minimum(s, exact.min() if exact.size else -np.inf, out=s)
+        np.minimum(s, low, out=s)
         s[top] = exact
-        return s, top
+        return s, top, c, (slope, icpt, low)
 
     def recall_at(self, queries: np.ndarray, exact: Matcher | None = None) -> float:
         """Share of ``queries (Q, K)`` whose exact best row is among the candidates."""
@@ -408,25 +454,70 @@ class ProjectedMatcher(Matcher):
     # -- queries -----------------------------------------------------------
     def query(self, q: np.ndarray, k: int = 5, route: str | None = None,
               radius_m: float = 2.0, sharpness: float = 8.0) -> QueryResult:
-        """As :meth:`edge.index.Matcher.query`, with the fast scores."""
+        """As :meth:`edge.index.Matcher.query`, with the fast scores.
+
+        The confidence's likelihoods (:func:`edge.index.query.likelihoods`) are summed
+        from the compact scores in float32 (``exp`` of a line in them, the calibration
+        line folded in) and exactly on the re-ranked rows and the rows near the best; the
+        rows near the best are found by position on its route (:meth:`near_rows`), not
+        by a test of every row."""
         mask = None
         if route is not None:
             self._check_route(route)
             mask = self._route_code == self.route_names.index(route)
-        s, cand = self._scores(q, mask)
+        a, v = self.prepare(q)
+        s, cand, c, line = self._scored(a, v, mask)
         # every row outside the candidates scores at most the lowest candidate
         matches = [self._match(int(i), float(s[i])) for i in top_k(s, k, cand)]
         best = matches[0]
         ref = self.reference(s)
-        if mask is None:
-            lik = likelihoods(s, sharpness, ref)
-        else:
-            lik = np.zeros(self.n)
-            lik[mask] = likelihoods(s[mask], sharpness, ref)
-        near = (self._route_code == self.route_names.index(best.route)) & \
-            (np.abs(self._positions - best.position_m) <= radius_m)
-        return QueryResult(best.route, best.position_m, best.score, confidence(lik, near),
-                           matches, s, ref)
+        near = self.near_rows(best.route, best.position_m, radius_m)
+        conf = self._confidence(s, c, cand, near, mask, line, ref, best.score, sharpness)
+        return QueryResult(best.route, best.position_m, best.score, conf, matches, s, ref)
+
+    def _confidence(self, s, c, cand, near, mask, line, ref: float, best: float,
+                    sharpness: float) -> float:
+        """:func:`edge.index.query.confidence` of the likelihoods of ``s`` (median ``ref``,
+        spread ``best - ref``) on ``near``: the non-candidates' likelihoods from their compact
+        scores ``c`` by the calibration ``line`` ``(slope, intercept, lowest exact)``."""
+        spread = best - ref
+        if not likelihood_spread_ok(spread):  # every likelihood 1
+            total = self.n if mask is None else int(mask.sum())
+            return float(near.size / total) if total else 0.0
+        slope, icpt, low = line
+        a = np.float32(sharpness * slope / spread)
+        with np.errstate(invalid="ignore"):  # 0 x -inf outside a route's mask: set below
+            e = np.multiply(c, a, dtype=np.float32)
+        e += np.float32(sharpness * ((icpt - ref) / spread - 1.0))
+        np.minimum(e, np.float32(sharpness * ((low - ref) / spread - 1.0)), out=e)
+        np.exp(e, out=e)
+        if mask is not None:
+            e[~mask] = 0.0
+        lik = likelihoods(s[cand], sharpness, ref, spread)
+        total = float(e.sum(dtype=np.float64)) - float(e[cand].sum(dtype=np.float64)) \
+            + float(lik.sum())
+        here = float(likelihoods(s[near], sharpness, ref, spread).sum())
+        return here / total if total > 0 else 0.0
+
+    def near_rows(self, route: str, position_m: float, radius_m: float) -> np.ndarray:
+        """Rows of ``route`` within ``radius_m`` of ``position_m`` (ascending): two binary
+        searches in the rows sorted by route and position (``(N,)`` order and positions,
+        made at the first call)."""
+        if getattr(self, "_by_place", None) is None:
+            order = np.lexsort((self._positions, self._route_code))
+            code = self._route_code[order]
+            bounds = np.searchsorted(code, np.arange(len(self.route_names) + 1))
+            self._by_place = (order.astype(np.int32 if self.n < 2**31 else np.int64),
+                              self._positions[order], bounds)
+        order, pos, bounds = self._by_place
+        r = self.route_names.index(route)
+        lo, hi = int(bounds[r]), int(bounds[r + 1])
+        seg = pos[lo:hi]
+        i0 = lo + int(np.searchsorted(seg, position_m - radius_m, side="left"))
+        i1 = lo + int(np.searchsorted(seg, position_m + radius_m, side="right"))
+        # the test of Matcher.query itself on the rows at the ends (rounding of the bounds)
+        rows = np.sort(order[max(lo, i0 - 1):min(hi, i1 + 1)]).astype(np.int64)
+        return rows[np.abs(self._positions[rows] - position_m) <= radius_m]
 
     def reference(self, scores: np.ndarray) -> float:
         """The median of ``scores (N,)`` over the fixed reference sample (its finite values;

@@ -43,20 +43,43 @@ Scores of the rows scored are exactly those of
 :meth:`ProjectedMatcher.scores` whenever the window holds the full search's
 re-ranked candidates (the same rows re-ranked, the same calibration line);
 unscored rows are ``-inf`` in :attr:`WindowedResult.scores`.
+
+**Coarse full searches** (``cells=C``, for indexes of hundreds of thousands of
+rows and more): a full search then scores the rows of the ``probes`` coarse
+cells (:class:`edge.index.coarse.CoarseCells`) whose centres best match the
+query, together with the filter's window when the belief is converged, as a
+window is scored (its result has ``rows``), instead of every row: at a million
+frames it reads a few percent of the projected rows.  Its best margin over the
+sampled median is the one later windows are held to.  Without ``cells`` a full
+search scores every row (:meth:`ProjectedMatcher.query`).
+
+The ``(N,)`` scores of a windowed result are written into a buffer the matcher
+keeps: the next query resets only the rows the last one wrote, and takes a new
+buffer when the last result's scores are still referenced elsewhere, so a
+result kept by the caller is never changed.
 """
 
 from __future__ import annotations
 
+import hashlib
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from edge.errors import ConfigError
-from edge.index.fast import ProjectedMatcher, calibration_line, feature_map
+from edge.index.coarse import CoarseCells
+from edge.index.fast import ProjectedMatcher, calibration_line, top_rows
 from edge.index.query import QueryResult, confidence, likelihoods, top_k
 from edge.index.store import EncodingSet
 
 BACKGROUNDS = ("median", "floor")
+#: Window parameters of :class:`WindowedMatcher` beyond :class:`ProjectedMatcher`'s, and
+#: their defaults.
+WINDOW_DEFAULTS = {"full_every": 8, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
+                   "reference_rows": 1024, "background": "median", "lost_at": 0.5,
+                   "cells": None, "probes": 32}
 
 
 @dataclass
@@ -89,7 +112,12 @@ class WindowedMatcher(ProjectedMatcher):
     background : ``"median"`` or ``"floor"``: what unscored rows are worth to the filter.
     lost_at : a window whose best margin is below this share of the last full
         search's is searched in full instead.
-    cache : as :class:`ProjectedMatcher`'s (the projection is the same).
+    cells : coarse cells of the full searches (:mod:`edge.index.coarse`; ``None``:
+        a full search scores every row).  About ``sqrt(N)`` suits an index of a
+        million rows (1,024).
+    probes : cells a coarse full search reads.
+    cache : as :class:`ProjectedMatcher`'s (the projection is the same); the coarse
+        cells are kept beside it (``<cache>.cells-<C>.npz``).
     """
 
     name = "windowed"  # the query's name (edge.index.choose.QUERIES)
@@ -99,28 +127,31 @@ class WindowedMatcher(ProjectedMatcher):
                  full_every: int = 8, mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5,
-                 cache=None) -> None:
+                 cells: int | None = None, probes: int = 32, cache=None) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
                          feature=feature, reference_rows=reference_rows, cache=cache)
+        self._cells_cache = cache
         self._window_setup(full_every, mass, margin_m, max_share, reference_rows, background,
-                           lost_at)
+                           lost_at, cells, probes)
 
     @classmethod
-    def from_matcher(cls, matcher: ProjectedMatcher, **window) -> WindowedMatcher:
+    def from_matcher(cls, matcher: ProjectedMatcher, cache=None, **window) -> WindowedMatcher:
         """A windowed matcher sharing ``matcher``'s projection (no second fit); ``window``:
-        the parameters of :class:`WindowedMatcher` beyond :class:`ProjectedMatcher`'s."""
+        the parameters of :class:`WindowedMatcher` beyond :class:`ProjectedMatcher`'s
+        (:data:`WINDOW_DEFAULTS`); ``cache``: where the coarse cells are kept (``None``:
+        beside ``matcher``'s cache, if any)."""
         obj = cls.__new__(cls)
         obj.__dict__.update({k: v for k, v in vars(matcher).items()})
-        defaults = {"full_every": 8, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
-                    "reference_rows": 1024, "background": "median", "lost_at": 0.5}
-        unknown = sorted(set(window) - set(defaults))
+        unknown = sorted(set(window) - set(WINDOW_DEFAULTS))
         if unknown:
-            raise ConfigError(f"unknown window parameter(s) {', '.join(unknown)}")
-        obj._window_setup(**{**defaults, **window})
+            raise ConfigError(f"unknown window parameter(s) {', '.join(unknown)}; known: "
+                              f"{', '.join(WINDOW_DEFAULTS)}")
+        obj._cells_cache = cache if cache is not None else getattr(matcher, "_cache_path", None)
+        obj._window_setup(**{**WINDOW_DEFAULTS, **window})
         return obj
 
     def _window_setup(self, full_every, mass, margin_m, max_share, reference_rows, background,
-                      lost_at) -> None:
+                      lost_at, cells=None, probes=32) -> None:
         if isinstance(full_every, bool) or not isinstance(full_every, int | np.integer) \
                 or full_every < 1:
             raise ConfigError(f"full_every must be a positive integer, got {full_every!r}")
@@ -130,6 +161,8 @@ class WindowedMatcher(ProjectedMatcher):
         if background not in BACKGROUNDS:
             raise ConfigError(f"unknown background {background!r}; choose one of "
                               f"{', '.join(BACKGROUNDS)}")
+        if isinstance(probes, bool) or not isinstance(probes, int | np.integer) or probes < 1:
+            raise ConfigError(f"probes must be a positive integer, got {probes!r}")
         self.full_every, self.mass, self.margin_m = int(full_every), float(mass), float(margin_m)
         self.max_share, self.background = float(max_share), background
         self.lost_at = float(lost_at)
@@ -139,86 +172,126 @@ class WindowedMatcher(ProjectedMatcher):
         self._z_ref = np.ascontiguousarray(self._z[self._ref_rows])
         self._since_full = 0
         self._full_best: tuple[str, float] | None = None  # of the last query, if it was full
+        self._hint: np.ndarray | None = None  # the filter's window for a coarse full search
+        self._buf: np.ndarray | None = None  # (N,) scores of the last windowed result
+        self._buf_rows: np.ndarray | None = None
         self.full_searches = 0
         self.window_searches = 0
+        self.probes = int(probes)
+        self.coarse = None if cells is None else self._coarse_cells(cells)
+
+    def _coarse_cells(self, cells) -> CoarseCells:
+        """The coarse cells of the projected rows, loaded from beside the cache or fitted."""
+        if isinstance(cells, bool) or not isinstance(cells, int | np.integer) or cells < 1:
+            raise ConfigError(f"cells must be a positive integer or None, got {cells!r}")
+        base = getattr(self, "_cache_key", None)
+        path = None if self._cells_cache is None or base is None else \
+            Path(self._cells_cache).with_name(f"{Path(self._cells_cache).name}.cells-{int(cells)}.npz")
+        key = hashlib.sha256(f"{base}/coarse-cells/1/{int(cells)}".encode()).hexdigest()
+        got = CoarseCells.load(path, key, self.n) if path is not None else None
+        if got is None:
+            got = CoarseCells.fit(self._z, int(cells), key=key)
+            if path is not None:
+                try:
+                    got.save(path)
+                except OSError as exc:
+                    print(f"edge: warning: cannot keep the coarse cells in {path} "
+                          f"({exc.strerror}); they will be fitted again at the next start",
+                          file=sys.stderr)
+        return got
 
     def reset(self) -> None:
         """A new stream: the next plan is a full search."""
         self._since_full = 0
         self._full_best = None
+        self._hint = None
 
     # -- planning ----------------------------------------------------------
     def plan(self, filt) -> np.ndarray | None:
-        """Rows of the next query given the filter ``filt`` (``None``: search every row)."""
+        """Rows of the next query given the filter ``filt`` (``None``: search every row, or
+        with coarse cells the probed cells and, when the belief is converged, its window)."""
         self._since_full += 1
+        self._hint = None
         est = filt.estimate() if filt.frames else None
         lost = est is None or not est.converged
         if not lost and self._full_best is not None:  # the last full search disagreed
             route, pos = self._full_best
             lost = route != est.route or abs(pos - est.position_m) > filt.config.converge_radius_m
-        if lost or self._since_full >= self.full_every:
+        if lost:
             self._since_full = 0
             return None
         rows = filt.window_rows(self.mass, self.margin_m)
-        if rows.size == 0 or rows.size > self.max_share * self.n:
+        if self._since_full >= self.full_every or rows.size == 0 or \
+                rows.size > self.max_share * self.n:
             self._since_full = 0
+            if self.coarse is not None and 0 < rows.size <= self.max_share * self.n:
+                self._hint = rows
             return None
         return rows
 
     # -- queries -----------------------------------------------------------
-    def _vector(self, a: np.ndarray) -> np.ndarray:
-        """``(dims,)`` the projected feature map of the normalised query ``a``."""
-        nz = np.flatnonzero(a > 0)
-        feats = feature_map(a[nz].astype(np.float32), self.feature)
-        f = feats.shape[1]
-        return feats.ravel() @ self.projection[(nz[:, None] * f + np.arange(f)).ravel()]
-
     def window_scores(self, q: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """``(scores of rows, positions in rows re-ranked, reference score)`` of the query ``q``."""
-        rows = np.asarray(rows, np.int64)
-        a = self._query(q)
-        v = self._vector(a)
+        a, v = self.prepare(q)
+        return self._window(a, v, np.asarray(rows, np.int64))
+
+    def _window(self, a: np.ndarray, v: np.ndarray, rows: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, float]:
         c = self._z[rows] @ v
-        r = min(self.rerank, rows.size)
-        top = np.argpartition(c, rows.size - r)[rows.size - r:] if r < rows.size \
-            else np.arange(rows.size)
-        exact = self._exact(a.astype(np.float32), rows[top])
+        top = top_rows(c, min(self.rerank, rows.size))
+        exact = self._exact(a, rows[top])
         slope, icpt = calibration_line(c[top], exact)
         slope = max(slope, 0.0)
         low = exact.min() if exact.size else -np.inf
-        s = np.minimum(np.multiply(c, slope, dtype=np.float64) + icpt, low)
+        s = np.multiply(c, slope, dtype=np.float64)
+        s += icpt
+        np.minimum(s, low, out=s)
         s[top] = exact
-        ref = float(np.median(np.minimum(np.multiply(self._z_ref @ v, slope, dtype=np.float64)
-                                         + icpt, low)))
-        return s, top, ref
+        r = np.multiply(self._z_ref @ v, slope, dtype=np.float64)
+        r += icpt
+        np.minimum(r, low, out=r)
+        return s, top, float(np.median(r))
+
+    def _scores_buffer(self, rows: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """``(N,) float64``: ``s`` on ``rows``, ``-inf`` elsewhere, in the kept buffer when no
+        earlier result still holds it (only the rows it was last given are reset)."""
+        buf = self._buf
+        # references: self._buf, buf and getrefcount's argument; more: a result holds it
+        if buf is None or sys.getrefcount(buf) > 3:
+            buf = np.full(self.n, -np.inf)
+        else:
+            buf[self._buf_rows] = -np.inf
+        buf[rows] = s
+        self._buf, self._buf_rows = buf, rows
+        return buf
 
     def query(self, q: np.ndarray, k: int = 5, route: str | None = None,
               radius_m: float = 2.0, sharpness: float = 8.0,
               rows: np.ndarray | None = None) -> QueryResult:
         """As :meth:`ProjectedMatcher.query`; with ``rows``, score only those rows."""
+        a, v = self.prepare(q)
         if rows is None:
-            res = super().query(q, k=k, route=route, radius_m=radius_m, sharpness=sharpness)
-            self.full_searches += 1
-            self._full_best = (res.route, res.position_m)
-            if np.isfinite(res.reference):
-                spread = res.score - res.reference
-                self._spread = spread if spread > 0 else None
-            return WindowedResult(res.route, res.position_m, res.score, res.confidence,
-                                  res.matches, res.scores, reference=res.reference)
+            return self._full(q, a, v, k, route, radius_m, sharpness)
         rows = np.asarray(rows, np.int64)
         if route is not None:
             self._check_route(route)
             rows = rows[self._route_code[rows] == self.route_names.index(route)]
         if rows.size == 0 or (self.background == "median" and self._spread is None):
-            return self.query(q, k=k, route=route, radius_m=radius_m, sharpness=sharpness)
-        s, cand, ref = self.window_scores(q, rows)
+            return self._full(q, a, v, k, route, radius_m, sharpness)
+        s, cand, ref = self._window(a, v, rows)
         spread = self._spread
         if spread is not None and (s.max() - ref) < self.lost_at * spread:
             # the window's best is far worse than the best of the last full search: lost
             self._since_full = 0
-            return self.query(q, k=k, route=route, radius_m=radius_m, sharpness=sharpness)
+            self._hint = None
+            return self._full(q, a, v, k, route, radius_m, sharpness)
         self.window_searches += 1
         self._full_best = None
+        return self._result(rows, s, cand, ref, spread, k, radius_m, sharpness)
+
+    def _result(self, rows, s, cand, ref, spread, k, radius_m, sharpness) -> WindowedResult:
+        """The :class:`WindowedResult` of ``rows`` scored ``s`` (candidates ``cand``, positions
+        in ``rows``), the sampled median ``ref`` and the margin ``spread``."""
         matches = [self._match(int(rows[i]), float(s[i])) for i in top_k(s, k, cand, ids=rows)]
         best = matches[0]
         if self.background == "median":
@@ -229,7 +302,35 @@ class WindowedMatcher(ProjectedMatcher):
         near = (self._route_code[rows] == self.route_names.index(best.route)) & \
             (np.abs(self._positions[rows] - best.position_m) <= radius_m)
         conf = confidence(lik, near, rest)
-        full = np.full(self.n, -np.inf)
-        full[rows] = s
-        return WindowedResult(best.route, best.position_m, best.score, conf, matches, full,
-                              rows=rows, reference=ref, spread=spread)
+        return WindowedResult(best.route, best.position_m, best.score, conf, matches,
+                              self._scores_buffer(rows, s), rows=rows, reference=ref,
+                              spread=spread)
+
+    def _full(self, q, a, v, k, route, radius_m, sharpness) -> WindowedResult:
+        """A full search: every row, or the probed coarse cells (and the filter's window)."""
+        self.full_searches += 1
+        if self.coarse is None:
+            res = ProjectedMatcher.query(self, q, k=k, route=route, radius_m=radius_m,
+                                         sharpness=sharpness)
+            self._full_best = (res.route, res.position_m)
+            if np.isfinite(res.reference):
+                spread = res.score - res.reference
+                self._spread = spread if spread > 0 else None
+            return WindowedResult(res.route, res.position_m, res.score, res.confidence,
+                                  res.matches, res.scores, reference=res.reference)
+        rows = self.coarse.probe(v, self.probes)
+        if self._hint is not None:
+            rows = np.union1d(rows, self._hint)
+        self._hint = None
+        if route is not None:
+            self._check_route(route)
+            rows = rows[self._route_code[rows] == self.route_names.index(route)]
+            if rows.size == 0:
+                rows = np.flatnonzero(self._route_code == self.route_names.index(route))
+        s, cand, ref = self._window(a, v, rows)
+        best = float(s.max())
+        spread = best - ref
+        self._spread = spread if np.isfinite(spread) and spread > 0 else None
+        res = self._result(rows, s, cand, ref, self._spread, k, radius_m, sharpness)
+        self._full_best = (res.route, res.position_m)
+        return res

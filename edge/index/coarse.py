@@ -1,0 +1,158 @@
+"""Coarse cells of the projected rows: a full search that reads a few cells, not every row.
+
+At campus size (a million frames) one full projected search
+(:class:`edge.index.fast.ProjectedMatcher`) reads the whole ``(N, dims)``
+float32 matrix of projected rows (128 MB at 32 dims) and partitions ``N``
+scores: tens of milliseconds on one core, about a hundred on a Raspberry Pi 4
+core.  :class:`CoarseCells` is an inverted file over those rows (Jegou, Douze
+and Schmid, PAMI 2011, "IVFADC"'s coarse quantiser, without the residual
+codes): spherical k-means of the unit projected rows into ``cells`` cells,
+the rows held in cell order; a query scores the ``(cells, dims)`` centres and
+reads only the rows of its ``probes`` best cells.  Rows of one place seen on
+different passes look alike and fall into the same few cells, so a place's
+rows are found by probing a few percent of the index.
+
+:class:`edge.index.windowed.WindowedMatcher` (``cells=``) uses it for its full
+searches: the probed cells' rows, together with the filter's window when the
+filter has one, are scored, re-ranked and calibrated as a window is, and every
+other row counts for a median row (:meth:`edge.localize.filter.GridFilter.cell_likelihoods`).
+
+Memory: ``(N,) int32`` rows in cell order and ``(cells + 1,) int64`` offsets
+(4 MB a million rows) and the ``(cells, dims) float32`` centres; the projected
+rows themselves are the matcher's.  Fit: ``iters`` rounds of k-means on a
+sample of ``sample`` rows, then one assignment of every row, a block at a time
+(about ``2 N cells dims`` FLOP: 65 GFLOP for a million rows and 1,024 cells,
+a second or two of one x86 core).  :meth:`CoarseCells.save` / :meth:`CoarseCells.load`
+keep them in an ``.npz`` file under a key (the projection's fingerprint and the
+parameters).  NumPy only (device side).
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import ConfigError
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    """Rows of ``x`` scaled to unit L2 norm (zero rows stay zero), float32."""
+    x = np.asarray(x, np.float32)
+    norms = np.sqrt(np.einsum("ij,ij->i", x, x))
+    return x / np.where(norms > 0, norms, 1.0)[:, None]
+
+
+def _assign(z: np.ndarray, centres: np.ndarray, unit: bool = False, block: int = 16384
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """``(label (N,) int32, cosine (N,) float32)``: the centre of largest cosine for each row
+    of ``z (N, d)`` (``unit``: the rows are unit already), ``block`` rows at a time."""
+    label = np.empty(z.shape[0], np.int32)
+    best = np.empty(z.shape[0], np.float32)
+    for r0 in range(0, z.shape[0], block):
+        part = z[r0:r0 + block] if unit else _unit(z[r0:r0 + block])
+        sim = part @ centres.T
+        label[r0:r0 + block] = np.argmax(sim, axis=1)
+        best[r0:r0 + block] = sim[np.arange(sim.shape[0]), label[r0:r0 + block]]
+    return label, best
+
+
+class CoarseCells:
+    """Spherical k-means cells of projected rows (module docstring).
+
+    Attributes
+    ----------
+    centres : ``(C, d) float32`` unit centres.
+    order : ``(N,) int32`` row indices in cell order (ascending within a cell).
+    starts : ``(C + 1,) int64``: cell ``j`` holds ``order[starts[j]:starts[j + 1]]``.
+    key : the key the cells were made or loaded under (``""``: none).
+    """
+
+    def __init__(self, centres: np.ndarray, order: np.ndarray, starts: np.ndarray,
+                 key: str = "") -> None:
+        self.centres = np.ascontiguousarray(centres, np.float32)
+        self.order = np.ascontiguousarray(order, np.int32)
+        self.starts = np.asarray(starts, np.int64)
+        self.key = key
+        if self.starts.shape != (self.centres.shape[0] + 1,) or \
+                int(self.starts[-1]) != self.order.size:
+            raise ConfigError(f"coarse cells of {self.centres.shape[0]} centres and "
+                              f"{self.order.size} rows do not fit their {self.starts.size} "
+                              "offsets; fit them again")
+
+    @property
+    def cells(self) -> int:
+        """Number of cells ``C``."""
+        return int(self.centres.shape[0])
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """``(C,) int64`` rows per cell."""
+        return np.diff(self.starts)
+
+    @classmethod
+    def fit(cls, z: np.ndarray, cells: int = 1024, iters: int = 12, sample: int = 131072,
+            seed: int = 0, key: str = "") -> CoarseCells:
+        """Cells of the projected rows ``z (N, d)``: spherical k-means (cosine; Dhillon and
+        Modha 2001) of ``iters`` rounds on a sample of ``sample`` rows, seeded with random
+        sampled rows; an emptied cell takes the sampled row farthest from its centre."""
+        for what, value in (("cells", cells), ("iters", iters), ("sample", sample)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ConfigError(f"coarse {what} must be a positive integer, got {value!r}")
+        z = np.asarray(z, np.float32)
+        n = z.shape[0]
+        cells = int(min(cells, n))
+        rng = np.random.default_rng(seed)
+        pick = np.sort(rng.choice(n, size=min(n, max(int(sample), cells)), replace=False))
+        x = _unit(z[pick])
+        centres = x[rng.choice(x.shape[0], size=cells, replace=False)].copy()
+        for _ in range(int(iters)):
+            label, best = _assign(x, centres, unit=True)
+            sums = np.zeros_like(centres)
+            np.add.at(sums, label, x)
+            counts = np.bincount(label, minlength=cells)
+            empty = np.flatnonzero(counts == 0)
+            if empty.size:  # reseed with the worst-served sampled rows
+                far = np.argsort(best)[:empty.size]
+                sums[empty] = x[far]
+            centres = _unit(sums)
+        label = _assign(z, centres)[0]
+        order = np.argsort(label, kind="stable").astype(np.int32)
+        starts = np.r_[0, np.cumsum(np.bincount(label, minlength=cells))].astype(np.int64)
+        return cls(centres, order, starts, key)
+
+    def probe(self, v: np.ndarray, probes: int) -> np.ndarray:
+        """``(M,) int64`` the rows of the ``probes`` cells whose centres score highest against
+        the projected query ``v (d,)`` (cells in no particular order, rows of a cell ascending)."""
+        probes = int(min(max(1, probes), self.cells))
+        s = self.centres @ np.asarray(v, np.float32)
+        best = np.argpartition(s, self.cells - probes)[self.cells - probes:] \
+            if probes < self.cells else np.arange(self.cells)
+        spans = [(int(self.starts[j]), int(self.starts[j + 1])) for j in best.tolist()]
+        return np.concatenate([self.order[a:b] for a, b in spans]).astype(np.int64)
+
+    # -- keeping ------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write the cells to ``path`` (``.npz``) atomically, with their key."""
+        from edge.atomic import atomic_open
+
+        with atomic_open(path, "wb") as fh:
+            np.savez(fh, key=np.array(self.key), centres=self.centres, order=self.order,
+                     starts=self.starts)
+
+    @classmethod
+    def load(cls, path: str | Path, key: str, n: int) -> CoarseCells | None:
+        """The cells kept in ``path`` under ``key`` for ``n`` rows; ``None`` when the file is
+        missing, damaged, another key's or another size's (fit again then)."""
+        path = Path(path)
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                if str(f["key"]) != key:
+                    return None
+                cells = cls(f["centres"], f["order"], f["starts"], key)
+        except (OSError, ValueError, KeyError, EOFError, ConfigError, zipfile.BadZipFile):
+            return None
+        return cells if cells.order.size == n else None
