@@ -187,6 +187,7 @@ class GridFilter:
         self._cell_seg[self._seg_cells] = np.arange(starts.size)
         self._kernels: dict = {}
         self._layouts: dict = {}
+        self._mass_of = self._estimate_of = None
         self.reset()
 
     @property
@@ -442,8 +443,8 @@ class GridFilter:
         belief; the window is then widened by ``margin_m`` metres on each side
         along its route (the frame's motion).  Rows come in cell order.
         """
-        cells = self.belief.sum(axis=1)
-        order = np.argsort(-cells)
+        cells = self._cell_mass()
+        order = _heaviest_first(cells, mass * cells.sum())
         n = int(np.searchsorted(np.cumsum(cells[order]), mass * cells.sum())) + 1
         keep = np.zeros(self.n_cells, bool)
         keep[order[:min(n, self.n_cells)]] = True
@@ -474,10 +475,25 @@ class GridFilter:
         self.frames += 1
         return self.estimate()
 
+    def _cell_mass(self) -> np.ndarray:
+        """``(C,)`` the belief's mass per cell (kept until the belief is replaced)."""
+        if self._mass_of is not self.belief:
+            self._mass, self._mass_of = self.belief.sum(axis=1), self.belief
+        return self._mass
+
     def estimate(self) -> FilterEstimate:
-        """Route, position, uncertainty, convergence and speed of the current belief."""
+        """Route, position, uncertainty, convergence and speed of the current belief.
+
+        Computed once per belief: the belief is replaced, never changed in
+        place, by :meth:`predict`, :meth:`update` and :meth:`reset`.
+        """
+        if self._estimate_of is not self.belief:
+            self._estimate, self._estimate_of = self._estimate_now(), self.belief
+        return self._estimate
+
+    def _estimate_now(self) -> FilterEstimate:
         cfg = self.config
-        cells = self.belief.sum(axis=1)
+        cells = self._cell_mass()
         mass = np.bincount(self.cell_route, weights=cells, minlength=len(self._sizes))
         r = int(np.argmax(mass))
         off, n = self._offsets[r], self._sizes[r]
@@ -492,3 +508,19 @@ class GridFilter:
         speed = float((route_speeds * self.speeds).sum() / route_speeds.sum())
         return FilterEstimate(self.route_names[r], est, unc,
                               bool(within >= cfg.converge_mass), float(mass[r]), speed)
+
+
+def _heaviest_first(cells: np.ndarray, target: float) -> np.ndarray:
+    """Indices of ``cells`` by decreasing mass, at least until they hold ``target``.
+
+    The heaviest few are found by partition first (a converged belief holds
+    its mass in a few dozen cells); only a spread belief sorts every cell.
+    """
+    k = 64
+    while k < cells.size:
+        top = np.argpartition(-cells, k)[:k]
+        top = top[np.argsort(-cells[top], kind="stable")]
+        if cells[top].sum() >= target:
+            return top
+        k *= 4
+    return np.argsort(-cells, kind="stable")
