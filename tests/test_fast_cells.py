@@ -173,3 +173,29 @@ def test_a_vocabulary_is_not_word_cells(tmp_path, cells):
     path = cells.vocabulary.save(tmp_path / "v.npz")
     with pytest.raises(ModelError, match="centres"):
         WordCells.load(path)
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_cells_graph_skips_zero_descriptors_with_and_without_signed_words(data, signed):
+    """Zero rows never vote: non-negative words test a row's sum (one more centre column),
+    signed words its squared norm; both give the cells' own histogram."""
+    from edge.graphs.cells import cells_model
+    from edge.graphs.runtime import make_session
+    from edge.vocab.cells import word_cells
+    from edge.vocab.fit import kmeans
+    from edge.vocab.model import Vocabulary
+
+    x = data["x"][:1500].copy()
+    if signed:
+        x[:, ::3] *= -1  # signed descriptors, so signed words
+    words, _ = kmeans(x[:1000], 30, seed=0, max_iter=5)
+    assert bool(np.all(words >= 0)) is not signed
+    cells = word_cells(Vocabulary(words, "sf_gabor", ["C1_P02"], "C1"), cells=4, seed=0)
+    q = x[1000:1200].copy()
+    q[::7] = 0.0
+    model = cells_model(cells)
+    ops = {n.op_type for n in model.graph.node}
+    assert ("ReduceSumSquare" in ops) is signed
+    got = make_session(model.SerializeToString(), threads=1).run(None, {"descriptors": q})[0]
+    np.testing.assert_array_equal(got, cells.encode(q))
+    assert got.sum() == len(q) - len(q[::7])

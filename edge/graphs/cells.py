@@ -56,7 +56,22 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
 
     words, first, ids = cells.tables()
     centres = np.ascontiguousarray(cells.centres.T)  # (D, C)
+    n_cells = centres.shape[1]
+    # Non-negative words are means of non-negative descriptors: a descriptor is then zero
+    # exactly when its sum is, which one more column of the centres' product gives
+    # (a ReduceSumSquare over every descriptor costs more than the whole product).
+    sums = not count_zero and bool(np.all(cells.vocabulary.words >= 0))
+    if sums:
+        centres = np.ascontiguousarray(np.c_[centres, np.ones(centres.shape[0], np.float32)])
     s = g.op("MatMul", [descriptors, g.const(centres, "cells_centres")], name="cells_s")
+    axis1 = g.const(np.array([1], np.int64), "cells_axis1")
+    if sums:
+        total = g.op("Slice", [s, g.const(np.array([n_cells], np.int64), "cells_sum_at"),
+                               g.const(np.array([n_cells + 1], np.int64), "cells_sum_end"), axis1],
+                     name="cells_sum")
+        s = g.op("Slice", [s, g.const(np.array([0], np.int64), "cells_start"),
+                           g.const(np.array([n_cells], np.int64), "cells_end"), axis1],
+                 name="cells_scores")
     cell = g.op("ArgMax", [s], axis=1, keepdims=0, name="cells_cell")
     axis0 = g.const(np.array([0], np.int64), "cells_axis0")
     rows, votes_of = [], []
@@ -76,7 +91,10 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
         votes = g.op("ConstantOfShape", [g.op("Shape", [word])],
                      value=helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0]), name="cells_votes")
     else:
-        sq = g.op("ReduceSumSquare", [descriptors], axes=[1], keepdims=0, name="desc_sq")
+        if sums:
+            sq = g.op("Squeeze", [total, axis1], name="desc_sum")
+        else:
+            sq = g.op("ReduceSumSquare", [descriptors], axes=[1], keepdims=0, name="desc_sq")
         nz = g.op("Greater", [sq, g.const(np.zeros((), np.float32), "zero")])
         mask = g.op("Cast", [nz], to=TensorProto.FLOAT, name="desc_mask")
         votes = g.op("Gather", [mask, g.op("Concat", rows, axis=0, name="cells_rows")], axis=0,
