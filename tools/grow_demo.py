@@ -98,8 +98,10 @@ def _dark_source(path: Path, frames: int = 120, fps: float = 15.0) -> Path:
 def _vocab_and_model(args, train: list[Path]):
     from demo_models import current_model, current_vocabulary
 
-    vocab, _ = current_vocabulary(args.work / f"vocab_sf_gabor_k{args.k}.npz", train, args.k,
-                                  args.seed)
+    from edge.descriptors import WEARABLE_METHOD
+
+    vocab, _ = current_vocabulary(args.work / f"vocab_{WEARABLE_METHOD}_k{args.k}.npz", train,
+                                  args.k, args.seed)
     model = args.work / "model.onnx"
     if current_model(model, vocab):   # what the old model encoded goes
         (args.work / "surveyed.sqlite").unlink(missing_ok=True)
@@ -171,7 +173,10 @@ def run(args) -> int:
     lengths = {r: max(float(true_positions(p).max()) for p in surveyed if p.parent.name == r)
                for r in site_routes}
 
-    t0 = step(f"vocabulary SF_GABOR K={args.k} on the {len(SURVEYED)} surveyed passes, HA graph")
+    from edge.descriptors import WEARABLE_METHOD
+
+    t0 = step(f"vocabulary {WEARABLE_METHOD.upper()} K={args.k} on the {len(SURVEYED)} surveyed "
+              "passes, HA graph")
     _, model = _vocab_and_model(args, [p for p in surveyed if p.parent.name == "C1"])
     done(t0)
     index = work / "surveyed.sqlite"

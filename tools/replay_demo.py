@@ -2,7 +2,8 @@
 
 On a fresh machine this makes (or reuses) the mini synthetic world (one
 corridor walked 10 times, every 10th camera frame: about 130 frames a
-pass), trains an SF_GABOR vocabulary on every pass but the held-out one,
+pass), trains a vocabulary of the wearable's default method
+(``edge.descriptors.WEARABLE_METHOD``, SF_GABOR) on every pass but the held-out one,
 builds the HA encoder graph, indexes those same passes, and replays the
 held-out pass through the live pipeline twice: as the paper does (every
 frame alone) and with the temporal filter.  Then it builds the wearable's
@@ -43,6 +44,7 @@ import time
 from pathlib import Path
 
 from edge.atomic import write_text
+from edge.descriptors import WEARABLE_METHOD as METHOD
 from edge.progress import done, step
 from edge.routes import require_route_number
 
@@ -92,14 +94,15 @@ def run(args) -> int:
     others = sorted(p for p in paths if p.parent.name != args.route) if args.corridors else []
     done(t0, f"{len(paths)} passes, held out {held.stem} ")
 
-    vocab_path = work / f"vocab_sf_gabor_k{args.k}.npz"
+    vocab_path = work / f"vocab_{METHOD}_k{args.k}.npz"
     ids = sorted(p.stem for p in train)
-    t0 = step(f"vocabulary: SF_GABOR, K={args.k}, trained on {len(train)} passes (not {held.stem})")
+    t0 = step(f"vocabulary: {METHOD.upper()}, K={args.k}, trained on {len(train)} passes "
+              f"(not {held.stem})")
     vocab, trained = current_vocabulary(vocab_path, train, args.k, args.seed)
     done(t0, f"trained, {vocab.sampling.get('n_samples')} descriptors " if trained else "reused ")
 
     model = work / "model.onnx"
-    t0 = step(f"graph: sf_gabor + HA-{args.k} -> {model}")
+    t0 = step(f"graph: {METHOD} + HA-{args.k} -> {model}")
     if current_model(model, vocab):
         (work / "site.sqlite").unlink(missing_ok=True)  # encodings of an older model
         done(t0, "built ")
@@ -159,11 +162,11 @@ def run(args) -> int:
         write_text(work / "summary.json", json.dumps(summary, indent=2) + "\n")
     png = plot_replays([single, filtered], work / "replay.png",
                        title=f"{held.stem}: single-frame (paper) vs temporal filter, "
-                             f"SF_GABOR HA-{args.k}, chi2",
+                             f"{METHOD.upper()} HA-{args.k}, chi2",
                        true_positions=true if true is not None and len(true) == len(single.t) else None)
     fast_png = plot_replays([fast], work / "replay_fast.png",
                             title=f"{held.stem}: the wearable's fast path (word cells, windowed "
-                                  f"query), SF_GABOR HA-{args.k}, chi2",
+                                  f"query), {METHOD.upper()} HA-{args.k}, chi2",
                             true_positions=true if true is not None and len(true) == len(fast.t)
                             else None)
     print(f"plots: {png}, {fast_png}")
@@ -191,7 +194,7 @@ def _fast_path(work: Path, vocab, passes) -> tuple[Path, Path]:
         report = make_cells(vocab, [p for p in passes if p.stem in train_ids], show_progress=False)
         cells = report.cells
         cells.save(cells_path)
-        save_model(build_cells_model("sf_gabor", "ha", cells), model)
+        save_model(build_cells_model(vocab.method, "ha", cells), model)
         index.unlink(missing_ok=True)  # encodings of an older fast model
         what = (f"cells made: {len(cells.spill)} spilled words, {report.mean_words:.0f} of "
                 f"{vocab.k} words searched per descriptor, agreement with exact HA "

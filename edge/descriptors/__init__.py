@@ -23,7 +23,8 @@ and defining
 This package is the one place that resolves a name to a method, from those
 constants: :func:`canonical_method` (a name or alias to its ``NAME``),
 :func:`get_method` (the module), :func:`temporal_pad_for` (its padding rule)
-and :func:`method_aliases`; :data:`METHOD_NAMES` lists the methods.
+and :func:`method_aliases`; :data:`METHOD_NAMES` lists the methods and
+:data:`WEARABLE_METHOD` names the wearable's default one.
 :func:`check_params` validates parameters given by a user (``--param KEY=VALUE``)
 against the method's ``describe`` before anything is computed.  Importing the
 package loads no descriptor module (nor NumPy); an alias or a padding rule
@@ -39,6 +40,12 @@ import math
 from types import ModuleType
 
 METHOD_NAMES = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
+
+#: The wearable's default descriptor method: what the demos (``make replay``, ``make grow``)
+#: build their vocabulary and models with, and the method a site's model is built with
+#: unless it says otherwise.  Chosen on evidence: docs/REALTIME.md, "The wearable's default
+#: method" (accuracy of every method's fast path against its cost a frame).
+WEARABLE_METHOD = "sf_gabor"
 
 
 def method_aliases() -> dict[str, str]:
