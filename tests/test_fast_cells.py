@@ -141,6 +141,30 @@ def test_cells_model_is_an_ha_cells_encoder(tmp_path, sf_frames):
     np.testing.assert_array_equal(enc.encode(frame), wc.encode(desc))
 
 
+def test_cells_model_on_a_sparser_grid_than_its_vocabulary(tmp_path, sf_frames):
+    """--param stride=4: the vocabulary's words on the descriptors of a coarser grid."""
+    from edge.descriptors import sf_gabor
+    from edge.graphs.build import save_model
+    from edge.graphs.cells import build_cells_model
+    from edge.graphs.runtime import load_encoder
+    from edge.vocab.cells import word_cells
+    from edge.vocab.fit import kmeans
+    from edge.vocab.model import Vocabulary
+
+    frame, desc = sf_frames
+    words, _ = kmeans(desc[desc.any(axis=1)], 50, seed=0, max_iter=5)
+    wc = word_cells(Vocabulary(words, "sf_gabor", ["C1_P02"], "C1"), cells=5)
+    save_model(build_cells_model("sf_gabor", "ha", wc, params={"stride": 4}), tmp_path / "m.onnx")
+    enc = load_encoder(tmp_path / "m.onnx")
+    meta = enc.session.get_modelmeta().custom_metadata_map
+    sparse = sf_gabor.describe(frame, stride=4)
+    assert json.loads(meta["edge.params"]) == {"stride": 4}
+    assert int(meta["edge.descriptors"]) == len(sparse) < len(desc)
+    np.testing.assert_array_equal(enc.encode(frame), wc.encode(sparse))
+    with pytest.raises(ModelError, match="only the grid's spacing"):
+        build_cells_model("sf_gabor", "ha", wc, params={"stride": 4, "border": 9})
+
+
 def test_cells_model_refuses_another_methods_cells(sf_frames):
     from edge.graphs.cells import build_cells_model
     from edge.vocab.cells import word_cells

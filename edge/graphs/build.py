@@ -96,6 +96,38 @@ def _io_shapes(desc) -> tuple[list, list]:
     return _dims(ins["frames"]), _dims(outs["descriptors"])
 
 
+#: Descriptor parameters a model may set apart from its vocabulary's: the grid's spacing.
+#: A sparser grid samples the same descriptors at fewer places, so the words still fit them
+#: (fewer votes a frame: the fast path's cheaper encoding, docs/REALTIME.md).
+GRID_SPACING = ("stride", "step")
+
+
+def model_params(method: str, vocabulary_params: dict, params: dict | None) -> dict:
+    """The descriptor parameters of a model over a vocabulary trained with ``vocabulary_params``.
+
+    ``params`` (``None``: the vocabulary's own) may change the grid's spacing
+    (:data:`GRID_SPACING`) and restate the vocabulary's values; any other
+    difference is refused (the words were trained on other descriptors).
+    """
+    from edge.descriptors import method_params
+
+    own = dict(vocabulary_params)
+    if params is None:
+        return own
+    asked = {**own, **dict(params)}
+    defaults = method_params(method)
+    differ = sorted(k for k in set(own) | set(asked) if k not in GRID_SPACING
+                    and {**defaults, **own}.get(k) != {**defaults, **asked}.get(k))
+    if differ:
+        raise ModelError(
+            f"descriptor parameters {dict(params)} differ from the vocabulary's "
+            f"{own or 'defaults'} in {', '.join(differ)}; only the grid's spacing "
+            f"({' / '.join(GRID_SPACING)}) may differ: build with the vocabulary's parameters "
+            "or retrain it"
+        )
+    return asked
+
+
 def build_model(method: str, encoding: str, vocabulary=None, params: dict | None = None,
                 count_zero: bool = False, descriptor=None, temporal_pad: str | None = None,
                 ring: bool = True):
@@ -106,8 +138,8 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
     method : descriptor method name.
     encoding : ``"ha"``, ``"vlad"`` or ``"none"`` (only for one-descriptor methods).
     vocabulary : an :class:`edge.vocab.Vocabulary` of this method (HA and VLAD).
-    params : descriptor parameters; default the vocabulary's own (a vocabulary
-        trained with other parameters is refused).
+    params : descriptor parameters; default the vocabulary's own; only the grid's
+        spacing may differ from them (:func:`model_params`).
     count_zero : count zero-norm descriptors (see :mod:`edge.graphs.encoders`).
     descriptor : a descriptor ``ModelProto`` to use instead of
         ``edge.graphs.desc_<method>.build(**params)``.
@@ -136,12 +168,7 @@ def build_model(method: str, encoding: str, vocabulary=None, params: dict | None
                 f"the vocabulary was trained on {vocabulary.method} descriptors, not {method}; "
                 f"train one with 'edge vocab train --method {method}'"
             )
-        if params is not None and dict(params) != dict(vocabulary.params):
-            raise ModelError(
-                f"descriptor parameters {params} differ from the vocabulary's {vocabulary.params}; "
-                "build with the vocabulary's parameters or retrain it"
-            )
-        params = dict(vocabulary.params)
+        params = model_params(method, vocabulary.params, params)
     params = dict(params or {})
     desc = descriptor if descriptor is not None else descriptor_graph(method, **params)
     in_shape, out_shape = _io_shapes(desc)

@@ -128,7 +128,9 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
     encoding : must be ``"ha"`` (the cells are a hard-assignment search).
     cells : an :class:`edge.vocab.cells.WordCells`.
     vocabulary : optional :class:`edge.vocab.Vocabulary`; must hold the cells' words.
-    params : descriptor parameters; must be the vocabulary's if given.
+    params : descriptor parameters; default the vocabulary's; only the grid's spacing
+        may differ (:func:`edge.graphs.build.model_params`: a sparser grid is a
+        cheaper fast model over the same words).
     count_zero : count zero-norm descriptors.
     temporal_pad : ``"replicate"`` or ``"symmetric"``; default the method's own
         (:func:`edge.descriptors.temporal_pad_for`).
@@ -143,16 +145,14 @@ def build_cells_model(method: str, encoding: str, cells, vocabulary=None,
         )
     if vocabulary is not None:
         check_cells_match(cells, vocabulary, cells_name, vocab_name)
+    from edge.graphs.build import model_params
+
     method = canonical_method(method)
-    if params is not None and dict(params) != dict(cells.params):
-        raise ModelError(
-            f"descriptor parameters {params} differ from those of the cells' vocabulary "
-            f"{cells.params}; build with the vocabulary's parameters (drop --param) or retrain it"
-        )
     if canonical_method(cells.method) != method:
         raise ModelError(f"the word cells' vocabulary was trained on {cells.method} descriptors, "
                          f"not {method}; make cells of a {method} vocabulary")
-    return _join(method, cells, count_zero, temporal_pad)
+    params = model_params(method, cells.params, params)
+    return _join(method, cells, count_zero, temporal_pad, params=params)
 
 
 def cells_model(cells, count_zero: bool = False, opset: int = 17, prefix: str = ""):
@@ -176,19 +176,22 @@ def cells_model(cells, count_zero: bool = False, opset: int = 17, prefix: str = 
     return g.model(doc="edge word-cells HA encoder")
 
 
-def _join(method: str, cells, count_zero: bool, temporal_pad: str | None, descriptor=None):
-    """The descriptor graph of ``method`` (cells' parameters) followed by the cells stage."""
+def _join(method: str, cells, count_zero: bool, temporal_pad: str | None, descriptor=None,
+          params: dict | None = None):
+    """The descriptor graph of ``method`` (``params``, default the cells' own) followed by
+    the cells stage."""
     from onnx import compose
 
     from edge.graphs import ring_build
     from edge.graphs.build import build_model, descriptor_graph, finish_model
 
-    desc = descriptor if descriptor is not None else descriptor_graph(method, **cells.params)
+    params = dict(cells.params if params is None else params)
+    desc = descriptor if descriptor is not None else descriptor_graph(method, **params)
     # a space-time method becomes a ring model, as build_model makes it
-    halves = ring_build.parts(method, **cells.params) if descriptor is None else None
+    halves = ring_build.parts(method, **params) if descriptor is None else None
     # The flat model gives the checks and the metadata; its HA stage is then replaced
     # by the cells'.
-    flat = build_model(method, "ha", cells.vocabulary, count_zero=count_zero,
+    flat = build_model(method, "ha", cells.vocabulary, params=params, count_zero=count_zero,
                        descriptor=None if halves else desc, temporal_pad=temporal_pad)
     opset = next((o.version for o in desc.opset_import if o.domain in ("", "ai.onnx")), 17)
     enc = cells_model(cells, count_zero, opset=opset, prefix="enc/")
