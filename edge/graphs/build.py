@@ -109,13 +109,15 @@ def model_params(method: str, vocabulary_params: dict, params: dict | None) -> d
     (:data:`GRID_SPACING`) and restate the vocabulary's values; any other
     difference is refused (the words were trained on other descriptors).
     """
-    from edge.descriptors import method_params
+    from edge.descriptors import PARAM_ALIASES, method_params
 
     own = dict(vocabulary_params)
     if params is None:
         return own
-    asked = {**own, **dict(params)}
     defaults = method_params(method)
+    # the grid's spacing by the method's own name for it (stride or step)
+    asked = {**own, **{PARAM_ALIASES[k] if k in GRID_SPACING and k not in defaults else k: v
+                       for k, v in dict(params).items()}}
     differ = sorted(k for k in set(own) | set(asked) if k not in GRID_SPACING
                     and {**defaults, **own}.get(k) != {**defaults, **asked}.get(k))
     if differ:
