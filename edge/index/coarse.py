@@ -122,15 +122,30 @@ class CoarseCells:
         starts = np.r_[0, np.cumsum(np.bincount(label, minlength=cells))].astype(np.int64)
         return cls(centres, order, starts, key)
 
-    def probe(self, v: np.ndarray, probes: int) -> np.ndarray:
+    @property
+    def cell_of(self) -> np.ndarray:
+        """``(N,)`` the cell of every row (``int16`` up to 32,767 cells), made at first use."""
+        if getattr(self, "_cell_of", None) is None:
+            out = np.empty(self.order.size, np.int16 if self.cells < 2**15 else np.int32)
+            out[self.order] = np.repeat(np.arange(self.cells), self.sizes)
+            self._cell_of = out
+        return self._cell_of
+
+    def probe(self, v: np.ndarray, probes: int, extra: np.ndarray | None = None
+              ) -> np.ndarray:
         """``(M,) int64`` the rows of the ``probes`` cells whose centres score highest against
-        the projected query ``v (d,)`` (cells in no particular order, rows of a cell ascending)."""
+        the projected query ``v (d,)`` (cells in no particular order, rows of a cell
+        ascending), then the rows of ``extra`` (e.g. the filter's window) not in those cells."""
         probes = int(min(max(1, probes), self.cells))
         s = self.centres @ np.asarray(v, np.float32)
         best = np.argpartition(s, self.cells - probes)[self.cells - probes:] \
             if probes < self.cells else np.arange(self.cells)
         spans = [(int(self.starts[j]), int(self.starts[j + 1])) for j in best.tolist()]
-        return np.concatenate([self.order[a:b] for a, b in spans]).astype(np.int64)
+        parts = [self.order[a:b] for a, b in spans]
+        if extra is not None and extra.size:
+            extra = np.asarray(extra)
+            parts.append(extra[~np.isin(self.cell_of[extra], best)])
+        return np.concatenate(parts).astype(np.int64)
 
     # -- keeping ------------------------------------------------------------------
     def save(self, path: str | Path) -> None:

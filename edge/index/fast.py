@@ -377,13 +377,40 @@ class ProjectedMatcher(Matcher):
         """``(lengths (R,), words, values)`` of ``rows``, concatenated in their order (from
         the rows sidecar's file when the rows came from one)."""
         if self._read_rows is not None:
-            return self._read_rows(rows)
+            return self._cached_rows(rows)
         lo, hi = self._indptr[rows], self._indptr[rows + 1]
         if rows.size == 0:
             return hi - lo, self._words[:0], self._values[:0]
         spans = list(zip(lo.tolist(), hi.tolist(), strict=True))  # R slices: no index arrays
         return (hi - lo, np.concatenate([self._words[a:b] for a, b in spans]),
                 np.concatenate([self._values[a:b] for a, b in spans]))
+
+    #: Rows of the sidecar's file kept after they were read (about 5 kB each for HA-4000):
+    #: consecutive frames re-rank mostly the same rows of the window.
+    ROW_CACHE = 2048
+
+    def _cached_rows(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:attr:`RowFacts.read_rows` of ``rows`` through a cache of the last
+        :attr:`ROW_CACHE` rows read (checked when read; the oldest are dropped first)."""
+        cache = self.__dict__.setdefault("_row_cache", {})
+        order = rows.tolist()
+        missing = [r for r in dict.fromkeys(order) if r not in cache]
+        if missing:
+            lens, words, values = self._read_rows(np.asarray(missing, np.int64))
+            ends = np.cumsum(lens).tolist()
+            starts = [0, *ends[:-1]]
+            for r, a, b in zip(missing, starts, ends, strict=True):
+                cache[r] = (words[a:b].copy(), values[a:b].copy())  # not views of the block
+        got = [cache[r] for r in order]
+        if len(cache) > self.ROW_CACHE:
+            wanted = set(order)
+            for old in list(cache)[:len(cache) - self.ROW_CACHE]:
+                if old not in wanted:
+                    del cache[old]
+        lens = np.array([w.size for w, _ in got], np.int64)
+        if not got:
+            return lens, np.zeros(0, np.uint16), np.zeros(0, np.float32)
+        return (lens, np.concatenate([w for w, _ in got]), np.concatenate([v for _, v in got]))
 
     def _exact(self, a: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(R,) float64`` exact chi2 of the normalised ``a (K,) float32`` against ``rows``:

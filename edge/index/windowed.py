@@ -318,9 +318,7 @@ class WindowedMatcher(ProjectedMatcher):
                 self._spread = spread if spread > 0 else None
             return WindowedResult(res.route, res.position_m, res.score, res.confidence,
                                   res.matches, res.scores, reference=res.reference)
-        rows = self.coarse.probe(v, self.probes)
-        if self._hint is not None:
-            rows = np.union1d(rows, self._hint)
+        rows = self.coarse.probe(v, self.probes, extra=self._hint)
         self._hint = None
         if route is not None:
             self._check_route(route)

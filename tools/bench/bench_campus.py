@@ -331,16 +331,19 @@ def worker(case: str, work: Path) -> dict:
     rows = (campus_rows if which == "campus" else small_rows)(work, log)
     db = rows.select(MODEL, [], [])
     t0 = time.process_time()
-    m = WindowedMatcher(db, cells=cells, probes=probes, cache=work / f"{which}.projection.npz")
+    coarse = {} if cells is None else {"cells": cells, "probes": probes}
+    m = WindowedMatcher(db, cache=work / f"{which}.projection.npz", **coarse)
     setup = time.process_time() - t0
-    log(f"{case}: matcher ready ({m.cache_status}, {setup:.1f} s CPU)")
+    import edge.index.fast
+
+    log(f"{case}: matcher ready ({m.cache_status}, {setup:.1f} s CPU; {edge.index.fast.__file__})")
     res = {"case": case, "rows": len(db), "routes": len(set(db.routes)), "cells": cells,
            "probes": probes, "setup_cpu_s": setup, "projection": m.cache_status}
     res["tracking"] = tracking(db, m)
     res["full_ms"] = full_search_ms(db, m)
     res["kidnap"] = kidnaps(db, m)
     res["memory_mb"] = _memory_mb()
-    res["coarse_rows_scored"] = None if m.coarse is None else \
+    res["coarse_rows_scored"] = None if getattr(m, "coarse", None) is None else \
         float(np.mean(m.coarse.sizes) * probes)
     return res
 
