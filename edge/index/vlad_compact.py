@@ -200,21 +200,55 @@ class _Rows:
                 f"{self.file.dim} values, the index's model {len(db)} rows of {db.dim}; "
                 "write it again from the index")
 
-    def read(self, rows: np.ndarray) -> np.ndarray:
-        """``(R, E) float32`` Hellinger-normalised copies of ``rows``."""
+    def raw(self, rows: np.ndarray) -> np.ndarray:
+        """``(R, E) float32`` copies of ``rows`` as stored."""
         rows = np.asarray(rows, np.int64)
-        x = self.file.read_rows(rows) if self.file is not None else \
+        return self.file.read_rows(rows) if self.file is not None else \
             np.array(self.dense[rows], dtype=np.float32)
-        hellinger_rows(x)
-        return x
+
+    def read(self, rows: np.ndarray) -> np.ndarray:
+        """``(R, E) float32`` Hellinger-normalised copies of ``rows`` (the norm from the sum of
+        the absolute values, as :meth:`scores` takes it)."""
+        t, inv = signed_root(self.raw(rows))
+        t *= inv[:, None]
+        return t
+
+    def scores(self, rows: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """``(R,) float64`` Hellinger scores of ``rows`` against the normalised ``a (E,)
+        float32``: ``(sign(x) sqrt|x|) . a / sqrt(sum |x|)``, the normalisation applied to the
+        ``R`` dot products instead of the ``R x E`` values (equal to the exact matcher's to
+        float32 rounding, about 1e-7)."""
+        rows = np.asarray(rows, np.int64)
+        out = np.empty(rows.size, np.float64)
+        step = max(1, (1 << 20) // (4 * a.size))  # about 1 MB of rows at a time: in cache
+        for i in range(0, rows.size, step):
+            t, inv = signed_root(self.raw(rows[i:i + step]))
+            out[i:i + len(t)] = (t @ a) * inv
+        return out
 
     def block(self, r0: int, r1: int) -> np.ndarray:
         """Rows ``r0:r1``, Hellinger-normalised, ``(r1 - r0, E) float32``."""
-        if self.file is None:
-            x = np.array(self.dense[r0:r1], dtype=np.float32)
-            hellinger_rows(x)
-            return x
-        return self.read(np.arange(r0, r1))
+        return self.read(np.arange(r0, r1)) if self.file is not None else \
+            self._normalised(np.array(self.dense[r0:r1], dtype=np.float32))
+
+    @staticmethod
+    def _normalised(x: np.ndarray) -> np.ndarray:
+        t, inv = signed_root(x)
+        t *= inv[:, None]
+        return t
+
+
+def signed_root(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, inv)`` of the ``(R, E) float32`` rows ``x`` (overwritten): ``t = sign(x)
+    sqrt|x|`` in place of ``x`` and ``inv (R,) float32`` the inverse of its rows' L2 norms,
+    ``1 / sqrt(sum |x|)`` (summed in float64; 0 for a row of zeros): ``t * inv`` are the
+    Hellinger-normalised rows, equal to :func:`hellinger_rows`' to float32 rounding."""
+    t = np.abs(x)
+    l1 = t.sum(axis=1, dtype=np.float64)
+    np.sqrt(t, out=t)
+    np.copysign(t, x, out=x)
+    inv = np.divide(1.0, np.sqrt(l1), out=np.zeros_like(l1), where=l1 > 0).astype(np.float32)
+    return x, inv
 
 
 # -- the fit -------------------------------------------------------------------------
@@ -476,11 +510,11 @@ class CompactVladMatcher(ProjectedMatcher):
 
     def _exact(self, a: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(R,) float64`` exact Hellinger scores of the normalised query ``a (E,) float32``
-        against ``rows``, read whole and normalised as :class:`~edge.index.query.Matcher` does."""
+        against ``rows``, read whole (``_Rows.scores``)."""
         rows = np.asarray(rows, np.int64)
         if not rows.size:
             return np.zeros(0, np.float64)
-        return (self._rows.read(rows) @ np.asarray(a, np.float32)).astype(np.float64)
+        return self._rows.scores(rows, np.asarray(a, np.float32))
 
 
 class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
