@@ -97,7 +97,8 @@ def test_coarse_full_search_finds_the_full_searchs_best_row(campus):
     assert np.mean(scored) < 0.3  # a few cells of 24, not the index
 
 
-def test_coarse_windowed_localizer_finds_a_kidnapped_wearer(campus):
+@pytest.mark.parametrize("groups", [None, 2])
+def test_coarse_windowed_localizer_finds_a_kidnapped_wearer(campus, groups):
     from edge.index.windowed import WindowedMatcher
     from edge.localize.pipeline import Localizer
 
@@ -110,7 +111,7 @@ def test_coarse_windowed_localizer_finds_a_kidnapped_wearer(campus):
         def encode(self, frames):
             return next(self.codes)
 
-    wm = WindowedMatcher.from_matcher(campus["projected"], cells=24, probes=4)
+    wm = WindowedMatcher.from_matcher(campus["projected"], cells=24, probes=4, groups=groups)
     rng = np.random.default_rng(2)
     # 1.3 m/s at 15 fps is 0.87 places of 0.1 m a frame
     walk = [("C2", 20 + int(i * 0.87)) for i in range(60)] + \
@@ -126,6 +127,30 @@ def test_coarse_windowed_localizer_finds_a_kidnapped_wearer(campus):
     assert back <= 45, back  # found again within 3 s of walking at 15 fps
     assert ok[-30:].mean() > 0.9
     assert wm.window_searches > wm.full_searches  # tracking is windowed between full searches
+
+
+def test_local_projections_score_each_row_by_its_groups_projection(campus):
+    from edge.index.coarse import LocalProjections
+    from edge.index.windowed import WindowedMatcher
+
+    pm = campus["projected"]
+    wm = WindowedMatcher.from_matcher(pm, cells=24, probes=4, groups=2)
+    local = wm.local
+    assert isinstance(local, LocalProjections) and local.groups == 2
+    assert local.z.shape == pm._z.shape and set(np.unique(local.group_of)) == {0, 1}
+    rng = np.random.default_rng(6)
+    a, _ = wm.prepare(visit(campus, "C4", 90, rng))
+    phi = wm.feature_vector(a)
+    rows = rng.choice(pm.n, 500, replace=False)
+    want = np.array([local.z[r] @ (phi @ local.projections[local.group_of[r]]) for r in rows])
+    np.testing.assert_allclose(local.compact(phi, rows), want, rtol=1e-4, atol=1e-6)
+    # each group's own projection scores the exact kernel at least as closely as the global
+    exact = wm._exact(a, rows)
+    glob = pm._z[rows] @ (phi @ pm.projection)
+    assert np.corrcoef(local.compact(phi, rows), exact)[0, 1] >= \
+        np.corrcoef(glob, exact)[0, 1] - 0.02
+    with pytest.raises(Exception, match="needs coarse cells"):
+        WindowedMatcher.from_matcher(pm, groups=2)
 
 
 def test_a_kept_windowed_result_is_not_changed_by_the_next_query(campus):

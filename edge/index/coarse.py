@@ -171,3 +171,125 @@ class CoarseCells:
         except (OSError, ValueError, KeyError, EOFError, ConfigError, zipfile.BadZipFile):
             return None
         return cells if cells.order.size == n else None
+
+
+class LocalProjections:
+    """One projection per group of coarse cells: the compact scores of a campus.
+
+    A single projection of a few dozen dimensions spends them on what tells
+    the campus's buildings apart, and too few are left to tell the places of
+    one building apart (on the synthetic campus of ten buildings, 32 global
+    dimensions put the best of 100 re-ranked rows within 2 m of a walker
+    for 7 % of the frames against 57 % with one building's own projection).
+    :meth:`fit` groups the coarse cells by spherical k-means of their centres
+    into ``groups`` groups (about one a building) and fits each group's own
+    projection (:func:`edge.index.fast.fit_projection`, on ``fit_rows`` of its
+    rows) of the same feature map; every row is projected by its group's.
+    Each is an approximation of the same chi2 kernel, so compact scores of
+    rows of different groups stay comparable and one calibration line serves
+    them all (Jegou et al.'s IVF with a local transform; cf. locally optimised
+    product quantisation, Kalantidis and Avrithis, CVPR 2014).
+
+    Attributes
+    ----------
+    projections : ``(G, F * K, d) float32``.
+    z : ``(N, d) float32`` every row projected by its group's projection.
+    group_of : ``(N,) int16`` each row's group.
+    """
+
+    def __init__(self, projections: np.ndarray, z: np.ndarray, group_of: np.ndarray,
+                 key: str = "") -> None:
+        self.projections = np.ascontiguousarray(projections, np.float32)
+        self.z = np.ascontiguousarray(z, np.float32)
+        self.group_of = np.asarray(group_of, np.int16)
+        self.key = key
+
+    @property
+    def groups(self) -> int:
+        return int(self.projections.shape[0])
+
+    @classmethod
+    def fit(cls, cells: CoarseCells, indptr, words, values, inv, dim: int, groups: int,
+            dims: int, fit_rows: int, seed: int, feature: str, key: str = "",
+            log=None) -> LocalProjections:
+        """Group ``cells`` into ``groups`` groups and fit each group's projection on the
+        sparse rows (``indptr``, ``words``, ``values`` as stored, ``inv`` their inverse norms);
+        ``log(text)`` is told of each group."""
+        from edge.index.fast import _fit
+
+        groups = int(min(groups, cells.cells))
+        # the groups: spherical k-means of the cells' centres (each cell one "row")
+        of_cell = CoarseCells.fit(cells.centres, groups, iters=20, sample=cells.cells,
+                                  seed=seed).cell_of
+        group_of = of_cell[cells.cell_of]
+        projections, z = [], None
+        indptr = np.asarray(indptr, np.int64)
+        for g in range(groups):
+            rows = np.flatnonzero(group_of == g)
+            lo, hi = indptr[rows], indptr[rows + 1]
+            spans = list(zip(lo.tolist(), hi.tolist(), strict=True))
+            sub_ptr = np.r_[0, np.cumsum(hi - lo)].astype(np.int64)
+            sub_w = np.concatenate([words[a:b] for a, b in spans])
+            sub_v = np.concatenate([values[a:b] for a, b in spans])
+            if rows.size == 0:
+                projections.append(None)
+                continue
+            p, zg = _fit(sub_ptr, sub_w, sub_v, inv[rows], dim, dims, fit_rows, seed, feature)
+            del sub_w, sub_v
+            if z is None:
+                z = np.zeros((indptr.size - 1, p.shape[1]), np.float32)
+            z[rows] = zg
+            projections.append(p)
+            if log is not None:
+                log(f"local projection {g + 1}/{groups}: {rows.size:,} rows")
+        shape = next(p.shape for p in projections if p is not None)
+        projections = [np.zeros(shape, np.float32) if p is None else p for p in projections]
+        return cls(np.stack(projections), z, group_of, key)
+
+    def vectors(self, phi: np.ndarray, which: np.ndarray) -> dict[int, np.ndarray]:
+        """``{group: (d,) float32}`` the projected feature map ``phi (F * K,)`` of a query
+        in each group of ``which``."""
+        return {int(g): phi @ self.projections[g] for g in which.tolist()}
+
+    def compact(self, phi: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``(M,) float32`` compact scores of ``rows``, each by its group's projection: the
+        rows sorted by group (a stable radix sort of the ``int16`` groups), one product a
+        group."""
+        g = self.group_of[rows]
+        if not g.size:
+            return np.zeros(0, np.float32)
+        first = int(g[0])
+        if np.all(g == first):  # a window: one group, one product
+            return self.z[rows] @ (phi @ self.projections[first])
+        order = np.argsort(g, kind="stable")
+        gs = g[order]
+        cuts = np.flatnonzero(gs[1:] != gs[:-1]) + 1
+        starts, ends = np.r_[0, cuts].tolist(), np.r_[cuts, gs.size].tolist()
+        out = np.empty(rows.size, np.float32)
+        for a, b in zip(starts, ends, strict=True):
+            sel = order[a:b]
+            out[sel] = self.z[rows[sel]] @ (phi @ self.projections[int(gs[a])])
+        return out
+
+    def save(self, path: str | Path) -> None:
+        """Write to ``path`` (``.npz``) atomically, with the key."""
+        from edge.atomic import atomic_open
+
+        with atomic_open(path, "wb") as fh:
+            np.savez(fh, key=np.array(self.key), projections=self.projections, z=self.z,
+                     group_of=self.group_of)
+
+    @classmethod
+    def load(cls, path: str | Path, key: str, n: int) -> LocalProjections | None:
+        """As :meth:`CoarseCells.load`."""
+        path = Path(path)
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                if str(f["key"]) != key:
+                    return None
+                got = cls(f["projections"], f["z"], f["group_of"], key)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            return None
+        return got if got.z.shape[0] == n else None

@@ -359,11 +359,15 @@ class ProjectedMatcher(Matcher):
         compact scores).  The feature map goes into a dense ``(K, F)`` vector first: one
         ``(F * K, dims)`` product instead of a gather of the query's rows of the projection."""
         a = self._query(q).astype(np.float32)
+        return a, self.feature_vector(a) @ self.projection
+
+    def feature_vector(self, a: np.ndarray) -> np.ndarray:
+        """``(F * K,) float32`` the feature map of the normalised query ``a (K,)``, dense."""
         nz = np.flatnonzero(a)
         feats = feature_map(a[nz], self.feature)
         phi = np.zeros((self.dim, feats.shape[1]), np.float32)
         phi[nz] = feats
-        return a, phi.ravel() @ self.projection
+        return phi.ravel()
 
     def compact_scores(self, q: np.ndarray) -> np.ndarray:
         """``(N,) float32`` projected feature-map scores of the ``(K,)`` query ``q``."""

@@ -69,17 +69,20 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import ConfigError
-from edge.index.coarse import CoarseCells
+from edge.index.coarse import CoarseCells, LocalProjections
 from edge.index.fast import ProjectedMatcher, calibration_line, top_rows
 from edge.index.query import QueryResult, confidence, likelihoods, top_k
 from edge.index.store import EncodingSet
 
 BACKGROUNDS = ("median", "floor")
+#: Rows (spread over the index) whose exact chi2 median is the reference score of a
+#: matcher with local projections (``groups=``).
+EXACT_REFERENCE_ROWS = 64
 #: Window parameters of :class:`WindowedMatcher` beyond :class:`ProjectedMatcher`'s, and
 #: their defaults.
 WINDOW_DEFAULTS = {"full_every": 8, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
                    "reference_rows": 1024, "background": "median", "lost_at": 0.5,
-                   "cells": None, "probes": 32}
+                   "cells": None, "probes": 32, "groups": None}
 
 
 @dataclass
@@ -116,6 +119,10 @@ class WindowedMatcher(ProjectedMatcher):
         a full search scores every row).  About ``sqrt(N)`` suits an index of a
         million rows (1,024).
     probes : cells a coarse full search reads.
+    groups : with ``cells``, compact scores by one projection per group of cells
+        (:class:`edge.index.coarse.LocalProjections`; about one group a building of
+        a campus) instead of the index's single projection, and the sampled median
+        from the exact chi2 of :data:`EXACT_REFERENCE_ROWS` fixed rows.
     cache : as :class:`ProjectedMatcher`'s (the projection is the same); the coarse
         cells are kept beside it (``<cache>.cells-<C>.npz``).
     """
@@ -127,12 +134,13 @@ class WindowedMatcher(ProjectedMatcher):
                  full_every: int = 8, mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5,
-                 cells: int | None = None, probes: int = 32, cache=None) -> None:
+                 cells: int | None = None, probes: int = 32, groups: int | None = None,
+                 cache=None) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
                          feature=feature, reference_rows=reference_rows, cache=cache)
         self._cells_cache = cache
         self._window_setup(full_every, mass, margin_m, max_share, reference_rows, background,
-                           lost_at, cells, probes)
+                           lost_at, cells, probes, groups)
 
     @classmethod
     def from_matcher(cls, matcher: ProjectedMatcher, cache=None, **window) -> WindowedMatcher:
@@ -151,7 +159,7 @@ class WindowedMatcher(ProjectedMatcher):
         return obj
 
     def _window_setup(self, full_every, mass, margin_m, max_share, reference_rows, background,
-                      lost_at, cells=None, probes=32) -> None:
+                      lost_at, cells=None, probes=32, groups=None) -> None:
         if isinstance(full_every, bool) or not isinstance(full_every, int | np.integer) \
                 or full_every < 1:
             raise ConfigError(f"full_every must be a positive integer, got {full_every!r}")
@@ -179,14 +187,18 @@ class WindowedMatcher(ProjectedMatcher):
         self.window_searches = 0
         self.probes = int(probes)
         self.coarse = None if cells is None else self._coarse_cells(cells)
+        if groups is not None and self.coarse is None:
+            raise ConfigError(f"groups={groups!r} needs coarse cells; give cells= as well")
+        self.local = None if groups is None else self._local_projections(groups)
+        self._ref_exact = np.linspace(0, self.n - 1, min(self.n, EXACT_REFERENCE_ROWS))\
+            .astype(np.int64)
 
     def _coarse_cells(self, cells) -> CoarseCells:
         """The coarse cells of the projected rows, loaded from beside the cache or fitted."""
         if isinstance(cells, bool) or not isinstance(cells, int | np.integer) or cells < 1:
             raise ConfigError(f"cells must be a positive integer or None, got {cells!r}")
         base = getattr(self, "_cache_key", None)
-        path = None if self._cells_cache is None or base is None else \
-            Path(self._cells_cache).with_name(f"{Path(self._cells_cache).name}.cells-{int(cells)}.npz")
+        path = self._derived_path(f"cells-{int(cells)}")
         key = hashlib.sha256(f"{base}/coarse-cells/1/{int(cells)}".encode()).hexdigest()
         got = CoarseCells.load(path, key, self.n) if path is not None else None
         if got is None:
@@ -196,6 +208,34 @@ class WindowedMatcher(ProjectedMatcher):
                     got.save(path)
                 except OSError as exc:
                     print(f"edge: warning: cannot keep the coarse cells in {path} "
+                          f"({exc.strerror}); they will be fitted again at the next start",
+                          file=sys.stderr)
+        return got
+
+    def _derived_path(self, suffix: str) -> Path | None:
+        base = self._cells_cache
+        return None if base is None or getattr(self, "_cache_key", None) is None else \
+            Path(base).with_name(f"{Path(base).name}.{suffix}.npz")
+
+    def _local_projections(self, groups) -> LocalProjections:
+        """The groups' projections, loaded from beside the cache or fitted."""
+        from edge.index.fast import _csr
+
+        if isinstance(groups, bool) or not isinstance(groups, int | np.integer) or groups < 1:
+            raise ConfigError(f"groups must be a positive integer or None, got {groups!r}")
+        path = self._derived_path(f"cells-{self.coarse.cells}.groups-{int(groups)}")
+        key = hashlib.sha256(f"{self.coarse.key}/local/1/{int(groups)}/{self.dims}/"
+                             f"{self.feature}".encode()).hexdigest()
+        got = LocalProjections.load(path, key, self.n) if path is not None else None
+        if got is None:
+            indptr, words, values = _csr(self.db)
+            got = LocalProjections.fit(self.coarse, indptr, words, values, self._inv, self.dim,
+                                       int(groups), self.dims, 4000, 0, self.feature, key=key)
+            if path is not None:
+                try:
+                    got.save(path)
+                except OSError as exc:
+                    print(f"edge: warning: cannot keep the groups' projections in {path} "
                           f"({exc.strerror}); they will be fitted again at the next start",
                           file=sys.stderr)
         return got
@@ -237,7 +277,8 @@ class WindowedMatcher(ProjectedMatcher):
 
     def _window(self, a: np.ndarray, v: np.ndarray, rows: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, float]:
-        c = self._z[rows] @ v
+        local = self.local
+        c = self._z[rows] @ v if local is None else local.compact(self.feature_vector(a), rows)
         top = top_rows(c, min(self.rerank, rows.size))
         exact = self._exact(a, rows[top])
         slope, icpt = calibration_line(c[top], exact)
@@ -247,6 +288,8 @@ class WindowedMatcher(ProjectedMatcher):
         s += icpt
         np.minimum(s, low, out=s)
         s[top] = exact
+        if local is not None:  # the groups' scales: the exact median of fixed rows
+            return s, top, float(np.median(self._exact(a, self._ref_exact)))
         r = np.multiply(self._z_ref @ v, slope, dtype=np.float64)
         r += icpt
         np.minimum(r, low, out=r)

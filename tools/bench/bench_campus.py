@@ -314,11 +314,11 @@ def _memory_mb() -> dict:
     return out
 
 
-CASES = {  # name: (index, WindowedMatcher's coarse cells, probes)
-    "90,000 frames": ("small", None, 32),
-    "90,000 frames, coarse 256 cells": ("small", 256, 16),
-    "1,000,000 frames, every row in full": ("campus", None, 32),
-    "1,000,000 frames, coarse 1024 cells": ("campus", 1024, 32),
+CASES = {  # name: (index, WindowedMatcher's coarse cells, probes, groups)
+    "90,000 frames": ("small", None, 32, None),
+    "1,000,000 frames, every row in full": ("campus", None, 32, None),
+    "1,000,000 frames, coarse 1024 cells": ("campus", 1024, 32, None),
+    "1,000,000 frames, coarse 1024 cells, 16 groups": ("campus", 1024, 32, 16),
 }
 
 
@@ -326,19 +326,19 @@ def worker(case: str, work: Path) -> dict:
     """Measure one of :data:`CASES` (in a process of its own): its figures as a dict."""
     from edge.index.windowed import WindowedMatcher
 
-    which, cells, probes = CASES[case]
+    which, cells, probes, groups = CASES[case]
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     rows = (campus_rows if which == "campus" else small_rows)(work, log)
     db = rows.select(MODEL, [], [])
     t0 = time.process_time()
-    coarse = {} if cells is None else {"cells": cells, "probes": probes}
+    coarse = {} if cells is None else {"cells": cells, "probes": probes, "groups": groups}
     m = WindowedMatcher(db, cache=work / f"{which}.projection.npz", **coarse)
     setup = time.process_time() - t0
     import edge.index.fast
 
     log(f"{case}: matcher ready ({m.cache_status}, {setup:.1f} s CPU; {edge.index.fast.__file__})")
     res = {"case": case, "rows": len(db), "routes": len(set(db.routes)), "cells": cells,
-           "probes": probes, "setup_cpu_s": setup, "projection": m.cache_status}
+           "probes": probes, "groups": groups, "setup_cpu_s": setup, "projection": m.cache_status}
     res["tracking"] = tracking(db, m)
     res["full_ms"] = full_search_ms(db, m)
     res["kidnap"] = kidnaps(db, m)
