@@ -23,7 +23,9 @@ combination that cannot work (before the index is loaded, given the
 model's encoding and scoring); :func:`query_name` names the query of a
 matcher.  The projected and windowed matchers fit their projection when
 they are built, about a second of one x86 core per 10,000 rows of HA-4000
-(:mod:`edge.index.fast`); a Raspberry Pi takes several times longer.
+(:mod:`edge.index.fast`) and 8 s per 10,000 rows of VLAD-256
+(:mod:`edge.index.vlad_compact`); a Raspberry Pi takes several times longer.
+Both keep it in their ``cache`` file for the next start.
 """
 
 from __future__ import annotations

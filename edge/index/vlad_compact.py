@@ -43,9 +43,11 @@ searches (:mod:`edge.index.windowed`).
 
 Memory: ``N x dims x 4`` bytes of compact rows (102 MB for 100,000 rows at
 256 dims) and ``E x dims x 4`` of projection (36 MB); re-ranking reads
-``rerank x E x 4`` bytes per query (13.9 MB at 100).  Fit: four passes of
+``rerank x E x 4`` bytes per query (13.9 MB at 100).  Fit: five passes of
 ``fit_rows`` rows (one power iteration) and one pass of every row (``2 N E
-dims`` FLOP: 1.8 TFLOP at 100,000 rows and 256 dims); with ``cache=PATH``
+dims`` FLOP: 1.8 TFLOP at 100,000 rows and 256 dims; 76 s of one shared x86
+core, a 304 MB peak, with the rows read from a file,
+``tools/bench/bench_vlad.py``); with ``cache=PATH``
 the projection and the compact rows are kept in ``PATH`` (``.npz``) under
 the fingerprint of :func:`edge.index.fast.projection_fingerprint` (the rows'
 content key when they carry one, else a hash of every row) and loaded at
@@ -522,7 +524,8 @@ class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
     plan, scale and full searches of :class:`~edge.index.windowed.WindowedMatcher`.
 
     Parameters: :class:`CompactVladMatcher`'s, then ``full_every``, ``mass``, ``margin_m``,
-    ``max_share``, ``background`` and ``lost_at`` as :class:`WindowedMatcher`'s.
+    ``max_share``, ``background``, ``lost_at`` (and, where :class:`WindowedMatcher` has coarse
+    full searches, ``cells`` and ``probes``) as :class:`WindowedMatcher`'s.
     """
 
     name = "windowed"  # the query's name (edge.index.choose.QUERIES)
@@ -532,13 +535,15 @@ class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
                  fit_rows: int = 4096, seed: int = 0, whiten: float = 0.0, power: int = 1,
                  full_every: int = 8, mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
-                 background: str = "median", lost_at: float = 0.5, cache=None) -> None:
+                 background: str = "median", lost_at: float = 0.5, cells: int | None = None,
+                 probes: int = 32, cache=None) -> None:
         CompactVladMatcher.__init__(self, db, dims=dims, rerank=rerank, fit_rows=fit_rows,
                                     seed=seed, whiten=whiten, power=power,
                                     reference_rows=reference_rows, cache=cache)
         self._cells_cache = cache
+        coarse = {} if cells is None else {"cells": cells, "probes": probes}
         self._window_setup(full_every, mass, margin_m, max_share, reference_rows, background,
-                           lost_at)
+                           lost_at, **coarse)
 
 
 def exact_recall(matcher: CompactVladMatcher, queries: np.ndarray, exact) -> tuple[float, float]:
