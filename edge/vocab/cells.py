@@ -220,6 +220,19 @@ def _exact_words(descriptors: np.ndarray, words: np.ndarray, chunk: int = 4096) 
 
 #: Cells and spill of the fast path's encoder (docs/REALTIME.md, "Encoding").
 FAST_CELLS, FAST_SPILL = 32, 1.0
+#: The fast model's grid spacing, pixels (every method's own is 3): a descriptor every
+#: 4 px, 56 % of SF_GABOR's 2275 a frame, from the same words (``--param stride=4``;
+#: docs/REALTIME.md, "Encoding: a sparser grid").
+FAST_STRIDE = 4
+
+
+def fast_params(method: str) -> dict:
+    """The fast model's descriptor parameters for ``method``: ``{grid spacing: FAST_STRIDE}``
+    under the method's own name for it (``stride`` or ``step``; ``{}`` without a grid)."""
+    from edge.descriptors import method_params
+
+    known = method_params(method)
+    return {k: FAST_STRIDE for k in ("stride", "step") if k in known}
 
 
 def word_cells(vocabulary: Vocabulary, cells: int = FAST_CELLS, seed: int = 0,

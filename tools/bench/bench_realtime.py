@@ -17,7 +17,7 @@
 4. **end to end**: frames pushed through :class:`edge.localize.pipeline.Localizer`
    (stream encoder, query, filter) one by one, CPU ms and frames per second, exact
    and fast, and *estimates* for one Raspberry Pi 4 / Pi 5 core by the ratio
-   of peak FLOP rates (this core's measured sgemm rate against 14 and 38
+   of peak FLOP rates (this core's measured sgemm rate against 14.4 and 38
    GFLOPS): ``ms_pi = ms_here * peak_here / peak_pi``;
 5. **accuracy** on a small synthetic world (2 corridors x 4 passes,
    leave-one-journey-out, SF_GABOR): word agreement of the cells against
@@ -26,10 +26,18 @@
    search, and each half alone; and the fast path with the query in the
    filter's window (:class:`edge.index.windowed.WindowedMatcher`) through the
    live Localizer;
-6. **end to end while tracking**: the fast path against the fast path with
-   the windowed query, the cells model's real encoding work on the stock
-   frames but queries drawn along a walk of the 90,000-frame index, so the
-   filter locks on as it does on a real walk.
+6. **end to end while tracking**: the fast path with the windowed query for
+   every method (and SF_GABOR's with every frame a full search), the cells
+   model's real encoding work on the stock frames but queries drawn along a
+   walk of the 90,000-frame index, so the filter locks on as it does on a
+   real walk;
+7. **the goals** (:func:`goal_table`): each method's fast path end to end in
+   sgemm-GFLOP a frame (CPU ms x this core's sgemm GFLOPS / 1000, the rate
+   the mean of its measurements at the start and the end of the run), while
+   tracking and when lost, against SF_GABOR's budget (0.47 and 0.94: a Pi 4
+   core at 30 and 15 frames per second) and within 2x of SF_GABOR's, and the
+   windowed fast path's filtered error against the exact path's (at most
+   1.10 x).
 
 Vocabularies for the speed figures are random (speed does not depend on
 the words); index rows are HA-4000 histograms of 2,275 words drawn at
@@ -54,7 +62,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-PI4_GFLOPS, PI5_GFLOPS = 14.0, 38.0
+PI4_GFLOPS, PI5_GFLOPS = 14.4, 38.0  # one core's single-precision GFLOPS
 METHODS = ("sf_gabor", "dsift", "st_gabor", "st_gauss", "hog3d", "lw_color")
 K, INDEX_N = 4000, 90_000
 DIMS, RERANK = 32, 100  # ProjectedMatcher
@@ -65,6 +73,7 @@ ROUTES = 6
 from edge.atomic import atomic_path, write_text  # noqa: E402
 from edge.vocab.cells import FAST_CELLS as CELLS  # noqa: E402
 from edge.vocab.cells import FAST_SPILL as SPILL  # noqa: E402
+from edge.vocab.cells import FAST_STRIDE, fast_params  # noqa: E402
 
 
 def _bench_graphs():
@@ -218,7 +227,7 @@ def _models(method: str, work: Path, rng):
     cells = word_cells(vocab, CELLS, seed=0, max_iter=5, spill=SPILL)  # spill from the words
     paths = {"exact": work / f"{method}_ha.onnx", "fast": work / f"{method}_cells.onnx"}
     save_model(build_model(method, "ha", vocab), paths["exact"])
-    save_model(build_cells_model(method, "ha", cells), paths["fast"])
+    save_model(build_cells_model(method, "ha", cells, params=fast_params(method)), paths["fast"])
     return paths, words, cells
 
 
@@ -229,14 +238,18 @@ def method_stages(method: str, work: Path, frames, rng, bg) -> tuple[list[dict],
     from edge.graphs.encoders import ha_model
     from edge.graphs.runtime import make_session
 
-    desc = descriptor_graph(method)
-    window = desc.graph.input[0].type.tensor_type.shape.dim[0].dim_value
-    s = make_session(desc.SerializeToString(), threads=1)
-    feed = {"frames": frames[:window]}
-    d = s.run(None, feed)[0]
-    reps = 5 if window > 1 else 9
-    rows = [{"method": method, "stage": "desc", "gflop": sum(bg.count_flops(desc).values()) / 1e9,
-             **dict(zip(("cpu", "wall"), timed(lambda: s.run(None, feed), reps), strict=True))}]
+    def desc_row(stage: str, params: dict):
+        desc = descriptor_graph(method, **params)
+        window = desc.graph.input[0].type.tensor_type.shape.dim[0].dim_value
+        s = make_session(desc.SerializeToString(), threads=1)
+        feed = {"frames": frames[:window]}
+        row = {"method": method, "stage": stage, "gflop": sum(bg.count_flops(desc).values()) / 1e9,
+               **dict(zip(("cpu", "wall"), timed(lambda: s.run(None, feed), 5 if window > 1 else 9),
+                          strict=True))}
+        return row, s.run(None, feed)[0]
+
+    row, d = desc_row("desc", {})
+    rows = [row]
     paths, words, cells = _models(method, work, rng)
     if words is not None:
         n, dim = d.shape
@@ -245,11 +258,14 @@ def method_stages(method: str, work: Path, frames, rng, bg) -> tuple[list[dict],
         rows.append({"method": method, "stage": "ha flat",
                      "gflop": sum(bg.count_flops(ha_model(words), {"N": n}).values()) / 1e9,
                      **dict(zip(("cpu", "wall"), timed(lambda: flat.run(None, x), 5), strict=True))})
+        row, d_fast = desc_row(f"desc, grid {FAST_STRIDE}", fast_params(method))
         fast = make_session(cells_model(cells).SerializeToString(), threads=1)
-        searched = cells.mean_words_searched(d)
-        rows.append({"method": method, "stage": "ha cells",
-                     "gflop": 2.0 * n * dim * (len(cells.centres) + searched) / 1e9,
-                     **dict(zip(("cpu", "wall"), timed(lambda: fast.run(None, x), 9), strict=True))})
+        xf = {"descriptors": d_fast}
+        searched = cells.mean_words_searched(d_fast)
+        rows += [row, {"method": method, "stage": f"ha cells, grid {FAST_STRIDE}",
+                       "gflop": 2.0 * len(d_fast) * dim * (len(cells.centres) + searched) / 1e9,
+                       **dict(zip(("cpu", "wall"), timed(lambda: fast.run(None, xf), 9),
+                                  strict=True))}]
     return rows, paths
 
 
@@ -374,7 +390,7 @@ def windowed_filtered(matcher, codes, times) -> tuple[np.ndarray, np.ndarray, fl
 def _row(label, cpu, wall, gflop, peak) -> str:
     share = "-" if gflop is None or cpu <= 0 else f"{100 * gflop / (cpu / 1e3) / peak:5.1f}%"
     g = "-" if gflop is None else f"{gflop:.4f}"
-    return f"{label:<24} {cpu:>9.2f} {wall:>9.2f} {g:>8} {share:>7}"
+    return f"{label:<30} {cpu:>9.2f} {wall:>9.2f} {g:>8} {share:>7}"
 
 
 def run(work: Path) -> None:
@@ -405,14 +421,87 @@ def _run(work: Path) -> None:
     results = _end_to_end_table(e2e, peak)
     results += _tracking_table(tracked, peak)
     acc = accuracy(work / "accuracy")
+    rates = (peak, _print_core("at the end"))
+    goals = goal_table(results, acc, rates)
     write_text(work / "bench_realtime.json", json.dumps(
-        {"sgemm_gflops": peak, "end_to_end": results, "accuracy": acc}, indent=2))
+        {"sgemm_gflops": peak, "sgemm_gflops_end": rates[1], "end_to_end": results,
+         "accuracy": acc, "goals": goals}, indent=2))
 
 
-def _print_core() -> float:
+#: The fast path's budget a frame, sgemm-GFLOP (CPU ms x this core's sgemm GFLOPS / 1000): a
+#: Pi 4 core (about 14.4 GFLOPS) at 30 frames per second while tracking, 15 when lost.
+GOAL_TRACKING, GOAL_LOST, GOAL_METHOD_RATIO, GOAL_ERROR_RATIO = 0.47, 0.94, 2.0, 1.10
+
+
+def goal_table(results: list[dict], acc: dict, rates: tuple[float, float]) -> dict:
+    """Print each method's fast path end to end in sgemm-GFLOP a frame against the goals.
+
+    ``rates``: this core's sgemm GFLOPS at the start and at the end of the run;
+    their mean converts CPU ms to sgemm-GFLOP (``ms x GFLOPS / 1000``).  Tracking:
+    the windowed query's mean over the walks (full searches included); lost: the
+    stock frames, every frame a full search (median).  Returns the rows printed.
+    """
+    rate = float(np.mean(rates))
+    rows = {}
+    for r in results:
+        key = ("tracking" if r["path"] == "fast + windowed query (tracking)"
+               else "lost" if r["path"] == "fast" else None)
+        if key is not None:
+            ms = r["cpu_mean_ms"] if key == "tracking" else r["cpu_ms"]
+            rows.setdefault(r["method"], {})[key] = ms
+    print(f"\nthe fast path end to end, {INDEX_N} frames, in sgemm-GFLOP a frame (CPU ms x "
+          f"{rate:.1f} GFLOPS / 1000; sgemm {rates[0]:.1f} at the start of the run, "
+          f"{rates[1]:.1f} at the end)")
+    print(f"goals: SF_GABOR <= {GOAL_TRACKING} tracking, <= {GOAL_LOST} lost; every method "
+          f"within {GOAL_METHOD_RATIO:g}x of SF_GABOR; Pi columns are estimates, "
+          f"{PI4_GFLOPS:g} / {PI5_GFLOPS:g} GFLOPS a core")
+    head = (f"{'method':<10} {'tracking ms':>11} {'sgemm-GF':>9} {'x SF':>5} {'Pi 4 fps*':>9} "
+            f"{'Pi 5 fps*':>9} {'lost ms':>8} {'sgemm-GF':>9} {'x SF':>5} {'Pi 4 fps*':>9} "
+            f"{'Pi 5 fps*':>9}")
+    print(head)
+    print("-" * len(head))
+    sf = rows.get("sf_gabor", {})
+    out = {"sgemm_gflops_used": rate, "methods": {}}
+    for method, r in rows.items():
+        line = f"{method:<10}"
+        out["methods"][method] = {}
+        for key in ("tracking", "lost"):
+            ms = r.get(key)
+            if ms is None:
+                line += f" {'-':>11} {'-':>9} {'-':>5} {'-':>9} {'-':>9}"
+                continue
+            g = ms * rate / 1e3
+            ratio = ms / sf[key] if key in sf else float("nan")
+            line += (f" {ms:>{11 if key == 'tracking' else 8}.2f} {g:>9.3f} {ratio:>5.2f} "
+                     f"{PI4_GFLOPS / g:>9.1f} {PI5_GFLOPS / g:>9.1f}")
+            out["methods"][method][key] = {"cpu_ms": ms, "sgemm_gflop": g, "over_sf_gabor": ratio,
+                                           "pi4_fps_estimate": PI4_GFLOPS / g,
+                                           "pi5_fps_estimate": PI5_GFLOPS / g}
+        print(line)
+    checks = []
+    if "tracking" in sf:
+        checks.append(("SF_GABOR tracking", sf["tracking"] * rate / 1e3, GOAL_TRACKING))
+    if "lost" in sf:
+        checks.append(("SF_GABOR lost", sf["lost"] * rate / 1e3, GOAL_LOST))
+    worst = max((v[k] / sf[k] for m, v in rows.items() if m != "sf_gabor" for k in v if k in sf),
+                default=None)
+    if worst is not None:
+        checks.append(("slowest method / SF_GABOR", worst, GOAL_METHOD_RATIO))
+    rows_acc = acc.get("rows", {})
+    if "exact" in rows_acc and "fast + windowed" in rows_acc:
+        checks.append(("filtered error, fast + windowed / exact",
+                       rows_acc["fast + windowed"]["filtered_mean_cm"]
+                       / rows_acc["exact"]["filtered_mean_cm"], GOAL_ERROR_RATIO))
+    for name, value, goal in checks:
+        print(f"  {name:<42} {value:7.3f}  goal <= {goal:<5g} {'met' if value <= goal else 'NOT met'}")
+        out[name] = {"value": value, "goal": goal, "met": bool(value <= goal)}
+    return out
+
+
+def _print_core(when: str = "") -> float:
     """Print and return this core's sgemm rate (GFLOPS), with the machine's load."""
     peak = sgemm_gflops()
-    line = f"core: sgemm {peak:.1f} GFLOPS (float32 1024^3, 1 thread, CPU time)"
+    line = f"core{' ' + when if when else ''}: sgemm {peak:.1f} GFLOPS (float32 1024^3, 1 thread, CPU time)"
     if os.environ.get("OPENBLAS_CORETYPE"):
         line += (f"; with OPENBLAS_CORETYPE={os.environ['OPENBLAS_CORETYPE']} unset: "
                  f"{sgemm_gflops(unset_coretype=True):.1f} GFLOPS")
@@ -463,7 +552,7 @@ def _stage_table(work: Path, db, m: dict, frames, thumbs, rng, bg, peak: float):
     sc = fast_m.scores(qs[0])
     f_ms = timed(lambda: filt.update(sc, dt=1 / 15), 9)
 
-    head = f"{'method / stage':<24} {'cpu ms':>9} {'wall ms':>9} {'GFLOP':>8} {'peak':>7}"
+    head = f"{'method / stage':<30} {'cpu ms':>9} {'wall ms':>9} {'GFLOP':>8} {'peak':>7}"
     print("\nstages, one thread (peak = share of this core's sgemm rate)")
     print(head)
     print("-" * len(head))
@@ -493,11 +582,11 @@ def _stage_table(work: Path, db, m: dict, frames, thumbs, rng, bg, peak: float):
             e2e.append((method, "exact", end_to_end(paths["exact"], exact_m, thumbs, 7),
                         desc_g + rows[1]["gflop"] + g_exact))
             e2e.append((method, "fast", end_to_end(paths["fast"], fast_m, thumbs),
-                        desc_g + rows[2]["gflop"] + g_fast))
-            if method == "sf_gabor":
-                for name, matcher in (("fast, every frame in full", fast_m),
-                                      ("fast + windowed query", win_m)):
-                    tracked[name] = tracked_rounds(paths["fast"], matcher, thumbs, db)
+                        rows[2]["gflop"] + rows[3]["gflop"] + g_fast))
+            paths_tracked = ((("fast, every frame in full", fast_m),) if method == "sf_gabor"
+                             else ())
+            for name, matcher in (*paths_tracked, ("fast + windowed query", win_m)):
+                tracked[(method, name)] = tracked_rounds(paths["fast"], matcher, thumbs, db)
         print(_row(f"{method} filter", *f_ms, None, peak), flush=True)
     print(f"(index of {INDEX_N} frames: exact inverted file built in {m['build_exact']:.1f} s "
           f"CPU, projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in "
@@ -547,8 +636,8 @@ def _end_to_end_table(e2e: list, peak: float) -> list[dict]:
               f"{pi4:>10.1f} {pi5:>10.1f}")
         results.append({"method": method, "path": path, "cpu_ms": cpu, "wall_ms": wall,
                         "gflop": gflop, "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
-    print(f"(* estimates by FLOP rate, not measured: ms x {peak:.0f} / {PI4_GFLOPS:.0f} GFLOPS "
-          f"(Pi 4 core) or / {PI5_GFLOPS:.0f} (Pi 5 core))", flush=True)
+    print(f"(* estimates by FLOP rate, not measured: ms x {peak:.0f} / {PI4_GFLOPS:g} GFLOPS "
+          f"(Pi 4 core) or / {PI5_GFLOPS:g} (Pi 5 core))", flush=True)
     return results
 
 
@@ -556,20 +645,20 @@ def _tracking_table(tracked: dict, peak: float) -> list[dict]:
     """Print the end-to-end table while tracking (nothing without tracking runs); its rows."""
     if not tracked:
         return []
-    print("\nend to end while tracking (sf_gabor, the cells model's real encoding work; the "
-          f"query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
-    print(f"{'path':<26} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
+    print("\nend to end while tracking (each method's cells model does its real encoding work; "
+          f"the query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
+    print(f"{'method':<10} {'path':<26} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
           f"{'full share':>10} {'converged':>9} {'median err m':>12} {'Pi 4 fps*':>10} "
           f"{'Pi 5 fps*':>10}")
     results = []
-    for name, r in tracked.items():
+    for (method, name), r in tracked.items():
         pi4, pi5 = (1e3 / (r["cpu_ms"] * peak / p) for p in (PI4_GFLOPS, PI5_GFLOPS))
         share = "-" if r["full_share"] is None else f"{r['full_share']:.2f}"
-        print(f"{name:<26} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['cpu_p95_ms']:>8.2f} "
+        print(f"{method:<10} {name:<26} {r['cpu_ms']:>8.2f} {r['cpu_mean_ms']:>8.2f} {r['cpu_p95_ms']:>8.2f} "
               f"{r['wall_ms']:>8.2f} "
               f"{1e3 / r['cpu_ms']:>7.1f} {share:>10} {r['converged']:>9.2f} "
               f"{r['median_err_m']:>12.3f} {pi4:>10.1f} {pi5:>10.1f}")
-        results.append({"method": "sf_gabor", "path": name + " (tracking)", **r,
+        results.append({"method": method, "path": name + " (tracking)", **r,
                         "pi4_fps_estimate": pi4, "pi5_fps_estimate": pi5})
     print(f"(CPU ms of Localizer.push over 60 frames after 45 to lock on, {TRACK_ROUNDS} "
           "walks: median of their medians, mean of their means, largest 95th percentile; the "
@@ -583,8 +672,9 @@ def _tracking_table(tracked: dict, peak: float) -> list[dict]:
 ACC_ROUTES, ACC_PASSES, ACC_SAMPLES = 2, 4, 100  # descriptors per frame sampled for training
 
 
-def _world_descriptors(work: Path) -> dict:
-    """SF_GABOR descriptors (float16) and ground truth of every frame of the small world."""
+def _world_descriptors(work: Path, stride: int | None = None) -> dict:
+    """SF_GABOR descriptors (float16) and ground truth of every frame of the small world,
+    on the method's own grid or (``stride``) on a grid of that spacing."""
     from edge.graphs.build import descriptor_graph
     from edge.graphs.runtime import make_session
     from edge.passes import find_passes, open_pass
@@ -598,9 +688,11 @@ def _world_descriptors(work: Path) -> dict:
     for path in find_passes(world / "passes"):
         with open_pass(path) as p:
             pid = str(p.meta["pass_id"])
-            f = work / "desc" / f"{pid}.npz"
+            f = work / ("desc" if stride is None else f"desc_grid{stride}") / f"{pid}.npz"
             if not f.is_file():
-                session = session or make_session(descriptor_graph("sf_gabor").SerializeToString())
+                params = {} if stride is None else {"stride": stride}
+                session = session or make_session(
+                    descriptor_graph("sf_gabor", **params).SerializeToString())
                 d = np.stack([session.run(None, {"frames": t[None]})[0] for t in p.thumbnails()])
                 with atomic_path(f) as tmp:
                     np.savez(tmp, desc=d.astype(np.float16), pos=p.positions(), t=p.times(),
@@ -647,6 +739,7 @@ def accuracy(work: Path) -> dict:
     work = Path(work)
     t0 = time.perf_counter()
     data = _world_descriptors(work)
+    sparse = _world_descriptors(work, FAST_STRIDE)  # the fast model's grid
     by_route: dict[str, list[str]] = {}
     for pid, d in sorted(data.items()):
         by_route.setdefault(d["route"].item(), []).append(pid)
@@ -660,13 +753,14 @@ def accuracy(work: Path) -> dict:
     for route, q, train in splits:
         ids = by_route[route]
         vocab, cells, plain = _fold_vocab(work, data, q, train)
-        qd = data[q]["desc"].astype(np.float32)
+        qd = sparse[q]["desc"].astype(np.float32)
         agree.append(cells.agreement(qd[::4].reshape(-1, 136)))
         agree_plain.append(plain.agreement(qd[::4].reshape(-1, 136)))
-        enc = {"flat": lambda d, w=vocab.words: ha_encode(d, w), "cells": cells.encode,
-               "plain": plain.encode}
-        codes = {name: {p: np.stack([fn(f.astype(np.float32)) for f in data[p]["desc"]])
-                        for p in ids} for name, fn in enc.items()}
+        # exact HA on the method's own grid; the cells (the fast model) on the fast grid
+        enc = {"flat": (data, lambda d, w=vocab.words: ha_encode(d, w)),
+               "cells": (sparse, cells.encode), "plain": (sparse, plain.encode)}
+        codes = {name: {p: np.stack([fn(f.astype(np.float32)) for f in src[p]["desc"]])
+                        for p in ids} for name, (src, fn) in enc.items()}
         pos = np.concatenate([data[t]["pos"] for t in train])
         for variant in variants[:-1]:
             code = ("flat" if variant in ("exact", "flat+fast search")
@@ -695,7 +789,7 @@ def accuracy(work: Path) -> dict:
     print(f"\naccuracy: synthetic world {ACC_ROUTES} corridors x {ACC_PASSES} passes (mini), "
           f"SF_GABOR, HA-{K} k-means (20 iterations, {ACC_SAMPLES} descriptors x every frame "
           f"of each training pass), leave-one-journey-out, chi2; {CELLS} cells, spill {SPILL:g} "
-          "(chosen on the training samples); "
+          f"(chosen on the training samples), on a grid of {FAST_STRIDE} px (exact HA: 3 px); "
           f"projection {DIMS} dims, re-rank {RERANK}")
     print(f"word agreement of the cells with exact HA: {np.mean(agree):.3f} "
           f"(folds {min(agree):.3f}-{max(agree):.3f}); without spill {np.mean(agree_plain):.3f}")
