@@ -181,24 +181,27 @@ def _fast_path(work: Path, vocab, passes) -> tuple[Path, Path]:
     from edge.graphs.build import save_model
     from edge.graphs.cells import build_cells_model
     from edge.index.build import index_passes
-    from edge.vocab.cells import FAST_CELLS, FAST_SPILL, WordCells, make_cells
+    from edge.vocab.cells import FAST_CELLS, FAST_SPILL, WordCells, fast_params, make_cells
 
     cells_path, model = work / "cells.npz", work / "model_fast.onnx"
     index = work / "site_fast.sqlite"
     t0 = step(f"fast path: {FAST_CELLS} word cells with spill {FAST_SPILL:g}, cells model "
               f"-> {model}, index -> {index}")
     cells = WordCells.load(cells_path) if cells_path.exists() else None
-    if cells is None or cells.vocabulary.words_sha256() != vocab.words_sha256() \
-            or not model.exists():
+    fresh = cells is None or cells.vocabulary.words_sha256() != vocab.words_sha256()
+    if fresh:
         train_ids = set(vocab.trained_on or [])
         report = make_cells(vocab, [p for p in passes if p.stem in train_ids], show_progress=False)
         cells = report.cells
         cells.save(cells_path)
-        save_model(build_cells_model(vocab.method, "ha", cells), model)
+    built = build_cells_model(vocab.method, "ha", cells, params=fast_params(vocab.method))
+    if fresh or not model.exists() or model.read_bytes() != built.SerializeToString():
+        save_model(built, model)
         index.unlink(missing_ok=True)  # encodings of an older fast model
         what = (f"cells made: {len(cells.spill)} spilled words, {report.mean_words:.0f} of "
                 f"{vocab.k} words searched per descriptor, agreement with exact HA "
-                f"{report.agreement:.3f} on the training samples; ")
+                f"{report.agreement:.3f} on the training samples; " if fresh
+                else "cells reused, model rebuilt; ")
     else:
         what = "cells and model reused; "
     results = index_passes(index, passes, model)

@@ -110,7 +110,7 @@ def _build(args, work: Path) -> tuple[list[Path], Path, Path]:
     from edge.index.build import index_passes
     from edge.synth import generate
     from edge.vocab import Vocabulary, train_vocabulary
-    from edge.vocab.cells import WordCells, make_cells
+    from edge.vocab.cells import WordCells, fast_params, make_cells
 
     work.mkdir(parents=True, exist_ok=True)
     world = work / "world"
@@ -144,11 +144,14 @@ def _build(args, work: Path) -> tuple[list[Path], Path, Path]:
     index = work / "site.sqlite"
     t0 = step(f"fast path: word cells, cells model {model}")
     cells = WordCells.load(cells_path) if cells_path.exists() else None
-    if cells is None or cells.vocabulary.words_sha256() != vocab.words_sha256() \
-            or not model.exists():
+    current = cells is not None and cells.vocabulary.words_sha256() == vocab.words_sha256() \
+        and model.exists() and model.read_bytes() == build_cells_model(
+            "sf_gabor", "ha", cells, params=fast_params("sf_gabor")).SerializeToString()
+    if not current:
         report = make_cells(vocab, train, show_progress=False)
         report.cells.save(cells_path)
-        save_model(build_cells_model("sf_gabor", "ha", report.cells), model)
+        save_model(build_cells_model("sf_gabor", "ha", report.cells,
+                                     params=fast_params("sf_gabor")), model)
         for stale in work.glob("site.sqlite*"):
             stale.unlink()  # encodings (and projections) of an older model
         done(t0, f"{len(report.cells.spill)} spilled words, agreement {report.agreement:.3f} on "
