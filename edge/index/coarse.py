@@ -218,8 +218,11 @@ class LocalProjections:
         from edge.index.fast import _fit
 
         groups = int(min(groups, cells.cells))
-        # the groups: spherical k-means of the cells' centres (each cell one "row")
-        of_cell = CoarseCells.fit(cells.centres, groups, iters=20, sample=cells.cells,
+        # the groups: spherical k-means of the cells' centres less their mean (the uncentred
+        # projection's first direction is every row's common part: without it the
+        # buildings' differences decide the groups)
+        centred = cells.centres - cells.centres.mean(axis=0)
+        of_cell = CoarseCells.fit(centred, groups, iters=20, sample=cells.cells,
                                   seed=seed).cell_of
         group_of = of_cell[cells.cell_of]
         projections, z = [], None

@@ -224,7 +224,7 @@ class WindowedMatcher(ProjectedMatcher):
         if isinstance(groups, bool) or not isinstance(groups, int | np.integer) or groups < 1:
             raise ConfigError(f"groups must be a positive integer or None, got {groups!r}")
         path = self._derived_path(f"cells-{self.coarse.cells}.groups-{int(groups)}")
-        key = hashlib.sha256(f"{self.coarse.key}/local/1/{int(groups)}/{self.dims}/"
+        key = hashlib.sha256(f"{self.coarse.key}/local/2/{int(groups)}/{self.dims}/"
                              f"{self.feature}".encode()).hexdigest()
         got = LocalProjections.load(path, key, self.n) if path is not None else None
         if got is None:

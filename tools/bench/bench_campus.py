@@ -232,22 +232,49 @@ def tracking(db, matcher) -> dict:
 
     first_route = str(db.routes[0])
     cpu, errs, fulls = [], [], 0
+    spent = {"filter": 0.0, "plan": 0.0}
     for w in range(WALKS):
         rng = np.random.default_rng(5 + w)
         codes, truth = _segment(db, first_route, 100, WARM + TIMED, rng)
         loc = Localizer(br._Replay([], dim=db.dim), matcher, use_filter=True)
         matcher.reset()
-        f0 = getattr(matcher, "full_searches", 0)
         est, c = _push_all(loc, codes[:WARM], 0)
         f0 = getattr(matcher, "full_searches", 0)
-        e2, c2 = _push_all(loc, codes[WARM:], WARM)
+        with _timing(loc.filter, "update", spent, "filter"), \
+                _timing(matcher, "plan", spent, "plan"):
+            e2, c2 = _push_all(loc, codes[WARM:], WARM)
         fulls += getattr(matcher, "full_searches", 0) - f0
         cpu += c2
         errs += list(np.abs(np.array([e.position_m for e in e2]) - truth[WARM:]))
     ms = 1e3 * np.array(cpu)
     return {"median_ms": float(np.median(ms)), "mean_ms": float(np.mean(ms)),
             "p95_ms": float(np.percentile(ms, 95)), "full_share": fulls / len(ms),
-            "median_err_m": float(np.median(errs))}
+            "median_err_m": float(np.median(errs)),
+            "filter_update_mean_ms": 1e3 * spent["filter"] / len(ms),
+            "plan_mean_ms": 1e3 * spent["plan"] / len(ms)}
+
+
+class _timing:
+    """Add the CPU seconds of ``obj.name(...)`` calls to ``spent[key]`` while in the block."""
+
+    def __init__(self, obj, name: str, spent: dict, key: str) -> None:
+        self.obj, self.name, self.spent, self.key = obj, name, spent, key
+
+    def __enter__(self):
+        inner = getattr(self.obj, self.name)
+
+        def timed(*a, **k):
+            c = time.process_time()
+            try:
+                return inner(*a, **k)
+            finally:
+                self.spent[self.key] += time.process_time() - c
+
+        setattr(self.obj, self.name, timed)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        delattr(self.obj, self.name)  # the class's method again
 
 
 def full_search_ms(db, matcher, reps: int = 15) -> float:
@@ -387,20 +414,24 @@ def run(work: Path) -> None:
 def _table(results: list[dict], peak: float) -> None:
     print("\nthe query and the filter while tracking (Localizer.push, the encodings prepared: "
           "no encoder), one thread, CPU ms a frame")
-    head = (f"{'index':<38} {'median':>7} {'mean':>7} {'p95':>7} {'full %':>6} {'full ms':>8} "
-            f"{'sgemm-GFLOP':>11} {'Pi 4 ms*':>8} {'RSS MB':>7} {'kidnap s med':>12} "
-            f"{'max':>6} {'err m':>6}")
+    head = (f"{'index':<47} {'median':>7} {'mean':>7} {'p95':>7} {'filter':>7} {'plan':>6} "
+            f"{'full %':>6} {'full ms':>8} {'sGFLOP':>7} {'Pi 4 ms*':>8} {'RSS MB':>7} "
+            f"{'kidnap s med':>12} {'max':>6} {'found':>5} {'err m':>6}")
     print(head)
     print("-" * len(head))
     for r in results:
         t, k = r["tracking"], r["kidnap"]
-        g = t["mean_ms"] * peak / 1e3
-        print(f"{r['case']:<38} {t['median_ms']:>7.2f} {t['mean_ms']:>7.2f} {t['p95_ms']:>7.2f} "
-              f"{100 * t['full_share']:>6.0f} {r['full_ms']:>8.2f} {g / 1e3:>11.5f} "
-              f"{g / PI4_GFLOPS:>8.1f} {r['memory_mb'].get('VmRSS', float('nan')):>7.0f} "
-              f"{k['median_s']:>12.2f} {k['max_s']:>6.2f} {t['median_err_m']:>6.3f}")
-    print(f"(sgemm-GFLOP: the mean frame's CPU ms x {peak:.1f} GFLOPS / 1000; * Pi 4 ms: an "
-          f"estimate by FLOP rate, ms x {peak:.1f} / {PI4_GFLOPS}, not a measurement; full %: "
+        g = t["mean_ms"] * peak / 1e3  # sgemm-GFLOP of the mean frame
+        print(f"{r['case']:<47} {t['median_ms']:>7.2f} {t['mean_ms']:>7.2f} {t['p95_ms']:>7.2f} "
+              f"{t['filter_update_mean_ms']:>7.2f} {t['plan_mean_ms']:>6.2f} "
+              f"{100 * t['full_share']:>6.0f} {r['full_ms']:>8.2f} {g:>7.3f} "
+              f"{1e3 * g / PI4_GFLOPS:>8.1f} {r['memory_mb'].get('VmRSS', float('nan')):>7.0f} "
+              f"{k['median_s']:>12.2f} {k['max_s']:>6.2f} {k['recovered']:>3}/{KIDNAPS} "
+              f"{t['median_err_m']:>6.3f}")
+    print(f"(median, mean, p95: CPU ms of Localizer.push; filter: of it, the mean frame's "
+          "GridFilter.update; plan: the matcher's plan (the filter's estimate and window); "
+          f"sGFLOP: sgemm-GFLOP, the mean frame's CPU ms x {peak:.1f} GFLOPS / 1000; * Pi 4 ms: "
+          f"an estimate by FLOP rate, ms x {peak:.1f} / {PI4_GFLOPS}, not a measurement; full %: "
           "frames searched in full while tracking; full ms: one full search of a lost wearer; "
           "RSS: the measuring process's resident memory after its walks (index mapped, rows "
           f"read as re-ranked); kidnap: {KIDNAPS} kidnaps to random places of other routes, "
