@@ -29,8 +29,8 @@ world).  Under systemd the socket defaults to $RUNTIME_DIRECTORY/localize.sock.
 --query chooses how the index is searched each frame:
   exact      every row scored exactly (any model; the default: what the
              paper measures, and the answer the fast queries approximate)
-  projected  compact projections of every row, exact chi2 of the 100 best
-             (chi2-scored models only: --encoding ha, or the fast --cells model)
+  projected  compact projections of every row, the exact score of the 100 best
+             (HA and the fast --cells model: chi2; VLAD: Hellinger; not LW_COLOR)
   windowed   the projected query on the temporal filter's window only, with a
              full search every 8 frames and whenever the filter is lost (needs
              the filter: not with --no-filter); the wearable's service uses it
@@ -52,7 +52,7 @@ def register(subparsers) -> None:
     p.add_argument("--no-filter", action="store_true", help="single-frame estimates (the paper's protocol)")
     p.add_argument("--query", choices=QUERY_CHOICES, default="exact",
                    help="how the index is searched: exact (default), projected or windowed "
-                        "(chi2 models only; see above)")
+                        "(HA and VLAD models; see above)")
     p.add_argument("--socket", type=Path, metavar="PATH",
                    help="publish JSON lines on this UNIX socket (default under systemd: "
                         "$RUNTIME_DIRECTORY/localize.sock)")

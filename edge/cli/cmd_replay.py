@@ -21,7 +21,7 @@ itself, its frames are left out of the search.
 
 --query chooses how the index is searched: exact (the default: every row
 scored exactly, the paper's protocol), projected or windowed (the fast
-queries of chi2-scored models, as 'edge localize --query'; windowed needs the
+queries of HA and VLAD models, as 'edge localize --query'; windowed needs the
 filter).  The summary names the query and, for windowed, the share of frames
 searched in full.
 """
@@ -38,7 +38,7 @@ def register(subparsers) -> None:
     p.add_argument("--route", help="search only this route (default: all routes in the index)")
     p.add_argument("--query", choices=QUERY_CHOICES, default="exact",
                    help="how the index is searched: exact (default, the paper's protocol), "
-                        "projected or windowed (chi2 models only)")
+                        "projected or windowed (HA and VLAD models)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="write estimated vs true position to PNG")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")

@@ -137,7 +137,8 @@ class Localizer:
         ``"exact"`` (:class:`Matcher`, every row scored exactly), ``"projected"``
         (:class:`edge.index.fast.ProjectedMatcher`) or ``"windowed"``
         (:class:`edge.index.windowed.WindowedMatcher`, needs ``use_filter``); the
-        last two serve chi2-scored models only.  ``query_options`` go to their
+        last two serve HA (chi2) and VLAD (Hellinger, :mod:`edge.index.vlad_compact`)
+        models, not LW_COLOR.  ``query_options`` go to their
         constructors.  A query that cannot serve the model is refused before the
         index is read.  The fast queries keep their fitted projection beside the
         index (:func:`projection_cache_path`) unless ``query_options`` name another
