@@ -299,7 +299,7 @@ def test_a_sidecar_survives_damage_to_the_rows_it_was_built_from(site, tmp_path)
         load(index, model_sha256(site["model"]), sidecar=False)
 
 
-def test_dense_encodings_are_not_kept_in_a_sidecar(tmp_path):
+def test_dense_encodings_are_kept_in_a_sidecar_of_their_own(tmp_path):
     from edge.index import open_index
 
     index = tmp_path / "site.sqlite"
@@ -309,8 +309,9 @@ def test_dense_encodings_are_not_kept_in_a_sidecar(tmp_path):
         ix.index_pass({"pass_id": "C1_P01", "route": "C1"}, np.arange(5.0), None,
                       np.arange(5.0), sha, np.ones((5, 8), np.float32))
     db = load(index, sha, sidecar=True)
-    assert db.kind == "dense" and db.sidecar is None and len(db) == 5
-    assert not list(tmp_path.glob("*.rows"))
+    assert db.kind == "dense" and db.sidecar is not None and len(db) == 5
+    np.testing.assert_array_equal(db.dense, np.ones((5, 8), np.float32))
+    assert len(list(tmp_path.glob("*.rows"))) == 1  # tests/test_index_dense_sidecar.py
 
 
 def test_the_exact_query_keeps_its_inverted_file_and_never_trusts_a_damaged_one(site, tmp_path,

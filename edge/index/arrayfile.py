@@ -194,3 +194,96 @@ def pread_into(fd: int, buf: memoryview, offset: int) -> None:
         if got <= 0:
             raise OSError(f"the file ended early (at byte {offset})")
         buf, offset = buf[got:], offset + got
+
+
+class _BlockCrc:
+    """Running CRC-32 of consecutive :data:`BLOCK`-byte blocks of one array."""
+
+    def __init__(self) -> None:
+        self.crcs: list[int] = []
+        self._crc, self._filled = 0, 0
+
+    def update(self, data: memoryview) -> None:
+        while len(data):
+            take = min(len(data), BLOCK - self._filled)
+            self._crc = zlib.crc32(data[:take], self._crc)
+            self._filled += take
+            data = data[take:]
+            if self._filled == BLOCK:
+                self.crcs.append(self._crc)
+                self._crc, self._filled = 0, 0
+
+    def done(self) -> list[int]:
+        return self.crcs + ([self._crc] if self._filled or not self.crcs else [])
+
+
+class ArrayWriter:
+    """The arrays of one file being written by :func:`write_array_file_streamed`: each
+    array's bytes given in order, a piece at a time (:meth:`put`), never held whole."""
+
+    def __init__(self, fh, start: int, layout: dict[str, tuple[np.dtype, tuple, int]]) -> None:
+        self._fh, self._start, self._layout = fh, start, layout
+        self._crc = {n: _BlockCrc() for n in layout}
+        self._written = dict.fromkeys(layout, 0)
+
+    def put(self, name: str, piece: np.ndarray) -> None:
+        """Append ``piece`` (converted to the array's dtype, C order) to array ``name``."""
+        dtype, shape, offset = self._layout[name]
+        view = memoryview(np.ascontiguousarray(piece, dtype=dtype)).cast("B")
+        nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        at = self._written[name]
+        if at + len(view) > nbytes:
+            raise ValueError(f"array {name} takes {nbytes} bytes, {at + len(view)} were given")
+        self._fh.seek(self._start + offset + at)
+        self._fh.write(view)
+        self._crc[name].update(view)
+        self._written[name] = at + len(view)
+
+    def specs(self) -> dict:
+        out = {}
+        for n, (dtype, shape, offset) in self._layout.items():
+            nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+            if self._written[n] != nbytes:
+                raise ValueError(f"array {n} takes {nbytes} bytes, {self._written[n]} were given")
+            out[n] = {"dtype": dtype.str, "shape": list(shape), "offset": offset,
+                      "crc32": self._crc[n].done()}
+        return out
+
+
+def write_array_file_streamed(path: str | Path, fmt: str, header: dict,
+                              shapes: dict[str, tuple[np.dtype, tuple]], fill) -> None:
+    """Write arrays of the given ``shapes`` (name -> ``(dtype, shape)``) as format ``fmt``
+    to ``path`` atomically, their bytes given by ``fill(writer)`` (an
+    :class:`ArrayWriter`) a piece at a time: the same file as :func:`write_array_file`
+    (header padded with spaces to a length fixed before the arrays are written), with
+    memory held to a piece whatever the arrays' size.  Raises :class:`OSError` as the
+    filesystem does and what ``fill`` raises (the file is then not replaced)."""
+    from edge.atomic import atomic_open
+
+    layout, offset = {}, 0
+    for n, (dtype, shape) in shapes.items():
+        dtype, shape = np.dtype(dtype).newbyteorder("<"), tuple(int(x) for x in shape)
+        layout[n] = (dtype, shape, offset)
+        offset += -(-int(np.prod(shape, dtype=np.int64)) * dtype.itemsize // ALIGN) * ALIGN
+
+    def text_of(specs: dict) -> bytes:
+        return json.dumps({**header, "format": fmt, "block": BLOCK, "arrays": specs},
+                          separators=(",", ":")).encode("utf-8", "surrogatepass")
+
+    widest = {n: {"dtype": d.str, "shape": list(s), "offset": o,
+                  "crc32": [0xFFFFFFFF] * max(1, -(-int(np.prod(s, dtype=np.int64))
+                                                 * d.itemsize // BLOCK))}
+              for n, (d, s, o) in layout.items()}
+    length = len(text_of(widest))
+    start = _data_start(length)
+    with atomic_open(path, "wb") as fh:
+        writer = ArrayWriter(fh, start, layout)
+        fill(writer)
+        text = text_of(writer.specs())
+        text += b" " * (length - len(text))
+        fh.seek(0)
+        fh.write(MAGIC + len(text).to_bytes(8, "little") + text
+                 + zlib.crc32(text).to_bytes(4, "little"))
+        fh.write(b"\0" * (start - fh.tell()))
+        fh.seek(start + offset)
+        fh.truncate(start + offset)

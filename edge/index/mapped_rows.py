@@ -362,3 +362,222 @@ class Rows:
             pass_ids=np.repeat(np.array([p.pass_id for p in keep_passes], dtype=object), counts),
             routes=np.repeat(np.array([p.route for p in keep_passes], dtype=object), counts),
             positions=take["positions"], indptr=indptr, sidecar=facts)
+
+
+# -- dense rows (VLAD, LW_COLOR) ------------------------------------------------------
+def dense_row_crcs(dense: np.ndarray) -> np.ndarray:
+    """``(N,) uint32``: CRC-32 of each ``(N, E) float32`` row's bytes."""
+    return np.array([zlib.crc32(memoryview(np.ascontiguousarray(r)).cast("B")) for r in dense],
+                    dtype=np.uint32)
+
+
+@dataclass(frozen=True)
+class DenseRowFacts:
+    """What the sidecar knows of the dense rows of an :class:`EncodingSet` (its ``sidecar``),
+    read as :class:`edge.index.vlad_compact.CompactVladMatcher` reads a
+    :class:`~edge.index.vlad_compact.DenseRowFile`.
+
+    content_key : sha256 hex naming exactly these rows (the sidecar's key and the passes
+        selected); :func:`edge.index.fast.projection_fingerprint` uses it instead of
+        hashing the rows.
+    path : the sidecar file; rows, dim : the set's ``N`` rows of ``E`` values.
+    reader : ``reader(rows (R,) int) -> (R, E) float32``: checked copies of those rows
+        (:meth:`DenseRows.read`).
+    file_rows : always ``None`` (``reader`` takes the set's own row numbers).
+    keep : as :attr:`RowFacts.keep`.
+    """
+
+    content_key: str
+    path: Path | None
+    rows: int
+    dim: int
+    reader: object
+    file_rows: None = None
+    keep: object = None
+
+    def read_rows(self, rows: np.ndarray) -> np.ndarray:
+        """``(R, E) float32`` copies of the set's ``rows`` (in the order given), each checked
+        against its CRC-32 the first time it is read; nothing mapped or kept."""
+        return self.reader(np.asarray(rows, np.int64))
+
+
+class MappedDenseEncodingSet(EncodingSet):
+    """An :class:`EncodingSet` whose ``dense`` is ``whole()`` (the checked, read-only rows of
+    the selection: mapped, or copied when the selected passes lie apart in the file) the
+    first time it is used; the compact VLAD query never uses it (it reads rows through
+    ``sidecar``)."""
+
+    def __init__(self, whole, **fields) -> None:
+        self._whole, self._dense = whole, None
+        super().__init__(**fields)
+
+    @property
+    def dense(self) -> np.ndarray:
+        if self._dense is None:
+            self._dense = self._whole()
+        return self._dense
+
+    @dense.setter
+    def dense(self, value) -> None:
+        if value is not None:
+            raise AttributeError("the rows of a mapped dense set cannot be replaced")
+
+    def to_dense(self) -> np.ndarray:
+        """All rows as a writable ``(N, E) float32`` copy (the matchers normalise it in place)."""
+        return np.array(self.dense, dtype=np.float32)
+
+
+class DenseRows:
+    """Every indexed pass's dense rows of one model, mapped from its sidecar.
+
+    ``arrays``: ``frame_ids, frame_idx (N,) int64``, ``positions (N,) float64``,
+    ``row_crc (N,) uint32`` (in memory, checked on open) and ``dense (N, E) float32``
+    (mapped read-only, checked as read: :meth:`read` row by row with ``os.pread``,
+    :meth:`whole` block by block).  ``file``, ``path``, ``source``: as :class:`Rows`'.
+    A row that does not match its CRC-32 is read again from the index, as :class:`Rows` does.
+    """
+
+    kind = "dense"
+
+    def __init__(self, key: str, dim: int, passes: list[PassSpan], arrays: dict[str, np.ndarray],
+                 file: ArrayFile | None = None, path: Path | None = None,
+                 source: tuple | None = None) -> None:
+        self.key, self.dim, self.passes, self.arrays = key, dim, passes, arrays
+        self.file, self.path, self.source = file, path, source
+        self.checked = np.full(int(arrays["frame_ids"].size), file is None)
+        self._firsts = np.array([p.first for p in passes], np.int64)
+        self._patched: dict[int, np.ndarray] = {}  # pass index -> its (count, E) rows
+        self._whole: np.ndarray | None = None
+
+    def _pass_index(self, row: int) -> int:
+        return int(np.searchsorted(self._firsts, row, side="right")) - 1
+
+    def read(self, rows: np.ndarray) -> np.ndarray:
+        """``(R, E) float32`` copies of ``rows`` (indices into all rows) in their order: one
+        ``os.pread`` per run of consecutive rows; each row checked the first time."""
+        rows = np.asarray(rows, np.int64)
+        dense = self.arrays["dense"]
+        if self.file is None:
+            return np.array(dense[rows], dtype=np.float32)
+        out = np.empty((rows.size, self.dim), np.float32)
+        if not rows.size:
+            return out
+        size = self.dim * 4
+        buf = memoryview(out).cast("B")
+        fd, base = self.file.fd, self.file.offsets["dense"]
+        breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+        for a, b in zip(np.r_[0, breaks].tolist(), np.r_[breaks, rows.size].tolist(),
+                        strict=True):
+            pread_into(fd, buf[a * size:b * size], base + int(rows[a]) * size)
+        if self._patched:
+            for j, g in enumerate(rows.tolist()):
+                i = self._pass_index(g)
+                if i in self._patched:
+                    out[j] = self._patched[i][g - self.passes[i].first]
+        crc, checked, bad = self.arrays["row_crc"], self.checked, []
+        for j in np.flatnonzero(~checked[rows]).tolist():
+            g = int(rows[j])
+            if checked[g]:
+                continue  # the same row twice in one read
+            if zlib.crc32(buf[j * size:(j + 1) * size]) == int(crc[g]):
+                checked[g] = True
+            else:
+                bad.append(g)
+        if bad:
+            self._repair(bad)
+            return self.read(rows)
+        return out
+
+    def whole(self) -> np.ndarray:
+        """``(N, E)`` every row, checked block by block first: the read-only mapping, or a
+        copy with the passes of damaged rows read from the index."""
+        if self._whole is not None:
+            return self._whole
+        dense = self.arrays["dense"]
+        if self.file is not None:
+            size = self.dim * 4
+            suspects: set[int] = set()
+            for start, length in self.file.bad_blocks("dense"):
+                suspects.update(range(start // size, min(len(self.checked),
+                                                         -(-(start + length) // size))))
+            crc = self.arrays["row_crc"]
+            bad = [g for g in sorted(suspects)
+                   if self._pass_index(g) not in self._patched
+                   and zlib.crc32(memoryview(dense[g]).cast("B")) != int(crc[g])]
+            if bad:
+                self._repair(bad)
+            if self._patched:
+                dense = np.array(dense)
+                for i, block in self._patched.items():
+                    p = self.passes[i]
+                    dense[p.first:p.first + p.count] = block
+            self.checked[:] = True
+        self._whole = dense
+        return dense
+
+    def _repair(self, bad_rows: list[int]) -> None:
+        """Read the passes of ``bad_rows`` from the index, check them against the sidecar's
+        row CRCs, serve them from memory from now on, and remove the damaged sidecar."""
+        which = sorted({self._pass_index(g) for g in bad_rows} - set(self._patched))
+        names = [self.passes[i].pass_id for i in which]
+        print(f"edge: warning: the rows sidecar {self.path} is damaged (row {bad_rows[0]} of "
+              f"pass {names[0] if names else '?'} does not match its CRC-32); "
+              f"pass(es) {', '.join(names)} are read from the index instead, and the sidecar "
+              f"is removed (the next start writes it again)", file=sys.stderr)
+        index_path, sha, open_index = self.source
+        others = [p.pass_id for p in self.passes if p.pass_id not in names]
+        with open_index(index_path) as ix:
+            db = ix.load_encodings(sha, exclude_passes=others)
+        at = 0
+        for i in which:  # the index's row order is the sidecar's
+            p = self.passes[i]
+            got = np.asarray(db.dense[at:at + p.count], np.float32)
+            if list(db.pass_ids[at:at + 1]) != [p.pass_id] or got.shape != (p.count, self.dim) \
+                    or not np.array_equal(dense_row_crcs(got),
+                                          self.arrays["row_crc"][p.first:p.first + p.count]):
+                raise IndexStoreError(
+                    f"the rows sidecar {self.path} and the index {index_path} disagree on pass "
+                    f"{p.pass_id} (the index changed while edge was running?); remove "
+                    f"{self.path} and start again")
+            self._patched[i] = got
+            self.checked[p.first:p.first + p.count] = True
+            at += p.count
+        if self.path is not None:
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+
+    def select(self, model: dict, routes, exclude_passes, keep=None) -> EncodingSet | None:
+        """The :class:`MappedDenseEncodingSet` of the passes on ``routes`` (all when empty)
+        but ``exclude_passes``, in row order, its ``sidecar`` a :class:`DenseRowFacts`;
+        ``None`` when no pass is left."""
+        excluded = {str(p) for p in exclude_passes}
+        keep_passes = [p for p in self.passes
+                       if (not routes or p.route in routes) and p.pass_id not in excluded]
+        if not keep_passes:
+            return None
+        chosen = np.concatenate([np.arange(p.first, p.first + p.count) for p in keep_passes])
+        contiguous = bool(chosen.size) and int(chosen[-1]) - int(chosen[0]) + 1 == chosen.size
+        a = self.arrays
+
+        def whole_of_selection() -> np.ndarray:
+            rows = self.whole()
+            if contiguous:
+                return rows[int(chosen[0]):int(chosen[-1]) + 1]
+            out = np.concatenate([rows[p.first:p.first + p.count] for p in keep_passes])
+            out.flags.writeable = False  # a copy of passes apart in the file, read-only too
+            return out
+
+        counts = [p.count for p in keep_passes]
+        content = hashlib.sha256(json.dumps([self.key, [p.pass_id for p in keep_passes]])
+                                 .encode()).hexdigest()
+        facts = DenseRowFacts(content, self.path, int(chosen.size), self.dim,
+                              lambda rows: self.read(chosen[rows]),
+                              keep=None if keep is None else
+                              lambda name, version, build: keep(name, f"{content}/{version}",
+                                                                build))
+        return MappedDenseEncodingSet(
+            whole_of_selection, model=model, kind="dense", dim=self.dim,
+            frame_ids=a["frame_ids"][chosen], frame_idx=a["frame_idx"][chosen],
+            pass_ids=np.repeat(np.array([p.pass_id for p in keep_passes], dtype=object), counts),
+            routes=np.repeat(np.array([p.route for p in keep_passes], dtype=object), counts),
+            positions=a["positions"][chosen], sidecar=facts)

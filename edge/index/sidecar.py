@@ -49,11 +49,13 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.index.arrayfile import open_array_file, write_array_file
+from edge.index.arrayfile import open_array_file, write_array_file, write_array_file_streamed
 from edge.index.encoding_set import EncodingSet
-from edge.index.mapped_rows import PassSpan, Rows
+from edge.index.mapped_rows import DenseRows, PassSpan, Rows
 
 FORMAT = "edge-index-rows/2"
+#: The format of a sidecar of dense rows (VLAD, LW_COLOR).
+DENSE_FORMAT = "edge-index-dense-rows/1"
 #: Environment variable that switches the sidecar off (``off``): every start reads SQLite.
 ENV_SWITCH = "EDGE_INDEX_SIDECAR"
 
@@ -70,15 +72,15 @@ def sidecar_path(index_path: str | Path, model_sha256: str) -> Path:
 
 
 # -- the key -------------------------------------------------------------------
-def content_key(conn, model: dict) -> tuple[str, bool]:
+def content_key(conn, model: dict, fmt: str = FORMAT) -> tuple[str, bool]:
     """``(sha256 hex, sound)``: the key of the rows of ``model`` (a ``models`` row) in the
-    index ``conn``; ``sound`` is ``False`` when a pass is marked indexed without a
-    ``passes`` row (damage :meth:`Index.load_encodings` reports)."""
+    index ``conn`` for a sidecar of format ``fmt``; ``sound`` is ``False`` when a pass is
+    marked indexed without a ``passes`` row (damage :meth:`Index.load_encodings` reports)."""
     rows = conn.execute(
         "SELECT ip.pass_id, p.route, p.n_frames, p.fingerprint, ip.n_frames, ip.checksum, "
         "ip.t_wall_done FROM indexed_passes ip LEFT JOIN passes p ON p.pass_id = ip.pass_id "
         "WHERE ip.model_sha256 = ? ORDER BY ip.pass_id", (model["sha256"],)).fetchall()
-    h = hashlib.sha256(FORMAT.encode())
+    h = hashlib.sha256(fmt.encode())
     h.update(json.dumps([sorted(model.items()), rows], default=repr,
                         separators=(",", ":")).encode("utf-8", "surrogatepass"))
     return h.hexdigest(), all(r[1] is not None for r in rows)
@@ -203,5 +205,117 @@ def load_encodings(ix, model: dict, routes, exclude_passes, load_all,
             return rows.select(model, routes, exclude_passes)
         mapped.checked[:] = True  # written from the rows just checked, read back unchanged
         rows = mapped
+    return rows.select(model, routes, exclude_passes,
+                       keep=lambda name, k, build: keep_derived(path, name, k, build))
+
+
+# -- dense rows -------------------------------------------------------------------
+_DENSE_SMALL = ("frame_ids", "frame_idx", "positions", "row_crc")
+_DENSE_NAMES = (*_DENSE_SMALL, "dense")
+
+
+def indexed_spans(conn, model_sha256: str) -> list[PassSpan]:
+    """The passes a model's ``indexed_passes`` markers promise, in the index's row order
+    (route, pass), with the rows their markers count: the layout of a dense sidecar,
+    known before its rows are read."""
+    spans, first = [], 0
+    for pass_id, route, n in conn.execute(
+            "SELECT ip.pass_id, p.route, ip.n_frames FROM indexed_passes ip "
+            "JOIN passes p ON p.pass_id = ip.pass_id WHERE ip.model_sha256 = ? "
+            "ORDER BY p.route, p.pass_id", (model_sha256,)):
+        spans.append(PassSpan(str(pass_id), str(route), first, int(n)))
+        first += int(n)
+    return spans
+
+
+def write_dense_sidecar(path: str | Path, key: str, model: dict, passes: list[PassSpan],
+                        stream_all) -> None:
+    """Write the dense sidecar of ``model`` (the rows of ``passes``, ``model["dim"]`` values
+    each) to ``path`` atomically, a row at a time: ``stream_all(sink)`` loads and checks
+    every pass's rows from SQLite (:meth:`edge.index.store.Index.load_encodings`' checks),
+    calling ``sink(i, blob)`` with row ``i``'s ``4 E`` bytes instead of keeping them, and
+    returns the :class:`EncodingSet` of the rows' facts (``dense`` ``None``).  Memory: one
+    pass's rows as SQLite hands them over (its checksum needs them), never the whole index.
+
+    Raises :class:`OSError` as the filesystem does and the index's
+    :class:`~edge.errors.IndexStoreError` when its rows are damaged (nothing is replaced).
+    """
+    import zlib
+
+    dim, n = int(model["dim"]), sum(p.count for p in passes)
+    crcs = np.zeros(n, np.uint32)
+    shapes = {"dense": ("<f4", (n, dim)), "frame_ids": ("<i8", (n,)),
+              "frame_idx": ("<i8", (n,)), "positions": ("<f8", (n,)),
+              "row_crc": ("<u4", (n,))}
+
+    def fill(writer) -> None:
+        def sink(i: int, blob: bytes) -> None:
+            writer.put("dense", np.frombuffer(blob, dtype="<f4"))
+            crcs[i] = zlib.crc32(blob)
+
+        db = stream_all(sink)
+        ids = [str(p) for p in db.pass_ids]
+        if ids != [p.pass_id for p in passes for _ in range(p.count)]:
+            raise OSError("the index's rows are not in its markers' order")
+        writer.put("frame_ids", np.asarray(db.frame_ids, np.int64))
+        writer.put("frame_idx", np.asarray(db.frame_idx, np.int64))
+        writer.put("positions", np.asarray(db.positions, np.float64))
+        writer.put("row_crc", crcs)
+
+    header = {"key": key, "model_sha256": model["sha256"], "kind": "dense", "dim": dim,
+              "rows": n, "passes": [[p.pass_id, p.route, p.first, p.count] for p in passes]}
+    write_array_file_streamed(path, DENSE_FORMAT, header, shapes, fill)
+
+
+def open_dense_sidecar(path: str | Path, key: str, source: tuple | None = None
+                       ) -> tuple[DenseRows | None, str]:
+    """``(rows, "ok")`` when ``path`` holds the dense rows of ``key`` with sound per-row
+    arrays (the rows themselves are checked as they are read); otherwise ``(None, why)`` as
+    :func:`open_sidecar`.  Never raises for the file's content."""
+    f, why = open_array_file(path, DENSE_FORMAT, key, defer=("dense",))
+    if f is None:
+        return None, why
+    try:
+        header, arrays = f.header, dict(f.arrays)
+        for name in _DENSE_SMALL:
+            arrays[name] = np.array(arrays[name])  # small: in memory, writable
+        n, dim = int(header["rows"]), int(header["dim"])
+        passes = [PassSpan(str(p), str(r), int(a), int(c)) for p, r, a, c in header["passes"]]
+        if set(arrays) != set(_DENSE_NAMES) or sum(p.count for p in passes) != n or \
+                arrays["dense"].shape != (n, dim) or \
+                any(arrays[name].shape != (n,) for name in _DENSE_SMALL) or \
+                [p.first for p in passes] != list(np.cumsum([0] + [p.count for p in passes])[:-1]):
+            return None, "damaged: its arrays do not fit together"
+        return DenseRows(key, dim, passes, arrays, file=f, path=Path(path), source=source), "ok"
+    except (KeyError, TypeError, ValueError) as exc:
+        return None, f"damaged: {type(exc).__name__}: {exc}"
+
+
+def load_dense_encodings(ix, model: dict, routes, exclude_passes, stream_all,
+                         load_selected, reopen=None) -> EncodingSet | None:
+    """The dense rows of ``model`` from their sidecar beside ``ix.path``
+    (:func:`write_dense_sidecar` first when it is missing, stale or damaged, from
+    ``stream_all``); ``load_selected()``: the selected rows loaded from SQLite into memory,
+    what a folder that cannot take the sidecar costs.  ``None`` when no pass is selected."""
+    key, sound = content_key(ix.conn, model, DENSE_FORMAT)
+    path = sidecar_path(ix.path, model["sha256"])
+    source = (Path(ix.path), model["sha256"], reopen)
+    rows, why = open_dense_sidecar(path, key, source) if sound else (None, "unsound")
+    if rows is None:
+        if why.startswith("damaged"):
+            print(f"edge: warning: the rows sidecar {path} is {why}; it is built again from "
+                  f"the index", file=sys.stderr)
+        if not sound:
+            return load_selected()  # raises the index's damage error
+        try:
+            write_dense_sidecar(path, key, model, indexed_spans(ix.conn, model["sha256"]),
+                                stream_all)
+        except OSError as exc:
+            print(f"edge: warning: cannot keep the index's rows in {path} ({exc.strerror or exc}); "
+                  "they will be read from the index again at the next start", file=sys.stderr)
+            return load_selected()
+        rows, _ = open_dense_sidecar(path, key, source)
+        if rows is None:
+            return load_selected()
     return rows.select(model, routes, exclude_passes,
                        keep=lambda name, k, build: keep_derived(path, name, k, build))

@@ -520,10 +520,12 @@ class Index:
         checksum against the ones stored when the pass was indexed; a damaged
         index raises :class:`~edge.errors.IndexStoreError` naming the file.
 
-        ``sidecar``: take sparse rows from the rows sidecar beside the index
-        (:mod:`edge.index.sidecar`: mapped, not copied), written first from the
-        checked rows of every pass when it is missing, stale or damaged; the
-        rows are the same either way.  Off when ``EDGE_INDEX_SIDECAR=off``.
+        ``sidecar``: take the rows from the rows sidecar beside the index
+        (:mod:`edge.index.sidecar`: mapped, not copied; dense rows are then a
+        read-only map, ``dense``, and a reader of chosen rows, ``sidecar``),
+        written first from the checked rows of every pass when it is missing,
+        stale or damaged; the rows are the same either way.  Off when
+        ``EDGE_INDEX_SIDECAR=off``.
         """
         try:
             if sidecar and self._sidecar_serves(model_sha256):
@@ -536,8 +538,7 @@ class Index:
     def _sidecar_serves(self, model_sha256: str) -> bool:
         from edge.index.sidecar import sidecar_enabled
 
-        model = self.model(model_sha256)
-        return sidecar_enabled() and codec.kind_for(model["encoding"]) == "sparse"
+        return sidecar_enabled() and self.model(model_sha256) is not None
 
     def _load_from_sidecar(self, model_sha256, routes, exclude_passes) -> EncodingSet:
         from edge.index import sidecar
@@ -546,6 +547,21 @@ class Index:
         if problem:
             raise IndexStoreError(_damage_message(self.path, [problem]))
         model = self.model(model_sha256)
+
+        if codec.kind_for(model["encoding"]) == "dense":
+            def stream_all(sink) -> EncodingSet:
+                self.quick_check()
+                return self._load_encodings(model_sha256, None, (), dense_sink=sink)
+
+            def selected() -> EncodingSet:
+                self.quick_check()
+                return self._load_encodings(model_sha256, routes, exclude_passes)
+
+            db = sidecar.load_dense_encodings(self, model, routes, exclude_passes, stream_all,
+                                              selected, reopen=open_index)
+            if db is None:
+                raise self._no_rows_error(model_sha256, routes)
+            return db
 
         def every_row() -> EncodingSet:
             self.quick_check()
@@ -571,7 +587,11 @@ class Index:
             + (f" on routes {', '.join(routes)}" if routes else "")
             + "; add some with 'edge index add'")
 
-    def _load_encodings(self, model_sha256, routes, exclude_passes) -> EncodingSet:
+    def _load_encodings(self, model_sha256, routes, exclude_passes, dense_sink=None
+                        ) -> EncodingSet:
+        """The checked rows (:meth:`load_encodings`).  ``dense_sink``: ``sink(i, blob)``
+        takes row ``i``'s ``4 E`` bytes of a dense model in order instead of memory (the
+        set's ``dense`` is then ``None``), for the rows sidecar."""
         problem = self.catalog_problem()
         if problem:
             raise IndexStoreError(_damage_message(self.path, [problem]))
@@ -609,7 +629,8 @@ class Index:
         )
         total = sum(n for n, _ in expected.values() if isinstance(n, int) and n > 0)
         meta_rows, words, values, bad = [], [], [], []
-        dense = np.empty((total, dim), dtype=np.float32) if kind == "dense" else None
+        dense = np.empty((total, dim), dtype=np.float32) \
+            if kind == "dense" and dense_sink is None else None
         # Each pass's rows are contiguous: its checksum is computed by a worker
         # thread as soon as they are all read (hashlib releases the GIL), so the
         # hashing overlaps with reading the next passes, and rows are not kept.
@@ -632,7 +653,10 @@ class Index:
                 w, c, v = r[10], r[11], r[12]
                 if kind == "dense":
                     if type(v) is bytes and len(v) == 4 * dim and i < total:
-                        dense[i] = np.frombuffer(v, dtype=codec.VALUE_DTYPE)
+                        if dense is None:
+                            dense_sink(i, v)
+                        else:
+                            dense[i] = np.frombuffer(v, dtype=codec.VALUE_DTYPE)
                     else:
                         bad.append(f"frame {r[0]} has a dense encoding of "
                                    f"{len(v) // 4 if type(v) is bytes else 0} values, model "
@@ -674,7 +698,7 @@ class Index:
             positions=np.array([r[4] for r in meta_rows], dtype=np.float64),
         )
         if kind == "dense":
-            out.dense = dense[:len(meta_rows)]
+            out.dense = None if dense is None else dense[:len(meta_rows)]
         else:
             lengths = np.array([len(w) // 4 for w in words], dtype=np.int64)
             out.indptr = np.concatenate([[0], np.cumsum(lengths)])

@@ -68,6 +68,7 @@ from edge import scoring
 from edge.errors import ConfigError, IndexStoreError, ModelError
 from edge.index.arrayfile import pread_into
 from edge.index.fast import ProjectedMatcher, projection_fingerprint
+from edge.index.mapped_rows import DenseRowFacts
 from edge.index.store import EncodingSet
 from edge.index.windowed import WindowedMatcher
 
@@ -186,10 +187,13 @@ def open_dense_rows(path: str | Path, content_key: str) -> tuple[np.ndarray, Den
 
 class _Rows:
     """The raw dense rows of an :class:`EncodingSet`: read from its :class:`DenseRowFile`
-    when it has one (nothing resident), else from ``db.dense`` in memory."""
+    or the index's rows sidecar (:class:`~edge.index.mapped_rows.DenseRowFacts`, rows
+    checked against their CRC-32 as read) when it has one (nothing resident), else from
+    ``db.dense`` in memory."""
 
     def __init__(self, db: EncodingSet) -> None:
-        self.file = db.sidecar if isinstance(db.sidecar, DenseRowFile) else None
+        self.file = db.sidecar if isinstance(db.sidecar, DenseRowFile | DenseRowFacts) \
+            else None
         self.dense = None if self.file is not None else db.dense
         if self.file is None and self.dense is None:
             raise ModelError("the VLAD rows are neither in memory nor in a rows file; load the "
@@ -400,7 +404,9 @@ class CompactVladMatcher(ProjectedMatcher):
     Parameters
     ----------
     db : the loaded encodings of a Hellinger-scored model (``vlad``): rows in memory
-        (``db.dense``) or in a file (``db.sidecar`` a :class:`DenseRowFile`).
+        (``db.dense``) or in a file (``db.sidecar`` a :class:`DenseRowFile`, or the index's
+        rows sidecar, :class:`~edge.index.mapped_rows.DenseRowFacts`, as
+        ``Index.load_encodings(..., sidecar=True)`` gives them).
     dims : compact dimensions (256 by default; at most the fitted rows' count).
     rerank : rows re-ranked exactly per query (at least the ``k`` asked for).
     fit_rows : rows of the index the principal directions are fitted on.
