@@ -43,12 +43,14 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
     ``C`` unit cell centres and ``ArgMax`` give each descriptor's cell; then,
     unrolled for every cell (no ``Loop``: onnxruntime's per-iteration cost
     was 15-20 % of the stage), the descriptors routed to it (``Equal``,
-    ``NonZero``, ``Gather``) are scored against that cell's own words only
-    (home and spilled, a ``(D, S_c)`` initialiser each), and the best
-    column's word id is looked up (``ArgMax``, ``Gather``).  The words of
-    all cells, concatenated, vote into the histogram (``ScatterElements``
-    with ``reduction="add"``; zero-norm descriptors vote 0 unless
-    ``count_zero``).  About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean
+    ``Compress``) are scored against that cell's own words only (home and
+    spilled, a ``(D, S_c)`` initialiser each), and the best column's word id
+    is looked up (``ArgMax``, ``Gather``).  The words of all cells,
+    concatenated, vote into the histogram (``ScatterElements`` with
+    ``reduction="add"``).  Zero-norm descriptors vote 0 unless
+    ``count_zero``: with non-negative words their votes, all for cell 0's
+    first word, are taken back by count; with signed words each branch
+    gathers its rows by index (``NonZero``, ``Gather``) and masks them.  About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean
     size of the descriptors' cells (0.17 GFLOP at 2275 x 136, K = 4000,
     C = 32, S = 270).  Returns the ``(K,) float32`` histogram.
     """
@@ -74,33 +76,49 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
                  name="cells_scores")
     cell = g.op("ArgMax", [s], axis=1, keepdims=0, name="cells_cell")
     axis0 = g.const(np.array([0], np.int64), "cells_axis0")
+    # Every descriptor votes unless zero descriptors must be masked and cannot be told apart
+    # by their sum: then each branch keeps its rows' indices for the mask.
+    masked = not count_zero and not sums
     rows, votes_of = [], []
     for c in range(first.size - 1):
         lo, hi = int(first[c]), int(first[c + 1])
         eq = g.op("Equal", [cell, g.const(np.array(c, np.int64), f"cells_c{c}")], name=f"cells_eq{c}")
-        idx = g.op("Squeeze", [g.op("NonZero", [eq], name=f"cells_nz{c}"), axis0], name=f"cells_idx{c}")
-        x = g.op("Gather", [descriptors, idx], axis=0, name=f"cells_x{c}")
+        if masked:
+            idx = g.op("Squeeze", [g.op("NonZero", [eq], name=f"cells_nz{c}"), axis0],
+                       name=f"cells_idx{c}")
+            x = g.op("Gather", [descriptors, idx], axis=0, name=f"cells_x{c}")
+            rows.append(idx)
+        else:
+            x = g.op("Compress", [descriptors, eq], axis=0, name=f"cells_x{c}")
         w = g.const(np.ascontiguousarray(words[:, lo:hi]), f"cells_words{c}")
         local = g.op("ArgMax", [g.op("MatMul", [x, w], name=f"cells_s{c}")], axis=1, keepdims=0,
                      name=f"cells_local{c}")
         votes_of.append(g.op("Gather", [g.const(ids[lo:hi], f"cells_ids{c}"), local], axis=0,
                              name=f"cells_word{c}"))
-        rows.append(idx)
     word = g.op("Concat", votes_of, axis=0, name="cells_words")
-    if count_zero:
-        votes = g.op("ConstantOfShape", [g.op("Shape", [word])],
-                     value=helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0]), name="cells_votes")
-    else:
-        if sums:
-            sq = g.op("Squeeze", [total, axis1], name="desc_sum")
-        else:
-            sq = g.op("ReduceSumSquare", [descriptors], axes=[1], keepdims=0, name="desc_sq")
+    zeros = g.const(np.zeros(cells.k, np.float32), "cells_zeros")
+    if masked:
+        sq = g.op("ReduceSumSquare", [descriptors], axes=[1], keepdims=0, name="desc_sq")
         nz = g.op("Greater", [sq, g.const(np.zeros((), np.float32), "zero")])
         mask = g.op("Cast", [nz], to=TensorProto.FLOAT, name="desc_mask")
         votes = g.op("Gather", [mask, g.op("Concat", rows, axis=0, name="cells_rows")], axis=0,
                      name="cells_votes")
-    zeros = g.const(np.zeros(cells.k, np.float32), "cells_zeros")
-    return g.op("ScatterElements", [zeros, word, votes], axis=0, reduction="add", name="cells_hist")
+        return g.op("ScatterElements", [zeros, word, votes], axis=0, reduction="add",
+                    name="cells_hist")
+    votes = g.op("ConstantOfShape", [g.op("Shape", [word])],
+                 value=helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0]), name="cells_votes")
+    hist = g.op("ScatterElements", [zeros, word, votes], axis=0, reduction="add", name="cells_hist")
+    if count_zero:
+        return hist
+    # A zero descriptor scores 0 against every centre and word, so ArgMax (the first of
+    # equal maxima) sends it to cell 0 and that cell's first word: take those votes back.
+    first_word = np.zeros(cells.k, np.float32)
+    first_word[int(ids[int(first[0])])] = 1.0
+    n_zero = g.op("ReduceSum", [g.op("Cast", [g.op("Equal", [total, g.const(np.zeros((), np.float32),
+                                                                            "zero")])],
+                                     to=TensorProto.FLOAT)], keepdims=0, name="cells_n_zero")
+    return g.op("Sub", [hist, g.op("Mul", [n_zero, g.const(first_word, "cells_first_word")])],
+                name="cells_hist_nonzero")
 
 
 def check_cells_match(cells, vocabulary, cells_name: str = "the word cells",
