@@ -306,6 +306,7 @@ class ProjectedMatcher(Matcher):
         if self.n == 0:
             raise ModelError("the index holds no encodings of this model; index some passes first")
         self.rerank = int(min(rerank, self.n))
+        self.fit_rows, self.seed = int(fit_rows), int(seed)
         code = {r: i for i, r in enumerate(self.route_names)}
         self._route_code = np.array([code[r] for r in db.routes], dtype=np.int32)
         self._positions = np.asarray(db.positions, np.float64)

@@ -230,7 +230,8 @@ class WindowedMatcher(ProjectedMatcher):
         if got is None:
             indptr, words, values = _csr(self.db)
             got = LocalProjections.fit(self.coarse, indptr, words, values, self._inv, self.dim,
-                                       int(groups), self.dims, 4000, 0, self.feature, key=key)
+                                       int(groups), self.dims, self.fit_rows, self.seed,
+                                       self.feature, key=key)
             if path is not None:
                 try:
                     got.save(path)
@@ -260,12 +261,15 @@ class WindowedMatcher(ProjectedMatcher):
         if lost:
             self._since_full = 0
             return None
+        periodic = self._since_full >= self.full_every
+        if periodic and self.coarse is None:
+            self._since_full = 0
+            return None
         rows = filt.window_rows(self.mass, self.margin_m)
-        if self._since_full >= self.full_every or rows.size == 0 or \
-                rows.size > self.max_share * self.n:
+        if periodic or rows.size == 0 or rows.size > self.max_share * self.n:
             self._since_full = 0
             if self.coarse is not None and 0 < rows.size <= self.max_share * self.n:
-                self._hint = rows
+                self._hint = rows  # a coarse full search scores the window as well
             return None
         return rows
 

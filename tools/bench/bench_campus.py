@@ -346,6 +346,7 @@ CASES = {  # name: (index, WindowedMatcher's coarse cells, probes, groups)
     "1,000,000 frames, every row in full": ("campus", None, 32, None),
     "1,000,000 frames, coarse 1024 cells": ("campus", 1024, 32, None),
     "1,000,000 frames, coarse 1024 cells, 16 groups": ("campus", 1024, 32, 16),
+    "1,000,000 frames, coarse 1024 cells, 64 groups": ("campus", 1024, 32, 64),
 }
 
 
