@@ -35,8 +35,15 @@ Arrays: ``frame_ids, frame_idx (N,) int64``, ``positions (N,) float64``,
 ``inv_norms (N,) float32`` (:func:`~edge.index.mapped_rows.inverse_row_norms`),
 ``indptr (N+1,) int64``, ``row_crc (N,) uint32``, ``words (nnz,)`` (``uint16``
 when the model has at most 65,536 words, else ``uint32``) and ``values (nnz,)
-float32``, as stored.  Dense encodings (VLAD, LW_COLOR) are not kept in a
-sidecar.
+float32``, as stored.
+
+Dense encodings (VLAD, LW_COLOR) have a sidecar of their own format
+(:data:`DENSE_FORMAT`, the same name and key): ``frame_ids, frame_idx (N,)
+int64``, ``positions (N,) float64``, ``row_crc (N,) uint32`` (CRC-32 of each
+row's bytes) and ``dense (N, E) float32`` as stored, written from SQLite a row
+at a time (:func:`write_dense_sidecar`) and read through
+:class:`edge.index.mapped_rows.DenseRows`: chosen rows with ``os.pread``, each
+checked the first time, the whole map block by block before it is used whole.
 """
 
 from __future__ import annotations
@@ -183,7 +190,7 @@ def load_encodings(ix, model: dict, routes, exclude_passes, load_all,
     damaged while a localizer runs.
 
     Returns ``None`` when no pass is selected (the caller raises its error).  Sparse
-    encodings only (the caller loads dense ones from SQLite).
+    encodings only (dense ones: :func:`load_dense_encodings`).
     """
     key, sound = content_key(ix.conn, model)
     path = sidecar_path(ix.path, model["sha256"])
