@@ -17,7 +17,14 @@ measured in it (:func:`bench_realtime.sgemm_gflops`):
   route mid-walk, the seconds of walking at 15 fps until the filtered
   estimate is on the right route within 2 m (median and max over the kidnaps);
 - every index is measured in a fresh process of its own (spawned, BLAS at one
-  thread), so its resident memory is its own.
+  thread), so its resident memory is its own;
+- the cases (:data:`CASES`): the 90,000-frame index with every full search over
+  all rows (the device's query until now); the campus so, with its full searches
+  over 1,024 coarse cells (:class:`edge.index.coarse.CoarseCells`), and with the
+  compact scores by one projection per group of cells as well
+  (:class:`edge.index.coarse.LocalProjections`, 16 and 64 groups).  The table
+  splits each frame's CPU time into the filter's update, the matcher's plan
+  (the filter's estimate and window) and the rest, the query.
 
 The campus is ten buildings of five 120 m routes, each built by
 :func:`bench_realtime.synthetic_index` (a building's routes share its word
