@@ -115,7 +115,7 @@ def test_cache_keys_name_the_graphs(one_pass, tmp_path, monkeypatch):
     raw = features.encoding_path(tmp_path, one_pass, "lw_color", None)
     reference = features.encoding_path(tmp_path, one_pass, "st_gabor", ref, backend="reference")
     assert len({ring, reference}) == 2
-    monkeypatch.setattr(features, "graph_key", lambda m, b="graph": {"graph": "ring:edited"})
+    monkeypatch.setattr(features, "graph_key", lambda m, b="graph", params=(): {"graph": "ring:edited"})
     assert features.encoding_path(tmp_path, one_pass, "st_gabor", ref) != ring
     assert features.encoding_path(tmp_path, one_pass, "lw_color", None) != raw
 
@@ -151,3 +151,41 @@ def test_the_plan_costs_ring_encodings_at_the_ring_rate(one_pass):
     assert keys["encodings"] == {"stream/hog3d", "describe/sf_gabor"}
     thumbs = _synthetic("scene", 16, seed=7)
     assert _stream_rate("hog3d", thumbs, 2) > 0
+
+
+@pytest.mark.parametrize("name", ["sf_gabor", "hog3d"])
+def test_fast_rows_are_the_device_fast_models_on_their_grid(name, one_pass, tmp_path):
+    """A fast row's encodings (word cells, the fast grid of ``fast_params``) equal those of
+    the fast model ``edge graph build --cells --param stride=4`` makes, and are kept apart
+    from the same cells on the vocabulary's own grid."""
+    from edge.evaluate.vocabularies import VocabRef, cells_ref
+    from edge.graphs.build import save_model
+    from edge.graphs.cells import build_cells_model
+    from edge.graphs.runtime import load_encoder
+    from edge.graphs.stream import encode_pass as device_encode_pass
+    from edge.vocab.cells import fast_params, word_cells
+    from edge.vocab.model import Vocabulary
+
+    rng = np.random.default_rng(1)
+    thumbs = _synthetic("scene", 8, seed=7)
+    desc = np.concatenate(list(features._describe_all(name, thumbs, np.arange(0, 8, 3))))
+    desc = desc[np.linalg.norm(desc, axis=1) > 0]
+    vocab = Vocabulary(words=desc[rng.choice(len(desc), 40, replace=False)].astype(np.float32),
+                       method=name, trained_on=["other"], route="C1", seed=0)
+    vpath = vocab.save(tmp_path / "v.npz")
+    exact = VocabRef(name="C1-ha40", encoding="ha", path=str(vpath), key="grid-test")
+    fast = cells_ref(exact, 4, seed=0, params=fast_params(name))
+    same_grid = cells_ref(exact, 4, seed=0)
+    assert fast.params == tuple(fast_params(name).items()) and fast.key != same_grid.key
+    assert features.encoding_path(tmp_path, one_pass, name, fast) \
+        != features.encoding_path(tmp_path, one_pass, name, same_grid)
+    cells = word_cells(vocab, cells=4, seed=0, spill=0.0)  # as cells_ref without samples
+    save_model(build_cells_model(name, "ha", cells, params=fast_params(name)), tmp_path / "f.onnx")
+    device = device_encode_pass(load_encoder(tmp_path / "f.onnx"), one_pass.path,
+                                show_progress=False)
+    ours, own_grid = (np.load(p) for p in features.encode_pass(tmp_path / "cache", one_pass, name,
+                                                               [fast, same_grid]))
+    assert ours.shape == device.shape
+    assert ours.sum() < own_grid.sum()  # fewer descriptors vote on the sparser grid
+    moved = np.abs(ours - device).sum() / 2  # float32 rounding may move a tied vote
+    assert moved <= 0.001 * device.sum(), (moved, device.sum())

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from edge.descriptors import method_aliases
 from edge.errors import ConfigError
-from edge.vocab.cells import FAST_CELLS, FAST_SPILL  # noqa: F401 (re-exported)
+from edge.vocab.cells import FAST_CELLS, FAST_SPILL, fast_params  # noqa: F401 (re-exported)
 
 
 @dataclass(frozen=True)

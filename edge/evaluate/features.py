@@ -109,29 +109,30 @@ class Describer:
     ``edge.descriptors.<method>.describe``.
     """
 
-    def __init__(self, method: str, backend: str = "graph") -> None:
+    def __init__(self, method: str, backend: str = "graph", params: tuple = ()) -> None:
         from edge.vocab.train import describer as make_describer
 
         self.method = method
-        self._describe, self.window = make_describer(method, {}, engine_of(backend))
+        self._describe, self.window = make_describer(method, dict(params), engine_of(backend))
 
     def __call__(self, frames: np.ndarray) -> np.ndarray:
         return self._describe(np.ascontiguousarray(frames))
 
 
-@lru_cache(maxsize=8)
-def describer(method: str, backend: str = "graph") -> Describer:
-    """The :class:`Describer` of ``method``, built once per process (graph building costs)."""
-    return Describer(method, backend)
+@lru_cache(maxsize=16)
+def describer(method: str, backend: str = "graph", params: tuple = ()) -> Describer:
+    """The :class:`Describer` of ``method`` with descriptor ``params`` (``(name, value)``
+    pairs; the fast model's grid, :attr:`VocabRef.params`), built once per process."""
+    return Describer(method, backend, params)
 
 
-@lru_cache(maxsize=8)
-def _ring_halves(method: str):
+@lru_cache(maxsize=16)
+def _ring_halves(method: str, params: tuple = ()):
     """``(frame, window)`` ModelProtos of ``method``'s ring halves, or None (no ring model)."""
     from edge.descriptors import canonical_method
     from edge.graphs import ring_build
 
-    return ring_build.parts(canonical_method(method))
+    return ring_build.parts(canonical_method(method), **dict(params))
 
 
 def uses_ring(method: str, backend: str = "graph") -> bool:
@@ -165,11 +166,11 @@ class RingDescriber:
     ``(N, D)`` descriptors of the window of frame ``indices``.
     """
 
-    def __init__(self, method: str) -> None:
+    def __init__(self, method: str, params: tuple = ()) -> None:
         from edge.graphs import ring_build
         from edge.graphs.runtime import Encoder, make_session
 
-        halves = _ring_halves(method)
+        halves = _ring_halves(method, params)
         if halves is None:
             from edge.errors import ConfigError
 
@@ -193,14 +194,14 @@ class RingDescriber:
         return ChannelRing(self.encoder)
 
 
-@lru_cache(maxsize=8)
-def ring_describer(method: str) -> RingDescriber:
-    """The :class:`RingDescriber` of ``method``, built once per process."""
-    return RingDescriber(method)
-
-
 @lru_cache(maxsize=16)
-def graph_key(method: str, backend: str = "graph") -> dict:
+def ring_describer(method: str, params: tuple = ()) -> RingDescriber:
+    """The :class:`RingDescriber` of ``method`` (descriptor ``params``), built once per process."""
+    return RingDescriber(method, params)
+
+
+@lru_cache(maxsize=32)
+def graph_key(method: str, backend: str = "graph", params: tuple = ()) -> dict:
     """Cache-key part naming the graphs that describe ``method``'s encodings.
 
     ``{"graph": "ring:<digest>"}`` for a ring method (its two halves' graphs),
@@ -212,13 +213,13 @@ def graph_key(method: str, backend: str = "graph") -> dict:
 
     if engine_of(backend) != "graph" or method == "random":
         return {}
-    halves = _ring_halves(method)
+    halves = _ring_halves(method, params)
     if halves is not None:
         kind, graphs = "ring", list(halves)
     else:
         from edge.graphs.build import descriptor_graph
 
-        kind, graphs = "window", [descriptor_graph(method)]
+        kind, graphs = "window", [descriptor_graph(method, **dict(params))]
     digest = hashlib.sha256()
     for g in graphs:
         digest.update(g.graph.SerializeToString())
@@ -226,17 +227,18 @@ def graph_key(method: str, backend: str = "graph") -> dict:
 
 
 def _describe_all(method: str, thumbs: np.ndarray, frames: np.ndarray,
-                  backend: str = "graph", policy: str = "consecutive") -> Iterator[np.ndarray]:
-    """The descriptors of ``frames`` of a pass in order: through the device's ring for a ring
-    method (graph backend), else one window at a time."""
+                  backend: str = "graph", policy: str = "consecutive",
+                  params: tuple = ()) -> Iterator[np.ndarray]:
+    """The descriptors (with ``params``) of ``frames`` of a pass in order: through the
+    device's ring for a ring method (graph backend), else one window at a time."""
     if uses_ring(method, backend):
-        rd = ring_describer(method)
+        rd = ring_describer(method, params) if params else ring_describer(method)
         ring = rd.stream()
         windows = frame_windows(len(thumbs), rd.window, method, policy)
         for i in frames:
             yield ring.encode(windows[i], thumbs.__getitem__)
         return
-    describe = describer(method, backend)
+    describe = describer(method, backend, params) if params else describer(method, backend)
     windows = frame_windows(len(thumbs), describe.window, method, policy)
     for i in frames:
         yield describe(thumbs[windows[i]])
@@ -310,7 +312,7 @@ def encoding_path(out: Path, info: PassInfo, method: str, vocab: VocabRef | None
     The key holds the pass, the method, the vocabulary, the encoder recipe and
     the graphs that describe the frames (:func:`graph_key`).
     """
-    graph = graph_key(method, backend)
+    graph = graph_key(method, backend, () if vocab is None else vocab.params)
     if vocab is None:
         k = cache.key(stage="raw", pass_key=info.fingerprint, n=info.n_frames, method=method,
                       backend=backend, stride=stride, **graph, **_policy_key(policy))
@@ -339,17 +341,21 @@ def encode_pass(
     todo = [(v, p) for v, p in zip(targets, paths, strict=True) if not p.is_file()]
     if not todo:
         return paths
-    sessions = [(None if v is None else encoder_session(method, v), p) for v, p in todo]
     rows: dict[str, list[np.ndarray]] = {str(p): [] for _, p in todo}
     thumbs = _thumbnails(info)
-    for desc in _describe_all(method, thumbs, np.arange(0, info.n_frames, stride), backend,
-                              policy):
-        desc = np.ascontiguousarray(desc, dtype=np.float32)
-        for session, p in sessions:
-            if session is None:
-                rows[str(p)].append(desc.reshape(-1))
-            else:
-                rows[str(p)].append(session.run(None, {"descriptors": desc})[0])
+    grids: dict[tuple, list] = {}  # descriptor parameters -> the encodings described with them
+    for v, p in todo:
+        grids.setdefault(() if v is None else v.params, []).append(
+            (None if v is None else encoder_session(method, v), p))
+    for params, sessions in grids.items():
+        for desc in _describe_all(method, thumbs, np.arange(0, info.n_frames, stride), backend,
+                                  policy, params):
+            desc = np.ascontiguousarray(desc, dtype=np.float32)
+            for session, p in sessions:
+                if session is None:
+                    rows[str(p)].append(desc.reshape(-1))
+                else:
+                    rows[str(p)].append(session.run(None, {"descriptors": desc})[0])
     for _, p in todo:
         with atomic_path(p) as tmp:
             np.save(tmp, np.stack(rows[str(p)]))

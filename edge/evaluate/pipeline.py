@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from edge.evaluate import cache
-from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
+from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row, fast_params
 from edge.evaluate.dataset import PassInfo
 from edge.evaluate.features import (
     encode_pass,
@@ -266,7 +266,8 @@ def _encoding_stage(run: _Run, coded, raw, encs_of, refs, fast_methods,
         if enc == "ha" and m in fast_methods:
             train_ids = next(t for r, h, t in run.splits if (r, h) == (route, held))
             refs[(m, route, held, "ha_cells")] = cells_ref(
-                ref, FAST_CELLS, run.seed, FAST_SPILL, [sample_paths[(m, t)] for t in train_ids])
+                ref, FAST_CELLS, run.seed, FAST_SPILL, [sample_paths[(m, t)] for t in train_ids],
+                params=fast_params(m))
     items = []
     for m in coded:
         encs = encs_of[m] + (["ha_cells"] if m in fast_methods else [])

@@ -33,7 +33,7 @@ import numpy as np
 
 from edge.errors import EvaluationError
 from edge.evaluate import cache
-from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row
+from edge.evaluate.config import FAST_CELLS, FAST_SPILL, Preset, Row, fast_params
 from edge.evaluate.dataset import PassInfo, list_passes
 from edge.evaluate.features import encoding_path, sample_path, window_mode
 from edge.evaluate.groundtruth import GroundTruth, identity, load_ground_truth
@@ -206,7 +206,8 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
             train(ref, row.method, "sequence", [a.pass_id], smp, k,
                   preset.kmeans_iterations, seed)
             if row.fast:   # the exact row's words, searched through the fast path's cells
-                ref = cells_ref(ref, FAST_CELLS, seed, FAST_SPILL, smp)
+                ref = cells_ref(ref, FAST_CELLS, seed, FAST_SPILL, smp,
+                                params=fast_params(row.method))
             refs_of[row] = [ref]
     # each sequence is described once per method, and encoded under all of its rows' vocabularies
     encoded: dict[tuple[str, str], str] = {}

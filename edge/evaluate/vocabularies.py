@@ -37,10 +37,13 @@ class VocabRef:
     cells_seed: int = 0  # ... the seed of their k-means ...
     spill: float = 0.0  # ... their spill (a share of K) ...
     samples: tuple[str, ...] = ()  # ... chosen from the vocabulary's training samples (.npy)
+    # descriptor parameters of the model the encodings stand for, as (name, value) pairs
+    # (the fast model's grid, edge.vocab.cells.fast_params); () for the vocabulary's own
+    params: tuple[tuple[str, object], ...] = ()
 
 
 def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
-              samples=()) -> VocabRef:
+              samples=(), params: dict | None = None) -> VocabRef:
     """The fast encoder of the HA vocabulary ``ref``: the same words, searched in ``cells`` cells.
 
     Its encodings are :meth:`edge.vocab.cells.WordCells.encode` of
@@ -48,14 +51,20 @@ def cells_ref(ref: VocabRef, cells: int, seed: int = 0, spill: float = 0.0,
     histogram the fast ONNX graph (:func:`edge.graphs.cells.build_cells_model`)
     computes; the spilled words are chosen from ``samples``, the ``.npy``
     descriptor samples the vocabulary was trained on (from the words alone
-    when there are none).
+    when there are none).  ``params``: the fast model's descriptor parameters
+    (:func:`edge.vocab.cells.fast_params`, its sparser grid), with which the
+    passes are described for these encodings.
     """
     samples = tuple(str(p) for p in samples)
-    return VocabRef(name=f"{ref.name}-cells{cells}" + (f"-spill{spill:g}" if spill else ""),
+    grid = tuple(sorted((params or {}).items()))
+    return VocabRef(name=f"{ref.name}-cells{cells}" + (f"-spill{spill:g}" if spill else "")
+                    + "".join(f"-{k}{v}" for k, v in grid),
                     encoding="ha_cells", path=ref.path,
                     key=cache.key(stage="cells", vocab=ref.key, cells=cells, seed=seed,
-                                  spill=float(spill), spill_from=bool(samples)),
-                    cells=cells, cells_seed=seed, spill=float(spill), samples=samples)
+                                  spill=float(spill), spill_from=bool(samples),
+                                  **({"params": dict(grid)} if grid else {})),
+                    cells=cells, cells_seed=seed, spill=float(spill), samples=samples,
+                    params=grid)
 
 
 #: The fitting recipe (bumped when it changes, so old cached vocabularies are not reused).
