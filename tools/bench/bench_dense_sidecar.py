@@ -159,7 +159,8 @@ def run(work: Path, n: int = 10_000, with_sqlite: bool = True) -> list[dict]:
         rows.append(r)
         print(json.dumps({k: v for k, v in r.items() if k != "tops"}), flush=True)
     same = all(r["tops"] == rows[0]["tops"] for r in rows)
-    print(f"the same best rows with and without the sidecar: {same}; sidecar "
+    print(f"the same best rows in every run ({', '.join(r['mode'] for r in rows)}): {same}; "
+          f"sidecar "
           f"{side.stat().st_size / 1e9:.2f} GB", flush=True)
     return rows
 
