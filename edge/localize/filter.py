@@ -123,15 +123,14 @@ def _phi(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + _erf(x / math.sqrt(2.0)).astype(np.float64))
 
 
-class _Layout(NamedTuple):
-    """Rows of the padded ``(length, S)`` array in which :meth:`GridFilter._move` moves mass."""
+class _Ends(NamedTuple):
+    """The moves of :meth:`GridFilter._move` that would cross a route's end: ``(M,)`` each."""
 
-    length: int  #: rows, pads and margins included
-    rows: np.ndarray  #: ``(C,)`` the row of each cell
-    left: np.ndarray  #: ``(R, k_back)`` the pad rows before each route
-    right: np.ndarray  #: ``(R, L - 1 - k_back)`` the pad rows after each route
-    first: np.ndarray  #: ``(R,)`` each route's first cell
-    last: np.ndarray  #: ``(R,)`` and its last
+    src: np.ndarray  #: the cell the mass leaves
+    tap: np.ndarray  #: the kernel's tap that moves it
+    wrong: np.ndarray  #: where the shift over all routes put it (0 where it fell off the array)
+    inside: np.ndarray  #: whether that place is a cell (False: the shift dropped it)
+    right: np.ndarray  #: the route's end cell, where it belongs
 
 
 class GridFilter:
@@ -159,20 +158,19 @@ class GridFilter:
             self._weights = None if np.all(w == 1) else w
         routes = np.asarray(routes, dtype=object)
         positions = np.asarray(positions, dtype=np.float64)
-        self.route_names = sorted(set(routes))
-        self._sizes, self._offsets = [], []
-        offset = 0
-        for r in self.route_names:
-            length = float(positions[routes == r].max())
-            n = int(math.ceil(max(length, 0.0) / cfg.cell_m)) + 1
-            self._offsets.append(offset)
-            self._sizes.append(n)
-            offset += n
-        self.n_cells = offset
+        first_seen: dict = {}  # one pass over the rows (a campus has a million)
+        seen_i = np.fromiter((first_seen.setdefault(r, len(first_seen)) for r in routes),
+                             np.int64, len(routes))
+        self.route_names = sorted(first_seen)
+        rank = {r: i for i, r in enumerate(self.route_names)}
+        route_i = np.array([rank[r] for r in first_seen], np.int64)[seen_i]
+        lengths = np.full(len(self.route_names), -np.inf)
+        np.maximum.at(lengths, route_i, positions)
+        self._sizes = [int(math.ceil(max(float(x), 0.0) / cfg.cell_m)) + 1 for x in lengths]
+        self._offsets = list(np.r_[0, np.cumsum(self._sizes)[:-1]].astype(int).tolist())
+        self.n_cells = int(sum(self._sizes))
         self.cell_route = np.repeat(np.arange(len(self.route_names)), self._sizes)
         self.cell_pos = np.concatenate([np.arange(n) * cfg.cell_m for n in self._sizes])
-        ridx = {r: i for i, r in enumerate(self.route_names)}
-        route_i = np.array([ridx[r] for r in routes], dtype=np.int64)
         local = np.clip(np.rint(positions / cfg.cell_m).astype(np.int64), 0, None)
         local = np.minimum(local, np.asarray(self._sizes)[route_i] - 1)
         row_cell = np.asarray(self._offsets)[route_i] + local
@@ -321,18 +319,24 @@ class GridFilter:
         back = self._move_adjoint(z, kernels, k_back)
         return back @ trans.T + spread
 
-    def _layout(self, k_back: int, span: int) -> _Layout:
-        """Where :meth:`_move` puts each route's cells for kernels of ``span + 1`` taps."""
+    def _ends(self, k_back: int, span: int) -> _Ends:
+        """The moves of :meth:`_move` that cross a route's end, for kernels of ``span + 1`` taps."""
         key = (k_back, span)
         if key not in self._layouts:
-            sizes = np.asarray(self._sizes, np.int64)
-            base = span + np.r_[0, np.cumsum(sizes + span)[:-1]]  # each route's first pad row
-            rows = np.concatenate([b + k_back + np.arange(n) for b, n in zip(base, sizes, strict=True)])
-            left = base[:, None] + np.arange(k_back)[None, :]
-            right = (base + k_back + sizes)[:, None] + np.arange(span - k_back)[None, :]
-            first = np.asarray(self._offsets, np.int64)
-            self._layouts[key] = _Layout(int(base[-1] + sizes[-1] + 2 * span), rows, left, right,
-                                         first, first + sizes - 1)
+            src, tap, wrong, right = [], [], [], []
+            for off, n in zip(self._offsets, self._sizes, strict=True):
+                for j in range(span + 1):
+                    d = j - k_back
+                    local = np.arange(n)
+                    out = local[(local + d < 0) | (local + d >= n)]
+                    src.append(off + out)
+                    tap.append(np.full(out.size, j))
+                    wrong.append(off + out + d)
+                    right.append(np.where(out + d < 0, off, off + n - 1))
+            src, tap, wrong, right = (np.concatenate(a).astype(np.int64)
+                                      for a in (src, tap, wrong, right))
+            inside = (wrong >= 0) & (wrong < self.n_cells)
+            self._layouts[key] = _Ends(src, tap, np.where(inside, wrong, 0), inside, right)
         return self._layouts[key]
 
     def _move(self, b: np.ndarray, kernels: np.ndarray, k_back: int) -> np.ndarray:
@@ -340,38 +344,41 @@ class GridFilter:
 
         Cell ``i`` at speed ``s`` sends ``kernels[s, j]`` of its mass to cell
         ``i + j - k_back`` of its route; mass past a route's ends stays in its
-        end cells.  In the padded layout (:meth:`_layout`: ``k_back`` empty rows
-        before each route, ``L - 1 - k_back`` after it) the ``L`` shifted
-        products never reach another route's cells; the pads then hold what
-        moved past the ends.
+        end cells.  The ``L`` shifts run over all routes at once, as if they
+        were one; then the few moves that crossed a route's end
+        (:meth:`_ends`) are taken back from where they landed and given to the
+        end cell instead.
         """
         span = kernels.shape[1] - 1
-        lay = self._layout(k_back, span)
-        x = np.zeros((lay.length, b.shape[1]))
-        x[lay.rows] = b
-        y = np.zeros_like(x)
-        n = lay.length - 2 * span
-        for j in range(span + 1):  # y[p] = sum_j kernels[:, j] * x[p + k_back - j]
-            y[span:span + n] += x[span + k_back - j:span + k_back - j + n] * kernels[:, j]
-        out = y[lay.rows]
-        out[lay.first] += y[lay.left].sum(axis=1)
-        out[lay.last] += y[lay.right].sum(axis=1)
-        return out
+        y = b * kernels[:, k_back]
+        for j in range(span + 1):
+            d = j - k_back
+            if d > 0:
+                y[d:] += b[:-d] * kernels[:, j]
+            elif d < 0:
+                y[:d] += b[-d:] * kernels[:, j]
+        ends = self._ends(k_back, span)
+        moved = b[ends.src] * kernels[:, ends.tap].T  # (M, S)
+        np.subtract.at(y, ends.wrong[ends.inside], moved[ends.inside])
+        np.add.at(y, ends.right, moved)
+        return y
 
     def _move_adjoint(self, z: np.ndarray, kernels: np.ndarray, k_back: int) -> np.ndarray:
         """The transpose of :meth:`_move`: ``out[i, s] = sum_j kernels[s, j] z[clip(i + j - k_back), s]``
-        along each route (``z (C, S)``; the pads repeat a route's end cells)."""
+        along each route (``z (C, S)``; a route's end cells stand for what lies past them)."""
         span = kernels.shape[1] - 1
-        lay = self._layout(k_back, span)
-        x = np.zeros((lay.length, z.shape[1]))
-        x[lay.rows] = z
-        x[lay.left] = z[lay.first][:, None, :]
-        x[lay.right] = z[lay.last][:, None, :]
-        y = np.zeros_like(x)
-        n = lay.length - 2 * span
+        y = z * kernels[:, k_back]
         for j in range(span + 1):
-            y[span:span + n] += x[span - k_back + j:span - k_back + j + n] * kernels[:, j]
-        return y[lay.rows]
+            d = j - k_back
+            if d > 0:
+                y[:-d] += z[d:] * kernels[:, j]
+            elif d < 0:
+                y[-d:] += z[:d] * kernels[:, j]
+        ends = self._ends(k_back, span)
+        k = kernels[:, ends.tap].T  # (M, S)
+        read = np.where(ends.inside[:, None], z[ends.wrong], 0.0)
+        np.add.at(y, ends.src, k * (z[ends.right] - read))
+        return y
 
     def _cadence_weights(self, step_hz: float | None) -> np.ndarray | None:
         """``(S,)`` weights of the speeds given a step frequency (``None`` without one)."""
