@@ -301,10 +301,20 @@ class _Replay:
         self.temporal_pad = getattr(inner, "temporal_pad", "replicate")
         self.dim = inner.dim if inner is not None else dim
         self.path = getattr(inner, "path", None)
+        # a ring model's stream computes one channel map a frame (edge.graphs.ring), so the
+        # stream encoder must see the ring to do the work the device does
+        self.ring = getattr(inner, "ring", None)
 
     def encode(self, frames):
         if self.inner is not None:
             self.inner.encode(frames)
+        return next(self.codes)
+
+    def channels(self, frames):
+        return self.inner.channels(frames)
+
+    def encode_ring(self, store, slots):
+        self.inner.encode_ring(store, slots)
         return next(self.codes)
 
 
