@@ -25,11 +25,14 @@ the same K words as the exact HA, and the model's encoding is "ha_cells"
 --encoding ha only.  The cells file holds the vocabulary's words and
 provenance, so --vocab may be left out; given, it must be the vocabulary the
 cells were made from.  The model fills windows at a pass's ends as its method
-does (--temporal-pad other than that is refused).
+does (--temporal-pad other than that is refused).  --param stride=4 (or step=4)
+samples the vocabulary's descriptors on a sparser grid, the wearable's fast
+model (fewer descriptors a frame from the same words; docs/REALTIME.md); no
+other descriptor parameter may differ from the vocabulary's.
 
 Examples:
   edge graph build --method sf_gabor --encoding ha --vocab C1_sf_gabor.npz --out sf_gabor_ha.onnx
-  edge graph build --method sf_gabor --encoding ha --cells C1_cells.npz --out sf_gabor_fast.onnx
+  edge graph build --method sf_gabor --encoding ha --cells C1_cells.npz --param stride=4 --out sf_gabor_fast.onnx
 """
 
 

@@ -32,7 +32,7 @@ Without --passes the spill is chosen from the words alone.  Prints the cells,
 the spilled memberships and, with --passes, the mean words searched per
 descriptor and the agreement with the exact HA on those descriptors.
 
-Then: edge graph build --method M --encoding ha --cells OUT --out fast.onnx
+Then: edge graph build --method M --encoding ha --cells OUT --param stride=4 --out fast.onnx
 Example: edge vocab cells --vocab C1_ha4000.npz --passes passes/C1 --exclude C1_P10 --out C1_cells.npz
 """
 
