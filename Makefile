@@ -34,9 +34,12 @@ replay: $(STAMP)
 grow: $(STAMP)
 	$(BIN)/python tools/grow_demo.py --work $(WORK)/grow $(if $(CONDITION),--condition $(CONDITION))
 
-## Speed and memory figures of every stage on this machine.
+## Speed and memory figures of every stage on this machine (docs/REALTIME.md).  The first run
+## takes about an hour and needs about 20 GB of disk under $(WORK)/bench: bench_campus keeps a
+## 1,000,000-frame index (5.5 GB), bench_vlad a 13.9 GB rows file while it runs.
+## One benchmark: make bench ONLY=bench_realtime
 bench: $(STAMP)
-	$(BIN)/python tools/bench.py --work $(WORK)/bench
+	$(BIN)/python tools/bench.py --work $(WORK)/bench $(if $(ONLY),--only $(ONLY))
 
 ## The fast path against a paper-sized index of real frames (about half an hour the first time).
 scale: $(STAMP)
