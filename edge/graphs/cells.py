@@ -50,9 +50,11 @@ def add_cells_ha(g, descriptors: str, cells, count_zero: bool = False) -> str:
     ``reduction="add"``).  Zero-norm descriptors vote 0 unless
     ``count_zero``: with non-negative words their votes, all for cell 0's
     first word, are taken back by count; with signed words each branch
-    gathers its rows by index (``NonZero``, ``Gather``) and masks them.  About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean
-    size of the descriptors' cells (0.17 GFLOP at 2275 x 136, K = 4000,
-    C = 32, S = 270).  Returns the ``(K,) float32`` histogram.
+    gathers its rows by index (``NonZero``, ``Gather``) and masks them.
+    About ``2 * N * D * (C + S)`` FLOP, ``S`` the mean size of the
+    descriptors' cells (0.17 GFLOP at 2275 x 136, K = 4000, C = 32,
+    S = 270; 0.10 GFLOP on the fast model's 4 px grid, N = 1274).
+    Returns the ``(K,) float32`` histogram.
     """
     from onnx import TensorProto, helper
 
