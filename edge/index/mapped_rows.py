@@ -145,7 +145,52 @@ class MappedEncodingSet(EncodingSet):
             raise AttributeError("the values of mapped rows cannot be replaced")
 
 
-class Rows:
+class _SidecarRows:
+    """What :class:`Rows` and :class:`DenseRows` share: the passes' spans, reading a damaged
+    sidecar's passes again from the index, and choosing passes.
+
+    Subclasses set ``passes``, ``path``, ``source`` (``(index path, model sha256,
+    open_index)``), ``_firsts`` (each pass's first row) and ``_patched`` (pass index ->
+    its rows read again).
+    """
+
+    def _pass_index(self, row: int) -> int:
+        return int(np.searchsorted(self._firsts, row, side="right")) - 1
+
+    def _read_again(self, bad_rows: list[int]):
+        """``(pass indices, EncodingSet of those passes from the index)`` for the passes of
+        ``bad_rows`` not read again yet, with a warning naming the sidecar and the passes."""
+        which = sorted({self._pass_index(g) for g in bad_rows} - set(self._patched))
+        names = [self.passes[i].pass_id for i in which]
+        print(f"edge: warning: the rows sidecar {self.path} is damaged (row {bad_rows[0]} of "
+              f"pass {names[0] if names else '?'} does not match its CRC-32); "
+              f"pass(es) {', '.join(names)} are read from the index instead, and the sidecar "
+              f"is removed (the next start writes it again)", file=sys.stderr)
+        index_path, sha, open_index = self.source
+        others = [p.pass_id for p in self.passes if p.pass_id not in names]
+        with open_index(index_path) as ix:
+            return which, ix.load_encodings(sha, exclude_passes=others)
+
+    def _remove_file(self) -> None:
+        """Remove the damaged sidecar (the next start writes it again)."""
+        if self.path is not None:
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+
+    def _disagree(self, pass_id: str) -> IndexStoreError:
+        return IndexStoreError(
+            f"the rows sidecar {self.path} and the index {self.source[0]} disagree on pass "
+            f"{pass_id} (the index changed while edge was running?); remove {self.path} and "
+            f"start again")
+
+    def _chosen_passes(self, routes, exclude_passes) -> list[PassSpan]:
+        """The passes on ``routes`` (all when empty) but ``exclude_passes``, in row order."""
+        excluded = {str(p) for p in exclude_passes}
+        return [p for p in self.passes
+                if (not routes or p.route in routes) and p.pass_id not in excluded]
+
+
+class Rows(_SidecarRows):
     """Every indexed pass's rows of one model (module docstring), and what to select.
 
     ``arrays``: the per-row arrays, ``words`` and ``values``; ``passes``:
@@ -232,9 +277,6 @@ class Rows:
             return self.read(rows)
         return lens, w_out, v_out
 
-    def _pass_index(self, row: int) -> int:
-        return int(np.searchsorted(self._firsts, row, side="right")) - 1
-
     def _patch_of(self, row: int) -> tuple[int, np.ndarray, np.ndarray] | None:
         """``(first nnz, words, values)`` of the repaired pass of ``row``, or ``None``."""
         return self._patched.get(self._pass_index(row))
@@ -279,16 +321,7 @@ class Rows:
     def _repair(self, bad_rows: list[int]) -> None:
         """Read the passes of ``bad_rows`` from the index, check them against the sidecar's
         row CRCs, serve them from memory from now on, and remove the damaged sidecar."""
-        which = sorted({self._pass_index(g) for g in bad_rows} - set(self._patched))
-        names = [self.passes[i].pass_id for i in which]
-        print(f"edge: warning: the rows sidecar {self.path} is damaged (row {bad_rows[0]} of "
-              f"pass {names[0]} does not match its CRC-32); "
-              f"pass(es) {', '.join(names)} are read from the index instead, and the sidecar "
-              f"is removed (the next start writes it again)", file=sys.stderr)
-        index_path, sha, open_index = self.source
-        others = [p.pass_id for p in self.passes if p.pass_id not in names]
-        with open_index(index_path) as ix:
-            db = ix.load_encodings(sha, exclude_passes=others)
+        which, db = self._read_again(bad_rows)
         ptr = self.arrays["indptr"]
         words, values = self.arrays["words"], self.arrays["values"]
         at = 0
@@ -307,15 +340,7 @@ class Rows:
                 raise self._disagree(p.pass_id)
             self._patched[i] = (lo, w, v)
             at += p.count
-        if self.path is not None:
-            with contextlib.suppress(OSError):
-                self.path.unlink()
-
-    def _disagree(self, pass_id: str) -> IndexStoreError:
-        return IndexStoreError(
-            f"the rows sidecar {self.path} and the index {self.source[0]} disagree on pass "
-            f"{pass_id} (the index changed while edge was running?); remove {self.path} and "
-            f"start again")
+        self._remove_file()
 
     # -- selecting -----------------------------------------------------------------
     def select(self, model: dict, routes, exclude_passes, keep=None) -> EncodingSet | None:
@@ -323,9 +348,7 @@ class Rows:
         ``exclude_passes``, in row order; ``None`` when no pass is left.  ``keep``:
         ``keep(name, key, build)`` (:func:`edge.index.sidecar.keep_derived` of this
         sidecar) for :attr:`RowFacts.keep`."""
-        excluded = {str(p) for p in exclude_passes}
-        keep_passes = [p for p in self.passes
-                       if (not routes or p.route in routes) and p.pass_id not in excluded]
+        keep_passes = self._chosen_passes(routes, exclude_passes)
         if not keep_passes:
             return None
         runs: list[list[int]] = []  # [first, end) of contiguous rows
@@ -427,7 +450,7 @@ class MappedDenseEncodingSet(EncodingSet):
         return np.array(self.dense, dtype=np.float32)
 
 
-class DenseRows:
+class DenseRows(_SidecarRows):
     """Every indexed pass's dense rows of one model, mapped from its sidecar.
 
     ``arrays``: ``frame_ids, frame_idx (N,) int64``, ``positions (N,) float64``,
@@ -448,9 +471,6 @@ class DenseRows:
         self._firsts = np.array([p.first for p in passes], np.int64)
         self._patched: dict[int, np.ndarray] = {}  # pass index -> its (count, E) rows
         self._whole: np.ndarray | None = None
-
-    def _pass_index(self, row: int) -> int:
-        return int(np.searchsorted(self._firsts, row, side="right")) - 1
 
     def read(self, rows: np.ndarray) -> np.ndarray:
         """``(R, E) float32`` copies of ``rows`` (indices into all rows) in their order: one
@@ -518,16 +538,7 @@ class DenseRows:
     def _repair(self, bad_rows: list[int]) -> None:
         """Read the passes of ``bad_rows`` from the index, check them against the sidecar's
         row CRCs, serve them from memory from now on, and remove the damaged sidecar."""
-        which = sorted({self._pass_index(g) for g in bad_rows} - set(self._patched))
-        names = [self.passes[i].pass_id for i in which]
-        print(f"edge: warning: the rows sidecar {self.path} is damaged (row {bad_rows[0]} of "
-              f"pass {names[0] if names else '?'} does not match its CRC-32); "
-              f"pass(es) {', '.join(names)} are read from the index instead, and the sidecar "
-              f"is removed (the next start writes it again)", file=sys.stderr)
-        index_path, sha, open_index = self.source
-        others = [p.pass_id for p in self.passes if p.pass_id not in names]
-        with open_index(index_path) as ix:
-            db = ix.load_encodings(sha, exclude_passes=others)
+        which, db = self._read_again(bad_rows)
         at = 0
         for i in which:  # the index's row order is the sidecar's
             p = self.passes[i]
@@ -535,24 +546,17 @@ class DenseRows:
             if list(db.pass_ids[at:at + 1]) != [p.pass_id] or got.shape != (p.count, self.dim) \
                     or not np.array_equal(dense_row_crcs(got),
                                           self.arrays["row_crc"][p.first:p.first + p.count]):
-                raise IndexStoreError(
-                    f"the rows sidecar {self.path} and the index {index_path} disagree on pass "
-                    f"{p.pass_id} (the index changed while edge was running?); remove "
-                    f"{self.path} and start again")
+                raise self._disagree(p.pass_id)
             self._patched[i] = got
             self.checked[p.first:p.first + p.count] = True
             at += p.count
-        if self.path is not None:
-            with contextlib.suppress(OSError):
-                self.path.unlink()
+        self._remove_file()
 
     def select(self, model: dict, routes, exclude_passes, keep=None) -> EncodingSet | None:
         """The :class:`MappedDenseEncodingSet` of the passes on ``routes`` (all when empty)
         but ``exclude_passes``, in row order, its ``sidecar`` a :class:`DenseRowFacts`;
         ``None`` when no pass is left."""
-        excluded = {str(p) for p in exclude_passes}
-        keep_passes = [p for p in self.passes
-                       if (not routes or p.route in routes) and p.pass_id not in excluded]
+        keep_passes = self._chosen_passes(routes, exclude_passes)
         if not keep_passes:
             return None
         chosen = np.concatenate([np.arange(p.first, p.first + p.count) for p in keep_passes])
