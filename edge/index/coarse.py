@@ -150,27 +150,18 @@ class CoarseCells:
     # -- keeping ------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
         """Write the cells to ``path`` (``.npz``) atomically, with their key."""
-        from edge.atomic import atomic_open
-
-        with atomic_open(path, "wb") as fh:
-            np.savez(fh, key=np.array(self.key), centres=self.centres, order=self.order,
-                     starts=self.starts)
+        _save(path, self.key, centres=self.centres, order=self.order, starts=self.starts)
 
     @classmethod
     def load(cls, path: str | Path, key: str, n: int) -> CoarseCells | None:
         """The cells kept in ``path`` under ``key`` for ``n`` rows; ``None`` when the file is
         missing, damaged, another key's or another size's (fit again then)."""
-        path = Path(path)
-        if not path.is_file():
-            return None
+        f = _load(path, key, ("centres", "order", "starts"))
         try:
-            with np.load(path, allow_pickle=False) as f:
-                if str(f["key"]) != key:
-                    return None
-                cells = cls(f["centres"], f["order"], f["starts"], key)
-        except (OSError, ValueError, KeyError, EOFError, ConfigError, zipfile.BadZipFile):
+            cells = None if f is None else cls(f["centres"], f["order"], f["starts"], key)
+        except ConfigError:
             return None
-        return cells if cells.order.size == n else None
+        return cells if cells is not None and cells.order.size == n else None
 
 
 class LocalProjections:
@@ -276,23 +267,34 @@ class LocalProjections:
 
     def save(self, path: str | Path) -> None:
         """Write to ``path`` (``.npz``) atomically, with the key."""
-        from edge.atomic import atomic_open
-
-        with atomic_open(path, "wb") as fh:
-            np.savez(fh, key=np.array(self.key), projections=self.projections, z=self.z,
-                     group_of=self.group_of)
+        _save(path, self.key, projections=self.projections, z=self.z, group_of=self.group_of)
 
     @classmethod
     def load(cls, path: str | Path, key: str, n: int) -> LocalProjections | None:
         """As :meth:`CoarseCells.load`."""
-        path = Path(path)
-        if not path.is_file():
-            return None
-        try:
-            with np.load(path, allow_pickle=False) as f:
-                if str(f["key"]) != key:
-                    return None
-                got = cls(f["projections"], f["z"], f["group_of"], key)
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-            return None
-        return got if got.z.shape[0] == n else None
+        f = _load(path, key, ("projections", "z", "group_of"))
+        got = None if f is None else cls(f["projections"], f["z"], f["group_of"], key)
+        return got if got is not None and got.z.shape[0] == n else None
+
+
+def _save(path: str | Path, key: str, **arrays: np.ndarray) -> None:
+    """``arrays`` and ``key`` into ``path`` (``.npz``), atomically."""
+    from edge.atomic import atomic_open
+
+    with atomic_open(path, "wb") as fh:
+        np.savez(fh, key=np.array(key), **arrays)
+
+
+def _load(path: str | Path, key: str, names: tuple[str, ...]) -> dict[str, np.ndarray] | None:
+    """The arrays ``names`` kept in ``path`` under ``key``; ``None`` when the file is missing,
+    damaged or another key's."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) != key:
+                return None
+            return {name: f[name] for name in names}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
