@@ -195,50 +195,44 @@ class WindowedMatcher(ProjectedMatcher):
 
     def _coarse_cells(self, cells) -> CoarseCells:
         """The coarse cells of the projected rows, loaded from beside the cache or fitted."""
-        if isinstance(cells, bool) or not isinstance(cells, int | np.integer) or cells < 1:
-            raise ConfigError(f"cells must be a positive integer or None, got {cells!r}")
+        cells = _positive("cells", cells)
         base = getattr(self, "_cache_key", None)
-        path = self._derived_path(f"cells-{int(cells)}")
-        key = hashlib.sha256(f"{base}/coarse-cells/1/{int(cells)}".encode()).hexdigest()
-        got = CoarseCells.load(path, key, self.n) if path is not None else None
-        if got is None:
-            got = CoarseCells.fit(self._z, int(cells), key=key)
-            if path is not None:
-                try:
-                    got.save(path)
-                except OSError as exc:
-                    print(f"edge: warning: cannot keep the coarse cells in {path} "
-                          f"({exc.strerror}); they will be fitted again at the next start",
-                          file=sys.stderr)
-        return got
-
-    def _derived_path(self, suffix: str) -> Path | None:
-        base = self._cells_cache
-        return None if base is None or getattr(self, "_cache_key", None) is None else \
-            Path(base).with_name(f"{Path(base).name}.{suffix}.npz")
+        key = hashlib.sha256(f"{base}/coarse-cells/1/{cells}".encode()).hexdigest()
+        return self._kept(f"cells-{cells}", key, CoarseCells.load,
+                          lambda: CoarseCells.fit(self._z, cells, key=key), "the coarse cells")
 
     def _local_projections(self, groups) -> LocalProjections:
         """The groups' projections, loaded from beside the cache or fitted."""
         from edge.index.fast import _csr
 
-        if isinstance(groups, bool) or not isinstance(groups, int | np.integer) or groups < 1:
-            raise ConfigError(f"groups must be a positive integer or None, got {groups!r}")
-        path = self._derived_path(f"cells-{self.coarse.cells}.groups-{int(groups)}")
-        key = hashlib.sha256(f"{self.coarse.key}/local/2/{int(groups)}/{self.dims}/"
+        groups = _positive("groups", groups)
+        key = hashlib.sha256(f"{self.coarse.key}/local/2/{groups}/{self.dims}/"
                              f"{self.feature}".encode()).hexdigest()
-        got = LocalProjections.load(path, key, self.n) if path is not None else None
-        if got is None:
+
+        def fit() -> LocalProjections:
             indptr, words, values = _csr(self.db)
-            got = LocalProjections.fit(self.coarse, indptr, words, values, self._inv, self.dim,
-                                       int(groups), self.dims, self.fit_rows, self.seed,
-                                       self.feature, key=key)
+            return LocalProjections.fit(self.coarse, indptr, words, values, self._inv, self.dim,
+                                        groups, self.dims, self.fit_rows, self.seed,
+                                        self.feature, key=key)
+
+        return self._kept(f"cells-{self.coarse.cells}.groups-{groups}", key,
+                          LocalProjections.load, fit, "the groups' projections")
+
+    def _kept(self, suffix: str, key: str, load, fit, what: str):
+        """``load(path, key, n)`` of the file beside the cache named by ``suffix``, or
+        ``fit()`` kept there (a file that cannot be written costs a warning naming ``what``)."""
+        base = self._cells_cache
+        path = None if base is None or getattr(self, "_cache_key", None) is None else \
+            Path(base).with_name(f"{Path(base).name}.{suffix}.npz")
+        got = load(path, key, self.n) if path is not None else None
+        if got is None:
+            got = fit()
             if path is not None:
                 try:
                     got.save(path)
                 except OSError as exc:
-                    print(f"edge: warning: cannot keep the groups' projections in {path} "
-                          f"({exc.strerror}); they will be fitted again at the next start",
-                          file=sys.stderr)
+                    print(f"edge: warning: cannot keep {what} in {path} ({exc.strerror}); "
+                          "they will be fitted again at the next start", file=sys.stderr)
         return got
 
     def reset(self) -> None:
@@ -379,3 +373,10 @@ class WindowedMatcher(ProjectedMatcher):
         res = self._result(rows, s, cand, ref, self._spread, k, radius_m, sharpness)
         self._full_best = (res.route, res.position_m)
         return res
+
+
+def _positive(name: str, value) -> int:
+    """``value`` as a positive int; ConfigError naming ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ConfigError(f"{name} must be a positive integer or None, got {value!r}")
+    return int(value)
