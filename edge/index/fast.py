@@ -283,6 +283,22 @@ class ProjectedMatcher(Matcher):
 
     name = "projected"  # the query's name (edge.index.choose.QUERIES)
 
+    def _rows_of(self, db: EncodingSet, scoring: str, rerank: int) -> None:
+        """:class:`Matcher`'s attributes of ``db``'s rows, without its inverted file: ``db``,
+        ``scoring``, ``n``, ``dim``, ``route_names``, ``rerank`` (at most ``n``), the rows'
+        route codes ``(N,) int32`` and positions ``(N,) float64``; every subclass sets them here."""
+        self.db = db
+        self.scoring = scoring
+        self.n = len(db)
+        self.dim = db.dim
+        self.route_names = sorted(set(db.routes))
+        if self.n == 0:
+            raise ModelError("the index holds no encodings of this model; index some passes first")
+        self.rerank = int(min(rerank, self.n))
+        code = {r: i for i, r in enumerate(self.route_names)}
+        self._route_code = np.array([code[r] for r in db.routes], dtype=np.int32)
+        self._positions = np.asarray(db.positions, np.float64)
+
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
                  reference_rows: int = 1024, cache: str | Path | None = None) -> None:
@@ -297,19 +313,8 @@ class ProjectedMatcher(Matcher):
         for what, value in (("dims", dims), ("rerank", rerank), ("fit_rows", fit_rows)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ConfigError(f"{what} must be a positive integer, got {value!r}")
-        # Matcher's attributes, without its inverted file
-        self.db = db
-        self.scoring = "chi2"
-        self.n = len(db)
-        self.dim = db.dim
-        self.route_names = sorted(set(db.routes))
-        if self.n == 0:
-            raise ModelError("the index holds no encodings of this model; index some passes first")
-        self.rerank = int(min(rerank, self.n))
+        self._rows_of(db, "chi2", rerank)
         self.fit_rows, self.seed = int(fit_rows), int(seed)
-        code = {r: i for i, r in enumerate(self.route_names)}
-        self._route_code = np.array([code[r] for r in db.routes], dtype=np.int32)
-        self._positions = np.asarray(db.positions, np.float64)
         facts = db.sidecar if db.kind == "sparse" else None  # edge.index.mapped_rows.RowFacts
         if facts is not None:
             # rows of the index's sidecar: their words and values stay in its file (read

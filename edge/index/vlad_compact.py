@@ -444,17 +444,7 @@ class CompactVladMatcher(ProjectedMatcher):
         if not 0.0 <= whiten <= 1.0:
             raise ConfigError(f"whiten must lie in [0, 1] (0: plain PCA, 1: full whitening), "
                               f"got {whiten!r}")
-        self.db = db
-        self.scoring = "hellinger"
-        self.n = len(db)
-        self.dim = db.dim
-        self.route_names = sorted(set(db.routes))
-        if self.n == 0:
-            raise ModelError("the index holds no encodings of this model; index some passes first")
-        self.rerank = int(min(rerank, self.n))
-        code = {r: i for i, r in enumerate(self.route_names)}
-        self._route_code = np.array([code[r] for r in db.routes], dtype=np.int32)
-        self._positions = np.asarray(db.positions, np.float64)
+        self._rows_of(db, "hellinger", rerank)
         self._ref_rows = np.linspace(0, self.n - 1, int(min(self.n, max(1, reference_rows))))\
             .astype(np.int64)
         self._rows = _Rows(db)
