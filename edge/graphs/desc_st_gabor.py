@@ -33,7 +33,6 @@ from edge.errors import ConfigError
 from edge.frames import THUMB_H, THUMB_W
 from edge.graphs import lobe_ops as ops
 from edge.graphs import ring_build
-from edge.graphs.builder import GraphBuilder
 
 #: Frames one channel map reads: the 9 taps of the temporal odd Gabor.
 FRAME_SPAN = len(ref.temporal_taps())
@@ -133,11 +132,7 @@ def build_window(height: int = THUMB_H, width: int = THUMB_W, *, border: int = r
     fr = len(ref.spatial_taps()) // 2
     _, _, plan = ops.start(ref, height, width, border=border, stride=stride, lobe_form=lobe_form,
                            filter_radius=fr)
-    smooth = ref.smoothing_taps()
-    g = GraphBuilder(ref.NAME)
-    shape = (ref.N_CHANNELS, plan.h, plan.w)
-    ring, slots = ring_build.ring_inputs(g, len(smooth), shape)
-    chans = ring_build.ring_filter(g, ring, slots, ring_build.smoothing_band(smooth), shape)
+    g, chans = ring_build.smoothed_window(ref, plan)
     params = {"border": border, "stride": stride, "eps": eps,
               "lobe_form": lobe_form, "undefined_azimuth": undefined_azimuth}
     return ops.pooled(g, chans, ref, plan, stride=stride, eps=eps, params=params)

@@ -32,7 +32,6 @@ from edge.descriptors import st_gauss as ref
 from edge.frames import THUMB_H, THUMB_W
 from edge.graphs import lobe_ops as ops
 from edge.graphs import ring_build
-from edge.graphs.builder import GraphBuilder
 
 #: Frames one channel map reads: the 11 taps of the first temporal Gaussian.
 FRAME_SPAN = len(ref.smoothing_taps())
@@ -122,10 +121,6 @@ def build_window(height: int = THUMB_H, width: int = THUMB_W, *, border: int = r
     fr = ref.derivative_kernels().shape[-1] // 2
     _, _, plan = ops.start(ref, height, width, border=border, stride=stride, lobe_form=lobe_form,
                            filter_radius=fr)
-    smooth = ref.smoothing_taps()
-    g = GraphBuilder(ref.NAME)
-    shape = (ref.N_CHANNELS, plan.h, plan.w)
-    ring, slots = ring_build.ring_inputs(g, len(smooth), shape)
-    chans = ring_build.ring_filter(g, ring, slots, ring_build.smoothing_band(smooth), shape)
+    g, chans = ring_build.smoothed_window(ref, plan)
     params = {"border": border, "stride": stride, "eps": eps, "lobe_form": lobe_form}
     return ops.pooled(g, chans, ref, plan, stride=stride, eps=eps, params=params)

@@ -79,6 +79,20 @@ def smoothing_band(taps: np.ndarray) -> np.ndarray:
     return np.asarray(taps, np.float32)[::-1].reshape(1, -1).copy()
 
 
+def smoothed_window(ref, plan) -> tuple:
+    """The start of an ST_* window half: ``(g, channels)``, a new
+    :class:`~edge.graphs.builder.GraphBuilder` of ``ref.NAME`` with the ring's inputs
+    (:func:`ring_inputs`) and the ``(C, h, w)`` channels of the window's centre frame, the
+    maps filtered by ``ref.smoothing_taps()`` (:func:`ring_filter`)."""
+    from edge.graphs.builder import GraphBuilder
+
+    smooth = ref.smoothing_taps()
+    g = GraphBuilder(ref.NAME)
+    shape = (ref.N_CHANNELS, plan.h, plan.w)
+    ring, slots = ring_inputs(g, len(smooth), shape)
+    return g, ring_filter(g, ring, slots, smoothing_band(smooth), shape)
+
+
 def _shape(value_info) -> list:
     return [d.dim_value if d.HasField("dim_value") else (d.dim_param or None)
             for d in value_info.type.tensor_type.shape.dim]
