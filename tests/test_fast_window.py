@@ -105,16 +105,62 @@ def test_window_rows_hold_the_belief_and_widen_by_the_margin(world):
     assert rows.size == PASSES * 25
 
 
-def track(world, matcher, places, seed=2):
-    """Replay a walk (route, place) per frame at 10 fps through the live Localizer."""
+def track(world, matcher, places, seed=2, fps=10.0):
+    """Replay a walk (route, place) per frame at ``fps`` through the live Localizer."""
     from edge.localize.pipeline import Localizer
 
     rng = np.random.default_rng(seed)
     codes = [visit(world, r, p, rng) for r, p in places]
     loc = Localizer(LookupEncoder(codes), matcher, use_filter=True)
-    out = [e for i in range(len(codes)) for e in loc.push(thumb(i), i / 10.0)]
+    out = [e for i in range(len(codes)) for e in loc.push(thumb(i), i / fps)]
     assert len(out) == len(codes)
     return out
+
+
+def full_search_frames(matcher) -> list[bool]:
+    """Spy on ``matcher.query``: the list fills with whether each query searched in full."""
+    calls = []
+    orig = matcher.query
+
+    def spy(q, *a, rows=None, **kw):
+        calls.append(rows is None)
+        return orig(q, *a, rows=rows, **kw)
+
+    matcher.query = spy
+    return calls
+
+
+@pytest.mark.parametrize("fps", [10.0, 30.0])
+def test_full_searches_come_every_half_second_at_any_frame_rate(world, fps):
+    from edge.index.windowed import WindowedMatcher
+
+    m = WindowedMatcher(world["db"], dims=16, rerank=30)  # full_every_s=0.5, no frame limit
+    assert (m.full_every, m.full_every_s) == (None, 0.5)
+    calls = full_search_frames(m)
+    places = [("C1", min(PLACES - 1, 20 + int(i * 10 / fps))) for i in range(int(12 * fps))]
+    track(world, m, places, fps=fps)
+    full = np.flatnonzero(calls)
+    gaps = np.diff(np.r_[full, len(calls)])
+    # half a second of frames between full searches (one more: the plan sees the time the
+    # filter has reached, the frame before), never longer
+    assert gaps.max() <= 0.5 * fps + 1, gaps
+    assert np.median(gaps[gaps > 1]) >= 0.5 * fps - 1, gaps  # and not much more often
+    assert sum(not c for c in calls) > len(calls) // 2
+
+
+def test_full_search_periods_are_checked():
+    from edge.errors import ConfigError
+    from edge.index.windowed import WINDOW_DEFAULTS, WindowedMatcher
+
+    class _Stub:  # _window_setup's checks come before anything is read from the matcher
+        n = 10
+
+    for bad, words in (({"full_every": None, "full_every_s": None}, "both None"),
+                       ({"full_every_s": 0.0}, "full_every_s must be"),
+                       ({"full_every_s": "1"}, "full_every_s must be"),
+                       ({"full_every": 0}, "full_every must be")):
+        with pytest.raises(ConfigError, match=words):
+            WindowedMatcher._window_setup(_Stub(), **{**WINDOW_DEFAULTS, **bad})
 
 
 def walk(route: str, start: int, n: int) -> list[tuple[str, int]]:
@@ -124,15 +170,8 @@ def walk(route: str, start: int, n: int) -> list[tuple[str, int]]:
 def test_full_searches_come_every_full_every_frames(world):
     from edge.index.windowed import WindowedMatcher
 
-    m = WindowedMatcher(world["db"], dims=16, rerank=30, full_every=8)
-    calls = []
-    orig = m.query
-
-    def spy(q, *a, rows=None, **kw):
-        calls.append(rows is None)
-        return orig(q, *a, rows=rows, **kw)
-
-    m.query = spy
+    m = WindowedMatcher(world["db"], dims=16, rerank=30, full_every=8, full_every_s=None)
+    calls = full_search_frames(m)
     out = track(world, m, walk("C1", 20, 120))
     assert calls[0]  # the first frame searches everything
     full = np.flatnonzero(calls)
@@ -152,7 +191,7 @@ def test_localization_recovers_after_a_kidnapping(world):
     truth_pos = np.array([p * STEP_M for _, p in places])
     results = {}
     for name, m in (("windowed", WindowedMatcher(world["db"], dims=16, rerank=30,
-                                                 full_every=10)),
+                                                 full_every=10, full_every_s=None)),
                     ("projected", ProjectedMatcher(world["db"], dims=16, rerank=30))):
         out = track(world, m, places)
         right = np.array([e.route for e in out]) == truth_route

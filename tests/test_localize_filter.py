@@ -170,3 +170,22 @@ def test_vectorised_motion_step_equals_per_route_convolution(dt):
     lhs = float((f._move(b, kernels, k_back) * y).sum())
     rhs = float((b * f._move_adjoint(y, kernels, k_back)).sum())
     assert lhs == pytest.approx(rhs, rel=1e-12)
+
+
+def test_elapsed_seconds_sum_the_updates_time_steps_and_reset():
+    f = GridFilter(np.array(["A"] * 50), np.arange(50) * 0.5)
+    scores = np.zeros(50)
+    f.update(scores, dt=None)  # the first frame has no time step
+    for dt in (0.1, 0.05, 0.0, 0.2):
+        f.update(scores, dt=dt)
+    assert f.elapsed_s == pytest.approx(0.35)
+    f.reset()
+    assert (f.frames, f.elapsed_s) == (0, 0.0)
+
+
+def test_speed_prior_is_a_copy():
+    f = GridFilter(np.array(["A"] * 10), np.arange(10) * 0.5)
+    prior = f.speed_prior
+    prior[:] = 0
+    assert f.speed_prior.sum() == pytest.approx(1.0)
+    assert f.speeds[-1] == pytest.approx(f.config.v_max)

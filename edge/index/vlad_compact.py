@@ -519,8 +519,8 @@ class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
     """:class:`CompactVladMatcher` whose queries may score only the filter's window, with the
     plan, scale and full searches of :class:`~edge.index.windowed.WindowedMatcher`.
 
-    Parameters: :class:`CompactVladMatcher`'s, then ``full_every``, ``mass``, ``margin_m``,
-    ``max_share``, ``background``, ``lost_at`` (and, where :class:`WindowedMatcher` has coarse
+    Parameters: :class:`CompactVladMatcher`'s, then ``full_every``, ``full_every_s``, ``mass``,
+    ``margin_m``, ``max_share``, ``background``, ``lost_at`` (and, where :class:`WindowedMatcher` has coarse
     full searches, ``cells`` and ``probes``) as :class:`WindowedMatcher`'s.
     """
 
@@ -529,7 +529,8 @@ class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
 
     def __init__(self, db: EncodingSet, dims: int = 256, rerank: int = 100,
                  fit_rows: int = 4096, seed: int = 0, whiten: float = 0.0, power: int = 1,
-                 full_every: int = 8, mass: float = 0.99, margin_m: float = 1.0,
+                 full_every: int | None = None, full_every_s: float | None = 0.5,
+                 mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5, cells: int | None = None,
                  probes: int = 32, cache=None) -> None:
@@ -538,8 +539,8 @@ class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
                                     reference_rows=reference_rows, cache=cache)
         self._cells_cache = cache
         coarse = {} if cells is None else {"cells": cells, "probes": probes}
-        self._window_setup(full_every, mass, margin_m, max_share, reference_rows, background,
-                           lost_at, **coarse)
+        self._window_setup(full_every, full_every_s, mass, margin_m, max_share, reference_rows,
+                           background, lost_at, **coarse)
 
 
 def exact_recall(matcher: CompactVladMatcher, queries: np.ndarray, exact) -> tuple[float, float]:

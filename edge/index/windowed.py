@@ -21,8 +21,10 @@ gives unscored rows the floor alone and normalises by the window's own
 scores.
 
 :meth:`WindowedMatcher.plan` chooses the rows of the next query from the
-filter: a full search (``None``) on the first frames, every ``full_every``
-frames, whenever the belief is not converged, after a full search whose best
+filter: a full search (``None``) on the first frames, every ``full_every_s``
+seconds of the stream (0.5: twice a second, as many frames as the camera
+gives in that time; ``full_every`` frames instead or as well), whenever the
+belief is not converged, after a full search whose best
 match lies away from the filter's estimate (until they agree again), and
 when the window would hold more than ``max_share`` of the index anyway;
 the window otherwise.  A
@@ -80,7 +82,7 @@ BACKGROUNDS = ("median", "floor")
 EXACT_REFERENCE_ROWS = 64
 #: Window parameters of :class:`WindowedMatcher` beyond :class:`ProjectedMatcher`'s, and
 #: their defaults.
-WINDOW_DEFAULTS = {"full_every": 8, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
+WINDOW_DEFAULTS = {"full_every": None, "full_every_s": 0.5, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
                    "reference_rows": 1024, "background": "median", "lost_at": 0.5,
                    "cells": None, "probes": 32, "groups": None}
 
@@ -106,8 +108,11 @@ class WindowedMatcher(ProjectedMatcher):
 
     Parameters (besides :class:`ProjectedMatcher`'s)
     ------------------------------------------------
-    full_every : a full search at least every this many frames (8: about
-        twice a second at 15 frames per second).
+    full_every : a full search at least every this many frames (``None``: no limit
+        in frames).
+    full_every_s : a full search at least every this many seconds of the stream (the
+        filter's :attr:`~edge.localize.filter.GridFilter.elapsed_s`; ``None``: no limit in
+        seconds): 0.5, twice a second whatever the camera's frame rate.
     mass : share of the belief the window's cells hold.
     margin_m : the window widened by this many metres on each side.
     max_share : above this share of the index, search it all.
@@ -131,7 +136,8 @@ class WindowedMatcher(ProjectedMatcher):
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
-                 full_every: int = 8, mass: float = 0.99, margin_m: float = 1.0,
+                 full_every: int | None = None, full_every_s: float | None = 0.5,
+                 mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5,
                  cells: int | None = None, probes: int = 32, groups: int | None = None,
@@ -139,8 +145,8 @@ class WindowedMatcher(ProjectedMatcher):
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
                          feature=feature, reference_rows=reference_rows, cache=cache)
         self._cells_cache = cache
-        self._window_setup(full_every, mass, margin_m, max_share, reference_rows, background,
-                           lost_at, cells, probes, groups)
+        self._window_setup(full_every, full_every_s, mass, margin_m, max_share, reference_rows,
+                           background, lost_at, cells, probes, groups)
 
     @classmethod
     def from_matcher(cls, matcher: ProjectedMatcher, cache=None, **window) -> WindowedMatcher:
@@ -158,11 +164,18 @@ class WindowedMatcher(ProjectedMatcher):
         obj._window_setup(**{**WINDOW_DEFAULTS, **window})
         return obj
 
-    def _window_setup(self, full_every, mass, margin_m, max_share, reference_rows, background,
-                      lost_at, cells=None, probes=32, groups=None) -> None:
-        if isinstance(full_every, bool) or not isinstance(full_every, int | np.integer) \
-                or full_every < 1:
-            raise ConfigError(f"full_every must be a positive integer, got {full_every!r}")
+    def _window_setup(self, full_every, full_every_s, mass, margin_m, max_share, reference_rows,
+                      background, lost_at, cells=None, probes=32, groups=None) -> None:
+        if full_every is not None:
+            full_every = _positive("full_every", full_every)
+        if full_every_s is not None and (isinstance(full_every_s, bool)
+                                         or not isinstance(full_every_s, int | float)
+                                         or not full_every_s > 0):
+            raise ConfigError(f"full_every_s must be a number of seconds > 0 or None, "
+                              f"got {full_every_s!r}")
+        if full_every is None and full_every_s is None:
+            raise ConfigError("full_every and full_every_s are both None: give at least one, "
+                              "or a lost wearer is never searched for again")
         if not 0 < mass <= 1 or not 0 < max_share <= 1 or margin_m < 0:
             raise ConfigError(f"mass={mass}, max_share={max_share}, margin_m={margin_m}: need "
                               "0 < mass <= 1, 0 < max_share <= 1 and margin_m >= 0")
@@ -171,14 +184,16 @@ class WindowedMatcher(ProjectedMatcher):
                               f"{', '.join(BACKGROUNDS)}")
         if isinstance(probes, bool) or not isinstance(probes, int | np.integer) or probes < 1:
             raise ConfigError(f"probes must be a positive integer, got {probes!r}")
-        self.full_every, self.mass, self.margin_m = int(full_every), float(mass), float(margin_m)
+        self.full_every, self.mass, self.margin_m = full_every, float(mass), float(margin_m)
+        self.full_every_s = None if full_every_s is None else float(full_every_s)
         self.max_share, self.background = float(max_share), background
         self.lost_at = float(lost_at)
         self._spread: float | None = None
         m = int(min(self.n, max(1, reference_rows)))
         self._ref_rows = np.linspace(0, self.n - 1, m).astype(np.int64)  # as ProjectedMatcher's
         self._z_ref = np.ascontiguousarray(self._z[self._ref_rows])
-        self._since_full = 0
+        self._since_full = 0  # frames since the last full search
+        self._now = self._full_at = 0.0  # the stream's seconds, at the last plan and full search
         self._full_best: tuple[str, float] | None = None  # of the last query, if it was full
         self._hint: np.ndarray | None = None  # the filter's window for a coarse full search
         self._buf: np.ndarray | None = None  # (N,) scores of the last windowed result
@@ -238,6 +253,7 @@ class WindowedMatcher(ProjectedMatcher):
     def reset(self) -> None:
         """A new stream: the next plan is a full search."""
         self._since_full = 0
+        self._now = self._full_at = 0.0
         self._full_best = None
         self._hint = None
 
@@ -246,6 +262,7 @@ class WindowedMatcher(ProjectedMatcher):
         """Rows of the next query given the filter ``filt`` (``None``: search every row, or
         with coarse cells the probed cells and, when the belief is converged, its window)."""
         self._since_full += 1
+        self._now = float(getattr(filt, "elapsed_s", 0.0))
         self._hint = None
         est = filt.estimate() if filt.frames else None
         lost = est is None or not est.converged
@@ -253,19 +270,25 @@ class WindowedMatcher(ProjectedMatcher):
             route, pos = self._full_best
             lost = route != est.route or abs(pos - est.position_m) > filt.config.converge_radius_m
         if lost:
-            self._since_full = 0
+            self._mark_full()
             return None
-        periodic = self._since_full >= self.full_every
+        periodic = (self.full_every is not None and self._since_full >= self.full_every) or \
+            (self.full_every_s is not None and self._now - self._full_at >= self.full_every_s)
         if periodic and self.coarse is None:
-            self._since_full = 0
+            self._mark_full()
             return None
         rows = filt.window_rows(self.mass, self.margin_m)
         if periodic or rows.size == 0 or rows.size > self.max_share * self.n:
-            self._since_full = 0
+            self._mark_full()
             if self.coarse is not None and 0 < rows.size <= self.max_share * self.n:
                 self._hint = rows  # a coarse full search scores the window as well
             return None
         return rows
+
+    def _mark_full(self) -> None:
+        """This frame searches in full: the periods start again."""
+        self._since_full = 0
+        self._full_at = self._now
 
     # -- queries -----------------------------------------------------------
     def window_scores(self, q: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -323,7 +346,7 @@ class WindowedMatcher(ProjectedMatcher):
         spread = self._spread
         if spread is not None and (s.max() - ref) < self.lost_at * spread:
             # the window's best is far worse than the best of the last full search: lost
-            self._since_full = 0
+            self._mark_full()
             self._hint = None
             return self._full(q, a, v, k, route, radius_m, sharpness)
         self.window_searches += 1

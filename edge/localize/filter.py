@@ -131,6 +131,10 @@ class _Ends(NamedTuple):
     wrong: np.ndarray  #: where the shift over all routes put it (0 where it fell off the array)
     inside: np.ndarray  #: whether that place is a cell (False: the shift dropped it)
     right: np.ndarray  #: the route's end cell, where it belongs
+    targets: np.ndarray  #: ``(U,)`` the distinct cells the corrections change
+    fix: np.ndarray  #: ``(U, M)``: ``y[targets] += fix @ moved`` takes the moves back and re-gives them
+    sources: np.ndarray  #: ``(V,)`` the distinct cells the mass leaves
+    gather: np.ndarray  #: ``(V, M)`` ones: which moves leave each of ``sources``
 
 
 class GridFilter:
@@ -183,6 +187,9 @@ class GridFilter:
         self._seg_ends = np.r_[starts[1:], sorted_cells.size]
         self._cell_seg = np.full(self.n_cells, -1, np.int64)
         self._cell_seg[self._seg_cells] = np.arange(starts.size)
+        # the config is frozen: the speeds and their prior are computed once
+        self._speeds = np.linspace(0.0, cfg.v_max, int(cfg.n_speeds))
+        self._speed_prior = self._make_speed_prior()
         self._kernels: dict = {}
         self._layouts: dict = {}
         self._mass_of = self._estimate_of = None
@@ -191,12 +198,15 @@ class GridFilter:
     @property
     def speeds(self) -> np.ndarray:
         """``(S,)`` the speed values of the state, m/s."""
-        return np.linspace(0.0, self.config.v_max, int(self.config.n_speeds))
+        return self._speeds.copy()
 
     @property
     def speed_prior(self) -> np.ndarray:
         """``(S,)`` prior over speeds: ``p_still`` standing, else about ``typical_speed``."""
-        cfg, v = self.config, self.speeds
+        return self._speed_prior.copy()
+
+    def _make_speed_prior(self) -> np.ndarray:
+        cfg, v = self.config, self._speeds
         walk = np.exp(-0.5 * ((v - cfg.typical_speed) / cfg.typical_sigma) ** 2)
         walk[0] = 0.0
         prior = (1 - cfg.p_still) * walk / walk.sum()
@@ -205,8 +215,9 @@ class GridFilter:
 
     def reset(self) -> None:
         """Forget everything: uniform belief over cells, the speed prior over speeds; ``(C, S)``."""
-        self.belief = np.tile(self.speed_prior / self.n_cells, (self.n_cells, 1))
+        self.belief = np.tile(self._speed_prior / self.n_cells, (self.n_cells, 1))
         self.frames = 0
+        self.elapsed_s = 0.0  #: seconds of the stream since the reset (the updates' ``dt``)
 
     # -- motion model ----------------------------------------------------
     def _motion(self, dt: float) -> tuple[np.ndarray, np.ndarray, int]:
@@ -220,7 +231,7 @@ class GridFilter:
         if len(self._kernels) >= 512:  # frame intervals jitter: keep the caches bounded
             self._kernels.clear()
             self._layouts.clear()
-        cfg, v, c = self.config, self.speeds, self.config.cell_m
+        cfg, v, c = self.config, self._speeds, self.config.cell_m
         dv = v[1] - v[0]
         sd = max(cfg.accel_sigma * math.sqrt(dt), 1e-3 * dv)
         pull = 1.0 - math.exp(-dt / cfg.revert_s) if cfg.revert_s > 0 else 0.0
@@ -228,7 +239,7 @@ class GridFilter:
         trans = np.exp(-0.5 * ((v[None, :] - target[:, None]) / sd) ** 2)
         trans /= trans.sum(axis=1, keepdims=True)
         reset = 1.0 - math.exp(-cfg.speed_reset_per_s * dt)
-        trans = (1 - reset) * trans + reset * self.speed_prior[None, :]
+        trans = (1 - reset) * trans + reset * self._speed_prior[None, :]
         # Blur: a cell-integrated Gaussian, symmetric so it keeps the mean.
         sigma = max(cfg.sigma_rate * math.sqrt(dt), 1e-3 * c)
         half = int(math.ceil(4 * sigma / c))
@@ -289,7 +300,7 @@ class GridFilter:
             out = out * (1 - p) + (incoming / sizes)[self.cell_route][:, None]
         e = 1.0 - math.exp(-cfg.reinit_per_s * dt)
         mass = out.sum() if total is None else total
-        out = (1.0 - e) * out + (e * mass / self.n_cells) * self.speed_prior[None, :]
+        out = (1.0 - e) * out + (e * mass / self.n_cells) * self._speed_prior[None, :]
         w = self._cadence_weights(step_hz)
         return out if w is None else out * w[None, :]
 
@@ -307,7 +318,7 @@ class GridFilter:
         w = self._cadence_weights(step_hz)
         z = np.asarray(y, np.float64) if w is None else y * w[None, :]
         e = 1.0 - math.exp(-cfg.reinit_per_s * dt)
-        spread = float((z * self.speed_prior[None, :]).sum()) * e / self.n_cells
+        spread = float((z * self._speed_prior[None, :]).sum()) * e / self.n_cells
         z = (1.0 - e) * z
         n_routes = len(self._sizes)
         if n_routes > 1 and cfg.route_switch_per_s > 0:
@@ -336,7 +347,17 @@ class GridFilter:
             src, tap, wrong, right = (np.concatenate(a).astype(np.int64)
                                       for a in (src, tap, wrong, right))
             inside = (wrong >= 0) & (wrong < self.n_cells)
-            self._layouts[key] = _Ends(src, tap, np.where(inside, wrong, 0), inside, right)
+            # dense (few-cell) forms of the scattered sums: no np.add.at in the frame's loop
+            targets = np.unique(np.r_[wrong[inside], right])
+            fix = np.zeros((targets.size, src.size))
+            moves = np.arange(src.size)
+            np.add.at(fix, (np.searchsorted(targets, wrong[inside]), moves[inside]), -1.0)
+            np.add.at(fix, (np.searchsorted(targets, right), moves), 1.0)
+            sources = np.unique(src)
+            gather = np.zeros((sources.size, src.size))
+            gather[np.searchsorted(sources, src), moves] = 1.0
+            self._layouts[key] = _Ends(src, tap, np.where(inside, wrong, 0), inside, right,
+                                       targets, fix, sources, gather)
         return self._layouts[key]
 
     def _move(self, b: np.ndarray, kernels: np.ndarray, k_back: int) -> np.ndarray:
@@ -359,8 +380,7 @@ class GridFilter:
                 y[:d] += b[-d:] * kernels[:, j]
         ends = self._ends(k_back, span)
         moved = b[ends.src] * kernels[:, ends.tap].T  # (M, S)
-        np.subtract.at(y, ends.wrong[ends.inside], moved[ends.inside])
-        np.add.at(y, ends.right, moved)
+        y[ends.targets] += ends.fix @ moved
         return y
 
     def _move_adjoint(self, z: np.ndarray, kernels: np.ndarray, k_back: int) -> np.ndarray:
@@ -377,7 +397,7 @@ class GridFilter:
         ends = self._ends(k_back, span)
         k = kernels[:, ends.tap].T  # (M, S)
         read = np.where(ends.inside[:, None], z[ends.wrong], 0.0)
-        np.add.at(y, ends.src, k * (z[ends.right] - read))
+        y[ends.sources] += ends.gather @ (k * (z[ends.right] - read))
         return y
 
     def _cadence_weights(self, step_hz: float | None) -> np.ndarray | None:
@@ -386,7 +406,7 @@ class GridFilter:
             return None
         cfg = self.config
         measured = float(step_hz) * cfg.step_length_m
-        return np.exp(-0.5 * ((self.speeds - measured) / cfg.speed_sigma) ** 2) + 1e-3
+        return np.exp(-0.5 * ((self._speeds - measured) / cfg.speed_sigma) ** 2) + 1e-3
 
     # -- measurement -----------------------------------------------------
     def cell_likelihoods(self, scores: np.ndarray, rows: np.ndarray | None = None,
@@ -476,6 +496,7 @@ class GridFilter:
         """
         if self.frames > 0 and dt is not None:
             self.predict(dt, step_hz)
+            self.elapsed_s += max(0.0, float(dt))
         post = self.belief * self.cell_likelihoods(scores, rows, reference, spread)[:, None]
         total = post.sum()
         self.belief = post / total if total > 0 and np.isfinite(total) else self.belief
@@ -512,7 +533,7 @@ class GridFilter:
         unc = float(np.sqrt((b * (x - est) ** 2).sum() / b.sum()))
         within = float(b[np.abs(x - est) <= cfg.converge_radius_m].sum())
         route_speeds = self.belief[off:off + n].sum(axis=0)
-        speed = float((route_speeds * self.speeds).sum() / route_speeds.sum())
+        speed = float((route_speeds * self._speeds).sum() / route_speeds.sum())
         return FilterEstimate(self.route_names[r], est, unc,
                               bool(within >= cfg.converge_mass), float(mass[r]), speed)
 

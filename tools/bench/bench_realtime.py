@@ -329,7 +329,7 @@ def walk_codes(db, rng, n: int, start: int = 100, speed: float = 1.3, fps: float
 
 
 def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
-                       n_frames: int = 60) -> dict:
+                       n_frames: int = 60, fps: float = 15.0) -> dict:
     """CPU / wall ms of ``Localizer.push`` per frame while tracking a walker on ``db``.
 
     The real encoder of ``path`` runs on the stock ``frames`` (its full cost)
@@ -343,14 +343,14 @@ def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
 
     enc = load_encoder(path, threads=1)
     n = n_warm + n_frames + enc.window
-    codes, truth = walk_codes(db, rng, n)
+    codes, truth = walk_codes(db, rng, n, fps=fps)
     loc = Localizer(_Replay(codes, enc), matcher, use_filter=True)
     est, cpu, wall = [], [], []
     for i in range(n):
         if i == n - n_frames:
             full0 = getattr(matcher, "full_searches", 0)
         c, w = time.process_time(), time.perf_counter()
-        out = loc.push(frames[i % len(frames)], i / 15.0)
+        out = loc.push(frames[i % len(frames)], i / fps)
         if i >= n - n_frames:
             cpu.append(time.process_time() - c)
             wall.append(time.perf_counter() - w)
@@ -369,10 +369,11 @@ def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
 TRACK_ROUNDS = 3  # walks (seeds 5, 6, 7) per path: this machine's CPU time varies 10-20 % run to run
 
 
-def tracked_rounds(path: Path, matcher, frames, db, rounds: int = TRACK_ROUNDS) -> dict:
+def tracked_rounds(path: Path, matcher, frames, db, rounds: int = TRACK_ROUNDS,
+                   fps: float = 15.0) -> dict:
     """:func:`tracked_end_to_end` on ``rounds`` walks: the median of their medians, the mean of
     their means, the largest 95th percentile, the walks' own figures under ``"walks"``."""
-    walks = [tracked_end_to_end(path, matcher, frames, db, np.random.default_rng(5 + i))
+    walks = [tracked_end_to_end(path, matcher, frames, db, np.random.default_rng(5 + i), fps=fps)
              for i in range(rounds)]
     shares = [w["full_share"] for w in walks if w["full_share"] is not None]
     return {"cpu_ms": float(np.median([w["cpu_ms"] for w in walks])),
