@@ -248,3 +248,30 @@ def test_print_timing(name):
             s.run(None, {"frames": frames})
         line.append(f"graph {threads} thread(s) {(time.perf_counter() - t) / 5 * 1e3:.1f} ms")
     print("\n" + ", ".join(line))
+
+
+@pytest.mark.parametrize("indices", [
+    [0, 0, 1, 2, 3, 4, 5, 6, 6, 5],        # a symmetric fold at both ends
+    [2, 1, 0, 0, 1, 2, 3, 4, 5, 6, 6],     # a descending run down to index 0
+    [3, 4, 5, 6],                          # one run: a plain Slice
+    [6, 5, 4, 3, 2, 1, 0],                 # the axis reversed
+    [0, 2, 4, 6, 1, 3, 5, 0],              # too many runs: a Gather
+])
+def test_take_cuts_folds_into_slices_and_equals_numpy(indices):
+    from onnx import TensorProto
+
+    from edge.graphs.builder import GraphBuilder
+    from edge.graphs.lobe_ops import MAX_FOLD_RUNS, runs, take
+
+    idx = np.array(indices)
+    parts = runs(idx)
+    assert np.array_equal(np.concatenate([np.arange(a, b + s, s) for a, b, s in parts]), idx)
+    g = GraphBuilder("take")
+    x = g.input("x", TensorProto.FLOAT, [3, 7, 7])
+    g.output(take(g, x, 2, idx), "y", TensorProto.FLOAT, [3, 7, len(idx)])
+    model = g.model()
+    ops = {n.op_type for n in model.graph.node}
+    assert ("Gather" in ops) == (len(parts) > MAX_FOLD_RUNS)
+    sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    a = np.random.default_rng(0).random((3, 7, 7)).astype(np.float32)
+    assert np.array_equal(sess.run(None, {"x": a})[0], a[:, :, idx])

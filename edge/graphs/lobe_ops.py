@@ -66,12 +66,45 @@ def slice_axis(g, x: str, axis: int, start: int, stop: int) -> str:
                           g.const(ints([axis]), "ax")])
 
 
+def runs(indices: np.ndarray) -> list[tuple[int, int, int]]:
+    """``indices`` as maximal runs of consecutive ascending or descending indices:
+    ``[(first, last, step)]``, ``step`` 1 or -1 (1 for a run of one)."""
+    out, i, n = [], 0, indices.size
+    while i < n:
+        j = i
+        step = int(indices[i + 1] - indices[i]) if i + 1 < n else 1
+        if step in (1, -1):
+            while j + 1 < n and indices[j + 1] - indices[j] == step:
+                j += 1
+        else:
+            step = 1
+        out.append((int(indices[i]), int(indices[j]), step))
+        i = j + 1
+    return out
+
+
+#: Folds of at most this many runs are cut into ``Slice`` s and concatenated; onnxruntime's
+#: ``Gather`` along an inner axis moves one element at a time (0.2 ms for a 119 x 211 fold).
+MAX_FOLD_RUNS = 6
+
+
 def take(g, x: str, axis: int, indices: np.ndarray) -> str:
-    """``x`` at ``indices`` (a contiguous run becomes a ``Slice``, else a ``Gather``)."""
+    """``x`` at ``indices`` along ``axis``: one ``Slice`` a run of consecutive indices
+    (:func:`runs`; a descending run, as a symmetric fold makes, is a ``Slice`` of step
+    -1), concatenated; a ``Gather`` when there are more than :data:`MAX_FOLD_RUNS` runs."""
     indices = ints(indices)
-    if np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
-        return slice_axis(g, x, axis, int(indices[0]), int(indices[-1]) + 1)
-    return g.op("Gather", [x, g.const(indices, "fold")], axis=axis)
+    parts = runs(indices)
+    if len(parts) > MAX_FOLD_RUNS:
+        return g.op("Gather", [x, g.const(indices, "fold")], axis=axis)
+    pieces = []
+    for first, last, step in parts:
+        if step == 1:
+            pieces.append(slice_axis(g, x, axis, first, last + 1))
+        else:  # an end before index 0 is written as the most negative index (ONNX Slice)
+            end = last - 1 if last > 0 else np.iinfo(np.int64).min
+            pieces.append(g.op("Slice", [x, g.const(ints([first]), "st"), g.const(ints([end]), "en"),
+                                         g.const(ints([axis]), "ax"), g.const(ints([-1]), "step")]))
+    return pieces[0] if len(pieces) == 1 else g.op("Concat", pieces, axis=axis)
 
 
 def axis_plan(size: int, border: int, stride: int, pool_radius: int, filter_radius: int):
