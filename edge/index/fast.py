@@ -427,7 +427,7 @@ class ProjectedMatcher(Matcher):
         the terms ``a b / (a + b)`` in float32, summed per row in float64, times 2."""
         lens, words, values = self._row_values(rows)
         b = np.multiply(values, np.repeat(self._inv[rows], lens), dtype=np.float32)
-        aw = a[words]
+        aw = np.take(a, words)  # half the time of a[words] with uint32 words
         terms = aw * b
         b += aw  # stored values are > 0, so aw + b > 0 and aw = 0 gives a zero term
         np.divide(terms, b, out=terms)
