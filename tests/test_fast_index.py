@@ -62,6 +62,16 @@ def test_exact_scores_of_rows_equal_the_chi2_kernel(index):
                                    rtol=1e-5)
 
 
+@pytest.mark.parametrize("feature", ["chi2", "hellinger"])
+def test_prepared_query_is_its_dense_feature_map_projected(index, feature):
+    db, _, queries = index
+    m = ProjectedMatcher(db, dims=16, rerank=10, feature=feature)
+    for q in (*queries[:3], np.zeros_like(queries[0])):  # an empty frame projects to zero
+        a, v = m.prepare(q)
+        assert v.shape == (m.dims,)
+        np.testing.assert_allclose(v, m.feature_vector(a) @ m.projection, rtol=1e-5, atol=1e-6)
+
+
 def test_rerank_everything_is_exhaustive(index):
     db, dense, queries = index
     m = ProjectedMatcher(db, dims=8, rerank=len(db))

@@ -362,10 +362,14 @@ class ProjectedMatcher(Matcher):
     def prepare(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(a, v)`` of the ``(K,)`` query ``q``: ``a (K,) float32`` the L2-normalised
         histogram and ``v (dims,) float32`` its projected feature map (``z @ v`` are the
-        compact scores).  The feature map goes into a dense ``(K, F)`` vector first: one
-        ``(F * K, dims)`` product instead of a gather of the query's rows of the projection."""
+        compact scores): the feature map of the query's non-zero words times their
+        ``F`` rows each of the projection, gathered (a fifth of the projection's memory
+        for a frame of 800 words, which the encoder has just pushed out of the cache)."""
         a = self._query(q).astype(np.float32)
-        return a, self.feature_vector(a) @ self.projection
+        nz = np.flatnonzero(a)
+        feats = feature_map(a[nz], self.feature)  # (n, F)
+        rows = self.projection.reshape(self.dim, -1)[nz]  # (n, F * dims): word-major rows
+        return a, feats.ravel() @ rows.reshape(-1, self.projection.shape[1])
 
     def feature_vector(self, a: np.ndarray) -> np.ndarray:
         """``(F * K,) float32`` the feature map of the normalised query ``a (K,)``, dense."""

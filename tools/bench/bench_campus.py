@@ -18,8 +18,11 @@ measured in it (:func:`bench_realtime.sgemm_gflops`):
   estimate is on the right route within 2 m (median and max over the kidnaps);
 - every index is measured in a fresh process of its own (spawned, BLAS at one
   thread), so its resident memory is its own;
-- the cases (:data:`CASES`): the 90,000-frame index with every full search over
-  all rows (the device's query until now); the campus so, with its full searches
+- the cases (:data:`CASES`): the 90,000-frame index queried exactly (the
+  exhaustive chi2 of :class:`edge.index.Matcher` through the same filter, only
+  its kidnaps: the reference that tells a place no query finds again from one
+  the fast query misses, :data:`EXACT_CASE`); the 90,000-frame index with
+  every full search over all rows (the device's query until now); the campus so, with its full searches
   over 1,024 coarse cells (:class:`edge.index.coarse.CoarseCells`), and with the
   compact scores by one projection per group of cells as well
   (:class:`edge.index.coarse.LocalProjections`, 16 and 64 groups).  The table
@@ -348,7 +351,14 @@ def _memory_mb() -> dict:
     return out
 
 
+#: The reference: the exact chi2 query (edge.index.Matcher, every row's inverted-file
+#: score) through the same filter, on the 90,000-frame index; only its kidnaps are run (a
+#: query costs about 180 ms), to tell the places no search finds again from what the fast
+#: query misses.
+EXACT_CASE = "90,000 frames, exact chi2 (reference)"
+
 CASES = {  # name: (index, WindowedMatcher's coarse cells, probes, groups)
+    EXACT_CASE: ("small", None, None, None),
     "90,000 frames": ("small", None, 32, None),
     "1,000,000 frames, every row in full": ("campus", None, 32, None),
     "1,000,000 frames, coarse 1024 cells": ("campus", 1024, 32, None),
@@ -365,6 +375,15 @@ def worker(case: str, work: Path) -> dict:
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     rows = (campus_rows if which == "campus" else small_rows)(work, log)
     db = rows.select(MODEL, [], [])
+    if case == EXACT_CASE:
+        from edge.index import Matcher
+
+        t0 = time.process_time()
+        m = Matcher(db)
+        log(f"{case}: inverted file built ({time.process_time() - t0:.1f} s CPU)")
+        return {"case": case, "rows": len(db), "routes": len(set(db.routes)), "cells": None,
+                "probes": None, "groups": None, "setup_cpu_s": time.process_time() - t0,
+                "kidnap": kidnaps(db, m), "memory_mb": _memory_mb()}
     t0 = time.process_time()
     coarse = {} if cells is None else {"cells": cells, "probes": probes, "groups": groups}
     m = WindowedMatcher(db, cache=work / f"{which}.projection.npz", **coarse)
@@ -428,7 +447,13 @@ def _table(results: list[dict], peak: float) -> None:
     print(head)
     print("-" * len(head))
     for r in results:
-        t, k = r["tracking"], r["kidnap"]
+        t, k = r.get("tracking"), r["kidnap"]
+        if t is None:  # the exact reference: kidnaps only
+            print(f"{r['case']:<47} {'-':>7} {'-':>7} {'-':>7} {'-':>7} {'-':>6} {'-':>6} "
+                  f"{'-':>8} {'-':>7} {'-':>8} {r['memory_mb'].get('VmRSS', float('nan')):>7.0f} "
+                  f"{k['median_s']:>12.2f} {k['max_s']:>6.2f} {k['recovered']:>3}/{KIDNAPS} "
+                  f"{'-':>6}")
+            continue
         g = t["mean_ms"] * peak / 1e3  # sgemm-GFLOP of the mean frame
         print(f"{r['case']:<47} {t['median_ms']:>7.2f} {t['mean_ms']:>7.2f} {t['p95_ms']:>7.2f} "
               f"{t['filter_update_mean_ms']:>7.2f} {t['plan_mean_ms']:>6.2f} "
@@ -445,6 +470,20 @@ def _table(results: list[dict], peak: float) -> None:
           f"read as re-ranked); kidnap: {KIDNAPS} kidnaps to random places of other routes, "
           "seconds of walking at 15 fps until the filtered estimate is on the right route "
           "within 2 m)")
+    _kidnap_table(results)
+
+
+def _kidnap_table(results: list[dict]) -> None:
+    """Each kidnap of each case: seconds until found (``-``: not within the walk) and the
+    share of its frames whose single-frame best match was right (within 2 m)."""
+    print(f"\nkidnaps one by one: seconds of walking until found ('-': not in {AFTER / FPS:g} s), "
+          "and in brackets the share of the walk's frames whose own best match was within 2 m")
+    for r in results:
+        k = r["kidnap"]
+        cells = [f"{to} {'-' if not np.isfinite(sec) else f'{sec:.2f}'} ({hit:.2f})"
+                 for to, sec, hit in zip(k["to"], k["seconds"], k["single_frame_hits"],
+                                         strict=True)]
+        print(f"{r['case']:<47} " + "  ".join(cells))
 
 
 if __name__ == "__main__":

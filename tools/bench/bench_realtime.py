@@ -27,10 +27,11 @@
    filter's window (:class:`edge.index.windowed.WindowedMatcher`) through the
    live Localizer;
 6. **end to end while tracking**: the fast path with the windowed query for
-   every method (and SF_GABOR's with every frame a full search), the cells
-   model's real encoding work on the stock frames but queries drawn along a
-   walk of the 90,000-frame index, so the filter locks on as it does on a
-   real walk;
+   every method (and SF_GABOR's with every frame a full search, and windowed
+   at half the frame rate), the cells model's real encoding work on the stock
+   frames but queries drawn along a walk of the 90,000-frame index at the
+   goal's 30 frames a second (:data:`TRACK_FPS`), so the filter locks on as
+   it does on a real walk;
 7. **the goals** (:func:`goal_table`): each method's fast path end to end in
    sgemm-GFLOP a frame (CPU ms x this core's sgemm GFLOPS / 1000, the rate
    the mean of its measurements at the start and the end of the run), while
@@ -329,7 +330,7 @@ def walk_codes(db, rng, n: int, start: int = 100, speed: float = 1.3, fps: float
 
 
 def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
-                       n_frames: int = 60, fps: float = 15.0) -> dict:
+                       n_frames: int = 60, fps: float = 30.0) -> dict:
     """CPU / wall ms of ``Localizer.push`` per frame while tracking a walker on ``db``.
 
     The real encoder of ``path`` runs on the stock ``frames`` (its full cost)
@@ -367,10 +368,13 @@ def tracked_end_to_end(path: Path, matcher, frames, db, rng, n_warm: int = 45,
 
 
 TRACK_ROUNDS = 3  # walks (seeds 5, 6, 7) per path: this machine's CPU time varies 10-20 % run to run
+#: Frames a second of the tracking walks: the goal's camera rate (a full search comes every
+#: half second of the stream, edge.index.windowed.WINDOW_DEFAULTS["full_every_s"]).
+TRACK_FPS = 30.0
 
 
 def tracked_rounds(path: Path, matcher, frames, db, rounds: int = TRACK_ROUNDS,
-                   fps: float = 15.0) -> dict:
+                   fps: float = TRACK_FPS) -> dict:
     """:func:`tracked_end_to_end` on ``rounds`` walks: the median of their medians, the mean of
     their means, the largest 95th percentile, the walks' own figures under ``"walks"``."""
     walks = [tracked_end_to_end(path, matcher, frames, db, np.random.default_rng(5 + i), fps=fps)
@@ -594,10 +598,13 @@ def _stage_table(work: Path, db, m: dict, frames, thumbs, rng, bg, peak: float):
                         desc_g + rows[1]["gflop"] + g_exact))
             e2e.append((method, "fast", end_to_end(paths["fast"], fast_m, thumbs),
                         rows[2]["gflop"] + rows[3]["gflop"] + g_fast))
-            paths_tracked = ((("fast, every frame in full", fast_m),) if method == "sf_gabor"
-                             else ())
-            for name, matcher in (*paths_tracked, ("fast + windowed query", win_m)):
-                tracked[(method, name)] = tracked_rounds(paths["fast"], matcher, thumbs, db)
+            # SF_GABOR also every frame in full, and at half the camera rate
+            paths_tracked = ((("fast, every frame in full", fast_m, TRACK_FPS),
+                              (f"fast + windowed, {TRACK_FPS / 2:g} fps", win_m, TRACK_FPS / 2))
+                             if method == "sf_gabor" else ())
+            for name, matcher, fps in (*paths_tracked, ("fast + windowed query", win_m, TRACK_FPS)):
+                tracked[(method, name)] = tracked_rounds(paths["fast"], matcher, thumbs, db,
+                                                         fps=fps)
         print(_row(f"{method} filter", *f_ms, None, peak), flush=True)
     print(f"(index of {INDEX_N} frames: exact inverted file built in {m['build_exact']:.1f} s "
           f"CPU, projection ({fast_m.dims} dims, re-rank {fast_m.rerank}) in "
@@ -657,7 +664,8 @@ def _tracking_table(tracked: dict, peak: float) -> list[dict]:
     if not tracked:
         return []
     print("\nend to end while tracking (each method's cells model does its real encoding work; "
-          f"the query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames)")
+          f"the query gets fresh draws along a 1.3 m/s walk on route C1 of the {INDEX_N} frames, "
+          f"{TRACK_FPS:g} frames a second unless the path says otherwise)")
     print(f"{'method':<10} {'path':<26} {'cpu ms':>8} {'mean ms':>8} {'p95 ms':>8} {'wall ms':>8} {'fps':>7} "
           f"{'full share':>10} {'converged':>9} {'median err m':>12} {'Pi 4 fps*':>10} "
           f"{'Pi 5 fps*':>10}")
