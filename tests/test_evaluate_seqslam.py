@@ -93,3 +93,36 @@ def test_metrics_over_queries_without_a_true_match():
     assert recall_at_k(scores, 2, gt) == pytest.approx(2 / 2)
     # claims by confidence: q0 right (0.9), q1 wrong (0.8), q2 wrong (0.5) -> AP = 1/2 * 1
     assert pr_auc(scores, gt) == pytest.approx(0.5)
+
+
+def _histogram_pair(n=240, k=400, draws=60, seed=7):
+    """References and queries along one route: each place's words drift smoothly; a query
+    is a few draws at its place, too few for one frame to tell neighbouring places apart."""
+    rng = np.random.default_rng(seed)
+    topics = rng.gamma(0.1, 1.0, size=(16, k)) + 1e-9
+    topics /= topics.sum(axis=1, keepdims=True)
+    raw = rng.gamma(0.3, 1.0, size=(n + 10, 16))
+    smooth = np.exp(-0.5 * (np.arange(-5, 6) / 2.0) ** 2)
+    w = np.stack([np.convolve(raw[:, t], smooth, "valid") for t in range(16)], axis=1)
+    dist = (w / w.sum(axis=1, keepdims=True)) @ topics
+    def draw(m):
+        return np.stack([np.bincount(rng.choice(k, m, p=p), minlength=k) for p in dist])
+    return draw(draws).astype(np.float32), draw(1500).astype(np.float32)
+
+
+def test_the_device_filter_keeps_what_the_exact_filter_finds():
+    from edge.evaluate.kernels import kernel
+    from edge.evaluate.seqfilter import device_filtered_scores
+
+    queries, refs = _histogram_pair()
+    truth = np.arange(len(queries))
+    exact = kernel("chi2", queries, refs)
+    _, exact_est, _ = filtered_scores(exact)
+    ranked, est, conf = device_filtered_scores(queries, refs)
+    assert ranked.shape == exact.shape and est.shape == conf.shape == (len(queries),)
+    np.testing.assert_array_equal(np.argmax(ranked, axis=1), est)
+    single = np.mean(np.abs(np.argmax(exact, axis=1) - truth) <= 2)
+    exact_recall = np.mean(np.abs(exact_est - truth) <= 2)
+    device_recall = np.mean(np.abs(est - truth) <= 2)
+    assert exact_recall > single + 0.2, (single, exact_recall)
+    assert device_recall >= exact_recall - 0.05, (device_recall, exact_recall)

@@ -203,3 +203,58 @@ def test_localization_recovers_after_a_kidnapping(world):
     # the windowed query is back at most one period of full searches after the full one
     back = {name: int(np.flatnonzero(ok[60:])[0]) for name, ok in results.items()}
     assert back["windowed"] <= back["projected"] + 10 + 5, back
+
+
+def test_a_full_search_scores_the_filters_heaviest_rows_exactly(world):
+    from edge.errors import ConfigError
+    from edge.index.windowed import WindowedMatcher
+    from edge.localize.filter import GridFilter
+
+    db = world["db"]
+    rng = np.random.default_rng(4)
+    q = visit(world, "C1", 150, rng)  # a place far from where the belief is
+    f = GridFilter(db.routes, db.positions)
+    f.belief[:] = 0
+    c2 = f.cell_route.tolist().index(1)
+    f.belief[c2 + 20] = 0.5  # half on C2 at 10 m, half on C1 at 3 m: not converged
+    f.belief[6] = 0.5
+    f.belief /= f.belief.sum()
+    f.frames = 1
+    assert not f.estimate().converged
+    heavy = f.heaviest_rows(32)
+    plain = WindowedMatcher(db, dims=16, rerank=30, belief_rows=0)
+    cand, _ = plain.candidates(q)
+    outside = np.setdiff1d(heavy, cand)
+    assert outside.size > 20  # the compact ranking alone does not re-rank them
+    exact = plain.exact_scores(q, outside)
+    assert plain.plan(f) is None
+    before = plain.query(q).scores[outside]
+    assert not np.allclose(before, exact, rtol=1e-5)  # calibrated compact scores there
+
+    m = WindowedMatcher(db, dims=16, rerank=30)  # belief_rows=32, the default
+    assert m.belief_rows == 32
+    assert m.plan(f) is None
+    res = m.query(q)
+    assert res.rows is None and m.full_searches == 1
+    np.testing.assert_allclose(res.scores[outside], exact, rtol=1e-6)
+    np.testing.assert_allclose(res.scores[cand], m.exact_scores(q, cand), rtol=1e-6)
+    assert res.matches[0].row == plain.query(q).matches[0].row  # the same best match
+    rest = np.setdiff1d(np.arange(m.n), np.union1d(cand, outside))
+    assert np.all(res.scores[rest] <= res.scores[cand].min())
+    assert m.query(q).scores[outside] == pytest.approx(before)  # a query without a plan: none
+    with pytest.raises(ConfigError, match="belief_rows"):
+        WindowedMatcher.from_matcher(plain, belief_rows=-1)
+
+
+def test_projected_query_scores_rows_asked_for_exactly(world):
+    from edge.index.fast import ProjectedMatcher
+
+    db = world["db"]
+    m = ProjectedMatcher(db, dims=16, rerank=30)
+    q = visit(world, "C2", 60, np.random.default_rng(5))
+    extra = np.arange(0, m.n, 97)
+    res = m.query(q, exact_rows=extra)
+    np.testing.assert_allclose(res.scores[extra], m.exact_scores(q, extra), rtol=1e-6)
+    assert res.matches[0].row == m.query(q).matches[0].row
+    on_c2 = m.query(q, route="C2", exact_rows=extra)
+    assert np.all(np.isneginf(on_c2.scores[extra[db.routes[extra] == "C1"]]))

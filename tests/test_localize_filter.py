@@ -189,3 +189,25 @@ def test_speed_prior_is_a_copy():
     prior[:] = 0
     assert f.speed_prior.sum() == pytest.approx(1.0)
     assert f.speeds[-1] == pytest.approx(f.config.v_max)
+
+
+def test_heaviest_rows_come_from_the_heaviest_cells_first():
+    routes, positions = database(length=10.0)
+    f = GridFilter(routes, positions)
+    f.belief[:] = 0
+    c2 = f.cell_route.tolist().index(1)
+    heavy = (c2 + 4, 3, c2 + 10)  # C2 at 2 m, C1 at 1.5 m, C2 at 5 m (cells of 0.5 m)
+    for cell, mass in zip(heavy, (0.6, 0.3, 0.1), strict=True):
+        f.belief[cell, 0] = mass
+    of_cell = [np.flatnonzero(f._row_cell == c) for c in heavy]
+    n0 = of_cell[0].size
+    rows = f.heaviest_rows(n0 + of_cell[1].size)
+    assert rows.dtype == np.int64
+    assert set(rows[:n0].tolist()) == set(of_cell[0].tolist())  # the heaviest cell first
+    assert set(rows[n0:].tolist()) == set(of_cell[1].tolist())
+    assert set(routes[rows[:n0]]) == {"C2"} and set(routes[rows[n0:]]) == {"C1"}
+    assert np.all(np.abs(positions[rows[:n0]] - 2.0) <= 0.25)
+    assert f.heaviest_rows(3).size == 3  # the last cell's rows cut to fit
+    everything = f.heaviest_rows(10 ** 6)
+    assert everything.size == routes.size and np.unique(everything).size == routes.size
+    assert f.heaviest_rows(0).size == 0

@@ -109,15 +109,19 @@ def import_sequences(dir_a: Path, dir_b: Path, out: Path) -> tuple[PassInfo, Pas
     return infos[0], infos[1]
 
 
-def judge(scores: np.ndarray, truth: GroundTruth, length: int = SEQUENCE_LENGTH) -> dict:
+def judge(scores: np.ndarray, truth: GroundTruth, length: int = SEQUENCE_LENGTH,
+          filtered: tuple | None = None) -> dict:
     """The three variants' metrics and curves of one ``(Q, R)`` similarity matrix.
 
+    ``filtered``: the filter's ``(ranked, estimates, confidence)`` when it did not
+    run on ``scores`` (:func:`edge.evaluate.seqfilter.device_filtered_scores`);
+    ``None``: :func:`~edge.evaluate.seqfilter.filtered_scores` of ``scores``.
     Returns ``{variant: {"recall@1", "recall@5", "pr_auc", "recall_curve" (RECALL_N,),
     "precision" (Q,), "recall" (Q,)}}`` for the variants of :data:`VARIANTS`.
     """
     from edge.evaluate.seqfilter import filtered_scores
 
-    filtered, _, confidence = filtered_scores(scores)
+    filtered, _, confidence = filtered_scores(scores) if filtered is None else filtered
     matrices = {"single": (scores, None), "filter": (filtered, confidence),
                 "seqslam": (sequence_scores(scores, length), None)}
     out = {}
@@ -131,8 +135,8 @@ def judge(scores: np.ndarray, truth: GroundTruth, length: int = SEQUENCE_LENGTH)
 
 
 def _row_result(row: Row, scores: np.ndarray, truth: GroundTruth, length: int,
-                out: Path) -> dict:
-    judged = judge(scores, truth, length)
+                out: Path, filtered: tuple | None = None) -> dict:
+    judged = judge(scores, truth, length, filtered)
     curves = {f"{v}_{k}": judged[v][k] for v in VARIANTS
               for k in ("recall_curve", "precision", "recall")}
     path = cache.save_npz(Path(out) / "curves" / f"{row.key}.npz",
@@ -230,14 +234,20 @@ def _sequences_on(engine, dir_a: Path, dir_b: Path, out: Path, rows: list[Row], 
         if status[row.method]:
             results.append({"label": row.label, "status": status[row.method]})
             continue
+        filtered = None
         if row.method == "random":
             K = kernel("random", np.zeros((b.n_frames, 1)), np.zeros((a.n_frames, 1)), seed=seed)
         else:
             name = refs_of[row][0].name if refs_of[row] else "raw"
             scoring = "chi2_projected" if row.fast == "cells+projected" else row.scoring
-            K = kernel(scoring, np.load(encoded[(row.method, name, "b")]),
-                       np.load(encoded[(row.method, name, "a")]), seed=seed)
-        results.append(_row_result(row, K, truth, seqslam_length, out))
+            enc_q = np.load(encoded[(row.method, name, "b")])
+            enc_r = np.load(encoded[(row.method, name, "a")])
+            K = kernel(scoring, enc_q, enc_r, seed=seed)
+            if row.fast == "cells+projected":  # the filter as the wearable feeds it
+                from edge.evaluate.seqfilter import device_filtered_scores
+
+                filtered = device_filtered_scores(enc_q, enc_r, seed=seed % (2**32))
+        results.append(_row_result(row, K, truth, seqslam_length, out, filtered))
     from edge.evaluate.seqfilter import FRAME_FILTER_PARAMS
 
     meta = {"database": a.to_dict(), "queries": b.to_dict(), "tolerance": tolerance,
@@ -324,7 +334,11 @@ def write_sequence_report(results_path: Path, out: Path) -> Path:
         "frame, run causally over the queries in order. recall@1 is the share of its estimates "
         "(rounded to a frame) that are correct; recall@5 looks at the estimate and the four "
         "next most probable frames of its posterior; a claim's confidence for PR AUC is the "
-        "posterior mass within 2 frames of the estimate.",
+        "posterior mass within 2 frames of the estimate. On the `fast+projected` rows the "
+        "filter is fed as on the wearable: each query asks the windowed query "
+        "(edge.index.windowed, a full search at least every 8 query frames, the filter's "
+        "heaviest rows scored exactly) for the rows the belief plans; their single-frame and "
+        "SeqSLAM columns score every reference by the projected query.",
         f"- **SeqSLAM**: the similarity matrix with local contrast enhancement (each score "
         f"standardised over +-{seq['contrast_window']} references), then the best sum along "
         f"straight lines over the last {seq['length']} query frames at "

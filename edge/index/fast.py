@@ -468,9 +468,15 @@ class ProjectedMatcher(Matcher):
     def _scores(self, q: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         return self._scored(*self.prepare(q), mask)[:2]
 
-    def _scored(self, a: np.ndarray, v: np.ndarray, mask: np.ndarray | None):
-        """``(scores (N,) float64, candidates (R,), compact (N,) float32, (slope, intercept,
-        lowest exact score))`` of the prepared query (:meth:`prepare`)."""
+    def _scored(self, a: np.ndarray, v: np.ndarray, mask: np.ndarray | None,
+                exact_rows: np.ndarray | None = None):
+        """``(scores (N,) float64, rows scored exactly, compact (N,) float32, (slope, intercept,
+        lowest exact score of the candidates))`` of the prepared query (:meth:`prepare`).
+
+        ``exact_rows``: rows scored exactly besides the ``rerank`` candidates (those inside
+        ``mask``), for example the temporal filter's heaviest rows, whose likelihoods weigh
+        most in its update; the calibration line stays the candidates'.  The rows scored
+        exactly are the candidates, then those of ``exact_rows`` that are not candidates."""
         top, c = self._candidates(v, mask)
         exact = self._exact(a, top)
         slope, icpt = calibration_line(c[top], exact)
@@ -483,6 +489,12 @@ class ProjectedMatcher(Matcher):
         # never rank a non-candidate above a re-ranked row it was below
         np.minimum(s, low, out=s)
         s[top] = exact
+        if exact_rows is not None and len(exact_rows):
+            more = np.setdiff1d(np.asarray(exact_rows, np.int64), top)
+            if mask is not None:
+                more = more[mask[more]]
+            s[more] = self._exact(a, more)
+            top = np.concatenate([top, more])
         return s, top, c, (slope, icpt, low)
 
     def recall_at(self, queries: np.ndarray, exact: Matcher | None = None) -> float:
@@ -494,20 +506,27 @@ class ProjectedMatcher(Matcher):
 
     # -- queries -----------------------------------------------------------
     def query(self, q: np.ndarray, k: int = 5, route: str | None = None,
-              radius_m: float = 2.0, sharpness: float = 8.0) -> QueryResult:
+              radius_m: float = 2.0, sharpness: float = 8.0,
+              exact_rows: np.ndarray | None = None) -> QueryResult:
         """As :meth:`edge.index.Matcher.query`, with the fast scores.
 
         The confidence's likelihoods (:func:`edge.index.query.likelihoods`) are summed
         from the compact scores in float32 (``exp`` of a line in them, the calibration
         line folded in) and exactly on the re-ranked rows and the rows near the best; the
         rows near the best are found by position on its route (:meth:`near_rows`), not
-        by a test of every row."""
+        by a test of every row.  ``exact_rows``: rows scored exactly as well as the
+        re-ranked ones (:meth:`_scored`)."""
+        return self._answer(*self.prepare(q), k, route, radius_m, sharpness, exact_rows)
+
+    def _answer(self, a: np.ndarray, v: np.ndarray, k: int, route: str | None,
+                radius_m: float, sharpness: float,
+                exact_rows: np.ndarray | None = None) -> QueryResult:
+        """:meth:`query` of the prepared query ``(a, v)`` (:meth:`prepare`)."""
         mask = None
         if route is not None:
             self._check_route(route)
             mask = self._route_code == self.route_names.index(route)
-        a, v = self.prepare(q)
-        s, cand, c, line = self._scored(a, v, mask)
+        s, cand, c, line = self._scored(a, v, mask, exact_rows)
         # every row outside the candidates scores at most the lowest candidate
         matches = [self._match(int(i), float(s[i])) for i in top_k(s, k, cand)]
         best = matches[0]

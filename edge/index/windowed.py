@@ -84,7 +84,7 @@ EXACT_REFERENCE_ROWS = 64
 #: their defaults.
 WINDOW_DEFAULTS = {"full_every": None, "full_every_s": 0.5, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
                    "reference_rows": 1024, "background": "median", "lost_at": 0.5,
-                   "cells": None, "probes": 32, "groups": None}
+                   "cells": None, "probes": 32, "groups": None, "belief_rows": 32}
 
 
 @dataclass
@@ -128,6 +128,13 @@ class WindowedMatcher(ProjectedMatcher):
         (:class:`edge.index.coarse.LocalProjections`; about one group a building of
         a campus) instead of the index's single projection, and the sampled median
         from the exact chi2 of :data:`EXACT_REFERENCE_ROWS` fixed rows.
+    belief_rows : a full search also scores exactly the rows of the filter's heaviest
+        cells, this many (:meth:`~edge.localize.filter.GridFilter.heaviest_rows`; 0: only
+        the ``rerank`` best by compact score); with coarse cells they are scored as the
+        probed rows are, when the belief has no window.  The filter's update weighs
+        these rows' likelihoods most: a belief that has not yet converged gathers weak
+        evidence on them, which the calibrated compact scores of rows outside the
+        re-ranked ones would blur.
     cache : as :class:`ProjectedMatcher`'s (the projection is the same); the coarse
         cells are kept beside it (``<cache>.cells-<C>.npz``).
     """
@@ -141,12 +148,12 @@ class WindowedMatcher(ProjectedMatcher):
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5,
                  cells: int | None = None, probes: int = 32, groups: int | None = None,
-                 cache=None) -> None:
+                 belief_rows: int = 32, cache=None) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
                          feature=feature, reference_rows=reference_rows, cache=cache)
         self._cells_cache = cache
         self._window_setup(full_every, full_every_s, mass, margin_m, max_share, reference_rows,
-                           background, lost_at, cells, probes, groups)
+                           background, lost_at, cells, probes, groups, belief_rows)
 
     @classmethod
     def from_matcher(cls, matcher: ProjectedMatcher, cache=None, **window) -> WindowedMatcher:
@@ -165,7 +172,8 @@ class WindowedMatcher(ProjectedMatcher):
         return obj
 
     def _window_setup(self, full_every, full_every_s, mass, margin_m, max_share, reference_rows,
-                      background, lost_at, cells=None, probes=32, groups=None) -> None:
+                      background, lost_at, cells=None, probes=32, groups=None,
+                      belief_rows=32) -> None:
         if full_every is not None:
             full_every = _positive("full_every", full_every)
         if full_every_s is not None and (isinstance(full_every_s, bool)
@@ -184,6 +192,12 @@ class WindowedMatcher(ProjectedMatcher):
                               f"{', '.join(BACKGROUNDS)}")
         if isinstance(probes, bool) or not isinstance(probes, int | np.integer) or probes < 1:
             raise ConfigError(f"probes must be a positive integer, got {probes!r}")
+        if isinstance(belief_rows, bool) or not isinstance(belief_rows, int | np.integer) \
+                or belief_rows < 0:
+            raise ConfigError(f"belief_rows must be an integer >= 0 (0: none), got "
+                              f"{belief_rows!r}")
+        self.belief_rows = int(belief_rows)
+        self._belief: np.ndarray | None = None  # the filter's heaviest rows, for a full search
         self.full_every, self.mass, self.margin_m = full_every, float(mass), float(margin_m)
         self.full_every_s = None if full_every_s is None else float(full_every_s)
         self.max_share, self.background = float(max_share), background
@@ -256,6 +270,7 @@ class WindowedMatcher(ProjectedMatcher):
         self._now = self._full_at = 0.0
         self._full_best = None
         self._hint = None
+        self._belief = None
 
     # -- planning ----------------------------------------------------------
     def plan(self, filt) -> np.ndarray | None:
@@ -263,27 +278,37 @@ class WindowedMatcher(ProjectedMatcher):
         with coarse cells the probed cells and, when the belief is converged, its window)."""
         self._since_full += 1
         self._now = float(getattr(filt, "elapsed_s", 0.0))
-        self._hint = None
+        self._hint = self._belief = None
         est = filt.estimate() if filt.frames else None
         lost = est is None or not est.converged
         if not lost and self._full_best is not None:  # the last full search disagreed
             route, pos = self._full_best
             lost = route != est.route or abs(pos - est.position_m) > filt.config.converge_radius_m
         if lost:
-            self._mark_full()
-            return None
+            return self._plan_full(filt)
         periodic = (self.full_every is not None and self._since_full >= self.full_every) or \
             (self.full_every_s is not None and self._now - self._full_at >= self.full_every_s)
         if periodic and self.coarse is None:
-            self._mark_full()
-            return None
+            return self._plan_full(filt)
         rows = filt.window_rows(self.mass, self.margin_m)
         if periodic or rows.size == 0 or rows.size > self.max_share * self.n:
-            self._mark_full()
-            if self.coarse is not None and 0 < rows.size <= self.max_share * self.n:
-                self._hint = rows  # a coarse full search scores the window as well
-            return None
+            window = rows if self.coarse is not None and 0 < rows.size <= self.max_share * self.n \
+                else None
+            return self._plan_full(filt, window)
         return rows
+
+    def _plan_full(self, filt, window: np.ndarray | None = None) -> None:
+        """Plan a full search: the periods start again; the filter's heaviest rows are
+        scored exactly (with coarse cells: the window, if any, else those rows are probed
+        as well)."""
+        self._mark_full()
+        heavy = filt.heaviest_rows(self.belief_rows) if self.belief_rows and filt.frames \
+            else None
+        if self.coarse is None:
+            self._belief = heavy
+        else:
+            self._hint = window if window is not None else heavy
+        return None
 
     def _mark_full(self) -> None:
         """This frame searches in full: the periods start again."""
@@ -374,8 +399,8 @@ class WindowedMatcher(ProjectedMatcher):
         """A full search: every row, or the probed coarse cells (and the filter's window)."""
         self.full_searches += 1
         if self.coarse is None:
-            res = ProjectedMatcher.query(self, q, k=k, route=route, radius_m=radius_m,
-                                         sharpness=sharpness)
+            res = self._answer(a, v, k, route, radius_m, sharpness, self._belief)
+            self._belief = None
             self._full_best = (res.route, res.position_m)
             if np.isfinite(res.reference):
                 spread = res.score - res.reference

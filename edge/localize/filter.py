@@ -487,6 +487,29 @@ class GridFilter:
         at = np.arange(int(lens.sum())) + np.repeat(lo - (np.cumsum(lens) - lens), lens)
         return self._order[at]
 
+    def heaviest_rows(self, n_rows: int) -> np.ndarray:
+        """``(<= n_rows,) int64`` database rows of the belief's heaviest cells, heaviest first.
+
+        The rows whose likelihoods weigh most in the next update: a full search
+        scores them exactly (:class:`edge.index.windowed.WindowedMatcher`'s
+        ``belief_rows``).  Cells are taken by decreasing mass until they hold
+        ``n_rows`` rows (the last cell's rows cut to fit); fewer come back when the
+        cells with mass hold fewer.
+        """
+        n_rows = int(n_rows)
+        if n_rows <= 0:
+            return np.zeros(0, np.int64)
+        cells = self._cell_mass()
+        k = min(self.n_cells, n_rows)
+        top = np.argpartition(-cells, k - 1)[:k] if k < self.n_cells else np.arange(k)
+        top = top[np.argsort(-cells[top], kind="stable")]
+        seg = self._cell_seg[top]
+        seg = seg[seg >= 0]
+        lo, hi = self._seg_starts[seg], self._seg_ends[seg]
+        lens = hi - lo
+        at = np.arange(int(lens.sum())) + np.repeat(lo - (np.cumsum(lens) - lens), lens)
+        return self._order[at[:n_rows]].astype(np.int64)
+
     def update(self, scores: np.ndarray, dt: float | None = None,
                step_hz: float | None = None, rows: np.ndarray | None = None,
                reference: float | None = None, spread: float | None = None) -> FilterEstimate:

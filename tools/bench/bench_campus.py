@@ -313,7 +313,8 @@ def kidnaps(db, matcher, seed: int = 11) -> dict:
     routes = _routes_cache(db)
     names = sorted(routes)
     loc = Localizer(br._Replay([], dim=db.dim), matcher, use_filter=True)
-    matcher.reset()
+    if hasattr(matcher, "reset"):  # a windowed matcher's plan; the exact Matcher has none
+        matcher.reset()
     here = str(db.routes[0])
     codes, truth = _segment(db, here, 100, WARM, rng)
     _push_all(loc, codes, 0)
