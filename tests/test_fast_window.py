@@ -69,7 +69,7 @@ def thumb(i: int) -> np.ndarray:
 def test_windowed_scores_equal_full_scores_on_the_rows_scored(world):
     from edge.index.windowed import WindowedMatcher
 
-    m = WindowedMatcher(world["db"], dims=16, rerank=30)
+    m = WindowedMatcher(world["db"], dims=16, rerank=30, probe_words=0)  # windows: no probe
     rng = np.random.default_rng(1)
     for place in (10, 120):
         q = visit(world, "C1", place, rng)
@@ -118,13 +118,16 @@ def track(world, matcher, places, seed=2, fps=10.0):
 
 
 def full_search_frames(matcher) -> list[bool]:
-    """Spy on ``matcher.query``: the list fills with whether each query searched in full."""
+    """Spy on ``matcher.query``: the list fills with whether each query searched in full
+    (planned so, or a window redone in full)."""
     calls = []
     orig = matcher.query
 
     def spy(q, *a, rows=None, **kw):
-        calls.append(rows is None)
-        return orig(q, *a, rows=rows, **kw)
+        before = matcher.full_searches
+        out = orig(q, *a, rows=rows, **kw)
+        calls.append(matcher.full_searches > before)
+        return out
 
     matcher.query = spy
     return calls

@@ -4,6 +4,8 @@ and the cheaper parts of the projected query keep its answers."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -76,7 +78,8 @@ def test_cells_hold_every_row_once_and_round_trip(campus, tmp_path):
 def test_coarse_full_search_finds_the_full_searchs_best_row(campus):
     from edge.index.windowed import WindowedMatcher
 
-    pm = campus["projected"]
+    pm = copy.copy(campus["projected"])
+    pm.probe = None  # a coarse full search re-ranks by compact score only, so does this one
     wm = WindowedMatcher.from_matcher(pm, cells=24, probes=4)
     rng = np.random.default_rng(1)
     probed, scored = 0, []

@@ -15,7 +15,10 @@ of the index's non-zeros, tens of milliseconds at the paper's 90,000 frames.
    et al. 2011), ``(N, dims) float32``.  A query costs one ``(N, dims) @
    (dims,)`` product;
 2. **exact re-ranking**: the ``rerank`` rows with the best compact scores get
-   their exact chi2 kernel from their sparse histograms (``O(rerank * nnz)``).
+   their exact chi2 kernel from their sparse histograms (``O(rerank * nnz)``),
+   and so do the ``rerank`` best rows by the query's rarest words
+   (:mod:`edge.index.word_probe`, ``probe_words``): the compact ranking alone
+   misses the exact best row for most queries at 90,000 frames.
 
 The ``(N,)`` scores returned by :meth:`ProjectedMatcher.scores` are the
 exact chi2 values on the re-ranked rows and, elsewhere, the compact scores
@@ -31,7 +34,8 @@ comparing ``N`` strings per query.
 Memory: ``N * dims * 4`` bytes for the projections (12 MB for 90,000 rows
 at the default 32 dims) and ``N * 4`` for the rows' inverse norms besides
 the sparse rows, which are used as stored (normalised where they are read:
-the re-ranked rows) and, from the index's rows sidecar
+the re-ranked rows), 8 bytes a posting of the rare words (10 % of the
+non-zeros: about 60 MB at 90,000 HA-4000 frames) and, from the index's rows sidecar
 (:mod:`edge.index.sidecar`), read from its file row by row, so they need not
 be resident at all.  Fit: ``F`` dense ``(rows, K) @ (K, dims)`` products per
 block of rows (``F`` = 3 values a word for the chi2 map; about 7 s of one
@@ -57,6 +61,7 @@ from edge.errors import ConfigError, ModelError
 from edge.index.mapped_rows import inverse_row_norms
 from edge.index.query import Matcher, QueryResult, likelihood_spread_ok, likelihoods, top_k
 from edge.index.store import EncodingSet
+from edge.index.word_probe import PROBE_SHARE, PROBE_WORDS, RareWordProbe
 
 
 def _csr(db: EncodingSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -278,10 +283,18 @@ class ProjectedMatcher(Matcher):
     cache : ``.npz`` file keeping the fitted projection and projected rows
         between runs (module docstring); ``None``: fit every time.
         :attr:`cache_status` says ``"loaded"``, ``"saved"``, ``"unwritable"``
-        or ``"off"``.
+        or ``"off"``.  The rare words' postings are kept beside it
+        (``<cache>.probe-<share>.npz``).
+    probe_words : a query also re-ranks exactly the ``rerank`` best rows by the chi2 terms
+        of its ``probe_words`` rarest-weighted words (:mod:`edge.index.word_probe`;
+        0: only the compact ranking's).
+    probe_share : the words whose postings are kept: the rarest, holding this share of
+        the index's non-zeros (8 bytes a posting).
     """
 
     name = "projected"  # the query's name (edge.index.choose.QUERIES)
+    probe: RareWordProbe | None = None  # the rare words' postings (None: no word probe)
+    probe_words = 0
 
     def _rows_of(self, db: EncodingSet, scoring: str, rerank: int) -> None:
         """:class:`Matcher`'s attributes of ``db``'s rows, without its inverted file: ``db``,
@@ -301,7 +314,8 @@ class ProjectedMatcher(Matcher):
 
     def __init__(self, db: EncodingSet, dims: int = 32, rerank: int = 100,
                  fit_rows: int = 4000, seed: int = 0, feature: str = "chi2",
-                 reference_rows: int = 1024, cache: str | Path | None = None) -> None:
+                 reference_rows: int = 1024, cache: str | Path | None = None,
+                 probe_words: int = PROBE_WORDS, probe_share: float = PROBE_SHARE) -> None:
         name = db.model.get("scoring")
         if feature not in FEATURES:
             raise ConfigError(f"unknown feature map {feature!r}; choose one of {', '.join(FEATURES)}")
@@ -313,6 +327,13 @@ class ProjectedMatcher(Matcher):
         for what, value in (("dims", dims), ("rerank", rerank), ("fit_rows", fit_rows)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ConfigError(f"{what} must be a positive integer, got {value!r}")
+        if isinstance(probe_words, bool) or not isinstance(probe_words, int | np.integer) \
+                or probe_words < 0:
+            raise ConfigError(f"probe_words must be an integer >= 0 (0: no word probe), got "
+                              f"{probe_words!r}")
+        if isinstance(probe_share, bool) or not isinstance(probe_share, int | float) \
+                or not 0 < probe_share <= 1:
+            raise ConfigError(f"probe_share must lie in (0, 1], got {probe_share!r}")
         self._rows_of(db, "chi2", rerank)
         self.fit_rows, self.seed = int(fit_rows), int(seed)
         facts = db.sidecar if db.kind == "sparse" else None  # edge.index.mapped_rows.RowFacts
@@ -343,20 +364,44 @@ class ProjectedMatcher(Matcher):
             key = projection_fingerprint(db, dims=int(dims), fit_rows=int(fit_rows),
                                          seed=int(seed), feature=feature)
         self._cache_key = key  # names these rows and this projection (None: no cache)
-        if cache is not None:
-            loaded = _load_projection(Path(cache), key, self.n)
-            if loaded is not None:
-                self.projection, self._z = loaded
-                self.dims = self.projection.shape[1]
-                self.cache_status = "loaded"
-                return
-        if words is None:
-            indptr, words, values = _csr(db)
-        self.projection, self._z = _fit(indptr, words, values, self._inv, self.dim,
-                                        int(dims), int(fit_rows), int(seed), feature)
-        self.dims = self.projection.shape[1]
-        if cache is not None:
-            self.cache_status = _save_projection(Path(cache), key, self.projection, self._z)
+        loaded = None if cache is None else _load_projection(Path(cache), key, self.n)
+        if loaded is not None:
+            self.projection, self._z = loaded
+            self.dims = self.projection.shape[1]
+            self.cache_status = "loaded"
+        else:
+            if words is None:
+                indptr, words, values = _csr(db)
+            self.projection, self._z = _fit(indptr, words, values, self._inv, self.dim,
+                                            int(dims), int(fit_rows), int(seed), feature)
+            self.dims = self.projection.shape[1]
+            if cache is not None:
+                self.cache_status = _save_projection(Path(cache), key, self.projection, self._z)
+        self.probe_words = int(probe_words)
+        if self.probe_words:
+            self.probe = self._word_probe(float(probe_share), (indptr, words, values))
+
+    def _word_probe(self, share: float, csr) -> RareWordProbe:
+        """The rare words' postings, loaded from beside the cache or built (and kept there;
+        a file that cannot be written costs a warning)."""
+        key = None if self._cache_key is None else \
+            hashlib.sha256(f"{self._cache_key}/probe/{share!r}".encode()).hexdigest()
+        path = None if key is None else \
+            self._cache_path.with_name(f"{self._cache_path.name}.probe-{share:g}.npz")
+        got = RareWordProbe.load(path, key, self.n) if path is not None else None
+        if got is None:
+            indptr, words, values = csr
+            if words is None:
+                indptr, words, values = _csr(self.db)
+            got = RareWordProbe.build(indptr, words, values, self._inv, self.dim, share, key)
+            if path is not None:
+                try:
+                    got.save(path)
+                except OSError as exc:
+                    print(f"edge: warning: cannot keep the rare words' postings in {path} "
+                          f"({exc.strerror}); they will be built again at the next start",
+                          file=sys.stderr)
+        return got
 
     # -- scores ------------------------------------------------------------
     def prepare(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -449,8 +494,27 @@ class ProjectedMatcher(Matcher):
         return scoring.l2_normalise(q)
 
     def candidates(self, q: np.ndarray, mask: np.ndarray | None = None):
-        """``(rows, compact)``: the ``rerank`` best rows by compact score, and all compact scores."""
-        return self._candidates(self.prepare(q)[1], mask)
+        """``(rows, compact)``: the rows a query re-ranks exactly (the ``rerank`` best by
+        compact score, then the word probe's not among them) and all compact scores."""
+        a, v = self.prepare(q)
+        top, c = self._candidates(v, mask)
+        more = self._probed(a, top, mask)
+        return (top if more is None else np.concatenate([top, more])), c
+
+    def _probed(self, a: np.ndarray, top: np.ndarray, mask: np.ndarray | None,
+                also: np.ndarray | None = None) -> np.ndarray | None:
+        """``(M,) int64`` rows to score exactly besides the candidates ``top``: the word
+        probe's best rows and ``also``, those not in ``top`` (inside ``mask``), sorted;
+        ``None`` when there are none."""
+        parts = [] if also is None or not len(also) else [np.asarray(also, np.int64)]
+        if self.probe is not None:
+            parts.append(self.probe.top(a, self.rerank, self.probe_words))
+        if not parts:
+            return None
+        more = np.setdiff1d(np.concatenate(parts), top)
+        if mask is not None:
+            more = more[mask[more]]
+        return more
 
     def _candidates(self, v: np.ndarray, mask: np.ndarray | None):
         c = self._z @ v
@@ -473,28 +537,27 @@ class ProjectedMatcher(Matcher):
         """``(scores (N,) float64, rows scored exactly, compact (N,) float32, (slope, intercept,
         lowest exact score of the candidates))`` of the prepared query (:meth:`prepare`).
 
-        ``exact_rows``: rows scored exactly besides the ``rerank`` candidates (those inside
-        ``mask``), for example the temporal filter's heaviest rows, whose likelihoods weigh
-        most in its update; the calibration line stays the candidates'.  The rows scored
-        exactly are the candidates, then those of ``exact_rows`` that are not candidates."""
+        ``exact_rows``: rows scored exactly besides the ``rerank`` candidates and the word
+        probe's rows (those inside ``mask``), for example the temporal filter's heaviest
+        rows, whose likelihoods weigh most in its update; the calibration line stays the
+        candidates'.  The rows scored exactly are the candidates, then the others, sorted;
+        every other row scores at most the lowest of them."""
         top, c = self._candidates(v, mask)
+        n_top = top.size
+        more = self._probed(a, top, mask, exact_rows)
+        if more is not None and more.size:
+            top = np.concatenate([top, more])
         exact = self._exact(a, top)
-        slope, icpt = calibration_line(c[top], exact)
+        slope, icpt = calibration_line(c[top[:n_top]], exact[:n_top])
         slope = max(float(slope), 0.0)
         low = exact.min() if exact.size else -np.inf
         s = np.multiply(c, slope, dtype=np.float64)
         s += icpt
         if mask is not None:
             s[~mask] = -np.inf
-        # never rank a non-candidate above a re-ranked row it was below
+        # never rank a row not scored exactly above one that was
         np.minimum(s, low, out=s)
         s[top] = exact
-        if exact_rows is not None and len(exact_rows):
-            more = np.setdiff1d(np.asarray(exact_rows, np.int64), top)
-            if mask is not None:
-                more = more[mask[more]]
-            s[more] = self._exact(a, more)
-            top = np.concatenate([top, more])
         return s, top, c, (slope, icpt, low)
 
     def recall_at(self, queries: np.ndarray, exact: Matcher | None = None) -> float:

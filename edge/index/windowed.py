@@ -43,8 +43,12 @@ matcher has one and the filter is on::
 
 Scores of the rows scored are exactly those of
 :meth:`ProjectedMatcher.scores` whenever the window holds the full search's
-re-ranked candidates (the same rows re-ranked, the same calibration line);
-unscored rows are ``-inf`` in :attr:`WindowedResult.scores`.
+re-ranked candidates and the matcher has no word probe (``probe_words=0``:
+the same rows re-ranked, the same calibration line; a window is not probed
+by words, its own rows are few); unscored rows are ``-inf`` in
+:attr:`WindowedResult.scores`.  A full search re-ranks the word probe's rows
+as :class:`ProjectedMatcher` does (not a coarse one: its rows are the probed
+cells').
 
 **Coarse full searches** (``cells=C``, for indexes of hundreds of thousands of
 rows and more): a full search then scores the rows of the ``probes`` coarse
@@ -75,6 +79,7 @@ from edge.index.coarse import CoarseCells, LocalProjections
 from edge.index.fast import ProjectedMatcher, calibration_line, top_rows
 from edge.index.query import QueryResult, confidence, likelihoods, top_k
 from edge.index.store import EncodingSet
+from edge.index.word_probe import PROBE_SHARE, PROBE_WORDS
 
 BACKGROUNDS = ("median", "floor")
 #: Rows (spread over the index) whose exact chi2 median is the reference score of a
@@ -137,6 +142,8 @@ class WindowedMatcher(ProjectedMatcher):
         re-ranked ones would blur.
     cache : as :class:`ProjectedMatcher`'s (the projection is the same); the coarse
         cells are kept beside it (``<cache>.cells-<C>.npz``).
+    probe_words, probe_share : as :class:`ProjectedMatcher`'s (the word probe of full
+        searches; none with ``cells``).
     """
 
     name = "windowed"  # the query's name (edge.index.choose.QUERIES)
@@ -148,9 +155,13 @@ class WindowedMatcher(ProjectedMatcher):
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5,
                  cells: int | None = None, probes: int = 32, groups: int | None = None,
-                 belief_rows: int = 32, cache=None) -> None:
+                 belief_rows: int = 32, cache=None, probe_words: int = PROBE_WORDS,
+                 probe_share: float = PROBE_SHARE) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
-                         feature=feature, reference_rows=reference_rows, cache=cache)
+                         feature=feature, reference_rows=reference_rows, cache=cache,
+                         # coarse full searches re-rank their probed cells' rows only
+                         probe_words=probe_words if cells is None else 0,
+                         probe_share=probe_share)
         self._cells_cache = cache
         self._window_setup(full_every, full_every_s, mass, margin_m, max_share, reference_rows,
                            background, lost_at, cells, probes, groups, belief_rows)

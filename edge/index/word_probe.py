@@ -1,0 +1,132 @@
+"""Candidates of a full search by the query's rarest words: a small inverted file.
+
+The projected query (:class:`edge.index.fast.ProjectedMatcher`) ranks every
+row by a 32-dimensional approximation of the chi2 kernel and re-ranks the
+best 100 exactly.  At 90,000 frames that ranking holds the exact best row for
+about a quarter of fresh queries, and for none on a route whose places differ
+only in words the projection does not keep.  A lost wearer's full search then
+cannot find the place again, however long the filter waits.
+
+:class:`RareWordProbe` keeps the postings (rows and L2-normalised values) of
+the index's rarest words only, those that together hold ``share`` of its
+non-zeros (10 %: about 1,000 of 4,000 words, 8 bytes a posting).  A query
+takes its ``words`` non-zero words with the highest ``a * log(N / df)`` (its
+normalised value times the word's inverse document frequency) among them,
+sums the chi2 terms ``a b / (a + b)`` of their postings, and hands its ``rows``
+best rows to the exact re-ranking.  Measured on the 90,000-frame synthetic
+index of ``tools/bench/bench_realtime.py`` (72 fresh queries over six routes):
+the exact best row was among the 100 rows so found for 96 % of the queries
+(the projection's 100: 42 %, none on route C5) in about 0.5 ms.
+
+This is the inverted file of :class:`edge.index.Matcher` cut to rare words and
+few of them per query: tf-idf candidate generation (Sivic and Zisserman 2003,
+"Video Google") in front of exact chi2 scoring.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import ConfigError
+
+#: Share of the index's non-zeros the kept (rarest) words hold.
+PROBE_SHARE = 0.1
+#: The query's words whose postings are read.
+PROBE_WORDS = 16
+FORMAT = "rare-word-probe/1"
+
+
+class RareWordProbe:
+    """Postings of the rarest words of an index of ``n`` rows (module docstring).
+
+    ``ptr (K+1,) int64`` (empty lists for words not kept), ``rows (P,) uint32``,
+    ``vals (P,) float32`` (each row's value over its L2 norm), ``idf (K,) float32``
+    (``log(n / df)``, 0 for words not kept), ``key``: what the postings were made from.
+    """
+
+    def __init__(self, ptr: np.ndarray, rows: np.ndarray, vals: np.ndarray,
+                 idf: np.ndarray, n: int, key: str | None = None) -> None:
+        self.ptr, self.rows, self.vals = ptr, rows, vals
+        self.idf, self.n, self.key = idf, int(n), key
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held: postings, pointers and weights."""
+        return int(self.ptr.nbytes + self.rows.nbytes + self.vals.nbytes + self.idf.nbytes)
+
+    @classmethod
+    def build(cls, indptr: np.ndarray, words: np.ndarray, values: np.ndarray,
+              inv: np.ndarray, dim: int, share: float = PROBE_SHARE,
+              key: str | None = None, block: int = 8192) -> RareWordProbe:
+        """The postings of the CSR rows ``(indptr (N+1,), words, values)`` (``inv (N,)``:
+        each row's inverse L2 norm) for the rarest of the ``dim`` words holding at most
+        ``share`` of the non-zeros; read a ``block`` of rows at a time."""
+        if not 0 < share <= 1:
+            raise ConfigError(f"probe share must lie in (0, 1], got {share!r}")
+        n = indptr.size - 1
+        df = np.bincount(np.asarray(words), minlength=dim)[:dim]
+        order = np.argsort(df, kind="stable")
+        kept = np.zeros(dim, bool)
+        kept[order[np.cumsum(df[order]) <= share * max(1, int(df.sum()))]] = True
+        parts_w, parts_r, parts_v = [], [], []
+        for r0 in range(0, n, block):
+            r1 = min(n, r0 + block)
+            lo, hi = int(indptr[r0]), int(indptr[r1])
+            w = np.asarray(words[lo:hi])
+            sel = kept[w]
+            rows = np.repeat(np.arange(r0, r1, dtype=np.uint32), np.diff(indptr[r0:r1 + 1]))[sel]
+            parts_w.append(w[sel].astype(np.uint16 if dim <= 1 << 16 else np.int64))
+            parts_r.append(rows)
+            parts_v.append((np.asarray(values[lo:hi])[sel] * inv[rows]).astype(np.float32))
+        w = np.concatenate(parts_w) if parts_w else np.zeros(0, np.uint16)
+        by_word = np.argsort(w, kind="stable")  # rows stay ascending within each word
+        ptr = np.r_[0, np.cumsum(np.bincount(w, minlength=dim))].astype(np.int64)
+        idf = np.where(kept & (df > 0), np.log(n / np.maximum(df, 1)), 0.0).astype(np.float32)
+        rows = np.concatenate(parts_r)[by_word] if parts_r else np.zeros(0, np.uint32)
+        vals = np.concatenate(parts_v)[by_word] if parts_v else np.zeros(0, np.float32)
+        return cls(ptr, rows, vals, idf, n, key)
+
+    def top(self, a: np.ndarray, rows: int, words: int = PROBE_WORDS) -> np.ndarray:
+        """``(<= rows,) int64`` the best rows by the chi2 terms of the L2-normalised query
+        ``a (K,) float32``'s ``words`` rarest-weighted kept words (none: empty)."""
+        nz = np.flatnonzero(self.idf[:a.size] * a[:self.idf.size] > 0)
+        if not nz.size:
+            return np.zeros(0, np.int64)
+        pick = nz[np.argsort(-(a[nz] * self.idf[nz]), kind="stable")[:words]]
+        lo, hi = self.ptr[pick], self.ptr[pick + 1]
+        spans = list(zip(lo.tolist(), hi.tolist(), strict=True))
+        r = np.concatenate([self.rows[s:e] for s, e in spans])
+        b = np.concatenate([self.vals[s:e] for s, e in spans])
+        aw = np.repeat(a[pick], hi - lo)
+        terms = aw * b
+        terms /= aw + b
+        part = np.bincount(r, weights=terms, minlength=self.n)
+        k = min(int(rows), int(np.count_nonzero(part)))
+        if k <= 0:
+            return np.zeros(0, np.int64)
+        return np.argpartition(-part, k - 1)[:k].astype(np.int64)
+
+    # -- keeping ------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write the postings to ``path`` (``.npz``) atomically, with their key."""
+        from edge.index.coarse import _save
+
+        _save(path, f"{FORMAT} {self.key or ''}", n=np.array(self.n), ptr=self.ptr,
+              rows=self.rows, vals=self.vals, idf=self.idf)
+
+    @classmethod
+    def load(cls, path: str | Path | None, key: str, n: int) -> RareWordProbe | None:
+        """The postings kept in ``path`` under ``key`` for ``n`` rows; ``None`` when the
+        file is missing, damaged, another key's or another size's (build them again)."""
+        from edge.index.coarse import _load
+
+        f = None if path is None else _load(path, f"{FORMAT} {key}",
+                                            ("n", "ptr", "rows", "vals", "idf"))
+        if f is None or int(f["n"]) != n:
+            return None
+        got = cls(f["ptr"], f["rows"], f["vals"], f["idf"], n, key)
+        ok = got.ptr.ndim == 1 and int(got.ptr[-1]) == got.rows.size == got.vals.size \
+            and got.idf.size == got.ptr.size - 1 and (not got.rows.size or int(got.rows.max()) < n)
+        return got if ok else None
