@@ -205,3 +205,25 @@ def test_fast_confidence_and_near_rows_are_the_exhaustive_ones(campus):
         ok = np.isfinite(s)
         lik[ok] = likelihoods(s[ok], 8.0, res.reference)
         assert res.confidence == pytest.approx(confidence(lik, near), rel=1e-5)
+
+
+def test_a_coarse_full_search_re_ranks_the_word_probes_rows(campus):
+    from edge.index.windowed import WindowedMatcher
+
+    pm = campus["projected"]
+    assert pm.probe is not None
+    wm = WindowedMatcher.from_matcher(pm, cells=24, probes=2)
+    rng = np.random.default_rng(3)
+    q = visit(campus, "C2", 40, rng)
+    a, _ = wm.prepare(q)
+    found = wm.probe.top(a, wm.rerank, wm.probe_words)
+    res = wm.query(q)
+    assert set(found.tolist()) <= set(res.rows.tolist())  # added to the probed cells' rows
+    np.testing.assert_allclose(res.scores[found], wm.exact_scores(q, found), rtol=1e-6)
+    assert res.rows.size == np.unique(res.rows).size
+    assert not wm._mark.any()  # the marks are cleared for the next search
+    wm.reset()
+    on_c3 = wm.query(q, route="C3")
+    assert set(wm.db.routes[on_c3.rows]) == {"C3"}
+    mine = found[wm.db.routes[found] == "C3"]
+    np.testing.assert_allclose(on_c3.scores[mine], wm.exact_scores(q, mine), rtol=1e-6)

@@ -41,6 +41,10 @@ def test_the_rarest_words_are_kept_with_normalised_values():
         np.testing.assert_allclose(probe.vals[lo:hi], (dense[:, w] * inv)[dense[:, w] > 0],
                                    rtol=1e-6)
     assert np.all(probe.idf[np.setdiff1d(np.arange(K), kept)] == 0)
+    whole = RareWordProbe.build(indptr, words, values, inv, K, share=0.2, block=10 ** 6)
+    np.testing.assert_array_equal(whole.ptr, probe.ptr)  # blocks change nothing
+    np.testing.assert_array_equal(whole.rows, probe.rows)
+    np.testing.assert_array_equal(whole.vals, probe.vals)
     with pytest.raises(ConfigError, match="share"):
         RareWordProbe.build(indptr, words, values, inv, K, share=0.0)
 

@@ -391,9 +391,13 @@ class ProjectedMatcher(Matcher):
         got = RareWordProbe.load(path, key, self.n) if path is not None else None
         if got is None:
             indptr, words, values = csr
-            if words is None:
-                indptr, words, values = _csr(self.db)
-            got = RareWordProbe.build(indptr, words, values, self._inv, self.dim, share, key)
+            if words is not None:
+                got = RareWordProbe.build(indptr, words, values, self._inv, self.dim, share,
+                                          key)
+            else:  # rows of the index's sidecar: read a block at a time, never all at once
+                got = RareWordProbe.from_blocks(
+                    lambda r0, r1: self._read_rows(np.arange(r0, r1, dtype=np.int64)),
+                    self.n, self._inv, self.dim, share, key)
             if path is not None:
                 try:
                     got.save(path)

@@ -143,7 +143,8 @@ class WindowedMatcher(ProjectedMatcher):
     cache : as :class:`ProjectedMatcher`'s (the projection is the same); the coarse
         cells are kept beside it (``<cache>.cells-<C>.npz``).
     probe_words, probe_share : as :class:`ProjectedMatcher`'s (the word probe of full
-        searches; none with ``cells``).
+        searches; a coarse full search adds the probe's rows to its probed cells' and
+        re-ranks them exactly).
     """
 
     name = "windowed"  # the query's name (edge.index.choose.QUERIES)
@@ -159,9 +160,7 @@ class WindowedMatcher(ProjectedMatcher):
                  probe_share: float = PROBE_SHARE) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
                          feature=feature, reference_rows=reference_rows, cache=cache,
-                         # coarse full searches re-rank their probed cells' rows only
-                         probe_words=probe_words if cells is None else 0,
-                         probe_share=probe_share)
+                         probe_words=probe_words, probe_share=probe_share)
         self._cells_cache = cache
         self._window_setup(full_every, full_every_s, mass, margin_m, max_share, reference_rows,
                            background, lost_at, cells, probes, groups, belief_rows)
@@ -332,13 +331,18 @@ class WindowedMatcher(ProjectedMatcher):
         a, v = self.prepare(q)
         return self._window(a, v, np.asarray(rows, np.int64))
 
-    def _window(self, a: np.ndarray, v: np.ndarray, rows: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, float]:
+    def _window(self, a: np.ndarray, v: np.ndarray, rows: np.ndarray,
+                exact_at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """Scores of ``rows``: compact, the ``rerank`` best by them and the positions
+        ``exact_at`` (in ``rows``) exact; the positions scored exactly; the reference."""
         local = self.local
         c = self._z[rows] @ v if local is None else local.compact(self.feature_vector(a), rows)
         top = top_rows(c, min(self.rerank, rows.size))
+        n_top = top.size
+        if exact_at is not None and exact_at.size:
+            top = np.concatenate([top, np.setdiff1d(exact_at, top)])
         exact = self._exact(a, rows[top])
-        slope, icpt = calibration_line(c[top], exact)
+        slope, icpt = calibration_line(c[top[:n_top]], exact[:n_top])
         slope = max(slope, 0.0)
         low = exact.min() if exact.size else -np.inf
         s = np.multiply(c, slope, dtype=np.float64)
@@ -420,18 +424,42 @@ class WindowedMatcher(ProjectedMatcher):
                                   res.matches, res.scores, reference=res.reference)
         rows = self.coarse.probe(v, self.probes, extra=self._hint)
         self._hint = None
+        rows, exact_at = self._with_word_probe(a, rows)
         if route is not None:
             self._check_route(route)
-            rows = rows[self._route_code[rows] == self.route_names.index(route)]
+            keep = self._route_code[rows] == self.route_names.index(route)
+            if exact_at is not None:  # their positions among the rows kept
+                exact_at = (np.cumsum(keep) - 1)[exact_at[keep[exact_at]]]
+            rows = rows[keep]
             if rows.size == 0:
-                rows = np.flatnonzero(self._route_code == self.route_names.index(route))
-        s, cand, ref = self._window(a, v, rows)
+                rows, exact_at = np.flatnonzero(self._route_code
+                                                == self.route_names.index(route)), None
+        s, cand, ref = self._window(a, v, rows, exact_at)
         best = float(s.max())
         spread = best - ref
         self._spread = spread if np.isfinite(spread) and spread > 0 else None
         res = self._result(rows, s, cand, ref, self._spread, k, radius_m, sharpness)
         self._full_best = (res.route, res.position_m)
         return res
+
+
+    def _with_word_probe(self, a: np.ndarray, rows: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray | None]:
+        """``rows`` and the word probe's best rows not among them; the positions of all the
+        probe's rows in the result (``None``: no word probe)."""
+        if self.probe is None:
+            return rows, None
+        found = self.probe.top(a, self.rerank, self.probe_words)
+        mark = self.__dict__.get("_mark")
+        if mark is None:
+            mark = self._mark = np.zeros(self.n, bool)
+        mark[found] = True
+        inside = np.flatnonzero(mark[rows])
+        mark[rows[inside]] = False
+        outside = found[mark[found]]
+        mark[found] = False  # the buffer is all False again
+        at = np.concatenate([inside, rows.size + np.arange(outside.size)])
+        return np.concatenate([rows, outside]), at
 
 
 def _positive(name: str, value) -> int:

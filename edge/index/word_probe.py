@@ -62,30 +62,56 @@ class RareWordProbe:
               key: str | None = None, block: int = 8192) -> RareWordProbe:
         """The postings of the CSR rows ``(indptr (N+1,), words, values)`` (``inv (N,)``:
         each row's inverse L2 norm) for the rarest of the ``dim`` words holding at most
-        ``share`` of the non-zeros; read a ``block`` of rows at a time."""
-        if not 0 < share <= 1:
+        ``share`` of the non-zeros (:meth:`from_blocks` over slices of them)."""
+        indptr = np.asarray(indptr, np.int64)
+
+        def read(r0: int, r1: int):
+            lo, hi = int(indptr[r0]), int(indptr[r1])
+            return np.diff(indptr[r0:r1 + 1]), words[lo:hi], values[lo:hi]
+
+        return cls.from_blocks(read, indptr.size - 1, inv, dim, share, key, block)
+
+    @classmethod
+    def from_blocks(cls, read, n: int, inv: np.ndarray, dim: int,
+                    share: float = PROBE_SHARE, key: str | None = None,
+                    block: int = 8192) -> RareWordProbe:
+        """The postings of ``n`` rows read ``block`` at a time by ``read(r0, r1) -> (lengths
+        (r1 - r0,), words, values)`` (for example from an index's rows sidecar), twice: once
+        to count each word's rows, once to fill its postings in place (a counting sort,
+        rows ascending within a word), so only the kept postings and one block are held."""
+        if isinstance(share, bool) or not isinstance(share, int | float) or not 0 < share <= 1:
             raise ConfigError(f"probe share must lie in (0, 1], got {share!r}")
-        n = indptr.size - 1
-        df = np.bincount(np.asarray(words), minlength=dim)[:dim]
+        df = np.zeros(dim, np.int64)
+        for r0 in range(0, n, block):
+            _, w, _ = read(r0, min(n, r0 + block))
+            df += np.bincount(np.asarray(w, np.int64), minlength=dim)[:dim]
         order = np.argsort(df, kind="stable")
         kept = np.zeros(dim, bool)
         kept[order[np.cumsum(df[order]) <= share * max(1, int(df.sum()))]] = True
-        parts_w, parts_r, parts_v = [], [], []
+        counts = np.where(kept, df, 0)
+        ptr = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        rows = np.empty(int(ptr[-1]), np.uint32)
+        vals = np.empty(int(ptr[-1]), np.float32)
+        fill = ptr[:-1].copy()
         for r0 in range(0, n, block):
             r1 = min(n, r0 + block)
-            lo, hi = int(indptr[r0]), int(indptr[r1])
-            w = np.asarray(words[lo:hi])
+            lens, w, v = read(r0, r1)
+            w = np.asarray(w, np.int64)
             sel = kept[w]
-            rows = np.repeat(np.arange(r0, r1, dtype=np.uint32), np.diff(indptr[r0:r1 + 1]))[sel]
-            parts_w.append(w[sel].astype(np.uint16 if dim <= 1 << 16 else np.int64))
-            parts_r.append(rows)
-            parts_v.append((np.asarray(values[lo:hi])[sel] * inv[rows]).astype(np.float32))
-        w = np.concatenate(parts_w) if parts_w else np.zeros(0, np.uint16)
-        by_word = np.argsort(w, kind="stable")  # rows stay ascending within each word
-        ptr = np.r_[0, np.cumsum(np.bincount(w, minlength=dim))].astype(np.int64)
+            if not sel.any():
+                continue
+            r = np.repeat(np.arange(r0, r1, dtype=np.int64), lens)[sel]
+            w = w[sel]
+            v = np.asarray(v, np.float32)[sel] * inv[r]
+            by_word = np.argsort(w, kind="stable")
+            ws = w[by_word]
+            start = np.flatnonzero(np.r_[True, ws[1:] != ws[:-1]])
+            size = np.diff(np.r_[start, ws.size])
+            dest = fill[ws] + (np.arange(ws.size) - np.repeat(start, size))
+            rows[dest] = r[by_word]
+            vals[dest] = v[by_word]
+            fill[ws[start]] += size
         idf = np.where(kept & (df > 0), np.log(n / np.maximum(df, 1)), 0.0).astype(np.float32)
-        rows = np.concatenate(parts_r)[by_word] if parts_r else np.zeros(0, np.uint32)
-        vals = np.concatenate(parts_v)[by_word] if parts_v else np.zeros(0, np.float32)
         return cls(ptr, rows, vals, idf, n, key)
 
     def top(self, a: np.ndarray, rows: int, words: int = PROBE_WORDS) -> np.ndarray:

@@ -386,10 +386,7 @@ def worker(case: str, work: Path) -> dict:
                 "probes": None, "groups": None, "setup_cpu_s": time.process_time() - t0,
                 "kidnap": kidnaps(db, m), "memory_mb": _memory_mb()}
     t0 = time.process_time()
-    # a million rows' rare-word postings are not built here (the 6.4 GB of its rows read whole): the
-    # full searches over every row re-rank by compact score only, as coarse ones do
-    coarse = ({"probe_words": 0} if which == "campus" else {}) if cells is None else \
-        {"cells": cells, "probes": probes, "groups": groups}
+    coarse = {} if cells is None else {"cells": cells, "probes": probes, "groups": groups}
     m = WindowedMatcher(db, cache=work / f"{which}.projection.npz", **coarse)
     setup = time.process_time() - t0
     import edge.index.fast
