@@ -261,3 +261,26 @@ def test_projected_query_scores_rows_asked_for_exactly(world):
     assert res.matches[0].row == m.query(q).matches[0].row
     on_c2 = m.query(q, route="C2", exact_rows=extra)
     assert np.all(np.isneginf(on_c2.scores[extra[db.routes[extra] == "C1"]]))
+
+
+def test_periodic_full_searches_skip_the_word_probe_and_lost_ones_read_it(world):
+    from edge.index.windowed import WindowedMatcher
+
+    m = WindowedMatcher(world["db"], dims=16, rerank=30, full_every=8, full_every_s=None)
+    assert m.probe is not None
+    reads = []
+    orig = m.probe.top
+
+    def spy(*a, **kw):
+        reads.append(m.full_searches)
+        return orig(*a, **kw)
+
+    m.probe.top = spy
+    places = walk("C1", 10, 60) + walk("C2", 100, 60)  # frame 60: carried to C2, 10 m
+    out = track(world, m, places)
+    assert 0 < len(reads) < m.full_searches  # not every full search read the probe
+    before_jump = sum(1 for f in reads if f <= 5)  # the first frames, not yet converged
+    assert before_jump >= 1
+    assert any(f > 8 for f in reads)  # read again after the jump
+    right = np.array([e.route == "C2" for e in out[60:]])
+    assert right[30:].all()

@@ -506,12 +506,12 @@ class ProjectedMatcher(Matcher):
         return (top if more is None else np.concatenate([top, more])), c
 
     def _probed(self, a: np.ndarray, top: np.ndarray, mask: np.ndarray | None,
-                also: np.ndarray | None = None) -> np.ndarray | None:
+                also: np.ndarray | None = None, probe: bool = True) -> np.ndarray | None:
         """``(M,) int64`` rows to score exactly besides the candidates ``top``: the word
         probe's best rows and ``also``, those not in ``top`` (inside ``mask``), sorted;
         ``None`` when there are none."""
         parts = [] if also is None or not len(also) else [np.asarray(also, np.int64)]
-        if self.probe is not None:
+        if self.probe is not None and probe:
             parts.append(self.probe.top(a, self.rerank, self.probe_words))
         if not parts:
             return None
@@ -537,7 +537,7 @@ class ProjectedMatcher(Matcher):
         return self._scored(*self.prepare(q), mask)[:2]
 
     def _scored(self, a: np.ndarray, v: np.ndarray, mask: np.ndarray | None,
-                exact_rows: np.ndarray | None = None):
+                exact_rows: np.ndarray | None = None, probe: bool = True):
         """``(scores (N,) float64, rows scored exactly, compact (N,) float32, (slope, intercept,
         lowest exact score of the candidates))`` of the prepared query (:meth:`prepare`).
 
@@ -545,10 +545,11 @@ class ProjectedMatcher(Matcher):
         probe's rows (those inside ``mask``), for example the temporal filter's heaviest
         rows, whose likelihoods weigh most in its update; the calibration line stays the
         candidates'.  The rows scored exactly are the candidates, then the others, sorted;
-        every other row scores at most the lowest of them."""
+        every other row scores at most the lowest of them.  ``probe=False``: without the
+        word probe's rows."""
         top, c = self._candidates(v, mask)
         n_top = top.size
-        more = self._probed(a, top, mask, exact_rows)
+        more = self._probed(a, top, mask, exact_rows, probe)
         if more is not None and more.size:
             top = np.concatenate([top, more])
         exact = self._exact(a, top)
@@ -587,13 +588,13 @@ class ProjectedMatcher(Matcher):
 
     def _answer(self, a: np.ndarray, v: np.ndarray, k: int, route: str | None,
                 radius_m: float, sharpness: float,
-                exact_rows: np.ndarray | None = None) -> QueryResult:
+                exact_rows: np.ndarray | None = None, probe: bool = True) -> QueryResult:
         """:meth:`query` of the prepared query ``(a, v)`` (:meth:`prepare`)."""
         mask = None
         if route is not None:
             self._check_route(route)
             mask = self._route_code == self.route_names.index(route)
-        s, cand, c, line = self._scored(a, v, mask, exact_rows)
+        s, cand, c, line = self._scored(a, v, mask, exact_rows, probe)
         # every row outside the candidates scores at most the lowest candidate
         matches = [self._match(int(i), float(s[i])) for i in top_k(s, k, cand)]
         best = matches[0]

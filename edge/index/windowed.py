@@ -144,7 +144,9 @@ class WindowedMatcher(ProjectedMatcher):
         cells are kept beside it (``<cache>.cells-<C>.npz``).
     probe_words, probe_share : as :class:`ProjectedMatcher`'s (the word probe of full
         searches; a coarse full search adds the probe's rows to its probed cells' and
-        re-ranks them exactly).
+        re-ranks them exactly).  The periodic full searches of a wearer being tracked do
+        without it: they check for a jump, and a jump drops the next window's margin
+        below ``lost_at``, whose full search, and every full search while lost, reads it.
     """
 
     name = "windowed"  # the query's name (edge.index.choose.QUERIES)
@@ -208,6 +210,7 @@ class WindowedMatcher(ProjectedMatcher):
                               f"{belief_rows!r}")
         self.belief_rows = int(belief_rows)
         self._belief: np.ndarray | None = None  # the filter's heaviest rows, for a full search
+        self._probing = True  # the next full search reads the word probe (not a periodic one)
         self.full_every, self.mass, self.margin_m = full_every, float(mass), float(margin_m)
         self.full_every_s = None if full_every_s is None else float(full_every_s)
         self.max_share, self.background = float(max_share), background
@@ -281,6 +284,7 @@ class WindowedMatcher(ProjectedMatcher):
         self._full_best = None
         self._hint = None
         self._belief = None
+        self._probing = True
 
     # -- planning ----------------------------------------------------------
     def plan(self, filt) -> np.ndarray | None:
@@ -289,6 +293,7 @@ class WindowedMatcher(ProjectedMatcher):
         self._since_full += 1
         self._now = float(getattr(filt, "elapsed_s", 0.0))
         self._hint = self._belief = None
+        self._probing = True
         est = filt.estimate() if filt.frames else None
         lost = est is None or not est.converged
         if not lost and self._full_best is not None:  # the last full search disagreed
@@ -298,6 +303,9 @@ class WindowedMatcher(ProjectedMatcher):
             return self._plan_full(filt)
         periodic = (self.full_every is not None and self._since_full >= self.full_every) or \
             (self.full_every_s is not None and self._now - self._full_at >= self.full_every_s)
+        # a periodic full search of a wearer being tracked checks for a jump; a jump drops
+        # the next window's margin and the search redone then reads the word probe
+        self._probing = not periodic
         if periodic and self.coarse is None:
             return self._plan_full(filt)
         rows = filt.window_rows(self.mass, self.margin_m)
@@ -388,6 +396,7 @@ class WindowedMatcher(ProjectedMatcher):
             # the window's best is far worse than the best of the last full search: lost
             self._mark_full()
             self._hint = None
+            self._probing = True
             return self._full(q, a, v, k, route, radius_m, sharpness)
         self.window_searches += 1
         self._full_best = None
@@ -414,8 +423,9 @@ class WindowedMatcher(ProjectedMatcher):
         """A full search: every row, or the probed coarse cells (and the filter's window)."""
         self.full_searches += 1
         if self.coarse is None:
-            res = self._answer(a, v, k, route, radius_m, sharpness, self._belief)
-            self._belief = None
+            res = self._answer(a, v, k, route, radius_m, sharpness, self._belief,
+                               probe=self._probing)
+            self._belief, self._probing = None, True
             self._full_best = (res.route, res.position_m)
             if np.isfinite(res.reference):
                 spread = res.score - res.reference
@@ -424,7 +434,8 @@ class WindowedMatcher(ProjectedMatcher):
                                   res.matches, res.scores, reference=res.reference)
         rows = self.coarse.probe(v, self.probes, extra=self._hint)
         self._hint = None
-        rows, exact_at = self._with_word_probe(a, rows)
+        rows, exact_at = self._with_word_probe(a, rows) if self._probing else (rows, None)
+        self._probing = True
         if route is not None:
             self._check_route(route)
             keep = self._route_code[rows] == self.route_names.index(route)

@@ -117,6 +117,8 @@ class RareWordProbe:
     def top(self, a: np.ndarray, rows: int, words: int = PROBE_WORDS) -> np.ndarray:
         """``(<= rows,) int64`` the best rows by the chi2 terms of the L2-normalised query
         ``a (K,) float32``'s ``words`` rarest-weighted kept words (none: empty)."""
+        from edge.index.fast import top_rows  # (edge.index.fast imports this module)
+
         nz = np.flatnonzero(self.idf[:a.size] * a[:self.idf.size] > 0)
         if not nz.size:
             return np.zeros(0, np.int64)
@@ -132,7 +134,7 @@ class RareWordProbe:
         k = min(int(rows), int(np.count_nonzero(part)))
         if k <= 0:
             return np.zeros(0, np.int64)
-        return np.argpartition(-part, k - 1)[:k].astype(np.int64)
+        return top_rows(part, k).astype(np.int64)
 
     # -- keeping ------------------------------------------------------------
     def save(self, path: str | Path) -> None:

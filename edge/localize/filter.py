@@ -273,8 +273,9 @@ class GridFilter:
 
     def predict(self, dt: float, step_hz: float | None = None) -> None:
         """Move the belief forward by ``dt`` seconds of walking (and weigh by a cadence)."""
-        out = self.transition(self.belief, dt, step_hz, total=1.0)
-        self.belief = out / out.sum()
+        out = self.transition(self.belief, dt, step_hz, total=1.0)  # a new array
+        out *= 1.0 / out.sum()
+        self.belief = out
 
     def transition(self, b: np.ndarray, dt: float, step_hz: float | None = None,
                    total: float | None = None) -> np.ndarray:
@@ -288,21 +289,31 @@ class GridFilter:
         cfg = self.config
         dt = max(0.0, float(dt))
         trans, kernels, k_back = self._motion(dt)
-        out = self._move(b @ trans, kernels, k_back)
+        # the speed transition and the move keep each route's mass: its mass is b's
+        cells = self._cell_mass() if b is self.belief else None
+        out = self._move(b @ trans, kernels, k_back)  # a new array: scaled in place below
+        e = 1.0 - math.exp(-cfg.reinit_per_s * dt)
+        scale, per_cell = 1.0 - e, None
         n_routes = len(self._sizes)
         if n_routes > 1 and cfg.route_switch_per_s > 0:
             p = 1.0 - math.exp(-cfg.route_switch_per_s * dt)
-            mass = np.bincount(self.cell_route, weights=out.sum(axis=1), minlength=n_routes)
-            leaving = p * mass
+            leaving = p * np.bincount(self.cell_route, minlength=n_routes,
+                                      weights=out.sum(axis=1) if cells is None else cells)
             sizes = np.asarray(self._sizes, dtype=np.float64) * out.shape[1]
             # each route receives the others' leaving mass, spread over its cells and speeds
             incoming = (leaving.sum() - leaving) / (n_routes - 1)
-            out = out * (1 - p) + (incoming / sizes)[self.cell_route][:, None]
-        e = 1.0 - math.exp(-cfg.reinit_per_s * dt)
+            per_cell = ((1.0 - e) * incoming / sizes)[self.cell_route]
+            scale *= 1 - p
+        # the switches keep the mass: the re-initialisation spreads a share of it all
         mass = out.sum() if total is None else total
-        out = (1.0 - e) * out + (e * mass / self.n_cells) * self._speed_prior[None, :]
+        out *= scale
+        if per_cell is not None:
+            out += per_cell[:, None]
+        out += ((e * mass / self.n_cells) * self._speed_prior)[None, :]
         w = self._cadence_weights(step_hz)
-        return out if w is None else out * w[None, :]
+        if w is not None:
+            out *= w[None, :]
+        return out
 
     def transition_adjoint(self, y: np.ndarray, dt: float,
                            step_hz: float | None = None) -> np.ndarray:
@@ -372,16 +383,26 @@ class GridFilter:
         """
         span = kernels.shape[1] - 1
         y = b * kernels[:, k_back]
+        tmp = self._scratch_like(b)  # one buffer for the shifted products: no allocations
         for j in range(span + 1):
             d = j - k_back
             if d > 0:
-                y[d:] += b[:-d] * kernels[:, j]
+                np.multiply(b[:-d], kernels[:, j], out=tmp[:-d])
+                y[d:] += tmp[:-d]
             elif d < 0:
-                y[:d] += b[-d:] * kernels[:, j]
+                np.multiply(b[-d:], kernels[:, j], out=tmp[:d])
+                y[:d] += tmp[:d]
         ends = self._ends(k_back, span)
         moved = b[ends.src] * kernels[:, ends.tap].T  # (M, S)
         y[ends.targets] += ends.fix @ moved
         return y
+
+    def _scratch_like(self, b: np.ndarray) -> np.ndarray:
+        """A kept float64 buffer of ``b``'s shape (its contents are anything)."""
+        buf = self.__dict__.get("_scratch")
+        if buf is None or buf.shape != b.shape:
+            buf = self._scratch = np.empty(b.shape, np.float64)
+        return buf
 
     def _move_adjoint(self, z: np.ndarray, kernels: np.ndarray, k_back: int) -> np.ndarray:
         """The transpose of :meth:`_move`: ``out[i, s] = sum_j kernels[s, j] z[clip(i + j - k_back), s]``
@@ -522,7 +543,9 @@ class GridFilter:
             self.elapsed_s += max(0.0, float(dt))
         post = self.belief * self.cell_likelihoods(scores, rows, reference, spread)[:, None]
         total = post.sum()
-        self.belief = post / total if total > 0 and np.isfinite(total) else self.belief
+        if total > 0 and np.isfinite(total):
+            post *= 1.0 / total
+            self.belief = post
         self.frames += 1
         return self.estimate()
 
