@@ -284,3 +284,28 @@ def test_periodic_full_searches_skip_the_word_probe_and_lost_ones_read_it(world)
     assert any(f > 8 for f in reads)  # read again after the jump
     right = np.array([e.route == "C2" for e in out[60:]])
     assert right[30:].all()
+
+
+def test_a_best_elsewhere_starts_full_searches_only_when_it_clearly_beats_the_estimate(world):
+    from types import SimpleNamespace
+
+    from edge.errors import ConfigError
+    from edge.index.windowed import WindowedMatcher
+
+    db = world["db"]
+    m = WindowedMatcher(db, dims=16, rerank=30)  # jump_margin=0.25
+    near = (db.routes == "C1") & (np.abs(db.positions - 5.0) <= 2.0)
+    scores = np.full(m.n, 4.0)
+
+    def found(best_near: float):
+        scores[near] = best_near
+        return m._jump(SimpleNamespace(route="C2", position_m=10.0, score=10.0,
+                                       reference=5.0, scores=scores))
+
+    m._tracked = ("C1", 5.0, 2.0)  # converged on C1 at 5 m
+    assert found(9.0) is None  # 1.0 better than the estimate's best: within 0.25 x 5
+    assert found(7.0) == ("C2", 10.0)  # 3.0 better: a jump
+    m._tracked = None  # not converged: any full search's best counts
+    assert found(9.9) == ("C2", 10.0)
+    with pytest.raises(ConfigError, match="jump_margin"):
+        WindowedMatcher.from_matcher(m, jump_margin=-1)

@@ -520,8 +520,9 @@ class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
     plan, scale and full searches of :class:`~edge.index.windowed.WindowedMatcher`.
 
     Parameters: :class:`CompactVladMatcher`'s, then ``full_every``, ``full_every_s``, ``mass``,
-    ``margin_m``, ``max_share``, ``background``, ``lost_at``, ``belief_rows`` (and, where :class:`WindowedMatcher` has coarse
-    full searches, ``cells`` and ``probes``) as :class:`WindowedMatcher`'s.
+    ``margin_m``, ``max_share``, ``background``, ``lost_at``, ``belief_rows``,
+    ``jump_margin`` (and, where :class:`WindowedMatcher` has coarse full searches,
+    ``cells`` and ``probes``) as :class:`WindowedMatcher`'s.
     """
 
     name = "windowed"  # the query's name (edge.index.choose.QUERIES)
@@ -533,14 +534,16 @@ class WindowedCompactVladMatcher(WindowedMatcher, CompactVladMatcher):
                  mass: float = 0.99, margin_m: float = 1.0,
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5, cells: int | None = None,
-                 probes: int = 32, belief_rows: int = 32, cache=None) -> None:
+                 probes: int = 32, belief_rows: int = 32, jump_margin: float = 0.25,
+                 cache=None) -> None:
         CompactVladMatcher.__init__(self, db, dims=dims, rerank=rerank, fit_rows=fit_rows,
                                     seed=seed, whiten=whiten, power=power,
                                     reference_rows=reference_rows, cache=cache)
         self._cells_cache = cache
         coarse = {} if cells is None else {"cells": cells, "probes": probes}
         self._window_setup(full_every, full_every_s, mass, margin_m, max_share, reference_rows,
-                           background, lost_at, **coarse, belief_rows=belief_rows)
+                           background, lost_at, **coarse, belief_rows=belief_rows,
+                           jump_margin=jump_margin)
 
 
 def exact_recall(matcher: CompactVladMatcher, queries: np.ndarray, exact) -> tuple[float, float]:

@@ -47,8 +47,8 @@ re-ranked candidates and the matcher has no word probe (``probe_words=0``:
 the same rows re-ranked, the same calibration line; a window is not probed
 by words, its own rows are few); unscored rows are ``-inf`` in
 :attr:`WindowedResult.scores`.  A full search re-ranks the word probe's rows
-as :class:`ProjectedMatcher` does (not a coarse one: its rows are the probed
-cells').
+as :class:`ProjectedMatcher` does (a coarse one adds them to its probed cells'
+rows), except the periodic full searches of a wearer being tracked.
 
 **Coarse full searches** (``cells=C``, for indexes of hundreds of thousands of
 rows and more): a full search then scores the rows of the ``probes`` coarse
@@ -89,7 +89,8 @@ EXACT_REFERENCE_ROWS = 64
 #: their defaults.
 WINDOW_DEFAULTS = {"full_every": None, "full_every_s": 0.5, "mass": 0.99, "margin_m": 1.0, "max_share": 0.5,
                    "reference_rows": 1024, "background": "median", "lost_at": 0.5,
-                   "cells": None, "probes": 32, "groups": None, "belief_rows": 32}
+                   "cells": None, "probes": 32, "groups": None, "belief_rows": 32,
+                   "jump_margin": 0.25}
 
 
 @dataclass
@@ -140,6 +141,11 @@ class WindowedMatcher(ProjectedMatcher):
         these rows' likelihoods most: a belief that has not yet converged gathers weak
         evidence on them, which the calibrated compact scores of rows outside the
         re-ranked ones would blur.
+    jump_margin : a full search whose best lies away from the converged estimate starts
+        full searches until the two agree only when that best beats every row near the
+        estimate by more than this share of its margin over the median (otherwise the
+        frame's scores, given to the filter, are the only say it has): where single
+        frames are ambiguous, a best elsewhere is common and no jump.
     cache : as :class:`ProjectedMatcher`'s (the projection is the same); the coarse
         cells are kept beside it (``<cache>.cells-<C>.npz``).
     probe_words, probe_share : as :class:`ProjectedMatcher`'s (the word probe of full
@@ -158,14 +164,16 @@ class WindowedMatcher(ProjectedMatcher):
                  max_share: float = 0.5, reference_rows: int = 1024,
                  background: str = "median", lost_at: float = 0.5,
                  cells: int | None = None, probes: int = 32, groups: int | None = None,
-                 belief_rows: int = 32, cache=None, probe_words: int = PROBE_WORDS,
+                 belief_rows: int = 32, jump_margin: float = 0.25, cache=None,
+                 probe_words: int = PROBE_WORDS,
                  probe_share: float = PROBE_SHARE) -> None:
         super().__init__(db, dims=dims, rerank=rerank, fit_rows=fit_rows, seed=seed,
                          feature=feature, reference_rows=reference_rows, cache=cache,
                          probe_words=probe_words, probe_share=probe_share)
         self._cells_cache = cache
         self._window_setup(full_every, full_every_s, mass, margin_m, max_share, reference_rows,
-                           background, lost_at, cells, probes, groups, belief_rows)
+                           background, lost_at, cells, probes, groups, belief_rows,
+                           jump_margin)
 
     @classmethod
     def from_matcher(cls, matcher: ProjectedMatcher, cache=None, **window) -> WindowedMatcher:
@@ -185,7 +193,7 @@ class WindowedMatcher(ProjectedMatcher):
 
     def _window_setup(self, full_every, full_every_s, mass, margin_m, max_share, reference_rows,
                       background, lost_at, cells=None, probes=32, groups=None,
-                      belief_rows=32) -> None:
+                      belief_rows=32, jump_margin=0.25) -> None:
         if full_every is not None:
             full_every = _positive("full_every", full_every)
         if full_every_s is not None and (isinstance(full_every_s, bool)
@@ -209,6 +217,11 @@ class WindowedMatcher(ProjectedMatcher):
             raise ConfigError(f"belief_rows must be an integer >= 0 (0: none), got "
                               f"{belief_rows!r}")
         self.belief_rows = int(belief_rows)
+        if isinstance(jump_margin, bool) or not isinstance(jump_margin, int | float) \
+                or not jump_margin >= 0:
+            raise ConfigError(f"jump_margin must be a number >= 0, got {jump_margin!r}")
+        self.jump_margin = float(jump_margin)
+        self._tracked: tuple[str, float, float] | None = None  # converged estimate at the plan
         self._belief: np.ndarray | None = None  # the filter's heaviest rows, for a full search
         self._probing = True  # the next full search reads the word probe (not a periodic one)
         self.full_every, self.mass, self.margin_m = full_every, float(mass), float(margin_m)
@@ -285,6 +298,7 @@ class WindowedMatcher(ProjectedMatcher):
         self._hint = None
         self._belief = None
         self._probing = True
+        self._tracked = None
 
     # -- planning ----------------------------------------------------------
     def plan(self, filt) -> np.ndarray | None:
@@ -296,6 +310,8 @@ class WindowedMatcher(ProjectedMatcher):
         self._probing = True
         est = filt.estimate() if filt.frames else None
         lost = est is None or not est.converged
+        self._tracked = None if lost else (est.route, est.position_m,
+                                           filt.config.converge_radius_m)
         if not lost and self._full_best is not None:  # the last full search disagreed
             route, pos = self._full_best
             lost = route != est.route or abs(pos - est.position_m) > filt.config.converge_radius_m
@@ -426,7 +442,7 @@ class WindowedMatcher(ProjectedMatcher):
             res = self._answer(a, v, k, route, radius_m, sharpness, self._belief,
                                probe=self._probing)
             self._belief, self._probing = None, True
-            self._full_best = (res.route, res.position_m)
+            self._full_best = self._jump(res)
             if np.isfinite(res.reference):
                 spread = res.score - res.reference
                 self._spread = spread if spread > 0 else None
@@ -450,9 +466,25 @@ class WindowedMatcher(ProjectedMatcher):
         spread = best - ref
         self._spread = spread if np.isfinite(spread) and spread > 0 else None
         res = self._result(rows, s, cand, ref, self._spread, k, radius_m, sharpness)
-        self._full_best = (res.route, res.position_m)
+        self._full_best = self._jump(res)
         return res
 
+    def _jump(self, res) -> tuple[str, float] | None:
+        """The full search's best place, or ``None`` when it does not contradict the
+        converged estimate of the plan: it lies near it, or beats the best row near it by
+        at most ``jump_margin`` of its margin over the median score."""
+        best = (res.route, res.position_m)
+        if self._tracked is None:
+            return best
+        route, pos, radius = self._tracked
+        if res.route == route and abs(res.position_m - pos) <= radius:
+            return best  # they agree
+        near = res.scores[self.near_rows(route, pos, radius)]
+        near = near[np.isfinite(near)]
+        spread = res.score - res.reference if res.reference is not None else np.nan
+        if not near.size or not np.isfinite(spread) or spread <= 0:
+            return best
+        return best if res.score - near.max() > self.jump_margin * spread else None
 
     def _with_word_probe(self, a: np.ndarray, rows: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray | None]:
