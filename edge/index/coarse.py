@@ -29,12 +29,12 @@ parameters).  NumPy only (device side).
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from edge.errors import ConfigError
+from edge.index.keyed_arrays import load_keyed, save_keyed
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -150,13 +150,13 @@ class CoarseCells:
     # -- keeping ------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
         """Write the cells to ``path`` (``.npz``) atomically, with their key."""
-        _save(path, self.key, centres=self.centres, order=self.order, starts=self.starts)
+        save_keyed(path, self.key, centres=self.centres, order=self.order, starts=self.starts)
 
     @classmethod
     def load(cls, path: str | Path, key: str, n: int) -> CoarseCells | None:
         """The cells kept in ``path`` under ``key`` for ``n`` rows; ``None`` when the file is
         missing, damaged, another key's or another size's (fit again then)."""
-        f = _load(path, key, ("centres", "order", "starts"))
+        f = load_keyed(path, key, ("centres", "order", "starts"))
         try:
             cells = None if f is None else cls(f["centres"], f["order"], f["starts"], key)
         except ConfigError:
@@ -267,34 +267,11 @@ class LocalProjections:
 
     def save(self, path: str | Path) -> None:
         """Write to ``path`` (``.npz``) atomically, with the key."""
-        _save(path, self.key, projections=self.projections, z=self.z, group_of=self.group_of)
+        save_keyed(path, self.key, projections=self.projections, z=self.z, group_of=self.group_of)
 
     @classmethod
     def load(cls, path: str | Path, key: str, n: int) -> LocalProjections | None:
         """As :meth:`CoarseCells.load`."""
-        f = _load(path, key, ("projections", "z", "group_of"))
+        f = load_keyed(path, key, ("projections", "z", "group_of"))
         got = None if f is None else cls(f["projections"], f["z"], f["group_of"], key)
         return got if got is not None and got.z.shape[0] == n else None
-
-
-def _save(path: str | Path, key: str, **arrays: np.ndarray) -> None:
-    """``arrays`` and ``key`` into ``path`` (``.npz``), atomically."""
-    from edge.atomic import atomic_open
-
-    with atomic_open(path, "wb") as fh:
-        np.savez(fh, key=np.array(key), **arrays)
-
-
-def _load(path: str | Path, key: str, names: tuple[str, ...]) -> dict[str, np.ndarray] | None:
-    """The arrays ``names`` kept in ``path`` under ``key``; ``None`` when the file is missing,
-    damaged or another key's."""
-    path = Path(path)
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            if str(f["key"]) != key:
-                return None
-            return {name: f[name] for name in names}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        return None

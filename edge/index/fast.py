@@ -60,6 +60,7 @@ from edge import scoring
 from edge.errors import ConfigError, ModelError
 from edge.index.mapped_rows import inverse_row_norms
 from edge.index.query import Matcher, QueryResult, likelihood_spread_ok, likelihoods, top_k
+from edge.index.ranking import top_rows
 from edge.index.store import EncodingSet
 from edge.index.word_probe import PROBE_SHARE, PROBE_WORDS, RareWordProbe
 
@@ -240,28 +241,6 @@ def calibration_line(compact: np.ndarray, exact: np.ndarray) -> tuple[float, flo
         return 1.0, 0.0
     slope = float(dx @ (y - y.mean())) / var
     return slope, float(y.mean() - slope * x.mean())
-
-
-def top_rows(c: np.ndarray, r: int, stride: int = 16) -> np.ndarray:
-    """Indices of the ``r`` largest of ``c (N,)`` (in no order), as ``np.argpartition``'s.
-
-    A threshold from every ``stride``-th score (the ``2 r / stride``-th best of them)
-    keeps the scores that can be among the ``r`` best, usually a few times ``r``; one
-    comparison of every score and a partition of the kept ones replace a partition of
-    all ``N`` (about four times cheaper at 90,000).  When fewer than ``r`` pass the
-    threshold, all ``N`` are partitioned.
-    """
-    n = c.size
-    if r >= n:
-        return np.arange(n)
-    if n >= 64 * r and stride > 1:
-        sub = c[::stride]
-        m = min(sub.size, 2 * -(-r // stride) + 2)
-        cut = np.partition(sub, sub.size - m)[sub.size - m]
-        keep = np.flatnonzero(c >= cut)
-        if keep.size >= r:
-            return keep[np.argpartition(c[keep], keep.size - r)[keep.size - r:]]
-    return np.argpartition(c, n - r)[n - r:]
 
 
 class ProjectedMatcher(Matcher):

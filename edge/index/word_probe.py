@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import ConfigError
+from edge.index.keyed_arrays import load_keyed, save_keyed
+from edge.index.ranking import top_rows
 
 #: Share of the index's non-zeros the kept (rarest) words hold.
 PROBE_SHARE = 0.1
@@ -117,8 +119,6 @@ class RareWordProbe:
     def top(self, a: np.ndarray, rows: int, words: int = PROBE_WORDS) -> np.ndarray:
         """``(<= rows,) int64`` the best rows by the chi2 terms of the L2-normalised query
         ``a (K,) float32``'s ``words`` rarest-weighted kept words (none: empty)."""
-        from edge.index.fast import top_rows  # (edge.index.fast imports this module)
-
         nz = np.flatnonzero(self.idf[:a.size] * a[:self.idf.size] > 0)
         if not nz.size:
             return np.zeros(0, np.int64)
@@ -139,19 +139,15 @@ class RareWordProbe:
     # -- keeping ------------------------------------------------------------
     def save(self, path: str | Path) -> None:
         """Write the postings to ``path`` (``.npz``) atomically, with their key."""
-        from edge.index.coarse import _save
-
-        _save(path, f"{FORMAT} {self.key or ''}", n=np.array(self.n), ptr=self.ptr,
-              rows=self.rows, vals=self.vals, idf=self.idf)
+        save_keyed(path, f"{FORMAT} {self.key or ''}", n=np.array(self.n), ptr=self.ptr,
+                   rows=self.rows, vals=self.vals, idf=self.idf)
 
     @classmethod
     def load(cls, path: str | Path | None, key: str, n: int) -> RareWordProbe | None:
         """The postings kept in ``path`` under ``key`` for ``n`` rows; ``None`` when the
         file is missing, damaged, another key's or another size's (build them again)."""
-        from edge.index.coarse import _load
-
-        f = None if path is None else _load(path, f"{FORMAT} {key}",
-                                            ("n", "ptr", "rows", "vals", "idf"))
+        f = None if path is None else load_keyed(path, f"{FORMAT} {key}",
+                                                 ("n", "ptr", "rows", "vals", "idf"))
         if f is None or int(f["n"]) != n:
             return None
         got = cls(f["ptr"], f["rows"], f["vals"], f["idf"], n, key)
