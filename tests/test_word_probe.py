@@ -70,7 +70,7 @@ def test_postings_are_kept_and_refused_when_they_do_not_fit(tmp_path):
     dense, indptr, words, values = _csr(2)
     inv = 1.0 / np.linalg.norm(dense, axis=1)
     probe = RareWordProbe.build(indptr, words, values, inv, K, key="k1")
-    path = tmp_path / "p.npz"
+    path = tmp_path / "p.postings"
     probe.save(path)
     got = RareWordProbe.load(path, "k1", len(dense))
     assert got is not None
@@ -78,7 +78,11 @@ def test_postings_are_kept_and_refused_when_they_do_not_fit(tmp_path):
     np.testing.assert_array_equal(got.ptr, probe.ptr)
     assert RareWordProbe.load(path, "k2", len(dense)) is None  # another index's
     assert RareWordProbe.load(path, "k1", len(dense) + 1) is None
-    path.write_bytes(b"not a zip")
+    data = bytearray(path.read_bytes())
+    data[-100] ^= 0xFF  # a flipped byte in the postings: refused, built again
+    path.write_bytes(bytes(data))
+    assert RareWordProbe.load(path, "k1", len(dense)) is None
+    path.write_bytes(b"not an array file")
     assert RareWordProbe.load(path, "k1", len(dense)) is None
     assert RareWordProbe.load(tmp_path / "missing.npz", "k1", len(dense)) is None
 
@@ -99,7 +103,7 @@ def test_projected_query_re_ranks_the_probes_rows_and_keeps_them_beside_its_cach
     probed = ProjectedMatcher(db, dims=4, rerank=10, cache=cache)
     plain = ProjectedMatcher(db, dims=4, rerank=10, probe_words=0)
     assert probed.probe is not None and plain.probe is None
-    assert (tmp_path / "proj.npz.probe-0.1.npz").is_file()
+    assert (tmp_path / "proj.npz.probe-0.1.postings").is_file()
     again = ProjectedMatcher(db, dims=4, rerank=10, cache=cache)
     np.testing.assert_array_equal(again.probe.rows, probed.probe.rows)
     rng = np.random.default_rng(4)

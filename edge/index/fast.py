@@ -263,7 +263,7 @@ class ProjectedMatcher(Matcher):
         between runs (module docstring); ``None``: fit every time.
         :attr:`cache_status` says ``"loaded"``, ``"saved"``, ``"unwritable"``
         or ``"off"``.  The rare words' postings are kept beside it
-        (``<cache>.probe-<share>.npz``).
+        (``<cache>.probe-<share>.postings``, mapped when loaded).
     probe_words : a query also re-ranks exactly the ``rerank`` best rows by the chi2 terms
         of its ``probe_words`` rarest-weighted words (:mod:`edge.index.word_probe`;
         0: only the compact ranking's).
@@ -366,7 +366,7 @@ class ProjectedMatcher(Matcher):
         key = None if self._cache_key is None else \
             hashlib.sha256(f"{self._cache_key}/probe/{share!r}".encode()).hexdigest()
         path = None if key is None else \
-            self._cache_path.with_name(f"{self._cache_path.name}.probe-{share:g}.npz")
+            self._cache_path.with_name(f"{self._cache_path.name}.probe-{share:g}.postings")
         got = RareWordProbe.load(path, key, self.n) if path is not None else None
         if got is None:
             indptr, words, values = csr

@@ -1,9 +1,8 @@
 """Arrays derived from an index, kept in one ``.npz`` file under the key of what they came from.
 
 The windowed query's coarse cells and groups' projections
-(:mod:`edge.index.coarse`) and the word probe's postings
-(:mod:`edge.index.word_probe`) are fitted or built from the index's rows once
-and kept beside the projection's cache.  :func:`save_keyed` writes them
+(:mod:`edge.index.coarse`) are fitted from the index's rows once and kept
+beside the projection's cache.  :func:`save_keyed` writes them
 atomically with their key; :func:`load_keyed` gives them back only when the
 file is whole and holds that key, so a damaged, stale or foreign file is
 built again rather than used.

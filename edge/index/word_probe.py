@@ -30,14 +30,14 @@ from pathlib import Path
 import numpy as np
 
 from edge.errors import ConfigError
-from edge.index.keyed_arrays import load_keyed, save_keyed
+from edge.index.arrayfile import open_array_file, write_array_file
 from edge.index.ranking import top_rows
 
 #: Share of the index's non-zeros the kept (rarest) words hold.
 PROBE_SHARE = 0.1
 #: The query's words whose postings are read.
 PROBE_WORDS = 16
-FORMAT = "rare-word-probe/1"
+FORMAT = "edge-rare-word-probe/1"
 
 
 class RareWordProbe:
@@ -138,19 +138,26 @@ class RareWordProbe:
 
     # -- keeping ------------------------------------------------------------
     def save(self, path: str | Path) -> None:
-        """Write the postings to ``path`` (``.npz``) atomically, with their key."""
-        save_keyed(path, f"{FORMAT} {self.key or ''}", n=np.array(self.n), ptr=self.ptr,
-                   rows=self.rows, vals=self.vals, idf=self.idf)
+        """Write the postings to ``path`` atomically: an array file of
+        :mod:`edge.index.arrayfile` (every byte under CRC-32) with their key."""
+        write_array_file(path, FORMAT, {"key": self.key or "", "n": self.n},
+                         {"ptr": self.ptr, "rows": self.rows, "vals": self.vals,
+                          "idf": self.idf})
 
     @classmethod
     def load(cls, path: str | Path | None, key: str, n: int) -> RareWordProbe | None:
-        """The postings kept in ``path`` under ``key`` for ``n`` rows; ``None`` when the
-        file is missing, damaged, another key's or another size's (build them again)."""
-        f = None if path is None else load_keyed(path, f"{FORMAT} {key}",
-                                                 ("n", "ptr", "rows", "vals", "idf"))
-        if f is None or int(f["n"]) != n:
+        """The postings kept in ``path`` under ``key`` for ``n`` rows, mapped (only the
+        postings a query reads become resident); ``None`` when the file is missing,
+        damaged (a block off its CRC-32), another key's or another size's: build them
+        again then."""
+        got, _ = (None, "off") if path is None else open_array_file(path, FORMAT, key)
+        if got is None or got.header.get("n") != n:
             return None
-        got = cls(f["ptr"], f["rows"], f["vals"], f["idf"], n, key)
-        ok = got.ptr.ndim == 1 and int(got.ptr[-1]) == got.rows.size == got.vals.size \
-            and got.idf.size == got.ptr.size - 1 and (not got.rows.size or int(got.rows.max()) < n)
-        return got if ok else None
+        f = got.arrays
+        probe = cls(f["ptr"], f["rows"], f["vals"], f["idf"], n, key)
+        probe._file = got  # the mapping lives as long as the probe
+        # every byte matched its CRC-32 under this key; the shapes must fit (the postings
+        # themselves are not read here: that would make them all resident)
+        ok = probe.ptr.ndim == 1 and int(probe.ptr[-1]) == probe.rows.size == probe.vals.size \
+            and probe.idf.size == probe.ptr.size - 1
+        return probe if ok else None

@@ -341,11 +341,12 @@ def kidnaps(db, matcher, seed: int = 11) -> dict:
 
 
 def _memory_mb() -> dict:
-    """``VmRSS`` and ``VmHWM`` of this process, MB (Linux; empty elsewhere)."""
+    """``VmRSS``, ``VmHWM``, ``RssAnon`` and ``RssFile`` (mapped file pages, which the kernel
+    can drop) of this process, MB (Linux; empty elsewhere)."""
     out = {}
     try:
         for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith(("VmRSS:", "VmHWM:")):
+            if line.startswith(("VmRSS:", "VmHWM:", "RssAnon:", "RssFile:")):
                 out[line.split(":")[0]] = int(line.split()[1]) / 1024
     except OSError:
         pass
@@ -443,7 +444,7 @@ def _table(results: list[dict], peak: float) -> None:
     print("\nthe query and the filter while tracking (Localizer.push, the encodings prepared: "
           "no encoder), one thread, CPU ms a frame")
     head = (f"{'index':<47} {'median':>7} {'mean':>7} {'p95':>7} {'filter':>7} {'plan':>6} "
-            f"{'full %':>6} {'full ms':>8} {'sGFLOP':>7} {'Pi 4 ms*':>8} {'RSS MB':>7} "
+            f"{'full %':>6} {'full ms':>8} {'sGFLOP':>7} {'Pi 4 ms*':>8} {'RSS MB':>7} {'anon':>6} "
             f"{'kidnap s med':>12} {'max':>6} {'found':>5} {'err m':>6}")
     print(head)
     print("-" * len(head))
@@ -452,6 +453,7 @@ def _table(results: list[dict], peak: float) -> None:
         if t is None:  # the exact reference: kidnaps only
             print(f"{r['case']:<47} {'-':>7} {'-':>7} {'-':>7} {'-':>7} {'-':>6} {'-':>6} "
                   f"{'-':>8} {'-':>7} {'-':>8} {r['memory_mb'].get('VmRSS', float('nan')):>7.0f} "
+                  f"{r['memory_mb'].get('RssAnon', float('nan')):>6.0f} "
                   f"{k['median_s']:>12.2f} {k['max_s']:>6.2f} {k['recovered']:>3}/{KIDNAPS} "
                   f"{'-':>6}")
             continue
@@ -460,6 +462,7 @@ def _table(results: list[dict], peak: float) -> None:
               f"{t['filter_update_mean_ms']:>7.2f} {t['plan_mean_ms']:>6.2f} "
               f"{100 * t['full_share']:>6.0f} {r['full_ms']:>8.2f} {g:>7.3f} "
               f"{1e3 * g / PI4_GFLOPS:>8.1f} {r['memory_mb'].get('VmRSS', float('nan')):>7.0f} "
+              f"{r['memory_mb'].get('RssAnon', float('nan')):>6.0f} "
               f"{k['median_s']:>12.2f} {k['max_s']:>6.2f} {k['recovered']:>3}/{KIDNAPS} "
               f"{t['median_err_m']:>6.3f}")
     print(f"(median, mean, p95: CPU ms of Localizer.push; filter: of it, the mean frame's "
@@ -468,7 +471,8 @@ def _table(results: list[dict], peak: float) -> None:
           f"an estimate by FLOP rate, ms x {peak:.1f} / {PI4_GFLOPS}, not a measurement; full %: "
           "frames searched in full while tracking; full ms: one full search of a lost wearer; "
           "RSS: the measuring process's resident memory after its walks (index mapped, rows "
-          f"read as re-ranked); kidnap: {KIDNAPS} kidnaps to random places of other routes, "
+          "read as re-ranked), anon: of it, what is not pages of mapped files (those the "
+          f"kernel can drop and read again); kidnap: {KIDNAPS} kidnaps to random places of other routes, "
           "seconds of walking at 15 fps until the filtered estimate is on the right route "
           "within 2 m)")
     _kidnap_table(results)
