@@ -332,3 +332,26 @@ def test_the_exact_query_keeps_its_inverted_file_and_never_trusts_a_damaged_one(
     assert f"{postings} is damaged" in capsys.readouterr().err
     postings.write_bytes(postings.read_bytes()[:100])                # cut short
     assert estimates(site, index, "exact") == want
+
+
+def test_the_word_probe_from_the_sidecar_is_the_one_from_sqlite_and_is_kept(site, tmp_path):
+    from edge.index.build import model_sha256
+    from edge.index.fast import ProjectedMatcher
+
+    index = copy_site(site, tmp_path)
+    sha = model_sha256(site["model"])
+    plain = ProjectedMatcher(load(index, sha, sidecar=False))  # rows in memory, no cache
+    assert plain.probe.rows.size > 0
+    load(index, sha, sidecar=True)  # writes the sidecar
+    cache = tmp_path / "proj.npz"
+    ProjectedMatcher(load(index, sha, sidecar=True), cache=cache)  # fits, keeps both
+    postings = tmp_path / "proj.npz.probe-0.1.postings"
+    assert postings.is_file()
+    postings.unlink()  # the projection loads; the probe is built from the sidecar's blocks
+    mapped = ProjectedMatcher(load(index, sha, sidecar=True), cache=cache)
+    assert mapped.cache_status == "loaded" and postings.is_file()
+    for name in ("ptr", "rows", "vals", "idf"):
+        np.testing.assert_array_equal(getattr(mapped.probe, name), getattr(plain.probe, name))
+    again = ProjectedMatcher(load(index, sha, sidecar=True), cache=cache)
+    assert isinstance(again.probe.rows, np.memmap) or again.probe.rows.base is not None
+    np.testing.assert_array_equal(again.probe.rows, plain.probe.rows)
