@@ -203,9 +203,11 @@ def test_localization_recovers_after_a_kidnapping(world):
     for name, ok in results.items():
         assert ok[30:60].mean() > 0.9, name  # locked on before the jump
         assert ok[-40:].mean() > 0.9, name  # and again after it
-    # the windowed query is back at most one period of full searches after the full one
+    # the windowed query is back at most two periods of full searches after the full one:
+    # a periodic search's best elsewhere starts full searches only by a clear margin
+    # (jump_margin), so the first may pass while the filter's belief is still moving
     back = {name: int(np.flatnonzero(ok[60:])[0]) for name, ok in results.items()}
-    assert back["windowed"] <= back["projected"] + 10 + 5, back
+    assert back["windowed"] <= back["projected"] + 2 * 10 + 5, back
 
 
 def test_a_full_search_scores_the_filters_heaviest_rows_exactly(world):

@@ -35,7 +35,7 @@ from edge.evaluate.protocol import best_match_errors
 
 SETTINGS = ("all", "same", "cross")
 #: Bumped when the content of a match file changes, so old cached files are not reused.
-MATCH_FORMAT = 3
+MATCH_FORMAT = 5  # 4: the fast+projected rows' filter through the device's windowed query
 
 
 @dataclass(frozen=True)
@@ -122,9 +122,10 @@ def run_match(job: MatchJob) -> Path:
         "q_pos": q_pos, "db_pos": db_pos_a, "db_pass": np.concatenate(db_pass),
         "db_ids": np.array([d[0] for d in job.database]),
     }
-    from edge.evaluate.tracking import filtered_estimates
+    from edge.evaluate.tracking import device_filtered_estimates, filtered_estimates
 
     q_times = np.load(job.query_times)
+    db_enc_a = np.concatenate(db_enc) if job.scoring == "chi2_projected" else None
     for s in SETTINGS:
         cols = {"all": np.ones(len(db_pos_a), bool), "same": db_dev_a == q_dev,
                 "cross": db_dev_a != q_dev}[s]
@@ -137,7 +138,11 @@ def run_match(job: MatchJob) -> Path:
         result[f"best_{s}"] = idx[best]
         result[f"err_{s}"] = err
         if job.use_filter:
-            est = filtered_estimates(K[:, idx], db_pos_a[idx], q_times)
+            # the fast path's filter is fed as on the wearable: by the windowed query
+            est = device_filtered_estimates(q_enc, db_enc_a[idx], db_pos_a[idx], q_times,
+                                            seed=seed % (2**32)) \
+                if job.scoring == "chi2_projected" else \
+                filtered_estimates(K[:, idx], db_pos_a[idx], q_times)
             if est is not None:
                 result[f"fest_{s}"] = est
                 result[f"ferr_{s}"] = np.abs(q_pos - est) * 100.0

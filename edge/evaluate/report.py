@@ -254,7 +254,9 @@ def _fast_section(results: dict) -> list[str]:
         "the fast ONNX graph), scored with the exact chi2 "
         "kernel. Fast + projected: the same histograms scored with "
         "edge.index.fast.projected_kernel (chi2 feature map projected on 32 directions, exact "
-        "chi2 re-ranking of the 100 best rows). Change: of the mean error, relative to the "
+        "chi2 re-ranking of the 100 best rows and of the 100 best by the query's 16 rarest "
+        "words); its filter column is fed as on the wearable, by the windowed query "
+        "(edge.index.windowed) through the filter. Change: of the mean error, relative to the "
         "exact row. AUC: bootstrap min-max.",
         "",
         *ft,

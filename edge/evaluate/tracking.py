@@ -8,6 +8,9 @@ with the query's real frame intervals, and its estimate after each frame is
 the filtered position.  :func:`filtered_estimates` sees only the query's route (the route is given,
 as in the paper's protocol); :func:`filtered_site_estimates` sees all routes
 (route identification).  Both use the filter's default configuration.
+:func:`device_filtered_estimates` feeds the same filter as the wearable does
+with the fast path's query: each frame asks the windowed query
+(:class:`edge.index.windowed.WindowedMatcher`) for the rows the belief plans.
 """
 
 from __future__ import annotations
@@ -45,6 +48,46 @@ def filtered_estimates(
     for i, row in enumerate(scores):
         dt = None if prev is None else max(0.0, float(times[i] - prev))
         est[i] = f.update(np.asarray(row, dtype=np.float64), dt=dt).position_m
+        prev = float(times[i])
+    return est
+
+
+def device_filtered_estimates(
+    queries: np.ndarray, database: np.ndarray, db_pos: np.ndarray, times: np.ndarray,
+    seed: int = 0,
+) -> np.ndarray:
+    """Filtered position estimates, metres, ``(Q,)``, of the device's windowed chi2 query.
+
+    ``queries (Q, K)`` in time order (their ``times``, seconds) and ``database (N, K)``
+    histograms at ``db_pos`` metres along one route.  A
+    :class:`~edge.index.windowed.WindowedMatcher` with the projection of
+    :func:`edge.index.fast.projected_kernel` (``seed``) and its default plan (a full
+    search at least every half second of the frames' times) answers each frame, and
+    the filter weighs what it answers, as :class:`edge.localize.pipeline.Localizer` does.
+    """
+    from edge.index.fast import ProjectedMatcher
+    from edge.index.store import EncodingSet
+    from edge.index.windowed import WindowedMatcher
+    from edge.localize.filter import GridFilter
+
+    db = np.atleast_2d(np.asarray(database, np.float32))
+    n = len(db)
+    rows = EncodingSet(model={"sha256": "0" * 64, "scoring": "chi2", "encoding": "ha"},
+                       kind="dense", dim=db.shape[1], frame_ids=np.arange(n),
+                       frame_idx=np.arange(n), pass_ids=np.zeros(n, object),
+                       routes=np.full(n, "route", object),
+                       positions=np.asarray(db_pos, np.float64), dense=db)
+    matcher = WindowedMatcher.from_matcher(ProjectedMatcher(rows, seed=seed))
+    f = GridFilter(rows.routes, rows.positions)
+    est = np.empty(len(queries))
+    prev = None
+    for i, q in enumerate(np.atleast_2d(np.asarray(queries, np.float32))):
+        dt = None if prev is None else max(0.0, float(times[i] - prev))
+        plan = matcher.plan(f)
+        res = matcher.query(q) if plan is None else matcher.query(q, rows=plan)
+        est[i] = f.update(res.scores, dt=dt, rows=getattr(res, "rows", None),
+                          reference=getattr(res, "reference", None),
+                          spread=getattr(res, "spread", None)).position_m
         prev = float(times[i])
     return est
 

@@ -477,21 +477,21 @@ class ProjectedMatcher(Matcher):
         return scoring.l2_normalise(q)
 
     def candidates(self, q: np.ndarray, mask: np.ndarray | None = None):
-        """``(rows, compact)``: the rows a query re-ranks exactly (the ``rerank`` best by
-        compact score, then the word probe's not among them) and all compact scores."""
-        a, v = self.prepare(q)
-        top, c = self._candidates(v, mask)
-        more = self._probed(a, top, mask)
-        return (top if more is None else np.concatenate([top, more])), c
+        """``(rows, compact)``: the rows a query scores exactly (the ``rerank`` best by
+        compact score, then the word probe's that reach the lowest of those: see
+        :meth:`_scored`) and all compact scores."""
+        _, rows, c, _ = self._scored(*self.prepare(q), mask)
+        return rows, c
 
-    def _probed(self, a: np.ndarray, top: np.ndarray, mask: np.ndarray | None,
-                also: np.ndarray | None = None, probe: bool = True) -> np.ndarray | None:
-        """``(M,) int64`` rows to score exactly besides the candidates ``top``: the word
-        probe's best rows and ``also``, those not in ``top`` (inside ``mask``), sorted;
+    @staticmethod
+    def _probed(top: np.ndarray, mask: np.ndarray | None, also: np.ndarray | None = None,
+                found: np.ndarray | None = None) -> np.ndarray | None:
+        """``(M,) int64`` rows to score exactly besides the candidates ``top``: ``also`` and
+        the word probe's rows ``found``, those not in ``top`` (inside ``mask``), sorted;
         ``None`` when there are none."""
         parts = [] if also is None or not len(also) else [np.asarray(also, np.int64)]
-        if self.probe is not None and probe:
-            parts.append(self.probe.top(a, self.rerank, self.probe_words))
+        if found is not None:
+            parts.append(found)
         if not parts:
             return None
         more = np.setdiff1d(np.concatenate(parts), top)
@@ -520,29 +520,38 @@ class ProjectedMatcher(Matcher):
         """``(scores (N,) float64, rows scored exactly, compact (N,) float32, (slope, intercept,
         lowest exact score of the candidates))`` of the prepared query (:meth:`prepare`).
 
-        ``exact_rows``: rows scored exactly besides the ``rerank`` candidates and the word
-        probe's rows (those inside ``mask``), for example the temporal filter's heaviest
-        rows, whose likelihoods weigh most in its update; the calibration line stays the
-        candidates'.  The rows scored exactly are the candidates, then the others, sorted;
-        every other row scores at most the lowest of them.  ``probe=False``: without the
-        word probe's rows."""
+        ``exact_rows``: rows scored exactly besides the ``rerank`` candidates (those inside
+        ``mask``), for example the temporal filter's heaviest rows, whose likelihoods weigh
+        most in its update.  The word probe's rows (``probe=False``: none) are scored
+        exactly and keep that score when it reaches the candidates' lowest: they are
+        candidates the compact ranking missed; the others are scored as every row that
+        was not re-ranked, so the exact scores of chance matches elsewhere do not stand
+        out of the calibrated ones around them.  The calibration line and the cap
+        (``lowest``) are the candidates'.  The rows scored exactly are the candidates,
+        then the others kept, sorted; no other row scores above the candidates' lowest."""
         top, c = self._candidates(v, mask)
         n_top = top.size
-        more = self._probed(a, top, mask, exact_rows, probe)
-        if more is not None and more.size:
-            top = np.concatenate([top, more])
-        exact = self._exact(a, top)
-        slope, icpt = calibration_line(c[top[:n_top]], exact[:n_top])
+        found = self.probe.top(a, self.rerank, self.probe_words) \
+            if probe and self.probe is not None else None
+        more = self._probed(top, mask, exact_rows, found)
+        rows = top if more is None else np.concatenate([top, more])
+        exact = self._exact(a, rows)
+        slope, icpt = calibration_line(c[top], exact[:n_top])
         slope = max(float(slope), 0.0)
-        low = exact.min() if exact.size else -np.inf
+        low = exact[:n_top].min() if n_top else (exact.min() if exact.size else -np.inf)
         s = np.multiply(c, slope, dtype=np.float64)
         s += icpt
         if mask is not None:
             s[~mask] = -np.inf
-        # never rank a row not scored exactly above one that was
+        # never rank a row not scored exactly above a candidate
         np.minimum(s, low, out=s)
-        s[top] = exact
-        return s, top, c, (slope, icpt, low)
+        if found is not None and more is not None and more.size:
+            asked = np.zeros(more.size, bool) if exact_rows is None else \
+                np.isin(more, np.asarray(exact_rows, np.int64))
+            keep = np.r_[np.ones(n_top, bool), asked | (exact[n_top:] >= low)]
+            rows, exact = rows[keep], exact[keep]
+        s[rows] = exact
+        return s, rows, c, (slope, icpt, low)
 
     def recall_at(self, queries: np.ndarray, exact: Matcher | None = None) -> float:
         """Share of ``queries (Q, K)`` whose exact best row is among the candidates."""

@@ -357,8 +357,10 @@ class WindowedMatcher(ProjectedMatcher):
 
     def _window(self, a: np.ndarray, v: np.ndarray, rows: np.ndarray,
                 exact_at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-        """Scores of ``rows``: compact, the ``rerank`` best by them and the positions
-        ``exact_at`` (in ``rows``) exact; the positions scored exactly; the reference."""
+        """Scores of ``rows``: compact, and exact on the ``rerank`` best by them; the word
+        probe's positions ``exact_at`` (in ``rows``) keep an exact score that reaches the
+        lowest of those (as :meth:`ProjectedMatcher._scored`); the positions scored
+        exactly; the reference."""
         local = self.local
         c = self._z[rows] @ v if local is None else local.compact(self.feature_vector(a), rows)
         top = top_rows(c, min(self.rerank, rows.size))
@@ -368,7 +370,10 @@ class WindowedMatcher(ProjectedMatcher):
         exact = self._exact(a, rows[top])
         slope, icpt = calibration_line(c[top[:n_top]], exact[:n_top])
         slope = max(slope, 0.0)
-        low = exact.min() if exact.size else -np.inf
+        low = exact[:n_top].min() if n_top else -np.inf
+        if top.size > n_top:
+            keep = np.r_[np.ones(n_top, bool), exact[n_top:] >= low]
+            top, exact = top[keep], exact[keep]
         s = np.multiply(c, slope, dtype=np.float64)
         s += icpt
         np.minimum(s, low, out=s)
