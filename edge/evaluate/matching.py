@@ -35,7 +35,7 @@ from edge.evaluate.protocol import best_match_errors
 
 SETTINGS = ("all", "same", "cross")
 #: Bumped when the content of a match file changes, so old cached files are not reused.
-MATCH_FORMAT = 5  # 4: the fast+projected rows' filter through the device's windowed query
+MATCH_FORMAT = 6  # 4: the fast+projected rows' filter by the device's windowed query; 6: the probe's rows
 
 
 @dataclass(frozen=True)
