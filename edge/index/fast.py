@@ -51,13 +51,13 @@ from __future__ import annotations
 
 import hashlib
 import sys
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from edge import scoring
 from edge.errors import ConfigError, ModelError
+from edge.index.keyed_arrays import kept_beside, load_keyed, save_keyed
 from edge.index.mapped_rows import inverse_row_norms
 from edge.index.query import Matcher, QueryResult, likelihood_spread_ok, likelihoods, top_k
 from edge.index.ranking import top_rows
@@ -168,16 +168,11 @@ def projection_fingerprint(db: EncodingSet, **params) -> str:
 
 def _load_projection(path: Path, key: str, n: int):
     """``(projection, z)`` from ``path`` if it holds ``key``'s; ``None`` otherwise."""
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if str(z["key"]) != key:
-                return None
-            proj, rows = z["projection"].astype(np.float32), z["z"].astype(np.float32)
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        return None  # damaged or foreign: fit again and overwrite it
-    if rows.shape[0] != n or rows.shape[1] != proj.shape[1]:
+    got = load_keyed(path, key, ("projection", "z"))
+    if got is None:
+        return None  # missing, damaged or foreign: fit again and overwrite it
+    proj, rows = got["projection"].astype(np.float32), got["z"].astype(np.float32)
+    if proj.ndim != 2 or rows.ndim != 2 or rows.shape[0] != n or rows.shape[1] != proj.shape[1]:
         return None
     return np.ascontiguousarray(proj), np.ascontiguousarray(rows)
 
@@ -185,11 +180,8 @@ def _load_projection(path: Path, key: str, n: int):
 def _save_projection(path: Path, key: str, projection: np.ndarray, z: np.ndarray) -> str:
     """Write the cache atomically; ``"saved"``, or ``"unwritable"`` (with a warning on
     standard error) when the directory cannot take it: the matcher works either way."""
-    from edge.atomic import atomic_open
-
     try:
-        with atomic_open(path, "wb") as fh:
-            np.savez(fh, key=np.array(key), projection=projection, z=z)
+        save_keyed(path, key, projection=projection, z=z)
         return "saved"
     except OSError as exc:
         print(f"edge: warning: cannot keep the query's projection in {path} ({exc.strerror}); "
@@ -365,26 +357,19 @@ class ProjectedMatcher(Matcher):
         a file that cannot be written costs a warning)."""
         key = None if self._cache_key is None else \
             hashlib.sha256(f"{self._cache_key}/probe/{share!r}".encode()).hexdigest()
-        path = None if key is None else \
-            self._cache_path.with_name(f"{self._cache_path.name}.probe-{share:g}.postings")
-        got = RareWordProbe.load(path, key, self.n) if path is not None else None
-        if got is None:
+
+        def build() -> RareWordProbe:
             indptr, words, values = csr
             if words is not None:
-                got = RareWordProbe.build(indptr, words, values, self._inv, self.dim, share,
-                                          key)
-            else:  # rows of the index's sidecar: read a block at a time, never all at once
-                got = RareWordProbe.from_blocks(
-                    lambda r0, r1: self._read_rows(np.arange(r0, r1, dtype=np.int64)),
-                    self.n, self._inv, self.dim, share, key)
-            if path is not None:
-                try:
-                    got.save(path)
-                except OSError as exc:
-                    print(f"edge: warning: cannot keep the rare words' postings in {path} "
-                          f"({exc.strerror}); they will be built again at the next start",
-                          file=sys.stderr)
-        return got
+                return RareWordProbe.build(indptr, words, values, self._inv, self.dim, share,
+                                           key)
+            # rows of the index's sidecar: read a block at a time, never all at once
+            return RareWordProbe.from_blocks(
+                lambda r0, r1: self._read_rows(np.arange(r0, r1, dtype=np.int64)),
+                self.n, self._inv, self.dim, share, key)
+
+        return kept_beside(self._cache_path, f"probe-{share:g}.postings", key, self.n,
+                           RareWordProbe.load, build, "the rare words' postings")
 
     # -- scores ------------------------------------------------------------
     def prepare(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import os
 import sys
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,6 +67,7 @@ from edge import scoring
 from edge.errors import ConfigError, IndexStoreError, ModelError
 from edge.index.arrayfile import pread_into
 from edge.index.fast import ProjectedMatcher, projection_fingerprint
+from edge.index.keyed_arrays import load_keyed, save_keyed
 from edge.index.mapped_rows import DenseRowFacts
 from edge.index.store import EncodingSet
 from edge.index.windowed import WindowedMatcher
@@ -359,15 +359,10 @@ _CACHED = ("mean", "directions", "weights", "z")
 
 def _load(path: Path, key: str, n: int, e: int) -> dict | None:
     """The cached arrays of ``key`` in ``path``; ``None`` when missing, stale or damaged."""
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            if str(f["key"]) != key:
-                return None
-            out = {name: np.ascontiguousarray(f[name], dtype=np.float32) for name in _CACHED}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        return None  # damaged or foreign: fitted again and written over
+    got = load_keyed(path, key, _CACHED)
+    if got is None:
+        return None  # missing, damaged or foreign: fitted again and written over
+    out = {name: np.ascontiguousarray(got[name], dtype=np.float32) for name in _CACHED}
     d = out["directions"].shape[1] if out["directions"].ndim == 2 else -1
     if out["mean"].shape != (e,) or out["directions"].shape != (e, d) or \
             out["weights"].shape != (d,) or out["z"].shape != (n, d) or \
@@ -378,11 +373,8 @@ def _load(path: Path, key: str, n: int, e: int) -> dict | None:
 
 def _save(path: Path, key: str, arrays: dict) -> str:
     """``"saved"``, or ``"unwritable"`` with a warning: the matcher works either way."""
-    from edge.atomic import atomic_open
-
     try:
-        with atomic_open(path, "wb") as fh:
-            np.savez(fh, key=np.array(key), **{name: arrays[name] for name in _CACHED})
+        save_keyed(path, key, **{name: arrays[name] for name in _CACHED})
         return "saved"
     except OSError as exc:
         print(f"edge: warning: cannot keep the VLAD query's projection in {path} "

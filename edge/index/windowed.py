@@ -70,13 +70,13 @@ from __future__ import annotations
 import hashlib
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from edge.errors import ConfigError
 from edge.index.coarse import CoarseCells, LocalProjections
 from edge.index.fast import ProjectedMatcher, calibration_line, top_rows
+from edge.index.keyed_arrays import kept_beside
 from edge.index.query import QueryResult, confidence, likelihoods, top_k
 from edge.index.store import EncodingSet
 from edge.index.word_probe import PROBE_SHARE, PROBE_WORDS
@@ -276,19 +276,8 @@ class WindowedMatcher(ProjectedMatcher):
     def _kept(self, suffix: str, key: str, load, fit, what: str):
         """``load(path, key, n)`` of the file beside the cache named by ``suffix``, or
         ``fit()`` kept there (a file that cannot be written costs a warning naming ``what``)."""
-        base = self._cells_cache
-        path = None if base is None or getattr(self, "_cache_key", None) is None else \
-            Path(base).with_name(f"{Path(base).name}.{suffix}.npz")
-        got = load(path, key, self.n) if path is not None else None
-        if got is None:
-            got = fit()
-            if path is not None:
-                try:
-                    got.save(path)
-                except OSError as exc:
-                    print(f"edge: warning: cannot keep {what} in {path} ({exc.strerror}); "
-                          "they will be fitted again at the next start", file=sys.stderr)
-        return got
+        kept = key if getattr(self, "_cache_key", None) is not None else None
+        return kept_beside(self._cells_cache, f"{suffix}.npz", kept, self.n, load, fit, what)
 
     def reset(self) -> None:
         """A new stream: the next plan is a full search."""

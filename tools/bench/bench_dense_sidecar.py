@@ -89,14 +89,6 @@ def _take(blocks, count: int) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def _status() -> dict:
-    out = {}
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith(("VmHWM:", "VmRSS:")):
-            out[line.split(":")[0]] = int(line.split()[1]) / 1024.0
-    return out
-
-
 def _child(index: str, cache: str) -> dict:
     """One open as ``Localizer.from_index`` does it, then 20 queries."""
     import bench_vlad
@@ -112,14 +104,14 @@ def _child(index: str, cache: str) -> dict:
     t_load = time.perf_counter() - t0
     m = make_matcher(db, "windowed", copy=False, cache=cache, **OPTIONS)
     t_open = time.perf_counter() - t0
-    opened = _status()
+    opened = bench_vlad._status()
     codes, _ = bench_vlad.query_codes(len(db), q=20)
     t1 = time.perf_counter()
     tops = [int(m.query(q, k=1).matches[0].row) for q in codes]
     t_q = (time.perf_counter() - t1) / len(codes)
     return {"load_s": round(t_load, 2), "open_s": round(t_open, 2),
             "open_VmHWM_MB": round(opened["VmHWM"]), "query_ms": round(1e3 * t_q, 1),
-            "VmHWM_MB": round(_status()["VmHWM"]), "cache": m.cache_status,
+            "VmHWM_MB": round(bench_vlad._status()["VmHWM"]), "cache": m.cache_status,
             "rows_from": "sidecar" if db.sidecar is not None else "sqlite", "tops": tops}
 
 
